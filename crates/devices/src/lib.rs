@@ -1,0 +1,1 @@
+//! Device protocol, serial readers, clock sync and the gait emulator.

@@ -1,0 +1,1 @@
+//! Offline evaluation of the method on recordings.

@@ -1,0 +1,45 @@
+//! Cyclical Interaction Primitives (thesis chapters 2 and 4): phase estimation from the
+//! tibia's limit cycle, cyclic bases, a weight prior learned from steps, and Kalman
+//! conditioning on the observed (IMU) channels to estimate and forecast the foot forces.
+//!
+//! No I/O: this crate builds for wasm32. Time series come in as [`Trial`]s.
+
+use serde::{Deserialize, Serialize};
+
+/// One named channel of a uniformly sampled time series. `NaN` marks a gap.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Channel {
+    /// Name with its unit, e.g. `shank_angle_deg`, `shank_sag_gyro_dps`, `heel_counts`.
+    pub name: String,
+    pub values: Vec<f64>,
+}
+
+/// One leg's recording, uniformly sampled.
+///
+/// Observed channels come from the tibia IMU; controlled channels are the foot forces that are
+/// predicted. `heel_index` names the controlled channel used to cut steps at heel strike
+/// during training (never read at prediction time).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Trial {
+    pub name: String,
+    pub sample_rate_hz: f64,
+    /// Raw IMU channels for orientation estimation when no fused angle exists:
+    /// gyro (deg/s) and accelerometer (m/s^2) in sensor axes, when available.
+    pub imu_raw: Vec<Channel>,
+    /// Observed DOFs in model order (e.g. sagittal shank angle deg, sagittal velocity deg/s).
+    pub observed: Vec<Channel>,
+    /// Controlled DOFs in model order (forces, counts or normalised).
+    pub controlled: Vec<Channel>,
+    /// Index into `controlled` of the heel sensor, for training-time segmentation.
+    pub heel_index: Option<usize>,
+}
+
+impl Trial {
+    /// Number of samples (length of the first observed channel).
+    pub fn len(&self) -> usize {
+        self.observed.first().map(|c| c.values.len()).unwrap_or(0)
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}

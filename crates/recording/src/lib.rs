@@ -1,0 +1,1 @@
+//! Session folders (see docs/recording-format.md).

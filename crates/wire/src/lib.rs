@@ -1,0 +1,270 @@
+//! Messages shared by the gaitcast server and the browser dashboard.
+//!
+//! Every websocket message is a JSON object `{"v": WIRE_VERSION, "type": "...", ...}` (see
+//! [`ServerMsg`] and [`ClientMsg`]); docs/websocket.md documents them for other clients.
+//! Units are in field names (`_deg`, `_dps`, `_ms`, `_counts`). Forces from the shoes are
+//! 12-bit ADC counts after tare (`_counts`): the shoes are not calibrated to newtons.
+//!
+//! A client that reads a message with a `v` it does not know must say so rather than guess.
+
+use serde::{Deserialize, Serialize};
+
+/// Version of the websocket and JSON API messages. Bump on any breaking change.
+pub const WIRE_VERSION: u32 = 1;
+
+/// Left or right leg.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Leg {
+    Left,
+    Right,
+}
+
+impl Leg {
+    pub const BOTH: [Leg; 2] = [Leg::Left, Leg::Right];
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Leg::Left => "left",
+            Leg::Right => "right",
+        }
+    }
+}
+
+/// The four pressure sensors of a shoe, in wire order.
+pub const SHOE_SENSORS: [&str; 4] = ["heel", "toe", "met_inner", "met_outer"];
+
+/// A Gaussian estimate of one scalar: mean and standard deviation, same unit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Estimate {
+    pub mean: f64,
+    pub sd: f64,
+}
+
+/// The state of one leg in one 100 Hz frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct LegFrame {
+    /// Estimated gait phase in [0, 1), 0 = heel strike.
+    pub phase: Option<f64>,
+    /// Phase rate in cycles per second.
+    pub phase_rate_hz: Option<f64>,
+    /// Limit-cycle point: sagittal tibia angle (deg) ...
+    pub tibia_angle_deg: Option<f64>,
+    /// ... and sagittal tibia angular velocity (deg/s).
+    pub tibia_vel_dps: Option<f64>,
+    /// Frontal-plane tilt of the IMU (deg), for the fitting view.
+    pub tilt_frontal_deg: Option<f64>,
+    /// Measured forces after tare, in [`SHOE_SENSORS`] order (counts). `None` = gap.
+    pub force_counts: [Option<f64>; 4],
+    /// Raw forces before tare (counts), for the lacing view.
+    pub force_raw_counts: [Option<f64>; 4],
+    /// Predicted forces now (immediate estimation), same order, with sd (counts).
+    pub predicted_now: [Option<Estimate>; 4],
+    /// Forecast at `horizon_ms` ahead, same order (counts).
+    pub predicted_ahead: [Option<Estimate>; 4],
+    /// True on the frame where the IMU-only detector saw a heel strike.
+    pub heel_strike: bool,
+    /// Whether the foot is judged off the ground (all sensors near zero), for lacing.
+    pub foot_off_ground: bool,
+}
+
+/// One assembled 100 Hz frame for both legs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Frame {
+    /// Frame sequence number since server start (100 per second); gaps in it are real gaps.
+    pub seq: u64,
+    /// Host time of the frame (ms since the Unix epoch).
+    pub t_ms: f64,
+    pub left: LegFrame,
+    pub right: LegFrame,
+    /// Forecast horizon of `predicted_ahead` (ms).
+    pub horizon_ms: f64,
+    /// Server time when this message was sent (ms since Unix epoch), for latency display.
+    pub sent_ms: f64,
+}
+
+/// Which device a health record is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DeviceRole {
+    LeftImu,
+    RightImu,
+    LeftShoe,
+    RightShoe,
+}
+
+impl DeviceRole {
+    pub const ALL: [DeviceRole; 4] = [
+        DeviceRole::LeftImu,
+        DeviceRole::RightImu,
+        DeviceRole::LeftShoe,
+        DeviceRole::RightShoe,
+    ];
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DeviceRole::LeftImu => "left_imu",
+            DeviceRole::RightImu => "right_imu",
+            DeviceRole::LeftShoe => "left_shoe",
+            DeviceRole::RightShoe => "right_shoe",
+        }
+    }
+}
+
+/// Connection state of one device.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LinkState {
+    Connecting,
+    Streaming,
+    /// Open but no data for more than the watchdog time (500 ms).
+    Stalled,
+    /// Port gone (unplugged, EIO, read returned 0); reconnecting with backoff.
+    Disconnected,
+}
+
+/// Health of one device.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DeviceHealth {
+    pub role: DeviceRole,
+    /// Serial port path, or "emulator:<role>".
+    pub port: String,
+    pub state: LinkState,
+    pub firmware: Option<String>,
+    pub frames: u64,
+    pub crc_errors: u64,
+    pub seq_gaps: u64,
+    pub bytes: u64,
+    /// Measured frame rate over the last second (Hz).
+    pub rate_hz: f64,
+    /// Milliseconds since the last good frame; `None` if none yet.
+    pub last_seen_ms_ago: Option<f64>,
+    /// Estimated device clock offset against host (ms) and drift (ppm).
+    pub clock_offset_ms: Option<f64>,
+    pub clock_drift_ppm: Option<f64>,
+    /// Last error, in words.
+    pub last_error: Option<String>,
+}
+
+/// Progress of a model training job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainProgress {
+    pub job_id: String,
+    /// 0..1
+    pub fraction: f64,
+    pub stage: String,
+    /// Set when done: the new model's id.
+    pub model_id: Option<String>,
+    /// Set when failed.
+    pub error: Option<String>,
+}
+
+/// Server to client websocket messages.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ServerMsg {
+    /// First message after connect.
+    Hello {
+        v: u32,
+        server_version: String,
+        frame_rate_hz: f64,
+        active_model_id: Option<String>,
+        /// Names of the controlled channels of the active model, per leg.
+        force_channels: Vec<String>,
+    },
+    /// A batch of consecutive frames (the server sends small batches, not one message per
+    /// frame, to stay cheap on a busy machine). `dropped` counts frames this client lost to
+    /// backpressure since the previous batch.
+    Frames { v: u32, frames: Vec<Frame>, dropped: u64 },
+    /// Device health, about once a second.
+    Health { v: u32, devices: Vec<DeviceHealth> },
+    /// Model training progress.
+    Train { v: u32, progress: TrainProgress },
+    /// Recording state changed.
+    Recording { v: u32, session_id: Option<String>, frames_written: u64 },
+    /// Model library: recognised walking condition and expert weights (issue 5).
+    Condition { v: u32, condition: Option<String>, weights: Vec<(String, f64)> },
+    /// Something went wrong that the user should see.
+    Error { v: u32, message: String },
+}
+
+/// Client to server websocket messages.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ClientMsg {
+    /// Ask for at most `max_rate_hz` frames per second (the server decimates). Default 100.
+    Subscribe { v: u32, max_rate_hz: f64 },
+    /// Client-measured round trip for latency display.
+    Ping { v: u32, client_ms: f64 },
+}
+
+/// Error body of every 4xx/5xx JSON API answer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ApiError {
+    pub error: String,
+}
+
+/// Labels of a recording session (`POST /api/sessions` body).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct SessionLabels {
+    #[serde(default)]
+    pub subject: String,
+    /// "level", "incline", "stairs" or free text.
+    #[serde(default)]
+    pub condition: String,
+    #[serde(default)]
+    pub speed_mph: Option<f64>,
+    #[serde(default)]
+    pub grade_pct: Option<f64>,
+    #[serde(default)]
+    pub notes: String,
+}
+
+/// One row of `GET /api/sessions`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionSummary {
+    pub id: String,
+    pub labels: SessionLabels,
+    /// "recording", "complete" or "interrupted".
+    pub status: String,
+    pub started_ms: f64,
+    pub duration_secs: f64,
+    pub frames: u64,
+}
+
+/// One row of `GET /api/models`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelSummary {
+    pub id: String,
+    pub created_ms: f64,
+    pub sessions: Vec<String>,
+    pub active: bool,
+    /// Held-out evaluation figures, when available (method name -> nrmse now).
+    #[serde(default)]
+    pub eval: Option<serde_json::Value>,
+}
+
+/// Current time in ms since the Unix epoch as f64 (native only helper).
+#[cfg(not(target_arch = "wasm32"))]
+pub fn now_ms() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64() * 1000.0)
+        .unwrap_or(0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn server_msg_round_trips_with_type_tag() {
+        let msg = ServerMsg::Frames {
+            v: WIRE_VERSION,
+            frames: vec![Frame { seq: 7, ..Default::default() }],
+            dropped: 2,
+        };
+        let text = serde_json::to_string(&msg).expect("serialise");
+        assert!(text.contains("\"type\":\"frames\""), "{text}");
+        let back: ServerMsg = serde_json::from_str(&text).expect("parse");
+        assert_eq!(back, msg);
+    }
+}
