@@ -242,6 +242,145 @@ pub struct ModelSummary {
     pub eval: Option<serde_json::Value>,
 }
 
+/// `GET /api/status` answer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ServerStatus {
+    pub server_version: String,
+    pub wire_version: u32,
+    /// "emulator" or "devices:<file>".
+    pub source: String,
+    pub active_model_id: Option<String>,
+    /// The session being recorded, if any.
+    pub recording_session_id: Option<String>,
+    pub uptime_secs: f64,
+    pub horizon_ms: f64,
+    pub ws_clients: usize,
+    /// Frames produced by the pipeline since start.
+    pub frames: u64,
+}
+
+/// `POST /api/sessions` answer and other "here is the new id" answers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CreatedId {
+    pub id: String,
+}
+
+/// `POST /api/models` body: train a model from recorded sessions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct TrainRequest {
+    pub sessions: Vec<String>,
+    /// Activate the model when training succeeds (default true).
+    #[serde(default)]
+    pub activate: Option<bool>,
+}
+
+/// `POST /api/calibration/tare` body: `leg` null or absent = both legs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct TareRequest {
+    #[serde(default)]
+    pub leg: Option<Leg>,
+}
+
+/// `POST /api/calibration/mount` body. Stores each IMU's current angle and tilt (averaged
+/// over the last ~0.5 s) as its mount reference; with `subject`, also saves the reference to
+/// `recordings/subjects/<subject>.json` for comparison in later sessions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct MountRequest {
+    /// `null` or absent = both legs.
+    #[serde(default)]
+    pub leg: Option<Leg>,
+    #[serde(default)]
+    pub subject: Option<String>,
+    /// Measured distance of the IMU above the lateral malleolus (cm), per leg.
+    #[serde(default)]
+    pub left_distance_above_ankle_cm: Option<f64>,
+    #[serde(default)]
+    pub right_distance_above_ankle_cm: Option<f64>,
+}
+
+/// An IMU's mount reference, from fitting.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct MountReference {
+    /// Mean sagittal tibia angle when the reference was taken (deg); subtracted from the live
+    /// sagittal angle.
+    pub angle_offset_deg: f64,
+    /// Mean frontal-plane tilt when the reference was taken (deg); the fitting view compares
+    /// the live tilt with it.
+    pub tilt_reference_deg: f64,
+    pub distance_above_ankle_cm: Option<f64>,
+    /// When it was taken (ms since the Unix epoch).
+    pub taken_ms: f64,
+}
+
+/// Calibration of one leg.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct LegCalibration {
+    /// Zero offsets subtracted from the raw shoe readings, [`SHOE_SENSORS`] order (counts).
+    pub tare_counts: [f64; 4],
+    /// When the tare was taken (ms since the Unix epoch); `None` = never.
+    pub tare_taken_ms: Option<f64>,
+    pub mount: Option<MountReference>,
+}
+
+/// `GET /api/calibration` answer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct CalibrationState {
+    pub left: LegCalibration,
+    pub right: LegCalibration,
+    /// Subject of the last mount request, and that subject's saved reference (from an earlier
+    /// session) when one exists, for the fitting view's "mount differs" warning.
+    pub subject: Option<String>,
+    pub subject_reference: Option<SubjectMount>,
+}
+
+/// `recordings/subjects/<subject>.json`: a subject's saved mount references.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct SubjectMount {
+    pub subject: String,
+    pub left: Option<MountReference>,
+    pub right: Option<MountReference>,
+}
+
+/// Faults the emulator can inject (`POST /api/emulator`). Each is on while true.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct EmulatorFaults {
+    /// Random garbage bytes in the byte stream.
+    #[serde(default)]
+    pub garbage: bool,
+    /// Lost frames.
+    #[serde(default)]
+    pub dropout: bool,
+    /// The device disappears (as if unplugged).
+    #[serde(default)]
+    pub unplug: bool,
+    /// Sensor slip: a mean shift of the IMU angle.
+    #[serde(default)]
+    pub slip: bool,
+    /// Lacing preload on the shoe sensors.
+    #[serde(default)]
+    pub preload: bool,
+    /// Foot held off the ground (shoes read near zero, IMU still).
+    #[serde(default)]
+    pub foot_off_ground: bool,
+}
+
+/// `POST /api/emulator` body. Absent fields are left as they are.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct EmulatorRequest {
+    /// "level", "incline" or "stairs".
+    #[serde(default)]
+    pub condition: Option<String>,
+    #[serde(default)]
+    pub speed_mph: Option<f64>,
+    #[serde(default)]
+    pub grade_pct: Option<f64>,
+    /// Faults, for every device or only `device`.
+    #[serde(default)]
+    pub faults: Option<EmulatorFaults>,
+    #[serde(default)]
+    pub device: Option<DeviceRole>,
+}
+
 /// Current time in ms since the Unix epoch as f64 (native only helper).
 #[cfg(not(target_arch = "wasm32"))]
 pub fn now_ms() -> f64 {
