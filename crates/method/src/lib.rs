@@ -3,8 +3,36 @@
 //! conditioning on the observed (IMU) channels to estimate and forecast the foot forces.
 //!
 //! No I/O: this crate builds for wasm32. Time series come in as [`Trial`]s.
+//!
+//! ```text
+//! trials --segment--> steps --register phase--> basis fit per DOF --> prior (mean, shrunk cov)
+//!                                  \--> phase surface (Phase Projection), polar, clock
+//! live:  (angle, velocity) --phase--> Kalman update of weights on observed DOFs
+//!        --> controlled DOFs now and at +horizon, each mean +- sd
+//! ```
 
 use serde::{Deserialize, Serialize};
+
+pub mod basis;
+pub mod bip;
+pub mod calibration;
+pub mod condition;
+mod error;
+pub mod estimator;
+pub mod evaluate;
+pub mod linalg;
+pub mod metrics;
+pub mod model;
+pub mod orientation;
+pub mod phase;
+pub mod prior;
+pub mod segment;
+
+pub use error::MethodError;
+pub use estimator::{Estimator, Gaussian, PhaseMethod, StepEstimate};
+pub use evaluate::{evaluate, EvalResult};
+pub use model::{train, Model, TrainConfig, MODEL_FORMAT, MODEL_FORMAT_VERSION};
+pub use orientation::with_estimated_angle;
 
 /// One named channel of a uniformly sampled time series. `NaN` marks a gap.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -41,5 +69,30 @@ impl Trial {
     }
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// Checks that every observed and controlled channel has [`Trial::len`] samples.
+    pub fn validate(&self) -> Result<(), MethodError> {
+        let n = self.len();
+        for c in self.observed.iter().chain(&self.controlled) {
+            if c.values.len() != n {
+                return Err(MethodError::BadTrial {
+                    trial: self.name.clone(),
+                    what: format!("channel `{}` has {} samples, expected {}", c.name, c.values.len(), n),
+                });
+            }
+        }
+        if !(self.sample_rate_hz > 0.0 && self.sample_rate_hz.is_finite()) {
+            return Err(MethodError::BadTrial { trial: self.name.clone(), what: format!("sample rate {} Hz", self.sample_rate_hz) });
+        }
+        if let Some(h) = self.heel_index {
+            if h >= self.controlled.len() {
+                return Err(MethodError::BadTrial {
+                    trial: self.name.clone(),
+                    what: format!("heel_index {h} but only {} controlled channels", self.controlled.len()),
+                });
+            }
+        }
+        Ok(())
     }
 }

@@ -1,0 +1,168 @@
+//! Kalman conditioning of the weight distribution (thesis 2.2.2, eqs. for K, mu+, Sigma+).
+//!
+//! State: the concatenated weight vector `w` (length `n = D * B`, DOF `d` occupies
+//! `d*B .. (d+1)*B`). An observation of DOF `d` at phase `p` is `y_d = Phi(p)^T w_d + v`,
+//! `v ~ N(0, r_d)`, so each row of `H` has only `B` non-zeros: the update forms
+//! `P = Sigma H^T` (n x m) from those columns only, factors `S = H P + R` by Cholesky, and
+//! updates `mu += P S^-1 e`, `Sigma -= (P L^-T)(P L^-T)^T`. That downdate equals the Joseph
+//! form `(I-KH) Sigma (I-KH)^T + K R K^T` for the optimal gain and is symmetric by
+//! construction. Cost: about `n^2 m` multiply-adds per sample.
+//!
+//! Process model across time (stated here, used by every estimator): the belief relaxes toward
+//! the prior as an Ornstein-Uhlenbeck process in phase,
+//! `w - mu0 <- a (w - mu0)`, `Sigma <- a^2 Sigma + (1 - a^2) Sigma0`, `a = rho^(dphase)`,
+//! where `rho` in [0, 1] is the fraction of the deviation that survives one full cycle. The
+//! belief therefore carries over across heel strike instead of resetting.
+
+use crate::linalg;
+use crate::prior::Prior;
+
+/// Gaussian belief over the weights.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Belief {
+    pub mean: Vec<f64>,
+    /// `n x n` row-major.
+    pub cov: Vec<f64>,
+    pub n: usize,
+    /// Index of a phase entry in the state (BIP), whose column enters `H` via `phase_coef`.
+    pub phase_index: Option<usize>,
+    // scratch (no allocation per sample)
+    p: Vec<f64>,
+    s: Vec<f64>,
+    e: Vec<f64>,
+}
+
+/// One scalar observation: DOF block offset, basis row, value, noise variance.
+#[derive(Debug, Clone, Copy)]
+pub struct ObsRow<'a> {
+    /// Offset of the DOF's weights in the state (`d * B`).
+    pub offset: usize,
+    /// Basis row `Phi(phase)`, length `B`.
+    pub row: &'a [f64],
+    pub value: f64,
+    /// Measurement noise variance, in the DOF's unit squared.
+    pub noise_var: f64,
+    /// Coefficient on the state's phase entry ([`Belief::phase_index`]), 0 if none: the
+    /// EKF Jacobian `d(Phi(phase)^T w)/d phase` (thesis 2.4).
+    pub phase_coef: f64,
+    /// Predicted observation `h(mu)` when the model is nonlinear; `None` = `row^T mean`.
+    pub predicted: Option<f64>,
+}
+
+impl Belief {
+    /// The prior as a belief.
+    pub fn from_prior(prior: &Prior) -> Belief {
+        let n = prior.dim();
+        Belief { mean: prior.mean.clone(), cov: prior.cov.clone(), n, phase_index: None, p: Vec::new(), s: Vec::new(), e: Vec::new() }
+    }
+
+    /// Kalman update on the given observations. Observations with a non-finite value are
+    /// skipped (a gap: predict only). Returns `false` (and leaves the belief unchanged) if the
+    /// innovation covariance is not positive definite.
+    pub fn update(&mut self, obs: &[ObsRow<'_>]) -> bool {
+        let n = self.n;
+        let valid: Vec<&ObsRow<'_>> = obs.iter().filter(|o| o.value.is_finite()).collect();
+        let m = valid.len();
+        if m == 0 {
+            return true;
+        }
+        self.p.resize(n * m, 0.0);
+        self.s.resize(m * m, 0.0);
+        self.e.resize(m, 0.0);
+        // P[:, j] = Sigma[:, off_j .. off_j + B] * row_j, stored column-major (p[j*n + i]).
+        for (j, o) in valid.iter().enumerate() {
+            let b = o.row.len();
+            for i in 0..n {
+                let r = &self.cov[i * n + o.offset..i * n + o.offset + b];
+                self.p[j * n + i] = linalg::dot(r, o.row);
+            }
+            if let (Some(pi), true) = (self.phase_index, o.phase_coef != 0.0) {
+                for i in 0..n {
+                    self.p[j * n + i] += self.cov[i * n + pi] * o.phase_coef;
+                }
+            }
+            let h = o.predicted.unwrap_or_else(|| linalg::dot(&self.mean[o.offset..o.offset + b], o.row));
+            self.e[j] = o.value - h;
+        }
+        for (j, oj) in valid.iter().enumerate() {
+            for k in 0..m {
+                let pk = &self.p[k * n + oj.offset..k * n + oj.offset + oj.row.len()];
+                self.s[j * m + k] = linalg::dot(oj.row, pk);
+                if let Some(pi) = self.phase_index {
+                    self.s[j * m + k] += oj.phase_coef * self.p[k * n + pi];
+                }
+            }
+            self.s[j * m + j] += oj.noise_var;
+        }
+        // symmetrise S (rounding)
+        for j in 0..m {
+            for k in (j + 1)..m {
+                let v = 0.5 * (self.s[j * m + k] + self.s[k * m + j]);
+                self.s[j * m + k] = v;
+                self.s[k * m + j] = v;
+            }
+        }
+        if !linalg::cholesky_in_place(&mut self.s, m) {
+            return false;
+        }
+        // alpha = S^-1 e ; mean += P alpha
+        let mut alpha = self.e.clone();
+        linalg::forward_subst(&self.s, m, &mut alpha);
+        linalg::backward_subst_t(&self.s, m, &mut alpha);
+        for j in 0..m {
+            let a = alpha[j];
+            for i in 0..n {
+                self.mean[i] += self.p[j * n + i] * a;
+            }
+        }
+        // U = P L^-T : row i of U solves L u_i = P_i (P_i = row i of P, length m).
+        let mut u = vec![0.0; n * m];
+        let mut tmp = vec![0.0; m];
+        for i in 0..n {
+            for j in 0..m {
+                tmp[j] = self.p[j * n + i];
+            }
+            linalg::forward_subst(&self.s, m, &mut tmp);
+            u[i * m..(i + 1) * m].copy_from_slice(&tmp);
+        }
+        for i in 0..n {
+            let ui = &u[i * m..(i + 1) * m];
+            for jj in i..n {
+                let d = linalg::dot(ui, &u[jj * m..(jj + 1) * m]);
+                self.cov[i * n + jj] -= d;
+                if jj != i {
+                    self.cov[jj * n + i] = self.cov[i * n + jj];
+                }
+            }
+        }
+        true
+    }
+
+    /// A belief over an arbitrary state (mean, `n x n` covariance).
+    pub fn new(mean: Vec<f64>, cov: Vec<f64>) -> Belief {
+        let n = mean.len();
+        Belief { mean, cov, n, phase_index: None, p: Vec::new(), s: Vec::new(), e: Vec::new() }
+    }
+
+    /// Relaxes toward the prior: `a = rho^dphase` (see module doc). `dphase` in cycles >= 0.
+    pub fn relax_toward(&mut self, prior: &Prior, rho_per_cycle: f64, dphase: f64) {
+        if dphase <= 0.0 || rho_per_cycle >= 1.0 {
+            return;
+        }
+        let a = rho_per_cycle.max(0.0).powf(dphase);
+        let a2 = a * a;
+        for (m, m0) in self.mean.iter_mut().zip(&prior.mean) {
+            *m = m0 + a * (*m - m0);
+        }
+        for (c, c0) in self.cov.iter_mut().zip(&prior.cov) {
+            *c = a2 * *c + (1.0 - a2) * c0;
+        }
+    }
+
+    /// Mean and variance of `Phi(row)^T w_d` for the DOF at `offset` (no measurement noise).
+    pub fn read(&self, offset: usize, row: &[f64]) -> (f64, f64) {
+        let mean = linalg::dot(&self.mean[offset..offset + row.len()], row);
+        let var = linalg::quad_form_block(&self.cov, self.n, offset, row).max(0.0);
+        (mean, var)
+    }
+}

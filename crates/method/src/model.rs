@@ -1,0 +1,472 @@
+//! Training and the versioned model file.
+//!
+//! Training (thesis 2.2.2 and 4.1): cut each trial into steps at the heel strikes of its heel
+//! force channel; register each step's phase through its biomechanical features; fit every DOF
+//! of the step on the cyclic basis; concatenate the weights (observed DOFs first, then
+//! controlled); learn the prior; build the phase surface, the polar phase and the clock phase
+//! from the same steps; learn the IMU heel-strike detector's threshold and phase.
+
+use serde::{Deserialize, Serialize};
+
+use crate::basis::Basis;
+use crate::condition::{Belief, ObsRow};
+use crate::phase::{self, ClockPhase, FeatureAnchors, PhaseSurface, PolarPhase, PortraitNorm, SurfaceConfig, TrackerConfig};
+use crate::prior::{fit_prior, Prior, Shrinkage};
+use crate::segment::{self, ForceSegmentation, ImuHeelStrikeConfig};
+use crate::{MethodError, Trial};
+
+/// Marker in the `format` field of a model file.
+pub const MODEL_FORMAT: &str = "gaitcast-model";
+/// Version of the model file this build writes; it reads versions <= this.
+pub const MODEL_FORMAT_VERSION: u64 = 1;
+
+/// Training configuration (also stored in the model).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrainConfig {
+    /// Observed DOF names in order; empty = take them from the first trial.
+    pub observed_names: Vec<String>,
+    /// Controlled DOF names in order; empty = take them from the first trial.
+    pub controlled_names: Vec<String>,
+    /// Index in the observed DOFs of the sagittal tibia angle (deg) ...
+    pub angle_index: usize,
+    /// ... and of the sagittal angular velocity (deg/s, + = distal shank swinging forward).
+    pub velocity_index: usize,
+    /// Basis (used as is unless `select_basis`).
+    pub basis: Basis,
+    /// Choose the number of bases and kappa by held-out reproduction error.
+    pub select_basis: bool,
+    /// Candidate numbers of von Mises bases for selection.
+    pub candidate_n_bases: Vec<usize>,
+    /// Candidate width factors (see [`Basis::von_mises_auto`]).
+    pub candidate_widths: Vec<f64>,
+    /// Ridge, relative to the mean diagonal of `Phi^T Phi`.
+    pub ridge: f64,
+    pub shrinkage: Shrinkage,
+    pub segmentation: ForceSegmentation,
+    /// Steps longer than this (s) are not used (pauses, turns).
+    pub max_step_secs: f64,
+    pub surface: SurfaceConfig,
+    pub tracker: TrackerConfig,
+    /// Measurement noise of the observed DOFs = this x the basis-fit residual variance
+    /// (consecutive samples are correlated, so the white-noise variance is inflated).
+    pub obs_noise_scale: f64,
+    /// Fraction of the belief's deviation from the prior kept after one full cycle (the
+    /// carry-over process model of [`crate::condition`]).
+    pub carryover_per_cycle: f64,
+    /// Normalise every trial's forces by its standing period before the first step (the
+    /// calibration the walking-pipino README allows; used by [`crate::evaluate`]).
+    pub standing_calibration: bool,
+    /// BIP: white phase-acceleration noise (cycles/s^2)^2 per second.
+    pub bip_phase_accel_var: f64,
+    /// Ensemble size for `enkf`.
+    pub enkf_members: usize,
+    /// Seed of the ensemble's random numbers.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            observed_names: Vec::new(),
+            controlled_names: Vec::new(),
+            angle_index: 0,
+            velocity_index: 1,
+            basis: Basis::von_mises_auto(12, 1.0),
+            select_basis: false,
+            candidate_n_bases: vec![8, 12, 16, 20],
+            candidate_widths: vec![0.7, 1.0, 1.4],
+            ridge: 1e-6,
+            shrinkage: Shrinkage::LedoitWolfDiagonal,
+            segmentation: ForceSegmentation::default(),
+            max_step_secs: 2.0,
+            surface: SurfaceConfig::default(),
+            tracker: TrackerConfig::default(),
+            obs_noise_scale: 10.0,
+            carryover_per_cycle: 0.3,
+            standing_calibration: false,
+            bip_phase_accel_var: 0.5,
+            enkf_members: 32,
+            seed: 7,
+        }
+    }
+}
+
+/// What training saw.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainingSummary {
+    pub trials: Vec<String>,
+    pub n_steps: usize,
+    /// Held-out score of each candidate basis when selection ran: (label, normalised MSE).
+    pub basis_selection: Vec<(String, f64)>,
+}
+
+/// A trained model (serialised as the model file).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Model {
+    pub format: String,
+    pub format_version: u64,
+    pub id: String,
+    pub config: TrainConfig,
+    pub observed_names: Vec<String>,
+    pub controlled_names: Vec<String>,
+    pub sample_rate_hz: f64,
+    pub basis: Basis,
+    pub prior: Prior,
+    /// Basis-fit residual variance per DOF (observed then controlled), unit squared.
+    pub residual_var: Vec<f64>,
+    pub surface: PhaseSurface,
+    pub polar: PolarPhase,
+    pub clock: ClockPhase,
+    pub imu_heel_strike: ImuHeelStrikeConfig,
+    /// Step rate over the training steps (cycles/s): mean and sd.
+    pub rate_mean_hz: f64,
+    pub rate_sd_hz: f64,
+    pub training: TrainingSummary,
+}
+
+/// One training step: per DOF (observed then controlled) the samples, plus its phases.
+#[derive(Debug, Clone)]
+pub(crate) struct Step {
+    pub dofs: Vec<Vec<f64>>,
+    pub phase: Vec<f64>,
+    pub duration_secs: f64,
+}
+
+fn names_of(trial: &Trial) -> (Vec<String>, Vec<String>) {
+    (trial.observed.iter().map(|c| c.name.clone()).collect(), trial.controlled.iter().map(|c| c.name.clone()).collect())
+}
+
+fn check_names(trial: &Trial, obs: &[String], ctl: &[String]) -> Result<(), MethodError> {
+    let (o, c) = names_of(trial);
+    if o != obs || c != ctl {
+        return Err(MethodError::BadTrial {
+            trial: trial.name.clone(),
+            what: format!("channels {o:?} / {c:?} do not match the model's {obs:?} / {ctl:?}"),
+        });
+    }
+    Ok(())
+}
+
+/// Heel strikes of a trial from its heel force channel (training and scoring only).
+pub fn trial_heel_strikes(trial: &Trial, seg: &ForceSegmentation) -> Result<Vec<usize>, MethodError> {
+    let h = trial.heel_index.ok_or_else(|| MethodError::BadTrial { trial: trial.name.clone(), what: "no heel_index: cannot cut steps".into() })?;
+    let heel = &trial.controlled.get(h).ok_or_else(|| MethodError::BadTrial { trial: trial.name.clone(), what: "heel_index out of range".into() })?.values;
+    Ok(segment::heel_strikes_from_force(heel, trial.sample_rate_hz, seg))
+}
+
+/// Cuts a trial into steps between consecutive heel strikes (raw samples; phase filled later).
+fn cut_steps(trial: &Trial, cfg: &TrainConfig) -> Result<Vec<Step>, MethodError> {
+    let hs = trial_heel_strikes(trial, &cfg.segmentation)?;
+    let rate = trial.sample_rate_hz;
+    let mut out = Vec::new();
+    for w in hs.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let dur = (b - a) as f64 / rate;
+        if dur < cfg.segmentation.min_step_secs || dur > cfg.max_step_secs {
+            continue;
+        }
+        let dofs: Vec<Vec<f64>> = trial.observed.iter().chain(&trial.controlled).map(|c| c.values[a..b].to_vec()).collect();
+        out.push(Step { dofs, phase: Vec::new(), duration_secs: dur });
+    }
+    Ok(out)
+}
+
+fn vm_label(b: &Basis) -> String {
+    match b {
+        Basis::VonMises { n_bases, kappa } => format!("von_mises B={n_bases} kappa={kappa:.2}"),
+        Basis::Fourier { n_harmonics } => format!("fourier K={n_harmonics}"),
+    }
+}
+
+/// Weights of every step on `basis` (concatenated per DOF) and per-DOF residual variance.
+pub(crate) fn fit_weights(steps: &[Step], basis: &Basis, ridge: f64) -> Result<(Vec<Vec<f64>>, Vec<f64>), MethodError> {
+    let n_dof = steps.first().map(|s| s.dofs.len()).unwrap_or(0);
+    let mut rss = vec![0.0; n_dof];
+    let mut cnt = vec![0usize; n_dof];
+    let mut all = Vec::with_capacity(steps.len());
+    for s in steps {
+        let mut w = Vec::with_capacity(n_dof * basis.len());
+        for (d, y) in s.dofs.iter().enumerate() {
+            let wd = basis.fit(&s.phase, y, ridge).ok_or_else(|| MethodError::Numerical(format!("basis fit failed on DOF {d}")))?;
+            for (p, v) in s.phase.iter().zip(y).filter(|(_, v)| v.is_finite()) {
+                let e = basis.eval(*p, &wd) - v;
+                rss[d] += e * e;
+                cnt[d] += 1;
+            }
+            w.extend(wd);
+        }
+        all.push(w);
+    }
+    let var = rss.iter().zip(&cnt).map(|(r, &c)| (r / c.max(1) as f64).max(1e-12)).collect();
+    Ok((all, var))
+}
+
+/// Held-out score of a basis: prior from even steps; each odd step is conditioned on its
+/// observed DOFs at every 4th sample and its controlled DOFs are compared over all samples.
+/// Returns the mean over controlled DOFs of MSE / variance.
+fn heldout_score(steps: &[Step], basis: &Basis, cfg: &TrainConfig, n_obs: usize) -> Result<f64, MethodError> {
+    let train: Vec<Step> = steps.iter().step_by(2).cloned().collect();
+    let test: Vec<&Step> = steps.iter().skip(1).step_by(2).collect();
+    let (w, var) = fit_weights(&train, basis, cfg.ridge)?;
+    let prior = fit_prior(&w, cfg.shrinkage)?;
+    let b = basis.len();
+    let n_dof = var.len();
+    let mut se = vec![0.0; n_dof];
+    let mut cnt = 0usize;
+    let mut all_vals: Vec<Vec<f64>> = vec![Vec::new(); n_dof];
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    for s in &test {
+        let mut bel = Belief::from_prior(&prior);
+        for k in (0..s.phase.len()).step_by(4) {
+            rows.clear();
+            for _ in 0..n_obs {
+                rows.push(basis.row(s.phase[k]));
+            }
+            let obs: Vec<ObsRow<'_>> = (0..n_obs)
+                .map(|d| ObsRow { offset: d * b, row: &rows[d], value: s.dofs[d][k], noise_var: cfg.obs_noise_scale * var[d], phase_coef: 0.0, predicted: None })
+                .collect();
+            bel.update(&obs);
+        }
+        for (k, &p) in s.phase.iter().enumerate() {
+            let r = basis.row(p);
+            for d in n_obs..n_dof {
+                let v = s.dofs[d][k];
+                if v.is_finite() {
+                    let (m, _) = bel.read(d * b, &r);
+                    se[d] += (m - v) * (m - v);
+                    all_vals[d].push(v);
+                }
+            }
+            cnt += 1;
+        }
+    }
+    let mut score = 0.0;
+    for d in n_obs..n_dof {
+        let vals = &all_vals[d];
+        let mean = vals.iter().sum::<f64>() / vals.len().max(1) as f64;
+        let v = vals.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / vals.len().max(1) as f64;
+        score += se[d] / vals.len().max(1) as f64 / v.max(1e-12);
+    }
+    let _ = cnt;
+    Ok(score / (n_dof - n_obs).max(1) as f64)
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf29ce484222325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    h
+}
+
+/// Trains a model from trials (each must have the same observed and controlled channels and a
+/// `heel_index`). Errors name the trial and what is wrong.
+pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> {
+    let first = trials.first().ok_or_else(|| MethodError::NotEnoughSteps { found: 0, needed: 2, detail: "no trials given".into() })?;
+    let (mut obs_names, mut ctl_names) = names_of(first);
+    if !cfg.observed_names.is_empty() {
+        obs_names = cfg.observed_names.clone();
+    }
+    if !cfg.controlled_names.is_empty() {
+        ctl_names = cfg.controlled_names.clone();
+    }
+    let n_obs = obs_names.len();
+    if cfg.angle_index >= n_obs || cfg.velocity_index >= n_obs {
+        return Err(MethodError::BadConfig(format!(
+            "angle_index {} / velocity_index {} but only {n_obs} observed DOFs {obs_names:?}",
+            cfg.angle_index, cfg.velocity_index
+        )));
+    }
+    if ctl_names.is_empty() {
+        return Err(MethodError::BadConfig("no controlled DOFs".into()));
+    }
+    let rate = first.sample_rate_hz;
+    let mut steps = Vec::new();
+    let mut trial_names = Vec::new();
+    for t in trials {
+        t.validate()?;
+        check_names(t, &obs_names, &ctl_names)?;
+        if (t.sample_rate_hz - rate).abs() > 1e-6 * rate {
+            return Err(MethodError::BadTrial { trial: t.name.clone(), what: format!("sample rate {} Hz differs from {} Hz", t.sample_rate_hz, rate) });
+        }
+        steps.extend(cut_steps(t, cfg)?);
+        trial_names.push(t.name.clone());
+    }
+    if steps.len() < 4 {
+        return Err(MethodError::NotEnoughSteps {
+            found: steps.len(),
+            needed: 4,
+            detail: format!("heel strikes from the heel channel of {} trials, steps {}..{} s", trials.len(), cfg.segmentation.min_step_secs, cfg.max_step_secs),
+        });
+    }
+    let (ai, vi) = (cfg.angle_index, cfg.velocity_index);
+    // Feature anchors: mean relative position of the features over the steps.
+    let feats: Vec<Option<(usize, usize)>> = steps.iter().map(|s| phase::step_features(&s.dofs[ai], &s.dofs[vi])).collect();
+    let (mut f1, mut f2, mut nf) = (0.0, 0.0, 0usize);
+    for (s, f) in steps.iter().zip(&feats) {
+        if let Some((a, b)) = f {
+            let len = s.dofs[0].len() as f64;
+            f1 += *a as f64 / len;
+            f2 += *b as f64 / len;
+            nf += 1;
+        }
+    }
+    let anchors = if nf > 0 { FeatureAnchors { min_angle: f1 / nf as f64, peak_swing_vel: f2 / nf as f64 } } else { FeatureAnchors { min_angle: 0.6, peak_swing_vel: 0.8 } };
+    for (s, f) in steps.iter_mut().zip(&feats) {
+        s.phase = phase::register_step(s.dofs[0].len(), *f, &anchors);
+    }
+    // Basis.
+    let mut basis = cfg.basis;
+    let mut selection = Vec::new();
+    if cfg.select_basis && steps.len() >= 6 {
+        let mut best = (f64::INFINITY, basis);
+        for &nb in &cfg.candidate_n_bases {
+            for &wf in &cfg.candidate_widths {
+                let cand = Basis::von_mises_auto(nb, wf);
+                let score = heldout_score(&steps, &cand, cfg, n_obs)?;
+                selection.push((vm_label(&cand), score));
+                if score < best.0 {
+                    best = (score, cand);
+                }
+            }
+        }
+        basis = best.1;
+    }
+    let (weights, residual_var) = fit_weights(&steps, &basis, cfg.ridge)?;
+    let prior = fit_prior(&weights, cfg.shrinkage)?;
+    // Phase portrait, polar and surface.
+    let mut angles = Vec::new();
+    let mut vels = Vec::new();
+    let mut samples = Vec::new();
+    for s in &steps {
+        for k in 0..s.phase.len() {
+            angles.push(s.dofs[ai][k]);
+            vels.push(s.dofs[vi][k]);
+            samples.push((s.dofs[ai][k], s.dofs[vi][k], s.phase[k]));
+        }
+    }
+    let norm = PortraitNorm::fit(&angles, &vels);
+    let hs_u: Vec<f64> = steps.iter().map(|s| norm.polar(s.dofs[ai][0], s.dofs[vi][0]).0).collect();
+    let polar = PolarPhase { norm, offset: phase::circular_mean_sd(&hs_u).0 };
+    let surface = PhaseSurface::fit(norm, polar.offset, &samples, anchors, &cfg.surface);
+    // IMU heel-strike detector: arm at 40 % of the median swing peak; learn where it fires.
+    let peaks: Vec<f64> = steps.iter().map(|s| s.dofs[vi].iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max)).collect();
+    let imu_hs = ImuHeelStrikeConfig { swing_threshold_dps: 0.4 * segment::percentile(&peaks, 50.0), min_step_secs: cfg.segmentation.min_step_secs };
+    let mut det_phases = Vec::new();
+    for t in trials {
+        let hs = trial_heel_strikes(t, &cfg.segmentation)?;
+        let imu = segment::imu_heel_strikes(&t.observed[vi].values, rate, imu_hs);
+        for w in hs.windows(2) {
+            let len = (w[1] - w[0]) as f64;
+            if len / rate > cfg.max_step_secs {
+                continue;
+            }
+            // the detection nearest to this heel strike, within half a step
+            if let Some(&d) = imu.iter().min_by_key(|&&d| (d as i64 - w[0] as i64).abs()) {
+                let off = (d as f64 - w[0] as f64) / len;
+                if off.abs() < 0.5 {
+                    det_phases.push(off);
+                }
+            }
+        }
+    }
+    let detector_phase = if det_phases.is_empty() { 0.0 } else { phase::wrap01(phase::circular_mean_sd(&det_phases).0) };
+    let durs: Vec<f64> = steps.iter().map(|s| s.duration_secs).collect();
+    let rates: Vec<f64> = durs.iter().map(|d| 1.0 / d).collect();
+    let rate_mean = rates.iter().sum::<f64>() / rates.len() as f64;
+    let rate_sd = (rates.iter().map(|r| (r - rate_mean) * (r - rate_mean)).sum::<f64>() / (rates.len() - 1).max(1) as f64).sqrt();
+    let clock = ClockPhase {
+        detector_phase,
+        mean_step_secs: durs.iter().sum::<f64>() / durs.len() as f64,
+        min_step_secs: cfg.segmentation.min_step_secs,
+        max_step_secs: cfg.max_step_secs,
+    };
+    let mut model = Model {
+        format: MODEL_FORMAT.to_string(),
+        format_version: MODEL_FORMAT_VERSION,
+        id: String::new(),
+        config: cfg.clone(),
+        observed_names: obs_names,
+        controlled_names: ctl_names,
+        sample_rate_hz: rate,
+        basis,
+        prior,
+        residual_var,
+        surface,
+        polar,
+        clock,
+        imu_heel_strike: imu_hs,
+        rate_mean_hz: rate_mean,
+        rate_sd_hz: rate_sd,
+        training: TrainingSummary { trials: trial_names, n_steps: steps.len(), basis_selection: selection },
+    };
+    let body = serde_json::to_vec(&model).map_err(|e| MethodError::ModelParse(e.to_string()))?;
+    model.id = format!("cip-{:016x}", fnv1a(&body));
+    Ok(model)
+}
+
+impl Model {
+    /// The model file (pretty JSON).
+    pub fn to_json(&self) -> Result<String, MethodError> {
+        serde_json::to_string_pretty(self).map_err(|e| MethodError::ModelParse(e.to_string()))
+    }
+
+    /// Loads a model file: checks the `format` marker and version first, then the schema and
+    /// the internal sizes. Truncated or malformed JSON reports its line and column.
+    pub fn from_json(s: &str) -> Result<Model, MethodError> {
+        let v: serde_json::Value = serde_json::from_str(s).map_err(|e| MethodError::ModelParse(format!("{e} (line {}, column {})", e.line(), e.column())))?;
+        let format = v.get("format").and_then(|f| f.as_str()).unwrap_or("<missing>");
+        if format != MODEL_FORMAT {
+            return Err(MethodError::WrongFormat(format.to_string()));
+        }
+        let ver = v.get("format_version").and_then(|f| f.as_u64()).ok_or_else(|| MethodError::ModelParse("missing or non-integer `format_version`".into()))?;
+        if ver > MODEL_FORMAT_VERSION {
+            return Err(MethodError::FutureVersion { found: ver, supported: MODEL_FORMAT_VERSION });
+        }
+        let m: Model = serde_json::from_value(v).map_err(|e| MethodError::ModelParse(e.to_string()))?;
+        m.check()?;
+        Ok(m)
+    }
+
+    fn check(&self) -> Result<(), MethodError> {
+        let b = self.basis.len();
+        let d = self.observed_names.len() + self.controlled_names.len();
+        let n = b * d;
+        let bad = |w: String| Err(MethodError::ModelInconsistent(w));
+        if b == 0 {
+            return bad("empty basis".into());
+        }
+        if self.prior.mean.len() != n || self.prior.cov.len() != n * n {
+            return bad(format!("prior has {} means / {} covariance entries, expected {n} / {}", self.prior.mean.len(), self.prior.cov.len(), n * n));
+        }
+        if self.residual_var.len() != d {
+            return bad(format!("residual_var has {} entries, expected {d}", self.residual_var.len()));
+        }
+        if self.surface.cos.len() != self.surface.n_u * self.surface.n_r || self.surface.sin.len() != self.surface.cos.len() {
+            return bad("phase surface grid size does not match n_u x n_r".into());
+        }
+        if self.config.angle_index >= self.observed_names.len() || self.config.velocity_index >= self.observed_names.len() {
+            return bad("angle/velocity index outside the observed DOFs".into());
+        }
+        if !(self.sample_rate_hz > 0.0) {
+            return bad(format!("sample rate {}", self.sample_rate_hz));
+        }
+        Ok(())
+    }
+
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+    pub fn observed_names(&self) -> &[String] {
+        &self.observed_names
+    }
+    pub fn controlled_names(&self) -> &[String] {
+        &self.controlled_names
+    }
+    /// Number of weights per DOF.
+    pub fn n_bases(&self) -> usize {
+        self.basis.len()
+    }
+}
