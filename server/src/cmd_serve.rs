@@ -1,8 +1,102 @@
-//! `gaitcast serve`.
+//! `gaitcast serve`: the dashboard server (also what `gaitcast` with no subcommand runs).
 
-#[derive(clap::Args, Default)]
-pub struct Args {}
+use std::net::IpAddr;
+use std::path::PathBuf;
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`gaitcast serve` is not built yet")
+use anyhow::Context;
+
+use crate::config::{ServeConfig, SourceSpec};
+
+#[derive(clap::Args, Default, Debug)]
+pub struct Args {
+    /// Use hardware devices described by this devices TOML file (default: emulated devices).
+    #[arg(long, value_name = "FILE")]
+    pub devices: Option<PathBuf>,
+    /// Address to listen on. Anything but loopback requires --token (or GAITCAST_TOKEN).
+    #[arg(long, value_name = "ADDR")]
+    pub bind: Option<IpAddr>,
+    /// Port to listen on (default 8080; 0 = any free port).
+    #[arg(long)]
+    pub port: Option<u16>,
+    /// Access token checked on every API and websocket request.
+    #[arg(long, env = "GAITCAST_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// Recordings folder (sessions, models/, subjects/). Default recordings/.
+    #[arg(long, value_name = "DIR")]
+    pub recordings: Option<PathBuf>,
+    /// Models folder (default <recordings>/models).
+    #[arg(long, value_name = "DIR")]
+    pub models: Option<PathBuf>,
+    /// Frontend folder (default static/ here or next to the repository root).
+    #[arg(long = "static", value_name = "DIR")]
+    pub static_dir: Option<PathBuf>,
+    /// Forecast horizon (ms), default 100.
+    #[arg(long)]
+    pub horizon_ms: Option<f64>,
+    /// Websocket batch interval (ms), default 20; 0 sends each frame at once.
+    #[arg(long)]
+    pub batch_ms: Option<u64>,
+    /// Seed of the emulated devices.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+impl Args {
+    /// The server configuration these arguments describe.
+    pub fn to_config(&self) -> ServeConfig {
+        let mut c = ServeConfig::default();
+        if let Some(b) = self.bind {
+            c.bind = b;
+        }
+        if let Some(p) = self.port {
+            c.port = p;
+        }
+        c.token = self.token.clone();
+        if let Some(r) = &self.recordings {
+            c.recordings_dir = r.clone();
+        }
+        c.models_dir = self.models.clone();
+        if let Some(s) = &self.static_dir {
+            c.static_dir = s.clone();
+        }
+        if let Some(h) = self.horizon_ms {
+            c.horizon_ms = h;
+        }
+        if let Some(b) = self.batch_ms {
+            c.batch_ms = b;
+        }
+        c.source = match &self.devices {
+            Some(path) => SourceSpec::DevicesFile(path.clone()),
+            None => SourceSpec::Emulated { seed: self.seed },
+        };
+        c
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    init_logging();
+    let config = args.to_config();
+    config.validate()?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .thread_name("gaitcast-http")
+        .enable_all()
+        .build()
+        .context("could not start the async runtime")?;
+    runtime.block_on(async move {
+        let handle = crate::serve_with(config).await?;
+        println!("gaitcast: dashboard at http://{}/ (Ctrl-C to stop)", handle.addr);
+        tokio::select! {
+            result = tokio::signal::ctrl_c() => {
+                result.context("could not listen for Ctrl-C")?;
+                println!("gaitcast: stopping");
+                handle.shutdown().await
+            }
+        }
+    })
+}
+
+/// Logs to stderr, `RUST_LOG` filter (default info).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _already_set_by_a_test = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
 }

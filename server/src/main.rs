@@ -5,11 +5,11 @@
 
 use clap::{Parser, Subcommand};
 
-mod cmd_bench;
+use gaitcast::cmd_bench;
 mod cmd_devices;
 mod cmd_eval;
 mod cmd_import;
-mod cmd_serve;
+use gaitcast::cmd_serve;
 mod cmd_simulate;
 mod cmd_train;
 

@@ -1,0 +1,308 @@
+//! The JSON API under `/api` (docs/api.md). Every failure is a 4xx/5xx with
+//! [`gaitcast_wire::ApiError`] JSON.
+
+use std::io::Cursor;
+
+use axum::extract::rejection::PathRejection;
+use axum::extract::{Path, Query, State};
+use axum::http::{header, StatusCode, Uri};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use gaitcast_recording::Recording;
+use gaitcast_wire::{
+    CalibrationState, CreatedId, DeviceHealth, EmulatorRequest, ModelSummary, MountRequest, ServerMsg, ServerStatus,
+    SessionLabels, SessionSummary, TareRequest, TrainRequest, WIRE_VERSION,
+};
+use serde::Deserialize;
+
+use crate::calibration::CalibrationError;
+use crate::error::{path_id, ApiFailure, ApiResult, JsonBody};
+use crate::models::{spawn_training, ModelError, TrainSource};
+use crate::recorder::{RecorderError, StartContext};
+use crate::source::SourceError;
+use crate::state::AppState;
+
+/// The `/api` routes (to be nested under `/api`).
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/status", get(status))
+        .route("/devices", get(devices))
+        .route("/emulator", post(emulator))
+        .route("/sessions", get(list_sessions).post(start_session))
+        .route("/sessions/{id}", axum::routing::delete(delete_session))
+        .route("/sessions/{id}/stop", post(stop_session))
+        .route("/sessions/{id}/download", get(download_session))
+        .route("/models", get(list_models).post(train_model))
+        .route("/models/{id}/activate", post(activate_model))
+        .route("/calibration", get(calibration))
+        .route("/calibration/tare", post(tare))
+        .route("/calibration/mount", post(mount))
+        .fallback(unknown_route)
+        .method_not_allowed_fallback(method_not_allowed)
+}
+
+async fn unknown_route(uri: Uri) -> ApiFailure {
+    ApiFailure::not_found(format!("no API endpoint {}; see docs/api.md", uri.path()))
+}
+
+async fn method_not_allowed(method: axum::http::Method, uri: Uri) -> ApiFailure {
+    ApiFailure::new(StatusCode::METHOD_NOT_ALLOWED, format!("{method} is not allowed on {}; see docs/api.md", uri.path()))
+}
+
+/// Runs blocking file work off the async workers.
+async fn blocking<T: Send + 'static>(f: impl FnOnce() -> ApiResult<T> + Send + 'static) -> ApiResult<T> {
+    tokio::task::spawn_blocking(f).await.map_err(ApiFailure::internal)?
+}
+
+async fn status(State(s): State<AppState>) -> Json<ServerStatus> {
+    Json(ServerStatus {
+        server_version: env!("CARGO_PKG_VERSION").to_string(),
+        wire_version: WIRE_VERSION,
+        source: s.source.describe(),
+        active_model_id: s.models.active_id(),
+        recording_session_id: s.recorder.status().map(|(id, _, _)| id),
+        uptime_secs: s.started.elapsed().as_secs_f64(),
+        horizon_ms: s.config.horizon_ms,
+        ws_clients: s.hub.client_count(),
+        frames: s.hub.published(),
+    })
+}
+
+async fn devices(State(s): State<AppState>) -> Json<Vec<DeviceHealth>> {
+    Json(s.source.health())
+}
+
+async fn emulator(State(s): State<AppState>, JsonBody(req): JsonBody<EmulatorRequest>) -> ApiResult<Json<EmulatorRequest>> {
+    s.source.control(&req).map_err(|e| match e {
+        SourceError::NotEmulated(_) => ApiFailure::conflict(e.to_string()),
+        SourceError::Refused(_) => ApiFailure::bad_request(e.to_string()),
+    })?;
+    Ok(Json(req))
+}
+
+// ---- sessions ----
+
+async fn list_sessions(State(s): State<AppState>) -> ApiResult<Json<Vec<SessionSummary>>> {
+    let recorder = s.recorder.clone();
+    blocking(move || {
+        let listing = gaitcast_recording::list_sessions(recorder.root(), Some(recorder.live_sessions()))
+            .map_err(ApiFailure::internal)?;
+        for (path, err) in &listing.unreadable {
+            tracing::warn!(path = %path.display(), error = %err, "unreadable session folder");
+        }
+        Ok(Json(listing.sessions))
+    })
+    .await
+}
+
+fn publish_recording_state(s: &AppState) {
+    let (session_id, frames_written) = match s.recorder.status() {
+        Some((id, written, _)) => (Some(id), written),
+        None => (None, 0),
+    };
+    s.hub.event(ServerMsg::Recording { v: WIRE_VERSION, session_id, frames_written });
+}
+
+async fn start_session(
+    State(s): State<AppState>,
+    JsonBody(labels): JsonBody<SessionLabels>,
+) -> ApiResult<(StatusCode, Json<CreatedId>)> {
+    let ctx = StartContext {
+        labels,
+        devices: s.source.health(),
+        calibration: serde_json::to_value(s.calibration.state()).map_err(ApiFailure::internal)?,
+        model_id: s.models.active_id(),
+    };
+    let recorder = s.recorder.clone();
+    let id = blocking(move || {
+        recorder.start(ctx, gaitcast_wire::now_ms()).map_err(|e| match e {
+            RecorderError::AlreadyRecording(_) => ApiFailure::conflict(e.to_string()),
+            other => ApiFailure::internal(other),
+        })
+    })
+    .await?;
+    publish_recording_state(&s);
+    Ok((StatusCode::CREATED, Json(CreatedId { id })))
+}
+
+async fn stop_session(
+    State(s): State<AppState>,
+    path: Result<Path<String>, PathRejection>,
+) -> ApiResult<Json<SessionSummary>> {
+    let id = path_id("session", path)?;
+    let recorder = s.recorder.clone();
+    let summary = blocking(move || {
+        let meta = recorder.stop(&id).map_err(|e| match e {
+            RecorderError::NotRecording(_) => ApiFailure::conflict(e.to_string()),
+            other => ApiFailure::internal(other),
+        })?;
+        let dir = recorder.root().join(&meta.id);
+        Recording::open(&dir).map(|r| r.summary()).map_err(ApiFailure::internal)
+    })
+    .await?;
+    publish_recording_state(&s);
+    Ok(Json(summary))
+}
+
+/// Opens session `id` (validated) or answers 404.
+fn open_session(s: &AppState, id: &str) -> ApiResult<Recording> {
+    let dir = gaitcast_recording::session_dir(s.recorder.root(), id).map_err(|e| ApiFailure::bad_request(e.to_string()))?;
+    if !dir.join(gaitcast_recording::META_FILE).is_file() {
+        return Err(ApiFailure::not_found(format!("no session {id:?}")));
+    }
+    Recording::open_with_live(&dir, Some(s.recorder.live_sessions())).map_err(ApiFailure::internal)
+}
+
+#[derive(Deserialize)]
+struct DownloadQuery {
+    format: Option<String>,
+}
+
+async fn download_session(
+    State(s): State<AppState>,
+    path: Result<Path<String>, PathRejection>,
+    query: Result<Query<DownloadQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Response> {
+    let id = path_id("session", path)?;
+    let Query(query) = query.map_err(|e| ApiFailure::bad_request(format!("bad query string: {e}")))?;
+    let format = query.format.unwrap_or_else(|| "csv".into());
+    let (content_type, ext) = match format.as_str() {
+        "csv" => ("text/csv; charset=utf-8", "csv"),
+        "mcap" => ("application/octet-stream", "mcap"),
+        "zip" => ("application/zip", "zip"),
+        other => return Err(ApiFailure::bad_request(format!("unknown download format {other:?}; use csv, mcap or zip"))),
+    };
+    let state = s.clone();
+    let fmt = format.clone();
+    let export_id = id.clone();
+    let bytes = blocking(move || {
+        let rec = open_session(&state, &export_id)?;
+        let mut out = Cursor::new(Vec::new());
+        let result = match fmt.as_str() {
+            "csv" => gaitcast_recording::export_csv(&rec, &mut out).map(|_| ()),
+            "mcap" => gaitcast_recording::export_mcap(&rec, &mut out),
+            _ => gaitcast_recording::export_zip(&rec, &mut out),
+        };
+        result.map_err(ApiFailure::internal)?;
+        Ok(out.into_inner())
+    })
+    .await?;
+    let disposition = format!("attachment; filename=\"{id}.{ext}\"");
+    Ok(([(header::CONTENT_TYPE, content_type.to_string()), (header::CONTENT_DISPOSITION, disposition)], bytes).into_response())
+}
+
+async fn delete_session(State(s): State<AppState>, path: Result<Path<String>, PathRejection>) -> ApiResult<StatusCode> {
+    let id = path_id("session", path)?;
+    if s.recorder.status().is_some_and(|(rec_id, _, _)| rec_id == id) {
+        return Err(ApiFailure::conflict(format!("session {id} is recording; stop it before deleting it")));
+    }
+    let state = s.clone();
+    blocking(move || {
+        let dir = gaitcast_recording::session_dir(state.recorder.root(), &id).map_err(|e| ApiFailure::bad_request(e.to_string()))?;
+        if !dir.join(gaitcast_recording::META_FILE).is_file() {
+            return Err(ApiFailure::not_found(format!("no session {id:?}")));
+        }
+        std::fs::remove_dir_all(&dir)
+            .map_err(|e| ApiFailure::internal(format!("could not delete {}: {e}", dir.display())))?;
+        Ok(StatusCode::NO_CONTENT)
+    })
+    .await
+}
+
+// ---- models ----
+
+fn model_failure(e: ModelError) -> ApiFailure {
+    match e {
+        ModelError::Unknown(_) => ApiFailure::not_found(e.to_string()),
+        ModelError::BadId(_) => ApiFailure::bad_request(e.to_string()),
+        ModelError::NoTrainer(_) => ApiFailure::unavailable(e.to_string()),
+        other => ApiFailure::internal(other),
+    }
+}
+
+async fn list_models(State(s): State<AppState>) -> ApiResult<Json<Vec<ModelSummary>>> {
+    let models = s.models.clone();
+    blocking(move || Ok(Json(models.list()))).await
+}
+
+async fn train_model(State(s): State<AppState>, JsonBody(req): JsonBody<TrainRequest>) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
+    if req.sessions.is_empty() {
+        return Err(ApiFailure::bad_request("`sessions` is empty: name the recorded sessions to train from"));
+    }
+    for id in &req.sessions {
+        let dir = gaitcast_recording::session_dir(s.recorder.root(), id).map_err(|e| ApiFailure::bad_request(e.to_string()))?;
+        if !dir.join(gaitcast_recording::META_FILE).is_file() {
+            return Err(ApiFailure::not_found(format!("no session {id:?} to train from")));
+        }
+        if s.recorder.status().is_some_and(|(rec, _, _)| &rec == id) {
+            return Err(ApiFailure::conflict(format!("session {id} is still recording; stop it first")));
+        }
+    }
+    let job_id = s.models.next_job_id();
+    let source = TrainSource::Sessions { recordings_dir: s.recorder.root().to_path_buf(), ids: req.sessions };
+    spawn_training(s.models.clone(), s.hub.clone(), job_id.clone(), source, req.activate.unwrap_or(true))
+        .map_err(model_failure)?;
+    Ok((StatusCode::ACCEPTED, Json(serde_json::json!({ "job_id": job_id }))))
+}
+
+async fn activate_model(State(s): State<AppState>, path: Result<Path<String>, PathRejection>) -> ApiResult<Json<ModelSummary>> {
+    let id = path_id("model", path)?;
+    let models = s.models.clone();
+    let summary = blocking(move || {
+        models.activate(&id).map_err(model_failure)?;
+        models.list().into_iter().find(|m| m.id == id).ok_or_else(|| ApiFailure::not_found(format!("no model {id:?}")))
+    })
+    .await?;
+    Ok(Json(summary))
+}
+
+// ---- calibration ----
+
+fn calibration_failure(e: CalibrationError) -> ApiFailure {
+    match e {
+        CalibrationError::NotEnoughData { .. } => ApiFailure::conflict(e.to_string()),
+        CalibrationError::BadSubject(_) => ApiFailure::bad_request(e.to_string()),
+        other => ApiFailure::internal(other),
+    }
+}
+
+/// Stores the new calibration in the recording session's metadata too.
+fn calibration_changed(s: &AppState, state: &CalibrationState) {
+    match serde_json::to_value(state) {
+        Ok(v) => s.recorder.set_calibration(v),
+        Err(e) => tracing::error!(error = %e, "calibration not serialisable"),
+    }
+}
+
+#[derive(Deserialize)]
+struct CalibrationQuery {
+    subject: Option<String>,
+}
+
+async fn calibration(
+    State(s): State<AppState>,
+    query: Result<Query<CalibrationQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Json<CalibrationState>> {
+    let Query(query) = query.map_err(|e| ApiFailure::bad_request(format!("bad query string: {e}")))?;
+    match query.subject {
+        Some(subject) => {
+            let cal = s.calibration.clone();
+            blocking(move || cal.select_subject(&subject).map(Json).map_err(calibration_failure)).await
+        }
+        None => Ok(Json(s.calibration.state())),
+    }
+}
+
+async fn tare(State(s): State<AppState>, JsonBody(req): JsonBody<TareRequest>) -> ApiResult<Json<CalibrationState>> {
+    let state = s.calibration.tare(req.leg, gaitcast_wire::now_ms()).map_err(calibration_failure)?;
+    calibration_changed(&s, &state);
+    Ok(Json(state))
+}
+
+async fn mount(State(s): State<AppState>, JsonBody(req): JsonBody<MountRequest>) -> ApiResult<Json<CalibrationState>> {
+    let cal = s.calibration.clone();
+    let state = blocking(move || cal.mount(&req, gaitcast_wire::now_ms()).map_err(calibration_failure)).await?;
+    calibration_changed(&s, &state);
+    Ok(Json(state))
+}

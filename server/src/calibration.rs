@@ -1,0 +1,299 @@
+//! Calibration state: shoe tare offsets (lacing) and IMU mount references (fitting).
+//!
+//! The pipeline calls [`Calibration::observe`] once per frame: it remembers the last
+//! [`WINDOW_FRAMES`] raw readings per leg and returns the offsets to apply. Tare and mount
+//! average that window (gaps skipped) so one noisy sample does not set the zero.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use gaitcast_wire::{CalibrationState, Leg, LegCalibration, MountReference, MountRequest, SubjectMount};
+
+use crate::source::LegInput;
+
+/// Averaging window: 0.5 s at 100 Hz.
+pub const WINDOW_FRAMES: usize = 50;
+/// Fewest valid samples in the window for a tare or mount to be taken.
+pub const MIN_SAMPLES: usize = 10;
+
+/// Why a calibration request failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrationError {
+    #[error("no {what} data from the {leg} leg in the last 0.5 s ({got} of {WINDOW_FRAMES} frames, need {MIN_SAMPLES}): is the device streaming?")]
+    NotEnoughData { leg: &'static str, what: &'static str, got: usize },
+    #[error("subject {0:?} is not a valid id (letters, digits, _ . -)")]
+    BadSubject(String),
+    #[error("could not read subject reference {path}: {source}")]
+    ReadSubject { path: PathBuf, source: std::io::Error },
+    #[error("subject reference {path} is not valid JSON: {source}")]
+    ParseSubject { path: PathBuf, source: serde_json::Error },
+    #[error("could not save subject reference {path}: {source}")]
+    WriteSubject { path: PathBuf, source: std::io::Error },
+}
+
+#[derive(Default)]
+struct LegWindow {
+    shoe_raw_counts: VecDeque<[f64; 4]>,
+    /// (angle_deg, tilt_frontal_deg)
+    imu_deg: VecDeque<(f64, f64)>,
+}
+
+impl LegWindow {
+    fn push(&mut self, input: &LegInput) {
+        if let Some(shoe) = input.shoe_raw_counts {
+            push_bounded(&mut self.shoe_raw_counts, shoe);
+        }
+        if let Some(imu) = input.imu {
+            push_bounded(&mut self.imu_deg, (imu.angle_deg, imu.tilt_frontal_deg));
+        }
+    }
+}
+
+fn push_bounded<T>(q: &mut VecDeque<T>, value: T) {
+    if q.len() >= WINDOW_FRAMES {
+        q.pop_front();
+    }
+    q.push_back(value);
+}
+
+struct Inner {
+    state: CalibrationState,
+    windows: [LegWindow; 2],
+}
+
+/// Shared calibration state (pipeline thread + API handlers).
+pub struct Calibration {
+    inner: Mutex<Inner>,
+    subjects_dir: PathBuf,
+}
+
+fn leg_index(leg: Leg) -> usize {
+    match leg {
+        Leg::Left => 0,
+        Leg::Right => 1,
+    }
+}
+
+fn legs_of(leg: Option<Leg>) -> Vec<Leg> {
+    leg.map_or_else(|| Leg::BOTH.to_vec(), |l| vec![l])
+}
+
+impl Calibration {
+    /// `subjects_dir`: where `<subject>.json` mount references live.
+    pub fn new(subjects_dir: PathBuf) -> Self {
+        Self {
+            inner: Mutex::new(Inner { state: CalibrationState::default(), windows: Default::default() }),
+            subjects_dir,
+        }
+    }
+
+    /// Records this frame's raw readings and returns the calibration to apply, `[left, right]`.
+    pub fn observe(&self, legs: &[LegInput; 2]) -> [LegCalibration; 2] {
+        match self.inner.lock() {
+            Ok(mut inner) => {
+                inner.windows[0].push(&legs[0]);
+                inner.windows[1].push(&legs[1]);
+                [inner.state.left.clone(), inner.state.right.clone()]
+            }
+            Err(_) => Default::default(),
+        }
+    }
+
+    pub fn state(&self) -> CalibrationState {
+        self.inner.lock().map(|i| i.state.clone()).unwrap_or_default()
+    }
+
+    /// Sets the tare of `leg` (None = both) to the mean raw shoe reading of the last 0.5 s.
+    /// All requested legs must have data, else nothing changes.
+    pub fn tare(&self, leg: Option<Leg>, now_ms: f64) -> Result<CalibrationState, CalibrationError> {
+        let mut inner = self.lock();
+        let mut offsets = Vec::new();
+        for leg in legs_of(leg) {
+            let window = &inner.windows[leg_index(leg)].shoe_raw_counts;
+            if window.len() < MIN_SAMPLES {
+                return Err(CalibrationError::NotEnoughData { leg: leg.as_str(), what: "shoe", got: window.len() });
+            }
+            offsets.push((leg, mean4(window.iter())));
+        }
+        for (leg, tare) in offsets {
+            let cal = leg_cal_mut(&mut inner.state, leg);
+            cal.tare_counts = tare;
+            cal.tare_taken_ms = Some(now_ms);
+        }
+        Ok(inner.state.clone())
+    }
+
+    /// Sets each requested IMU's mount reference to its mean angle and tilt over the last
+    /// 0.5 s. With a subject, the previous saved reference is loaded for comparison
+    /// (`subject_reference`) and the new one saved in its place.
+    pub fn mount(&self, req: &MountRequest, now_ms: f64) -> Result<CalibrationState, CalibrationError> {
+        if let Some(subject) = &req.subject {
+            crate::ids::validate_id("subject", subject).map_err(|_| CalibrationError::BadSubject(subject.clone()))?;
+        }
+        let mut inner = self.lock();
+        let mut refs = Vec::new();
+        for leg in legs_of(req.leg) {
+            let window = &inner.windows[leg_index(leg)].imu_deg;
+            if window.len() < MIN_SAMPLES {
+                return Err(CalibrationError::NotEnoughData { leg: leg.as_str(), what: "IMU", got: window.len() });
+            }
+            let n = window.len() as f64;
+            let distance = match leg {
+                Leg::Left => req.left_distance_above_ankle_cm,
+                Leg::Right => req.right_distance_above_ankle_cm,
+            };
+            refs.push((
+                leg,
+                MountReference {
+                    angle_offset_deg: window.iter().map(|w| w.0).sum::<f64>() / n,
+                    tilt_reference_deg: window.iter().map(|w| w.1).sum::<f64>() / n,
+                    distance_above_ankle_cm: distance,
+                    taken_ms: now_ms,
+                },
+            ));
+        }
+        for (leg, mount) in &refs {
+            leg_cal_mut(&mut inner.state, *leg).mount = Some(mount.clone());
+        }
+        if let Some(subject) = &req.subject {
+            let previous = self.load_subject(subject)?;
+            let mut saved = previous.clone().unwrap_or_else(|| SubjectMount { subject: subject.clone(), ..Default::default() });
+            for (leg, mount) in refs {
+                match leg {
+                    Leg::Left => saved.left = Some(mount),
+                    Leg::Right => saved.right = Some(mount),
+                }
+            }
+            self.save_subject(&saved)?;
+            inner.state.subject = Some(subject.clone());
+            inner.state.subject_reference = previous;
+        }
+        Ok(inner.state.clone())
+    }
+
+    /// Loads a subject's saved reference into the state (for `GET /api/calibration?subject=`).
+    pub fn select_subject(&self, subject: &str) -> Result<CalibrationState, CalibrationError> {
+        crate::ids::validate_id("subject", subject).map_err(|_| CalibrationError::BadSubject(subject.to_string()))?;
+        let saved = self.load_subject(subject)?;
+        let mut inner = self.lock();
+        inner.state.subject = Some(subject.to_string());
+        inner.state.subject_reference = saved;
+        Ok(inner.state.clone())
+    }
+
+    fn subject_path(&self, subject: &str) -> PathBuf {
+        self.subjects_dir.join(format!("{subject}.json"))
+    }
+
+    fn load_subject(&self, subject: &str) -> Result<Option<SubjectMount>, CalibrationError> {
+        let path = self.subject_path(subject);
+        match std::fs::read(&path) {
+            Ok(bytes) => serde_json::from_slice(&bytes)
+                .map(Some)
+                .map_err(|source| CalibrationError::ParseSubject { path, source }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(source) => Err(CalibrationError::ReadSubject { path, source }),
+        }
+    }
+
+    fn save_subject(&self, saved: &SubjectMount) -> Result<(), CalibrationError> {
+        let path = self.subject_path(&saved.subject);
+        let write = |path: &Path| -> std::io::Result<()> {
+            std::fs::create_dir_all(&self.subjects_dir)?;
+            let text = serde_json::to_vec_pretty(saved).map_err(std::io::Error::other)?;
+            let tmp = path.with_extension("json.tmp");
+            std::fs::write(&tmp, text)?;
+            std::fs::rename(&tmp, path)
+        };
+        write(&path).map_err(|source| CalibrationError::WriteSubject { path, source })
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
+        // A panic while holding this lock cannot leave the state half-written (every update
+        // is a whole-field assignment), so a poisoned lock is still usable.
+        self.inner.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+fn leg_cal_mut(state: &mut CalibrationState, leg: Leg) -> &mut LegCalibration {
+    match leg {
+        Leg::Left => &mut state.left,
+        Leg::Right => &mut state.right,
+    }
+}
+
+fn mean4<'a>(values: impl Iterator<Item = &'a [f64; 4]>) -> [f64; 4] {
+    let mut sum = [0.0; 4];
+    let mut n = 0.0;
+    for v in values {
+        for (s, x) in sum.iter_mut().zip(v) {
+            *s += x;
+        }
+        n += 1.0;
+    }
+    sum.map(|s| if n > 0.0 { s / n } else { 0.0 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::source::ImuInput;
+
+    fn input(shoe: [f64; 4], angle: f64, tilt: f64) -> [LegInput; 2] {
+        let leg = LegInput {
+            imu: Some(ImuInput { angle_deg: angle, tilt_frontal_deg: tilt, ..Default::default() }),
+            shoe_raw_counts: Some(shoe),
+        };
+        [leg, LegInput { imu: None, shoe_raw_counts: None }]
+    }
+
+    #[test]
+    fn tare_averages_the_last_half_second() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let cal = Calibration::new(dir.path().join("subjects"));
+        for i in 0..200 {
+            // Old readings (far from the last 50) must not count.
+            let v = if i < 150 { 1000.0 } else { 100.0 + (i % 2) as f64 * 10.0 };
+            cal.observe(&input([v, v * 2.0, 0.0, 3.0], 0.0, 0.0));
+        }
+        let state = cal.tare(Some(Leg::Left), 5.0).expect("tare");
+        assert_eq!(state.left.tare_counts, [105.0, 210.0, 0.0, 3.0]);
+        assert_eq!(state.left.tare_taken_ms, Some(5.0));
+        assert_eq!(state.right.tare_counts, [0.0; 4]);
+        // Both legs: the right has no data, so nothing changes.
+        assert!(matches!(cal.tare(None, 6.0), Err(CalibrationError::NotEnoughData { leg: "right", .. })));
+        assert_eq!(cal.state().left.tare_taken_ms, Some(5.0));
+    }
+
+    #[test]
+    fn mount_saves_and_compares_subject_reference() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let cal = Calibration::new(dir.path().join("subjects"));
+        for _ in 0..60 {
+            cal.observe(&input([0.0; 4], 4.0, -2.0));
+        }
+        let req = MountRequest {
+            leg: Some(Leg::Left),
+            subject: Some("s01".into()),
+            left_distance_above_ankle_cm: Some(12.5),
+            ..Default::default()
+        };
+        let first = cal.mount(&req, 1.0).expect("mount");
+        let left = first.left.mount.expect("left mount");
+        assert_eq!((left.angle_offset_deg, left.tilt_reference_deg), (4.0, -2.0));
+        assert_eq!(first.subject_reference, None, "no earlier session for s01");
+        assert!(dir.path().join("subjects/s01.json").is_file());
+
+        let cal2 = Calibration::new(dir.path().join("subjects"));
+        for _ in 0..60 {
+            cal2.observe(&input([0.0; 4], 1.0, 3.0));
+        }
+        let second = cal2.mount(&req, 2.0).expect("mount again");
+        let prev = second.subject_reference.expect("saved reference").left.expect("left");
+        assert_eq!(prev.tilt_reference_deg, -2.0);
+        assert_eq!(prev.distance_above_ankle_cm, Some(12.5));
+        let bad = MountRequest { subject: Some("../x".into()), ..req };
+        assert!(matches!(cal2.mount(&bad, 3.0), Err(CalibrationError::BadSubject(_))));
+    }
+}

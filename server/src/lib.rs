@@ -1,0 +1,31 @@
+//! The gaitcast server as a library: `gaitcast serve` (HTTP + websocket, live pipeline, hub,
+//! recorder) and `gaitcast bench`, so the integration tests and the benchmark can start a
+//! real server in-process on an ephemeral port ([`RunningServer::start`]).
+//!
+//! Data flow (see ARCHITECTURE.md): frame source (emulated or hardware devices) -> pipeline
+//! thread (calibration -> per-leg predictor -> [`gaitcast_wire::Frame`]) -> [`hub::Hub`]
+//! (bounded per-client queues) -> `/ws`, and -> recorder thread (session folder).
+
+pub mod api;
+pub mod auth;
+pub mod calibration;
+pub mod cmd_bench;
+pub mod cmd_serve;
+pub mod config;
+pub mod devices_source;
+pub mod error;
+pub mod hub;
+pub mod ids;
+pub mod method_adapter;
+pub mod models;
+pub mod pipeline;
+pub mod predictor;
+pub mod recorder;
+pub mod server;
+pub mod source;
+pub mod state;
+pub mod static_files;
+pub mod ws;
+
+pub use config::{ServeConfig, SourceSpec};
+pub use server::{serve_with, RunningServer, ServerHandle};

@@ -1,0 +1,219 @@
+//! The live pipeline thread: source frame -> calibration -> per-leg predictor -> wire
+//! [`Frame`] -> hub (websocket fan-out) and recorder.
+//!
+//! One named thread (`gaitcast-pipeline`). Neither output can block it: the hub drops
+//! oldest per client, the recorder queue drops and counts when full.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::sync::Arc;
+use std::time::Duration;
+
+use gaitcast_wire::{Frame, LegCalibration, LegFrame};
+
+use crate::calibration::Calibration;
+use crate::hub::Hub;
+use crate::models::ModelStore;
+use crate::predictor::{controlled_slots, observed_inputs, observed_vector, to_slots, LegEstimator, ObservedInput};
+use crate::recorder::{RecordRow, Recorder};
+use crate::source::{LegInput, SourceFrame};
+
+/// A foot whose tared sensors all read below this is judged off the ground (counts, of 4095).
+pub const OFF_GROUND_COUNTS: f64 = 40.0;
+
+/// What the pipeline thread shares with the rest of the server.
+pub struct PipelineDeps {
+    pub hub: Arc<Hub>,
+    pub calibration: Arc<Calibration>,
+    pub models: Arc<ModelStore>,
+    pub recorder: Arc<Recorder>,
+    pub horizon_ms: f64,
+}
+
+/// A leg's running estimator and how to feed and read it.
+struct LegPredictor {
+    estimator: Box<dyn LegEstimator>,
+    inputs: Vec<ObservedInput>,
+    slots: Vec<Option<usize>>,
+    observed: Vec<f64>,
+}
+
+/// Per-leg estimators for the active model generation.
+struct Predictors {
+    generation: u64,
+    legs: Option<[LegPredictor; 2]>,
+}
+
+impl Predictors {
+    /// Rebuilds the estimators when the active model changed.
+    fn refresh(&mut self, models: &ModelStore, horizon_ms: f64) {
+        let generation = models.generation();
+        if generation == self.generation {
+            return;
+        }
+        self.generation = generation;
+        self.legs = models.active().and_then(|model| {
+            let build = || -> anyhow::Result<[LegPredictor; 2]> {
+                let inputs = observed_inputs(&model.observed_names())?;
+                let slots = controlled_slots(&model.controlled_names());
+                let leg = || -> anyhow::Result<LegPredictor> {
+                    Ok(LegPredictor {
+                        estimator: model.estimator(horizon_ms)?,
+                        inputs: inputs.clone(),
+                        slots: slots.clone(),
+                        observed: Vec::with_capacity(inputs.len()),
+                    })
+                };
+                Ok([leg()?, leg()?])
+            };
+            match build() {
+                Ok(legs) => {
+                    tracing::info!(model_id = %model.id(), "live predictor uses model");
+                    Some(legs)
+                }
+                Err(e) => {
+                    tracing::error!(model_id = %model.id(), error = %format!("{e:#}"), "model cannot run live");
+                    None
+                }
+            }
+        });
+    }
+}
+
+/// Starts the pipeline thread. It ends when the source disconnects or `stop` is set.
+pub fn spawn(
+    frames: Receiver<SourceFrame>,
+    deps: PipelineDeps,
+    stop: Arc<AtomicBool>,
+) -> std::io::Result<std::thread::JoinHandle<()>> {
+    std::thread::Builder::new().name("gaitcast-pipeline".into()).spawn(move || run(&frames, &deps, &stop))
+}
+
+fn run(frames: &Receiver<SourceFrame>, deps: &PipelineDeps, stop: &AtomicBool) {
+    let mut predictors = Predictors { generation: u64::MAX, legs: None };
+    while !stop.load(Ordering::Relaxed) {
+        let source_frame = match frames.recv_timeout(Duration::from_millis(100)) {
+            Ok(f) => f,
+            Err(RecvTimeoutError::Timeout) => continue,
+            Err(RecvTimeoutError::Disconnected) => break,
+        };
+        predictors.refresh(&deps.models, deps.horizon_ms);
+        let cal = deps.calibration.observe(&source_frame.legs);
+        let frame = Arc::new(process(&source_frame, &cal, predictors.legs.as_mut(), deps.horizon_ms));
+        deps.hub.publish(Arc::clone(&frame));
+        if deps.recorder.is_recording() {
+            let imu = [source_frame.legs[0].imu, source_frame.legs[1].imu];
+            deps.recorder.offer(RecordRow { frame, imu, raw: source_frame.raw });
+        }
+    }
+    tracing::info!("pipeline thread ends");
+}
+
+/// Builds the wire frame for one source frame.
+fn process(
+    source: &SourceFrame,
+    cal: &[LegCalibration; 2],
+    predictors: Option<&mut [LegPredictor; 2]>,
+    horizon_ms: f64,
+) -> Frame {
+    let (left_pred, right_pred) = match predictors {
+        Some([l, r]) => (Some(l), Some(r)),
+        None => (None, None),
+    };
+    Frame {
+        seq: source.seq,
+        t_ms: source.t_host_ms,
+        left: leg_frame(&source.legs[0], &cal[0], left_pred),
+        right: leg_frame(&source.legs[1], &cal[1], right_pred),
+        horizon_ms,
+        sent_ms: 0.0,
+    }
+}
+
+/// One leg: calibration applied, then the estimator stepped on the IMU channels. A frame
+/// without IMU data has no prediction (the estimator is not stepped on invented data).
+fn leg_frame(input: &LegInput, cal: &LegCalibration, predictor: Option<&mut LegPredictor>) -> LegFrame {
+    let mut out = LegFrame::default();
+    if let Some(raw) = input.shoe_raw_counts {
+        out.force_raw_counts = raw.map(Some);
+        let tared: [f64; 4] = std::array::from_fn(|i| raw[i] - cal.tare_counts[i]);
+        out.force_counts = tared.map(Some);
+        out.foot_off_ground = tared.iter().all(|f| *f < OFF_GROUND_COUNTS);
+    }
+    let Some(mut imu) = input.imu else { return out };
+    imu.angle_deg -= cal.mount.as_ref().map_or(0.0, |m| m.angle_offset_deg);
+    out.tibia_angle_deg = Some(imu.angle_deg);
+    out.tibia_vel_dps = Some(imu.sag_gyro_dps);
+    out.tilt_frontal_deg = Some(imu.tilt_frontal_deg);
+    if let Some(p) = predictor {
+        observed_vector(&p.inputs, &imu, &mut p.observed);
+        let est = p.estimator.step(&p.observed);
+        out.phase = Some(est.phase);
+        out.phase_rate_hz = Some(est.phase_rate_hz);
+        out.heel_strike = est.heel_strike;
+        out.predicted_now = to_slots(&p.slots, &est.now);
+        out.predicted_ahead = to_slots(&p.slots, &est.ahead);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::predictor::LegEstimate;
+    use crate::source::ImuInput;
+    use gaitcast_wire::{Estimate, MountReference};
+
+    /// Echoes its observed input as the heel estimate so the test sees what it was fed.
+    struct Echo;
+    impl LegEstimator for Echo {
+        fn step(&mut self, observed: &[f64]) -> LegEstimate {
+            LegEstimate {
+                phase: 0.5,
+                phase_rate_hz: 1.0,
+                heel_strike: false,
+                now: vec![Estimate { mean: observed[0], sd: observed[1] }],
+                ahead: vec![],
+            }
+        }
+    }
+
+    #[test]
+    fn calibration_is_applied_and_gaps_stay_gaps() {
+        let input = LegInput {
+            imu: Some(ImuInput { angle_deg: 30.0, sag_gyro_dps: 5.0, ..Default::default() }),
+            shoe_raw_counts: Some([100.0, 50.0, 10.0, 0.0]),
+        };
+        let cal = LegCalibration {
+            tare_counts: [20.0, 20.0, 0.0, 0.0],
+            tare_taken_ms: Some(0.0),
+            mount: Some(MountReference { angle_offset_deg: 10.0, ..Default::default() }),
+        };
+        let mut p = LegPredictor {
+            estimator: Box::new(Echo),
+            inputs: vec![ObservedInput::AngleDeg, ObservedInput::SagGyroDps],
+            slots: vec![Some(0)],
+            observed: Vec::new(),
+        };
+        let leg = leg_frame(&input, &cal, Some(&mut p));
+        assert_eq!(leg.force_counts, [Some(80.0), Some(30.0), Some(10.0), Some(0.0)]);
+        assert_eq!(leg.force_raw_counts[0], Some(100.0));
+        assert!(!leg.foot_off_ground);
+        assert_eq!(leg.tibia_angle_deg, Some(20.0));
+        assert_eq!(leg.predicted_now[0], Some(Estimate { mean: 20.0, sd: 5.0 }), "model sees the mounted angle");
+        assert_eq!(leg.predicted_now[1], None);
+
+        let gap = leg_frame(&LegInput::default(), &cal, Some(&mut p));
+        assert_eq!(gap.force_counts, [None; 4]);
+        assert_eq!(gap.phase, None);
+        assert_eq!(gap.predicted_now, [None; 4]);
+    }
+
+    #[test]
+    fn unloaded_foot_is_off_the_ground() {
+        let input = LegInput { imu: None, shoe_raw_counts: Some([300.0, 310.0, 290.0, 305.0]) };
+        let cal = LegCalibration { tare_counts: [290.0, 290.0, 290.0, 290.0], ..Default::default() };
+        assert!(leg_frame(&input, &cal, None).foot_off_ground);
+        assert!(!leg_frame(&input, &LegCalibration::default(), None).foot_off_ground);
+    }
+}

@@ -1,0 +1,245 @@
+//! The server in-process on an ephemeral port, driven by real HTTP and websocket clients.
+
+use std::io::{Cursor, Read};
+use std::time::Duration;
+
+use gaitcast_tests::*;
+use gaitcast_wire::{ServerMsg, SessionSummary};
+
+/// Frames per second over a window, with tolerant bounds (a shared 2-core machine).
+fn assert_rate(frames: usize, window_secs: f64, what: &str) {
+    let rate = frames as f64 / window_secs;
+    assert!((80.0..=120.0).contains(&rate), "{what}: {rate:.1} frames/s ({frames} in {window_secs} s), expected ~100");
+}
+
+#[test]
+fn hello_first_then_frames_at_100_hz_in_order() {
+    let t = start_synthetic(false, |_| {});
+    let mut ws = ws_connect(t.addr(), "").expect("connect");
+    match ws_next(&mut ws).expect("first message") {
+        ServerMsg::Hello { v, frame_rate_hz, .. } => {
+            assert_eq!(v, gaitcast_wire::WIRE_VERSION);
+            assert_eq!(frame_rate_hz, 100.0);
+        }
+        other => panic!("first message must be hello, got {other:?}"),
+    }
+    let got = collect_for(&mut ws, Duration::from_secs(2));
+    assert_rate(got.frames.len(), 2.0, "one client");
+    assert_eq!(got.dropped, 0);
+    assert!(got.frames.windows(2).all(|w| w[1].seq > w[0].seq), "frames out of order");
+    let f = got.frames.last().expect("a frame");
+    assert!(f.left.tibia_angle_deg.is_some() && f.right.force_counts[0].is_some(), "measured values present: {f:?}");
+    assert!(f.sent_ms >= f.t_ms, "sent_ms {} before frame time {}", f.sent_ms, f.t_ms);
+    assert!(got.others.iter().any(|m| matches!(m, ServerMsg::Health { devices, .. } if devices.len() == 4)), "health about once a second");
+}
+
+#[test]
+fn subscribe_decimates() {
+    let t = start_synthetic(false, |_| {});
+    let mut ws = ws_connect(t.addr(), "").expect("connect");
+    ws.send(tokio_tungstenite::tungstenite::Message::text(r#"{"type":"subscribe","v":1,"max_rate_hz":10}"#)).expect("send");
+    // Let frames queued before the subscribe drain.
+    let _ = collect_for(&mut ws, Duration::from_millis(300));
+    let got = collect_for(&mut ws, Duration::from_secs(2));
+    let rate = got.frames.len() as f64 / 2.0;
+    assert!((7.0..=11.0).contains(&rate), "asked 10 Hz, got {rate} frames/s");
+    ws.send(tokio_tungstenite::tungstenite::Message::text("not json")).expect("send");
+    let errs = collect_for(&mut ws, Duration::from_millis(300));
+    assert!(errs.others.iter().any(|m| matches!(m, ServerMsg::Error { .. })), "bad client message gets an error");
+}
+
+#[test]
+fn stuck_and_killed_clients_do_not_disturb_another() {
+    let t = start_synthetic(false, |c| c.client_queue_frames = 50);
+    // Three clients that never read after the handshake, and one that is killed mid-stream.
+    let stuck: Vec<Ws> = (0..3).map(|_| ws_connect(t.addr(), "").expect("connect stuck")).collect();
+    let mut killed = ws_connect(t.addr(), "").expect("connect killed");
+    let _ = collect_for(&mut killed, Duration::from_millis(200));
+    drop(killed); // TCP close without a websocket close handshake
+    let mut reader = ws_connect(t.addr(), "").expect("connect reader");
+    let _ = collect_for(&mut reader, Duration::from_millis(200));
+    let got = collect_for(&mut reader, Duration::from_secs(3));
+    assert_rate(got.frames.len(), 3.0, "reader next to stuck clients");
+    assert_eq!(got.dropped, 0, "the reading client lost frames");
+    let status = get(t.addr(), "/api/status").json();
+    assert!(status["frames"].as_u64().unwrap_or(0) >= 300, "pipeline kept running: {status}");
+    assert!(wait_until(Duration::from_secs(5), || get(t.addr(), "/api/status").json()["ws_clients"] == 4), "killed client still registered");
+    drop(stuck);
+}
+
+#[test]
+fn predictions_appear_once_the_first_model_is_trained() {
+    let t = start_synthetic(true, |_| {});
+    let mut ws = ws_connect(t.addr(), "").expect("connect");
+    let trained = wait_until(Duration::from_secs(20), || get(t.addr(), "/api/status").json()["active_model_id"].is_string());
+    assert!(trained, "no model after 20 s: {}", get(t.addr(), "/api/status").text());
+    let _ = collect_for(&mut ws, Duration::from_millis(500));
+    let got = collect_for(&mut ws, Duration::from_secs(2));
+    assert_rate(got.frames.len(), 2.0, "with predictions");
+    let with_pred = got.frames.iter().filter(|f| f.left.predicted_now[0].is_some() && f.right.predicted_ahead[1].is_some()).count();
+    assert!(with_pred * 10 >= got.frames.len() * 9, "{with_pred} of {} frames have predictions", got.frames.len());
+    let f = got.frames.last().expect("frame");
+    let phase = f.left.phase.expect("phase");
+    assert!((0.0..1.0).contains(&phase), "phase {phase}");
+    let heel = f.left.predicted_now[0].expect("heel");
+    assert!(heel.sd > 0.0 && heel.sd.is_finite(), "sd {heel:?}");
+    assert_eq!(f.horizon_ms, 100.0);
+    let models = get(t.addr(), "/api/models").json();
+    assert_eq!(models.as_array().map(|a| a.len()), Some(1), "{models}");
+    assert_eq!(models[0]["active"], true);
+}
+
+#[test]
+fn recording_round_trips_through_download() {
+    let t = start_synthetic(false, |_| {});
+    let start = post(t.addr(), "/api/sessions", r#"{"subject":"s01","condition":"level","speed_mph":2.5}"#);
+    assert_eq!(start.status, 201, "{}", start.text());
+    let id = start.json()["id"].as_str().expect("id").to_string();
+    assert!(id.ends_with("_s01"), "{id}");
+    let again = post(t.addr(), "/api/sessions", "{}");
+    assert_eq!(again.status, 409, "second start while recording: {}", again.text());
+    std::thread::sleep(Duration::from_secs(2));
+    let listed: Vec<SessionSummary> = serde_json::from_value(get(t.addr(), "/api/sessions").json()).expect("summaries");
+    assert_eq!(listed.iter().find(|s| s.id == id).map(|s| s.status.as_str()), Some("recording"));
+    let stop = post(t.addr(), &format!("/api/sessions/{id}/stop"), "");
+    assert_eq!(stop.status, 200, "{}", stop.text());
+    let summary: SessionSummary = serde_json::from_value(stop.json()).expect("summary");
+    assert_eq!(summary.status, "complete");
+    assert_eq!(summary.labels.speed_mph, Some(2.5));
+    assert!((150..=260).contains(&summary.frames), "{} frames in ~2 s", summary.frames);
+
+    let csv = get(t.addr(), &format!("/api/sessions/{id}/download?format=csv"));
+    assert_eq!(csv.status, 200);
+    assert!(csv.header("content-type").unwrap_or("").starts_with("text/csv"));
+    let text = csv.text();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    assert!(header.contains(&"left_heel_counts") && header.contains(&"right_phase"), "{header:?}");
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len() as u64, summary.frames);
+    let seq_col = header.iter().position(|h| *h == "seq").expect("seq column");
+    let seqs: Vec<u64> = rows.iter().map(|r| r.split(',').nth(seq_col).and_then(|v| v.parse().ok()).expect("seq")).collect();
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "recorded rows skip frames");
+
+    let mcap_bytes = get(t.addr(), &format!("/api/sessions/{id}/download?format=mcap")).body;
+    let messages = mcap::MessageStream::new(&mcap_bytes).expect("mcap").map(|m| m.expect("mcap message")).count();
+    assert!(messages as u64 >= summary.frames, "{messages} MCAP messages for {} frames", summary.frames);
+
+    let zip_bytes = get(t.addr(), &format!("/api/sessions/{id}/download?format=zip")).body;
+    let mut archive = zip::ZipArchive::new(Cursor::new(zip_bytes)).expect("zip");
+    let names: Vec<String> = archive.file_names().map(str::to_string).collect();
+    assert!(names.iter().any(|n| n.ends_with("samples.csv")) && names.iter().any(|n| n.ends_with("session.json")), "{names:?}");
+    let meta_name = names.iter().find(|n| n.ends_with("session.json")).cloned().expect("meta");
+    let mut meta = String::new();
+    archive.by_name(&meta_name).expect("entry").read_to_string(&mut meta).expect("read");
+    assert!(meta.contains("\"s01\""), "{meta}");
+
+    let del = http(t.addr(), "DELETE", &format!("/api/sessions/{id}"), &[], b"").expect("delete");
+    assert_eq!(del.status, 204, "{}", del.text());
+    assert!(!t.recordings().join(&id).exists());
+    assert_eq!(get(t.addr(), &format!("/api/sessions/{id}/download")).status, 404);
+}
+
+#[test]
+fn bad_requests_get_4xx_json_errors() {
+    let t = start_synthetic(false, |_| {});
+    let cases: &[(&str, &str, &str, u16)] = &[
+        ("GET", "/api/nope", "", 404),
+        ("GET", "/api/sessions/..%2F..%2Fetc%2Fpasswd/download", "", 400),
+        ("GET", "/api/sessions/..%2F..%2Fetc/download?format=csv", "", 400),
+        ("DELETE", "/api/sessions/..", "", 400),
+        ("GET", "/api/sessions/no-such-session/download", "", 404),
+        ("POST", "/api/sessions", "{\"subject\": ", 400),
+        ("POST", "/api/sessions", "[1,2]", 400),
+        ("POST", "/api/models/no-such-model/activate", "", 404),
+        ("POST", "/api/models/%2E%2E/activate", "", 400),
+        ("POST", "/api/models", "{\"sessions\": []}", 400),
+        ("POST", "/api/models", "{\"sessions\": [\"missing\"]}", 404),
+        ("POST", "/api/calibration/tare", "{\"leg\": \"middle\"}", 400),
+        ("POST", "/api/calibration/mount", "{\"subject\": \"../x\"}", 400),
+        ("POST", "/api/emulator", "{}", 409),
+        ("POST", "/api/sessions/not-recording/stop", "", 409),
+        ("DELETE", "/api/status", "", 405),
+    ];
+    for (method, path, body, status) in cases {
+        let r = http(t.addr(), method, path, &[("Content-Type", "application/json")], body.as_bytes()).expect("request");
+        assert_eq!(r.status, *status, "{method} {path}: {}", r.text());
+        let err = r.json();
+        assert!(err["error"].as_str().is_some_and(|e| !e.is_empty()), "{method} {path}: {err}");
+    }
+    let bad_format = post(t.addr(), "/api/sessions", "{}");
+    let id = bad_format.json()["id"].as_str().expect("id").to_string();
+    let r = get(t.addr(), &format!("/api/sessions/{id}/download?format=xls"));
+    assert_eq!(r.status, 400);
+    assert!(r.json()["error"].as_str().unwrap_or("").contains("xls"));
+    let malformed = post(t.addr(), "/api/calibration/tare", "{\"leg\": \"left\"");
+    assert!(malformed.json()["error"].as_str().unwrap_or("").contains("line 1, column"), "{}", malformed.text());
+}
+
+#[test]
+fn calibration_tare_and_mount() {
+    let t = start_synthetic(false, |_| {});
+    std::thread::sleep(Duration::from_millis(700));
+    let r = post(t.addr(), "/api/calibration/tare", r#"{"leg": "left"}"#);
+    assert_eq!(r.status, 200, "{}", r.text());
+    let tare = r.json()["left"]["tare_counts"].as_array().expect("tare").clone();
+    // Synthetic shoes read 30 counts of preload plus the load; the mean over 0.5 s is >= 30.
+    assert!(tare.iter().all(|v| v.as_f64().unwrap_or(0.0) >= 30.0), "{tare:?}");
+    assert_eq!(r.json()["right"]["tare_taken_ms"], serde_json::Value::Null);
+    let r = post(t.addr(), "/api/calibration/mount", r#"{"subject": "s07", "left_distance_above_ankle_cm": 14}"#);
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.json()["left"]["mount"]["distance_above_ankle_cm"], 14.0);
+    assert!(t.recordings().join("subjects/s07.json").is_file());
+    let r = get(t.addr(), "/api/calibration?subject=s07");
+    assert_eq!(r.json()["subject_reference"]["left"]["tilt_reference_deg"], 2.0, "{}", r.text());
+    // The tared force now reads the load above the stored zero.
+    let mut ws = ws_connect(t.addr(), "").expect("connect");
+    let got = collect_for(&mut ws, Duration::from_millis(500));
+    let f = got.frames.last().expect("frame");
+    let raw = f.left.force_raw_counts[0].expect("raw");
+    let tared = f.left.force_counts[0].expect("tared");
+    assert!((raw - tared - tare[0].as_f64().unwrap_or(0.0)).abs() < 1e-9);
+}
+
+#[test]
+fn token_is_required_on_api_and_ws_when_set() {
+    let t = start_synthetic(false, |c| c.token = Some("lab-secret".into()));
+    let r = get(t.addr(), "/api/status");
+    assert_eq!(r.status, 401);
+    assert!(r.json()["error"].as_str().unwrap_or("").contains("token"));
+    let wrong = http(t.addr(), "GET", "/api/status", &[("Authorization", "Bearer nope")], b"").expect("get");
+    assert_eq!(wrong.status, 401);
+    let ok = http(t.addr(), "GET", "/api/status", &[("Authorization", "Bearer lab-secret")], b"").expect("get");
+    assert_eq!(ok.status, 200, "{}", ok.text());
+    assert_eq!(get(t.addr(), "/api/devices?token=lab-secret").status, 200);
+    assert!(ws_connect(t.addr(), "").is_err(), "ws without token accepted");
+    let mut ws = ws_connect(t.addr(), "?token=lab-secret").expect("ws with token");
+    assert!(matches!(ws_next(&mut ws), Ok(ServerMsg::Hello { .. })));
+}
+
+#[test]
+fn binding_beyond_loopback_without_token_is_refused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut config = test_config(&dir, gaitcast::SourceSpec::Emulated { seed: 1 });
+    config.bind = "0.0.0.0".parse().expect("addr");
+    let err = gaitcast::RunningServer::start(config).err().expect("must refuse");
+    assert!(format!("{err:#}").contains("--token"), "{err:#}");
+}
+
+#[test]
+fn index_page_explains_how_to_build_the_frontend() {
+    let t = start_synthetic(false, |_| {});
+    let r = get(t.addr(), "/");
+    assert_eq!(r.status, 200);
+    assert!(r.text().contains("cargo build --release"), "{}", r.text());
+    // With a built bundle, index.html and .wasm are served from static/.
+    let static_dir = t.dir.path().join("static");
+    std::fs::create_dir_all(static_dir.join("pkg")).expect("mkdir");
+    std::fs::write(static_dir.join("index.html"), "<html>gaitcast-index</html>").expect("write");
+    std::fs::write(static_dir.join("pkg/app_bg.wasm"), b"\0asm\x01\0\0\0").expect("write");
+    assert!(get(t.addr(), "/").text().contains("gaitcast-index"));
+    let wasm = get(t.addr(), "/pkg/app_bg.wasm");
+    assert_eq!(wasm.status, 200);
+    assert_eq!(wasm.header("content-type"), Some("application/wasm"));
+    assert_eq!(get(t.addr(), "/pkg/missing.js").status, 404);
+}
