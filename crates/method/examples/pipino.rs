@@ -78,11 +78,15 @@ fn main() -> Result<(), String> {
     let mut cfg = TrainConfig::default();
     cfg.standing_calibration = args.iter().any(|a| a == "--cal");
     cfg.select_basis = args.iter().any(|a| a == "--select");
+    cfg.register_features = !args.iter().any(|a| a == "--noreg");
+    if args.iter().any(|a| a == "--nofuse") { cfg.fuse_heel_strike = false; }
+    if args.iter().any(|a| a == "--decoupled") { cfg.cip_joint = false; }
+    if args.iter().any(|a| a == "--startnow") { cfg.start_at_heel_strike = false; }
     for a in &args {
         if let Some(v) = a.strip_prefix("--noise=") { cfg.obs_noise_scale = v.parse().map_err(|e| format!("{e}"))?; }
         if let Some(v) = a.strip_prefix("--rho=") { cfg.carryover_per_cycle = v.parse().map_err(|e| format!("{e}"))?; }
-        if let Some(v) = a.strip_prefix("--alpha=") { cfg.tracker.alpha = v.parse().map_err(|e| format!("{e}"))?; }
-        if let Some(v) = a.strip_prefix("--beta=") { cfg.tracker.beta = v.parse().map_err(|e| format!("{e}"))?; }
+        if let Some(v) = a.strip_prefix("--mscale=") { cfg.tracker.meas_sd_scale = v.parse().map_err(|e| format!("{e}"))?; }
+        if let Some(v) = a.strip_prefix("--racc=") { cfg.tracker.rate_accel_var = v.parse().map_err(|e| format!("{e}"))?; }
         if let Some(v) = a.strip_prefix("--bases=") { cfg.basis = gaitcast_method::basis::Basis::von_mises_auto(v.parse().map_err(|e| format!("{e}"))?, 1.0); }
         if let Some(v) = a.strip_prefix("--q=") { cfg.bip_phase_accel_var = v.parse().map_err(|e| format!("{e}"))?; }
     }
@@ -103,6 +107,31 @@ fn main() -> Result<(), String> {
                 r.phase.by_method[m].heel_strike_mean_pct, r.phase.by_method[m].heel_strike_sd_pct, r.phase.by_method[m].push_off_mean_pct, r.phase.by_method[m].push_off_sd_pct
             );
         }
+        // phase error against the time-linear phase between heel-force heel strikes
+        if let Ok(dump) = std::env::var("PIPINO_DUMP") {
+            use std::io::Write;
+            let mut f = std::fs::File::create(&dump).map_err(|e| e.to_string())?;
+            for tr in &r.traces {
+                for k in 0..tr.phase.len() {
+                    let hs = tr.heel_strikes.contains(&k) as u8;
+                    writeln!(f, "{},{},{},{},{},{},{},{},{}", tr.trial, tr.method, k, tr.angle[k], tr.velocity[k], tr.phase[k], hs, tr.measured[0][k], tr.now[0][k].mean).map_err(|e| e.to_string())?;
+                }
+            }
+        }
+        let mut by: std::collections::BTreeMap<String, (f64, usize, f64)> = Default::default();
+        for tr in &r.traces {
+            for w in tr.heel_strikes.windows(2) {
+                let len = (w[1] - w[0]) as f64;
+                if len > 200.0 { continue; }
+                for k in w[0]..w[1] {
+                    let truth = (k - w[0]) as f64 / len;
+                    let e = gaitcast_method::phase::wrap_diff(tr.phase[k], truth);
+                    let ent = by.entry(tr.method.clone()).or_default();
+                    if e.is_finite() { ent.0 += e * e; ent.1 += 1; ent.2 += e; }
+                }
+            }
+        }
+        for (m, (se, n, s)) in &by { println!("phase {m:10} rms err {:.1}% bias {:.1}%", 100.0 * (se / *n as f64).sqrt(), 100.0 * s / *n as f64); }
         if args.iter().any(|a| a == "--json") {
             println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
         }

@@ -26,8 +26,21 @@ use crate::{MethodError, Model};
 const MIN_RATE_HZ: f64 = 0.2;
 const MAX_RATE_HZ: f64 = 2.5;
 
-/// The BIP EKF.
+/// Where the EKF gets a direct phase measurement from, besides the observed DOFs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PhaseAid {
+    /// None: plain BIP.
+    None,
+    /// Phase Projection (the joint CIP filter).
+    Projection,
+    /// Polar angle of the phase portrait.
+    Polar,
+}
+
+/// The BIP EKF (optionally aided by a phase measurement: the joint CIP filter).
 pub struct BipEstimator {
+    aid: PhaseAid,
+    pending_dphase: f64,
     model: Model,
     horizon_secs: f64,
     dt_secs: f64,
@@ -41,9 +54,17 @@ pub struct BipEstimator {
 
 impl BipEstimator {
     pub fn new(model: Model, horizon_secs: f64) -> Result<Self, MethodError> {
+        Self::with_aid(model, horizon_secs, PhaseAid::None)
+    }
+
+    /// An EKF whose phase is also measured by `aid` (and, when aided, by the IMU heel-strike
+    /// detector at its training phase). Aided filters start at once from the aid's phase.
+    pub fn with_aid(model: Model, horizon_secs: f64, aid: PhaseAid) -> Result<Self, MethodError> {
         let b = model.basis.len();
         let noise = (0..model.observed_names.len()).map(|d| model.config.obs_noise_scale * model.residual_var[d]).collect();
         Ok(BipEstimator {
+            aid,
+            pending_dphase: 0.0,
             hs: ImuHeelStrike::new(model.imu_heel_strike, model.sample_rate_hz),
             dt_secs: 1.0 / model.sample_rate_hz,
             state: None,
@@ -81,6 +102,7 @@ impl BipEstimator {
         let prior = &self.model.prior;
         let Some(s) = self.state.as_mut() else { return };
         let nn = s.n;
+        let _ = &self.pending_dphase;
         let rate = s.mean[1];
         s.mean[0] += dt * rate;
         // P <- F P F^T with F = I + dt e0 e1^T: row 0 += dt row 1, then column 0 += dt column 1.
@@ -94,9 +116,13 @@ impl BipEstimator {
         s.cov[1] += q * dt * dt / 2.0;
         s.cov[nn] += q * dt * dt / 2.0;
         s.cov[nn + 1] += q * dt;
-        // carry-over relaxation of the weight block
-        let dphase = (rate * dt).max(0.0);
-        if dphase > 0.0 && rho < 1.0 {
+        // carry-over relaxation of the weight block, applied in batches of >= 0.05 cycles
+        // (a^x a^y = a^(x+y), so batching only delays it by a few samples; it saves an n^2 pass
+        // on most samples)
+        self.pending_dphase += (rate * dt).max(0.0);
+        let dphase = self.pending_dphase;
+        if dphase >= 0.05 && rho < 1.0 {
+            self.pending_dphase = 0.0;
             let a = rho.max(0.0).powf(dphase);
             let n = nn - 2;
             for i in 0..n {
@@ -120,12 +146,43 @@ impl Estimator for BipEstimator {
         let vi = self.model.config.velocity_index;
         let v = observed.get(vi).copied().unwrap_or(f64::NAN);
         let heel_strike = self.hs.step(v);
-        if heel_strike && self.state.is_none() {
-            self.state = Some(self.initial());
+        let ai = self.model.config.angle_index;
+        let a = observed.get(ai).copied().unwrap_or(f64::NAN);
+        // the aid's phase measurement: (phase, sd)
+        let aid = match self.aid {
+            PhaseAid::None => None,
+            _ if !(a.is_finite() && v.is_finite()) => None,
+            PhaseAid::Projection => {
+                let (z, conf) = self.model.surface.project(a, v);
+                (conf >= self.model.config.tracker.min_confidence).then(|| (z, (self.model.surface.phase_sd_at(z) * self.model.config.tracker.meas_sd_scale).max(self.model.config.tracker.min_meas_sd)))
+            }
+            PhaseAid::Polar => Some((self.model.polar.phase(a, v), 0.05)),
+        };
+        if self.state.is_none() {
+            if heel_strike && (self.aid == PhaseAid::None || self.model.config.start_at_heel_strike) {
+                self.state = Some(self.initial());
+            } else if let (Some((z, sd)), false) = (aid, self.model.config.start_at_heel_strike) {
+                let mut s = self.initial();
+                s.mean[0] = z;
+                s.cov[0] = sd * sd;
+                self.state = Some(s);
+            }
         }
         self.predict();
         let b = self.model.basis.len();
+        let hs_aid = (heel_strike && self.aid != PhaseAid::None && self.model.config.fuse_heel_strike)
+            .then(|| (self.model.clock.detector_phase, self.model.clock.detector_phase_sd.max(0.01)));
         if let Some(s) = self.state.as_mut() {
+            for (z, sd) in aid.into_iter().chain(hs_aid) {
+                let phi = s.mean[0];
+                let innov = wrap_diff(z, phi);
+                let var = s.cov[0] + sd * sd;
+                if innov.abs() <= self.model.config.tracker.gate_sd * var.sqrt() {
+                    let o = [ObsRow { offset: 0, row: &[], value: phi + innov, noise_var: sd * sd, phase_coef: 1.0, predicted: Some(phi) }];
+                    s.update(&o);
+                    s.mean[0] = wrap01(s.mean[0]);
+                }
+            }
             let phase = s.mean[0];
             self.model.basis.row_into(phase, &mut self.row);
             self.model.basis.d_row_into(phase, &mut self.drow);

@@ -30,6 +30,7 @@ pub struct Belief {
     p: Vec<f64>,
     s: Vec<f64>,
     e: Vec<f64>,
+    u: Vec<f64>,
 }
 
 /// One scalar observation: DOF block offset, basis row, value, noise variance.
@@ -53,7 +54,7 @@ impl Belief {
     /// The prior as a belief.
     pub fn from_prior(prior: &Prior) -> Belief {
         let n = prior.dim();
-        Belief { mean: prior.mean.clone(), cov: prior.cov.clone(), n, phase_index: None, p: Vec::new(), s: Vec::new(), e: Vec::new() }
+        Belief { mean: prior.mean.clone(), cov: prior.cov.clone(), n, phase_index: None, p: Vec::new(), s: Vec::new(), e: Vec::new(), u: Vec::new() }
     }
 
     /// Kalman update on the given observations. Observations with a non-finite value are
@@ -61,8 +62,15 @@ impl Belief {
     /// innovation covariance is not positive definite.
     pub fn update(&mut self, obs: &[ObsRow<'_>]) -> bool {
         let n = self.n;
-        let valid: Vec<&ObsRow<'_>> = obs.iter().filter(|o| o.value.is_finite()).collect();
-        let m = valid.len();
+        let mut idx = [0usize; 32];
+        let mut m = 0;
+        for (i, o) in obs.iter().enumerate() {
+            if o.value.is_finite() && m < idx.len() {
+                idx[m] = i;
+                m += 1;
+            }
+        }
+        let valid = |j: usize| &obs[idx[j]];
         if m == 0 {
             return true;
         }
@@ -70,7 +78,8 @@ impl Belief {
         self.s.resize(m * m, 0.0);
         self.e.resize(m, 0.0);
         // P[:, j] = Sigma[:, off_j .. off_j + B] * row_j, stored column-major (p[j*n + i]).
-        for (j, o) in valid.iter().enumerate() {
+        for j in 0..m {
+            let o = valid(j);
             let b = o.row.len();
             for i in 0..n {
                 let r = &self.cov[i * n + o.offset..i * n + o.offset + b];
@@ -84,7 +93,8 @@ impl Belief {
             let h = o.predicted.unwrap_or_else(|| linalg::dot(&self.mean[o.offset..o.offset + b], o.row));
             self.e[j] = o.value - h;
         }
-        for (j, oj) in valid.iter().enumerate() {
+        for j in 0..m {
+            let oj = valid(j);
             for k in 0..m {
                 let pk = &self.p[k * n + oj.offset..k * n + oj.offset + oj.row.len()];
                 self.s[j * m + k] = linalg::dot(oj.row, pk);
@@ -106,24 +116,23 @@ impl Belief {
             return false;
         }
         // alpha = S^-1 e ; mean += P alpha
-        let mut alpha = self.e.clone();
-        linalg::forward_subst(&self.s, m, &mut alpha);
-        linalg::backward_subst_t(&self.s, m, &mut alpha);
+        linalg::forward_subst(&self.s, m, &mut self.e);
+        linalg::backward_subst_t(&self.s, m, &mut self.e);
         for j in 0..m {
-            let a = alpha[j];
+            let a = self.e[j];
             for i in 0..n {
                 self.mean[i] += self.p[j * n + i] * a;
             }
         }
         // U = P L^-T : row i of U solves L u_i = P_i (P_i = row i of P, length m).
-        let mut u = vec![0.0; n * m];
-        let mut tmp = vec![0.0; m];
+        self.u.resize(n * m, 0.0);
+        let u = &mut self.u;
         for i in 0..n {
+            let ui = &mut u[i * m..(i + 1) * m];
             for j in 0..m {
-                tmp[j] = self.p[j * n + i];
+                ui[j] = self.p[j * n + i];
             }
-            linalg::forward_subst(&self.s, m, &mut tmp);
-            u[i * m..(i + 1) * m].copy_from_slice(&tmp);
+            linalg::forward_subst(&self.s, m, ui);
         }
         for i in 0..n {
             let ui = &u[i * m..(i + 1) * m];
@@ -141,7 +150,7 @@ impl Belief {
     /// A belief over an arbitrary state (mean, `n x n` covariance).
     pub fn new(mean: Vec<f64>, cov: Vec<f64>) -> Belief {
         let n = mean.len();
-        Belief { mean, cov, n, phase_index: None, p: Vec::new(), s: Vec::new(), e: Vec::new() }
+        Belief { mean, cov, n, phase_index: None, p: Vec::new(), s: Vec::new(), e: Vec::new(), u: Vec::new() }
     }
 
     /// Relaxes toward the prior: `a = rho^dphase` (see module doc). `dphase` in cycles >= 0.

@@ -105,6 +105,8 @@ impl Model {
         }
         let h = horizon_ms / 1000.0;
         Ok(match method {
+            PhaseMethod::Cip if self.config.cip_joint => Box::new(crate::bip::BipEstimator::with_aid(self.clone(), h, crate::bip::PhaseAid::Projection)?),
+            PhaseMethod::CipPolar if self.config.cip_joint => Box::new(crate::bip::BipEstimator::with_aid(self.clone(), h, crate::bip::PhaseAid::Polar)?),
             PhaseMethod::Cip => Box::new(CipEstimator::new(self.clone(), true, h)),
             PhaseMethod::CipPolar => Box::new(CipEstimator::new(self.clone(), false, h)),
             PhaseMethod::Mean => Box::new(MeanEstimator::new(self.clone(), h)),
@@ -155,7 +157,7 @@ impl CipEstimator {
         let n_obs = model.observed_names.len();
         let noise = (0..n_obs).map(|d| model.config.obs_noise_scale * model.residual_var[d]).collect();
         CipEstimator {
-            tracker: PhaseTracker::new(model.config.tracker, model.rate_mean_hz),
+            tracker: PhaseTracker::new(model.config.tracker, model.rate_mean_hz, model.rate_sd_hz),
             belief: Belief::from_prior(&model.prior),
             hs: ImuHeelStrike::new(model.imu_heel_strike, model.sample_rate_hz),
             dt_secs: 1.0 / model.sample_rate_hz,
@@ -176,14 +178,20 @@ impl Estimator for CipEstimator {
         let a = observed.get(ai).copied().unwrap_or(f64::NAN);
         let v = observed.get(vi).copied().unwrap_or(f64::NAN);
         let heel_strike = self.hs.step(v);
-        let (z, conf) = if !(a.is_finite() && v.is_finite()) {
-            (f64::NAN, 0.0)
+        let (z, sd, conf) = if !(a.is_finite() && v.is_finite()) {
+            (f64::NAN, 1.0, 0.0)
         } else if self.projection {
-            m.surface.project(a, v)
+            let (z, c) = m.surface.project(a, v);
+            (z, m.surface.phase_sd_at(z), c)
         } else {
-            (m.polar.phase(a, v), 1.0)
+            (m.polar.phase(a, v), 0.02, 1.0)
         };
-        let (phase, adv) = self.tracker.step(z, conf, self.dt_secs);
+        let hs_meas = if heel_strike && m.config.fuse_heel_strike {
+            (m.clock.detector_phase, m.clock.detector_phase_sd.max(0.01) / m.config.tracker.meas_sd_scale, 1.0)
+        } else {
+            (f64::NAN, 1.0, 0.0)
+        };
+        let (phase, adv) = self.tracker.step_multi(&[(z, sd, conf), hs_meas], self.dt_secs);
         let mut out = StepEstimate { phase, phase_rate_hz: self.tracker.rate_hz, heel_strike, now: Vec::new(), ahead: Vec::new() };
         if phase.is_finite() {
             self.belief.relax_toward(&m.prior, m.config.carryover_per_cycle, adv);

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::basis::Basis;
 use crate::condition::{Belief, ObsRow};
-use crate::phase::{self, ClockPhase, FeatureAnchors, PhaseSurface, PolarPhase, PortraitNorm, SurfaceConfig, TrackerConfig};
+use crate::phase::{self, ClockPhase, FeatureAnchors, PhaseSurface, PolarPhase, PortraitNorm, SurfaceConfig, TemplatePoint, TrackerConfig};
 use crate::prior::{fit_prior, Prior, Shrinkage};
 use crate::segment::{self, ForceSegmentation, ImuHeelStrikeConfig};
 use crate::{MethodError, Trial};
@@ -46,6 +46,18 @@ pub struct TrainConfig {
     pub segmentation: ForceSegmentation,
     /// Steps longer than this (s) are not used (pauses, turns).
     pub max_step_secs: f64,
+    /// Steps whose duration differs from the median by more than this fraction are not used.
+    pub step_duration_tolerance: f64,
+    /// `cip`/`cip-polar` as one EKF over (phase, rate, weights) with the projection (or polar
+    /// phase) and the IMU heel strike as direct phase measurements; else a separate phase
+    /// tracker followed by the weight-only Kalman conditioning.
+    pub cip_joint: bool,
+    /// Aided filters start at the first IMU heel strike (else at the first projected phase).
+    pub start_at_heel_strike: bool,
+    /// Register step phase through the biomechanical features (else linear in time).
+    pub register_features: bool,
+    /// Fuse the IMU heel-strike detection into the phase tracker of `cip` / `cip-polar`.
+    pub fuse_heel_strike: bool,
     pub surface: SurfaceConfig,
     pub tracker: TrackerConfig,
     /// Measurement noise of the observed DOFs = this x the basis-fit residual variance
@@ -72,7 +84,7 @@ impl Default for TrainConfig {
             controlled_names: Vec::new(),
             angle_index: 0,
             velocity_index: 1,
-            basis: Basis::von_mises_auto(12, 1.0),
+            basis: Basis::von_mises_auto(20, 1.0),
             select_basis: false,
             candidate_n_bases: vec![8, 12, 16, 20],
             candidate_widths: vec![0.7, 1.0, 1.4],
@@ -80,12 +92,17 @@ impl Default for TrainConfig {
             shrinkage: Shrinkage::LedoitWolfDiagonal,
             segmentation: ForceSegmentation::default(),
             max_step_secs: 2.0,
+            step_duration_tolerance: 0.25,
+            fuse_heel_strike: true,
+            register_features: true,
+            cip_joint: true,
+            start_at_heel_strike: true,
             surface: SurfaceConfig::default(),
-            tracker: TrackerConfig::default(),
+            tracker: TrackerConfig { meas_sd_scale: 10.0, ..TrackerConfig::default() },
             obs_noise_scale: 10.0,
             carryover_per_cycle: 0.3,
             standing_calibration: false,
-            bip_phase_accel_var: 0.5,
+            bip_phase_accel_var: 0.1,
             enkf_members: 32,
             seed: 7,
         }
@@ -252,6 +269,38 @@ fn heldout_score(steps: &[Step], basis: &Basis, cfg: &TrainConfig, n_obs: usize)
     Ok(score / (n_dof - n_obs).max(1) as f64)
 }
 
+/// Basis, prior and residual variances, borrowed together.
+pub(crate) struct BasisPrior<'a> {
+    pub basis: &'a Basis,
+    pub prior: &'a Prior,
+    pub residual_var: &'a [f64],
+}
+
+fn model_basis_prior<'a>(basis: &'a Basis, prior: &'a Prior, residual_var: &'a [f64]) -> BasisPrior<'a> {
+    BasisPrior { basis, prior, residual_var }
+}
+
+/// The template limit cycle: at `n` phases, the prior's mean and sd (including the basis-fit
+/// residual) of the angle DOF `ai` and velocity DOF `vi`.
+pub(crate) fn template_cycle(bp: &BasisPrior<'_>, ai: usize, vi: usize, n: usize) -> Vec<TemplatePoint> {
+    let b = bp.basis.len();
+    let nn = bp.prior.dim();
+    (0..n)
+        .map(|k| {
+            let p = k as f64 / n as f64;
+            let row = bp.basis.row(p);
+            let read = |d: usize| {
+                let m = crate::linalg::dot(&bp.prior.mean[d * b..(d + 1) * b], &row);
+                let v = crate::linalg::quad_form_block(&bp.prior.cov, nn, d * b, &row) + bp.residual_var[d];
+                (m, v.max(0.0).sqrt())
+            };
+            let (am, asd) = read(ai);
+            let (vm, vsd) = read(vi);
+            TemplatePoint { phase: p, angle_mean: am, angle_sd: asd, vel_mean: vm, vel_sd: vsd }
+        })
+        .collect()
+}
+
 fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf29ce484222325;
     for b in bytes {
@@ -294,6 +343,14 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
         steps.extend(cut_steps(t, cfg)?);
         trial_names.push(t.name.clone());
     }
+    // Keep steps whose duration is within `step_duration_tolerance` of the median (drops the
+    // first and last steps of a walk, stops and pauses).
+    let mut durs: Vec<f64> = steps.iter().map(|s| s.duration_secs).collect();
+    durs.sort_by(|a, b| a.total_cmp(b));
+    if let Some(&med) = durs.get(durs.len() / 2) {
+        let tol = cfg.step_duration_tolerance;
+        steps.retain(|s| (s.duration_secs - med).abs() <= tol * med);
+    }
     if steps.len() < 4 {
         return Err(MethodError::NotEnoughSteps {
             found: steps.len(),
@@ -315,7 +372,7 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
     }
     let anchors = if nf > 0 { FeatureAnchors { min_angle: f1 / nf as f64, peak_swing_vel: f2 / nf as f64 } } else { FeatureAnchors { min_angle: 0.6, peak_swing_vel: 0.8 } };
     for (s, f) in steps.iter_mut().zip(&feats) {
-        s.phase = phase::register_step(s.dofs[0].len(), *f, &anchors);
+        s.phase = phase::register_step(s.dofs[0].len(), if cfg.register_features { *f } else { None }, &anchors);
     }
     // Basis.
     let mut basis = cfg.basis;
@@ -350,7 +407,8 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
     let norm = PortraitNorm::fit(&angles, &vels);
     let hs_u: Vec<f64> = steps.iter().map(|s| norm.polar(s.dofs[ai][0], s.dofs[vi][0]).0).collect();
     let polar = PolarPhase { norm, offset: phase::circular_mean_sd(&hs_u).0 };
-    let surface = PhaseSurface::fit(norm, polar.offset, &samples, anchors, &cfg.surface);
+    let template = template_cycle(&model_basis_prior(&basis, &prior, &residual_var), ai, vi, 200);
+    let surface = PhaseSurface::from_template(norm, &template, anchors, &cfg.surface);
     // IMU heel-strike detector: arm at 40 % of the median swing peak; learn where it fires.
     let peaks: Vec<f64> = steps.iter().map(|s| s.dofs[vi].iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max)).collect();
     let imu_hs = ImuHeelStrikeConfig { swing_threshold_dps: 0.4 * segment::percentile(&peaks, 50.0), min_step_secs: cfg.segmentation.min_step_secs };
@@ -372,13 +430,19 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
             }
         }
     }
-    let detector_phase = if det_phases.is_empty() { 0.0 } else { phase::wrap01(phase::circular_mean_sd(&det_phases).0) };
+    let (detector_phase, detector_phase_sd) = if det_phases.is_empty() {
+        (0.0, 0.1)
+    } else {
+        let (m, sd) = phase::circular_mean_sd(&det_phases);
+        (phase::wrap01(m), sd)
+    };
     let durs: Vec<f64> = steps.iter().map(|s| s.duration_secs).collect();
     let rates: Vec<f64> = durs.iter().map(|d| 1.0 / d).collect();
     let rate_mean = rates.iter().sum::<f64>() / rates.len() as f64;
     let rate_sd = (rates.iter().map(|r| (r - rate_mean) * (r - rate_mean)).sum::<f64>() / (rates.len() - 1).max(1) as f64).sqrt();
     let clock = ClockPhase {
         detector_phase,
+        detector_phase_sd,
         mean_step_secs: durs.iter().sum::<f64>() / durs.len() as f64,
         min_step_secs: cfg.segmentation.min_step_secs,
         max_step_secs: cfg.max_step_secs,
@@ -444,8 +508,8 @@ impl Model {
         if self.residual_var.len() != d {
             return bad(format!("residual_var has {} entries, expected {d}", self.residual_var.len()));
         }
-        if self.surface.cos.len() != self.surface.n_u * self.surface.n_r || self.surface.sin.len() != self.surface.cos.len() {
-            return bad("phase surface grid size does not match n_u x n_r".into());
+        if self.surface.cos.len() != self.surface.n_nodes * self.surface.n_nodes || self.surface.sin.len() != self.surface.cos.len() {
+            return bad("phase surface grid size does not match n_nodes^2".into());
         }
         if self.config.angle_index >= self.observed_names.len() || self.config.velocity_index >= self.observed_names.len() {
             return bad("angle/velocity index outside the observed DOFs".into());

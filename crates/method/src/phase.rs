@@ -153,116 +153,143 @@ pub fn register_step(len: usize, features: Option<(usize, usize)>, anchors: &Fea
         .collect()
 }
 
-/// The Phase Projection surface (estimator 1).
+/// One point of the template limit cycle: at `phase`, the training distribution of the
+/// angle (deg) and velocity (deg/s), mean and sd.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TemplatePoint {
+    pub phase: f64,
+    pub angle_mean: f64,
+    pub angle_sd: f64,
+    pub vel_mean: f64,
+    pub vel_sd: f64,
+}
+
+/// The Phase Projection surface (estimator 1), tabulated over the normalised
+/// (angle, velocity) plane and interpolated bicubically (Catmull-Rom).
+///
+/// Each node holds the phase, as the vector `(cos 2 pi phase, sin 2 pi phase)`, that the
+/// node's point projects to on the template limit cycle (the phase-registered mean cycle of the
+/// training steps, whose registration runs through the biomechanical features): the average of
+/// the template's phases weighted by the Gaussian likelihood of the node's point under the
+/// step-to-step spread at each phase. The vector's length is the projection's confidence: near
+/// 1 close to a single part of the cycle, smaller where distant parts of the cycle are equally
+/// near. Phase is read as `atan2` of the interpolated vector, so it wraps from 1 to 0 without
+/// a jump.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PhaseSurface {
     pub norm: PortraitNorm,
-    /// Nodes in polar angle (periodic): `u_a = a / n_u`.
-    pub n_u: usize,
-    /// Nodes in radius: `r_b = r_min + b (r_max - r_min) / (n_r - 1)`.
-    pub n_r: usize,
-    pub r_min: f64,
-    pub r_max: f64,
-    /// `n_u * n_r` phase vectors (cos, sin), index `a * n_r + b`.
+    /// Nodes per axis; the grid spans `[-half_extent, half_extent]` in normalised units.
+    pub n_nodes: usize,
+    pub half_extent: f64,
+    /// `n_nodes^2` phase vectors, index `ix * n_nodes + iy` (x = angle, y = velocity).
     pub cos: Vec<f64>,
     pub sin: Vec<f64>,
     pub anchors: FeatureAnchors,
+    /// sd of the projected phase (cycles) at `k / phase_sd.len()`, from the template's
+    /// Fisher information: `1 / sqrt((dmu_a/dphase)^2 / sd_a^2 + (dmu_v/dphase)^2 / sd_v^2)`.
+    /// Small where the cycle moves fast through the plane, large where it lingers (mid-stance).
+    pub phase_sd: Vec<f64>,
 }
 
 /// Settings for building the surface.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SurfaceConfig {
-    pub n_u: usize,
-    pub n_r: usize,
-    /// Kernel width in polar angle, in node spacings.
-    pub kernel_u_nodes: f64,
-    /// Kernel width in radius, in node spacings.
-    pub kernel_r_nodes: f64,
-    /// Weight of the polar-angle prior at each node (in effective samples).
-    pub prior_weight: f64,
+    pub n_nodes: usize,
+    /// Grid half-width in normalised units (1 = half the training p2..p98 range).
+    pub half_extent: f64,
+    /// Floor on the template sd, in normalised units.
+    pub min_sd: f64,
 }
 
 impl Default for SurfaceConfig {
     fn default() -> Self {
-        SurfaceConfig { n_u: 72, n_r: 7, kernel_u_nodes: 1.0, kernel_r_nodes: 1.0, prior_weight: 2.0 }
+        SurfaceConfig { n_nodes: 61, half_extent: 1.6, min_sd: 0.04 }
     }
 }
 
 impl PhaseSurface {
-    /// Builds the surface from training samples `(angle, vel, registered phase)`.
-    pub fn fit(norm: PortraitNorm, polar_offset: f64, samples: &[(f64, f64, f64)], anchors: FeatureAnchors, cfg: &SurfaceConfig) -> PhaseSurface {
-        let pts: Vec<(f64, f64, f64)> = samples
+    /// Builds the surface from the template limit cycle.
+    pub fn from_template(norm: PortraitNorm, template: &[TemplatePoint], anchors: FeatureAnchors, cfg: &SurfaceConfig) -> PhaseSurface {
+        let n = cfg.n_nodes.max(4);
+        let h = cfg.half_extent;
+        let tpl: Vec<(f64, f64, f64, f64, f64, f64)> = template
             .iter()
-            .filter(|(a, v, p)| a.is_finite() && v.is_finite() && p.is_finite())
-            .map(|&(a, v, p)| {
-                let (u, r) = norm.polar(a, v);
-                (u, r, p)
+            .map(|t| {
+                let xa = (t.angle_mean - norm.angle_centre_deg) / norm.angle_scale_deg;
+                let sa = (t.angle_sd / norm.angle_scale_deg).max(cfg.min_sd);
+                let yv = (t.vel_mean - norm.vel_centre_dps) / norm.vel_scale_dps;
+                let sv = (t.vel_sd / norm.vel_scale_dps).max(cfg.min_sd);
+                ((TAU * t.phase).cos(), (TAU * t.phase).sin(), xa, sa, yv, sv)
             })
             .collect();
-        let radii: Vec<f64> = pts.iter().map(|p| p.1).collect();
-        let r_min = crate::segment::percentile(&radii, 2.0).max(0.0);
-        let r_max = crate::segment::percentile(&radii, 98.0).max(r_min + 1e-3);
-        let (n_u, n_r) = (cfg.n_u.max(8), cfg.n_r.max(2));
-        let du = 1.0 / n_u as f64;
-        let dr = (r_max - r_min) / (n_r - 1) as f64;
-        let (su, sr) = (cfg.kernel_u_nodes * du, cfg.kernel_r_nodes * dr);
-        let mut cs = vec![0.0; n_u * n_r];
-        let mut sn = vec![0.0; n_u * n_r];
-        let mut wsum = vec![0.0; n_u * n_r];
-        for &(u, r, p) in &pts {
-            let (c, s) = ((TAU * p).cos(), (TAU * p).sin());
-            let a0 = (u * n_u as f64).round() as isize;
-            let span = (3.0 * cfg.kernel_u_nodes).ceil() as isize + 1;
-            for da in -span..=span {
-                let a = (a0 + da).rem_euclid(n_u as isize) as usize;
-                let uu = wrap_diff(u, a as f64 * du) / su;
-                let ku = (-0.5 * uu * uu).exp();
-                for b in 0..n_r {
-                    let rr = (r - (r_min + b as f64 * dr)) / sr;
-                    let k = ku * (-0.5 * rr * rr).exp();
-                    let i = a * n_r + b;
-                    cs[i] += k * c;
-                    sn[i] += k * s;
-                    wsum[i] += k;
+        let mut cs = vec![0.0; n * n];
+        let mut sn = vec![0.0; n * n];
+        let mut logw = vec![0.0; tpl.len()];
+        for ix in 0..n {
+            let x = -h + 2.0 * h * ix as f64 / (n - 1) as f64;
+            for iy in 0..n {
+                let y = -h + 2.0 * h * iy as f64 / (n - 1) as f64;
+                let mut best = f64::NEG_INFINITY;
+                for (lw, t) in logw.iter_mut().zip(&tpl) {
+                    let (da, dv) = ((x - t.2) / t.3, (y - t.4) / t.5);
+                    *lw = -0.5 * (da * da + dv * dv) - (t.3 * t.5).ln();
+                    best = best.max(*lw);
                 }
+                let (mut c, mut s, mut w) = (0.0, 0.0, 0.0);
+                for (lw, t) in logw.iter().zip(&tpl) {
+                    let e = (lw - best).exp();
+                    c += e * t.0;
+                    s += e * t.1;
+                    w += e;
+                }
+                cs[ix * n + iy] = c / w;
+                sn[ix * n + iy] = s / w;
             }
         }
-        for a in 0..n_u {
-            let p0 = wrap01(a as f64 * du - polar_offset);
-            let (c0, s0) = ((TAU * p0).cos(), (TAU * p0).sin());
-            for b in 0..n_r {
-                let i = a * n_r + b;
-                let w = wsum[i] + cfg.prior_weight;
-                cs[i] = (cs[i] + cfg.prior_weight * c0) / w;
-                sn[i] = (sn[i] + cfg.prior_weight * s0) / w;
-            }
+        let m = tpl.len();
+        let phase_sd = (0..m)
+            .map(|k| {
+                let (a, b) = (&tpl[(k + m - 1) % m], &tpl[(k + 1) % m]);
+                let dp = 2.0 / m as f64;
+                let (da, dv) = ((b.2 - a.2) / dp, (b.4 - a.4) / dp);
+                let t = &tpl[k];
+                let info = da * da / (t.3 * t.3) + dv * dv / (t.5 * t.5);
+                (1.0 / info.max(1e-12)).sqrt().min(0.5)
+            })
+            .collect();
+        PhaseSurface { norm, n_nodes: n, half_extent: h, cos: cs, sin: sn, anchors, phase_sd }
+    }
+
+    /// sd of the projection (cycles) at `phase`.
+    pub fn phase_sd_at(&self, phase: f64) -> f64 {
+        let m = self.phase_sd.len();
+        if m == 0 || !phase.is_finite() {
+            return 0.05;
         }
-        PhaseSurface { norm, n_u, n_r, r_min, r_max, cos: cs, sin: sn, anchors }
+        self.phase_sd[((wrap01(phase) * m as f64) as usize).min(m - 1)]
     }
 
     /// Projects a point of the phase portrait to (phase in [0, 1), confidence in [0, 1]).
-    /// Confidence is the length of the interpolated phase vector: near 1 on the limit cycle,
-    /// small where training samples of different phases overlap (e.g. near the centre).
     pub fn project(&self, angle_deg: f64, vel_dps: f64) -> (f64, f64) {
-        let (u, r) = self.norm.polar(angle_deg, vel_dps);
-        if !u.is_finite() || !r.is_finite() {
+        let x = (angle_deg - self.norm.angle_centre_deg) / self.norm.angle_scale_deg;
+        let y = (vel_dps - self.norm.vel_centre_dps) / self.norm.vel_scale_dps;
+        if !x.is_finite() || !y.is_finite() {
             return (f64::NAN, 0.0);
         }
-        let x = u * self.n_u as f64;
-        let dr = (self.r_max - self.r_min) / (self.n_r - 1) as f64;
-        let y = ((r - self.r_min) / dr).clamp(0.0, (self.n_r - 1) as f64);
-        let (xi, yi) = (x.floor() as isize, (y.floor() as isize).min(self.n_r as isize - 2));
-        let (tx, ty) = (x - xi as f64, y - yi as f64);
-        let wx = catmull_rom_weights(tx);
-        let wy = catmull_rom_weights(ty);
+        let n = self.n_nodes;
+        let last = (n - 1) as f64;
+        let to_grid = |v: f64| ((v + self.half_extent) / (2.0 * self.half_extent) * last).clamp(0.0, last);
+        let (gx, gy) = (to_grid(x), to_grid(y));
+        let (xi, yi) = ((gx.floor() as isize).min(n as isize - 2), (gy.floor() as isize).min(n as isize - 2));
+        let (wx, wy) = (catmull_rom_weights(gx - xi as f64), catmull_rom_weights(gy - yi as f64));
         let (mut c, mut s) = (0.0, 0.0);
         for (i, wxi) in wx.iter().enumerate() {
-            let a = (xi - 1 + i as isize).rem_euclid(self.n_u as isize) as usize;
+            let a = (xi - 1 + i as isize).clamp(0, n as isize - 1) as usize;
             for (j, wyj) in wy.iter().enumerate() {
-                let b = (yi - 1 + j as isize).clamp(0, self.n_r as isize - 1) as usize;
+                let b = (yi - 1 + j as isize).clamp(0, n as isize - 1) as usize;
                 let w = wxi * wyj;
-                c += w * self.cos[a * self.n_r + b];
-                s += w * self.sin[a * self.n_r + b];
+                c += w * self.cos[a * n + b];
+                s += w * self.sin[a * n + b];
             }
         }
         (wrap01(s.atan2(c) / TAU), (c * c + s * s).sqrt().min(1.0))
@@ -281,63 +308,108 @@ fn catmull_rom_weights(t: f64) -> [f64; 4] {
     ]
 }
 
-/// Alpha-beta tracker of (phase, rate) around a measured phase.
+/// Settings of the phase tracker: a two-state Kalman filter `[phase, rate]` with a
+/// constant-rate model and the projected phase as its measurement.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TrackerConfig {
-    /// Phase gain in (0, 1]: 1 = follow the measurement.
-    pub alpha: f64,
-    /// Rate gain (per sample, dimensionless).
-    pub beta: f64,
+    /// White rate-change noise intensity, (cycles/s^2)^2 x s.
+    pub rate_accel_var: f64,
+    /// Multiplies the measurement sd of the projection (consecutive samples are correlated).
+    pub meas_sd_scale: f64,
+    /// Floor on the measurement sd (cycles).
+    pub min_meas_sd: f64,
     /// Rate bounds (cycles/s).
     pub min_rate_hz: f64,
     pub max_rate_hz: f64,
-    /// Below this measurement confidence, only predict.
+    /// Below this projection confidence, only predict.
     pub min_confidence: f64,
+    /// Innovations beyond this many sd are rejected; after `relock_after` rejections in a
+    /// row the tracker re-locks on the measurement.
+    pub gate_sd: f64,
+    pub relock_after: usize,
 }
 
 impl Default for TrackerConfig {
     fn default() -> Self {
-        TrackerConfig { alpha: 0.6, beta: 0.02, min_rate_hz: 0.0, max_rate_hz: 2.5, min_confidence: 0.2 }
+        TrackerConfig { rate_accel_var: 0.5, meas_sd_scale: 3.0, min_meas_sd: 0.01, min_rate_hz: 0.0, max_rate_hz: 2.5, min_confidence: 0.2, gate_sd: 4.0, relock_after: 25 }
     }
 }
 
-/// State of the tracker.
+/// State of the tracker. The output phase never runs backwards.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PhaseTracker {
     pub cfg: TrackerConfig,
     pub phase: Option<f64>,
     pub rate_hz: f64,
     pub initial_rate_hz: f64,
+    pub initial_rate_sd_hz: f64,
+    /// Covariance of (phase, rate): [p00, p01, p11].
+    p: [f64; 3],
+    rejected: usize,
 }
 
 impl PhaseTracker {
-    pub fn new(cfg: TrackerConfig, initial_rate_hz: f64) -> Self {
-        PhaseTracker { cfg, phase: None, rate_hz: initial_rate_hz, initial_rate_hz }
+    pub fn new(cfg: TrackerConfig, initial_rate_hz: f64, initial_rate_sd_hz: f64) -> Self {
+        let sd = initial_rate_sd_hz.max(0.05);
+        PhaseTracker { cfg, phase: None, rate_hz: initial_rate_hz, initial_rate_hz, initial_rate_sd_hz: sd, p: [0.01, 0.0, sd * sd], rejected: 0 }
     }
 
     pub fn reset(&mut self) {
-        self.phase = None;
-        self.rate_hz = self.initial_rate_hz;
+        *self = PhaseTracker::new(self.cfg, self.initial_rate_hz, self.initial_rate_sd_hz);
     }
 
-    /// One sample: measured phase (NaN = none) and its confidence; `dt_secs` the sample period.
-    /// Returns (phase, advance this sample in cycles >= 0).
-    pub fn step(&mut self, measured: f64, confidence: f64, dt_secs: f64) -> (f64, f64) {
+    /// One sample: measured phase (NaN = none), its sd (cycles) and confidence; `dt_secs` the
+    /// sample period. Returns (phase, advance this sample in cycles >= 0).
+    pub fn step(&mut self, measured: f64, meas_sd: f64, confidence: f64, dt_secs: f64) -> (f64, f64) {
+        self.step_multi(&[(measured, meas_sd, confidence)], dt_secs)
+    }
+
+    /// As [`PhaseTracker::step`] with several phase measurements `(phase, sd, confidence)`
+    /// applied in turn (e.g. the projection and, on a detected heel strike, the detector's
+    /// phase).
+    pub fn step_multi(&mut self, measurements: &[(f64, f64, f64)], dt_secs: f64) -> (f64, f64) {
         let Some(prev) = self.phase else {
-            if measured.is_finite() {
-                self.phase = Some(wrap01(measured));
-                return (wrap01(measured), 0.0);
+            if let Some(&(z, sd, _)) = measurements.iter().find(|m| m.0.is_finite()) {
+                self.phase = Some(wrap01(z));
+                self.p[0] = (sd * self.cfg.meas_sd_scale).max(self.cfg.min_meas_sd).powi(2);
+                return (wrap01(z), 0.0);
             }
             return (f64::NAN, 0.0);
         };
-        let pred = prev + self.rate_hz * dt_secs;
-        let mut next = pred;
-        if measured.is_finite() && confidence >= self.cfg.min_confidence {
-            let innov = wrap_diff(measured, pred);
-            next = pred + self.cfg.alpha * innov;
-            self.rate_hz = (self.rate_hz + self.cfg.beta * innov / dt_secs).clamp(self.cfg.min_rate_hz, self.cfg.max_rate_hz);
+        // predict
+        let q = self.cfg.rate_accel_var;
+        let (dt, [p00, p01, p11]) = (dt_secs, self.p);
+        let mut x0 = prev + self.rate_hz * dt;
+        let mut x1 = self.rate_hz;
+        let mut np = [
+            p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt * dt * dt / 3.0,
+            p01 + dt * p11 + q * dt * dt / 2.0,
+            p11 + q * dt,
+        ];
+        for &(measured, meas_sd, confidence) in measurements {
+            if !(measured.is_finite() && confidence >= self.cfg.min_confidence) {
+                continue;
+            }
+            let r = (meas_sd * self.cfg.meas_sd_scale).max(self.cfg.min_meas_sd).powi(2);
+            let innov = wrap_diff(measured, x0);
+            let s = np[0] + r;
+            if self.rejected >= self.cfg.relock_after {
+                x0 = measured;
+                np = [r, 0.0, self.initial_rate_sd_hz.powi(2)];
+                self.rejected = 0;
+            } else if innov.abs() <= self.cfg.gate_sd * s.sqrt() {
+                let (k0, k1) = (np[0] / s, np[1] / s);
+                x0 += k0 * innov;
+                x1 += k1 * innov;
+                np = [(1.0 - k0) * np[0], (1.0 - k0) * np[1], np[2] - k1 * np[1]];
+                self.rejected = 0;
+            } else {
+                self.rejected += 1;
+            }
         }
-        let adv = wrap_diff(next, prev).clamp(0.0, 0.25);
+        self.rate_hz = x1.clamp(self.cfg.min_rate_hz, self.cfg.max_rate_hz);
+        self.p = np;
+        let adv = wrap_diff(x0, prev).clamp(0.0, 0.25);
         let out = wrap01(prev + adv);
         self.phase = Some(out);
         (out, adv)
@@ -349,6 +421,9 @@ impl PhaseTracker {
 pub struct ClockPhase {
     /// Phase (in the heel-force convention) at which the IMU detector fires (cycles).
     pub detector_phase: f64,
+    /// Its circular sd over the training steps (cycles).
+    #[serde(default)]
+    pub detector_phase_sd: f64,
     /// Training mean step period (s).
     pub mean_step_secs: f64,
     /// Bounds on the running period (s).
