@@ -1,0 +1,253 @@
+//! Client-side replay of a recorded session (docs/recording-format.md, `samples.csv`) into the
+//! live views at 1x speed.
+
+use std::collections::HashMap;
+
+use gaitcast_wire::{Estimate, Frame, Leg, LegFrame, SHOE_SENSORS};
+
+/// Why a CSV could not be replayed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ReplayError {
+    Empty,
+    MissingColumn(&'static str),
+    BadNumber {
+        line: usize,
+        column: String,
+        text: String,
+    },
+}
+
+impl std::fmt::Display for ReplayError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ReplayError::Empty => write!(f, "samples.csv is empty (no header line)"),
+            ReplayError::MissingColumn(c) => write!(f, "samples.csv has no `{c}` column"),
+            ReplayError::BadNumber { line, column, text } => {
+                write!(
+                    f,
+                    "samples.csv line {line}, column `{column}`: `{text}` is not a number"
+                )
+            }
+        }
+    }
+}
+
+/// Parses `samples.csv` text into frames. `t_ms` of each frame is `t_s * 1000` (session
+/// time, not wall time); the replay player rebases it.
+pub fn parse_samples_csv(text: &str) -> Result<Vec<Frame>, ReplayError> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, header) = lines.next().ok_or(ReplayError::Empty)?;
+    let columns: HashMap<&str, usize> = header
+        .split(',')
+        .map(str::trim)
+        .enumerate()
+        .map(|(i, c)| (c, i))
+        .collect();
+    if !columns.contains_key("t_s") {
+        return Err(ReplayError::MissingColumn("t_s"));
+    }
+    let mut frames = Vec::new();
+    for (index, line) in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        let row = Row {
+            cells: &cells,
+            columns: &columns,
+            line: index + 1,
+        };
+        frames.push(row_frame(&row, frames.len() as u64)?);
+    }
+    Ok(frames)
+}
+
+struct Row<'a> {
+    cells: &'a [&'a str],
+    columns: &'a HashMap<&'a str, usize>,
+    line: usize,
+}
+
+impl Row<'_> {
+    /// The number in `column`; `None` when the column is absent or the cell empty (a gap).
+    fn get(&self, column: &str) -> Result<Option<f64>, ReplayError> {
+        let Some(&i) = self.columns.get(column) else {
+            return Ok(None);
+        };
+        let text = self.cells.get(i).map_or("", |c| c.trim());
+        if text.is_empty() {
+            return Ok(None);
+        }
+        text.parse::<f64>()
+            .map(Some)
+            .map_err(|_| ReplayError::BadNumber {
+                line: self.line,
+                column: column.to_string(),
+                text: text.to_string(),
+            })
+    }
+
+    fn estimate(&self, mean: &str, sd: &str) -> Result<Option<Estimate>, ReplayError> {
+        Ok(match (self.get(mean)?, self.get(sd)?) {
+            (Some(mean), Some(sd)) => Some(Estimate { mean, sd }),
+            _ => None,
+        })
+    }
+}
+
+fn row_frame(row: &Row<'_>, index: u64) -> Result<Frame, ReplayError> {
+    let t_s = row.get("t_s")?.unwrap_or(index as f64 / 100.0);
+    let seq = row.get("seq")?.map_or(index, |s| s.max(0.0) as u64);
+    Ok(Frame {
+        seq,
+        t_ms: t_s * 1000.0,
+        left: leg_frame(row, Leg::Left)?,
+        right: leg_frame(row, Leg::Right)?,
+        horizon_ms: 0.0,
+        sent_ms: 0.0,
+    })
+}
+
+fn leg_frame(row: &Row<'_>, leg: Leg) -> Result<LegFrame, ReplayError> {
+    let p = leg.as_str();
+    let mut out = LegFrame {
+        phase: row.get(&format!("{p}_phase"))?,
+        phase_rate_hz: None,
+        tibia_angle_deg: row.get(&format!("{p}_shank_angle_deg"))?,
+        tibia_vel_dps: row.get(&format!("{p}_shank_sag_gyro_dps"))?,
+        tilt_frontal_deg: row.get(&format!("{p}_tilt_frontal_deg"))?,
+        ..Default::default()
+    };
+    for (i, sensor) in SHOE_SENSORS.iter().enumerate() {
+        out.force_counts[i] = row.get(&format!("{p}_{sensor}_counts"))?;
+        out.force_raw_counts[i] = row.get(&format!("{p}_{sensor}_raw_counts"))?;
+        out.predicted_now[i] = row.estimate(
+            &format!("{p}_{sensor}_pred_counts"),
+            &format!("{p}_{sensor}_pred_sd_counts"),
+        )?;
+        out.predicted_ahead[i] = row.estimate(
+            &format!("{p}_{sensor}_ahead_counts"),
+            &format!("{p}_{sensor}_ahead_sd_counts"),
+        )?;
+    }
+    Ok(out)
+}
+
+/// Plays parsed frames at 1x: each call to [`ReplayPlayer::due`] returns the frames whose
+/// session time has come, with `t_ms` rebased onto browser time.
+#[derive(Debug, Clone)]
+pub struct ReplayPlayer {
+    pub session_id: String,
+    frames: Vec<Frame>,
+    next: usize,
+    /// Browser time (ms) at which the first frame plays.
+    started_ms: f64,
+    first_t_ms: f64,
+}
+
+impl ReplayPlayer {
+    pub fn new(session_id: String, frames: Vec<Frame>, now_ms: f64) -> Self {
+        let first_t_ms = frames.first().map_or(0.0, |f| f.t_ms);
+        Self {
+            session_id,
+            frames,
+            next: 0,
+            started_ms: now_ms,
+            first_t_ms,
+        }
+    }
+
+    /// Frames due at browser time `now_ms`, in order.
+    pub fn due(&mut self, now_ms: f64) -> Vec<Frame> {
+        let elapsed_ms = now_ms - self.started_ms;
+        let mut out = Vec::new();
+        while let Some(frame) = self.frames.get(self.next) {
+            let offset_ms = frame.t_ms - self.first_t_ms;
+            if offset_ms > elapsed_ms {
+                break;
+            }
+            let mut frame = frame.clone();
+            frame.t_ms = self.started_ms + offset_ms;
+            out.push(frame);
+            self.next += 1;
+        }
+        out
+    }
+
+    pub fn finished(&self) -> bool {
+        self.next >= self.frames.len()
+    }
+
+    /// (played, total) in seconds of session time.
+    pub fn progress_secs(&self) -> (f64, f64) {
+        let t = |i: usize| {
+            self.frames
+                .get(i)
+                .map_or(0.0, |f| (f.t_ms - self.first_t_ms) / 1000.0)
+        };
+        let total = t(self.frames.len().saturating_sub(1));
+        let played = if self.next == 0 {
+            0.0
+        } else {
+            t(self.next - 1)
+        };
+        (played, total)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CSV: &str = "t_s,seq,left_shank_angle_deg,left_heel_counts,left_heel_pred_counts,left_heel_pred_sd_counts,right_phase\n\
+0.00,0,10.5,100,,,0.25\n\
+0.01,1,,200,190,5,0.26\n\
+0.02,3,11.0,300,280,6,\n";
+
+    #[test]
+    fn parses_columns_by_name_and_keeps_gaps() {
+        let frames = parse_samples_csv(CSV).expect("parse");
+        assert_eq!(frames.len(), 3);
+        assert_eq!(frames[1].left.tibia_angle_deg, None, "empty cell is a gap");
+        assert_eq!(frames[2].seq, 3);
+        assert_eq!(
+            frames[1].left.predicted_now[0],
+            Some(Estimate {
+                mean: 190.0,
+                sd: 5.0
+            })
+        );
+        assert_eq!(frames[0].left.predicted_now[0], None);
+        assert_eq!(frames[0].right.phase, Some(0.25));
+        assert_eq!(frames[2].t_ms, 20.0);
+    }
+
+    #[test]
+    fn bad_number_names_line_and_column() {
+        let err = parse_samples_csv("t_s,left_heel_counts\n0.0,12x\n").unwrap_err();
+        assert_eq!(
+            err,
+            ReplayError::BadNumber {
+                line: 2,
+                column: "left_heel_counts".into(),
+                text: "12x".into()
+            }
+        );
+        assert!(matches!(
+            parse_samples_csv("a,b\n1,2\n"),
+            Err(ReplayError::MissingColumn("t_s"))
+        ));
+    }
+
+    #[test]
+    fn player_releases_frames_at_real_time() {
+        let frames = parse_samples_csv(CSV).expect("parse");
+        let mut player = ReplayPlayer::new("s".into(), frames, 1000.0);
+        assert_eq!(player.due(1000.0).len(), 1);
+        assert_eq!(player.due(1005.0).len(), 0);
+        let later = player.due(1020.0);
+        assert_eq!(later.len(), 2);
+        assert_eq!(later[1].t_ms, 1020.0, "rebased onto browser time");
+        assert!(player.finished());
+    }
+}

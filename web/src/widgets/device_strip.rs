@@ -1,0 +1,75 @@
+//! The device strip: one badge per device with state, rate, drops and last seen; red when a
+//! device stalls or disconnects.
+
+use egui::{Color32, RichText};
+use gaitcast_wire::DeviceRole;
+
+use crate::live_state::{DeviceStatus, LiveState};
+use crate::widgets::colors;
+
+/// Badge colour of a status.
+pub fn status_color(status: DeviceStatus) -> Color32 {
+    match status {
+        DeviceStatus::Ok => colors::OK,
+        DeviceStatus::Connecting => colors::WARN,
+        DeviceStatus::Alarm => colors::ALARM,
+        DeviceStatus::Unknown => colors::UNKNOWN,
+    }
+}
+
+/// The text of one badge, e.g. `left_imu: streaming 100 Hz, drops 0, seen 12 ms ago`.
+pub fn badge_text(live: &LiveState, role: DeviceRole, now_ms: f64) -> String {
+    let status = live.device_status(role, now_ms);
+    let Some(device) = live.devices.iter().find(|d| d.role == role) else {
+        return format!("{}: no data", role.as_str());
+    };
+    if status == DeviceStatus::Unknown {
+        return format!("{}: health stale", role.as_str());
+    }
+    let state = match status {
+        DeviceStatus::Alarm if device.state == gaitcast_wire::LinkState::Streaming => {
+            "STALLED".to_string()
+        }
+        DeviceStatus::Alarm => format!("{:?}", device.state).to_uppercase(),
+        _ => format!("{:?}", device.state).to_lowercase(),
+    };
+    let seen = device
+        .last_seen_ms_ago
+        .map_or("never seen".to_string(), |ms| {
+            format!("seen {ms:.0} ms ago")
+        });
+    format!(
+        "{}: {state} {:.0} Hz, drops {}, {seen}",
+        role.as_str(),
+        device.rate_hz,
+        device.crc_errors + device.seq_gaps
+    )
+}
+
+/// Draws the strip.
+pub fn device_strip_ui(ui: &mut egui::Ui, live: &LiveState, now_ms: f64, connected: bool) {
+    ui.horizontal_wrapped(|ui| {
+        for role in DeviceRole::ALL {
+            let status = if connected {
+                live.device_status(role, now_ms)
+            } else {
+                DeviceStatus::Unknown
+            };
+            let color = status_color(status);
+            let text = RichText::new(badge_text(live, role, now_ms)).color(Color32::WHITE);
+            let badge = egui::Frame::new()
+                .fill(color.gamma_multiply(0.85))
+                .corner_radius(4.0)
+                .inner_margin(egui::Margin::symmetric(6, 2));
+            let response = badge.show(ui, |ui| ui.label(text)).response;
+            if let Some(error) = live
+                .devices
+                .iter()
+                .find(|d| d.role == role)
+                .and_then(|d| d.last_error.as_ref())
+            {
+                response.on_hover_text(error);
+            }
+        }
+    });
+}
