@@ -36,6 +36,8 @@ impl ClockSync {
     pub const BLOCK_MS: f64 = 1000.0;
     /// Blocks in the regression window (one minute).
     pub const MAX_BLOCKS: usize = 60;
+    /// Closed blocks needed before a slope (drift) is fitted and reported.
+    pub const MIN_BLOCKS_FOR_DRIFT: usize = 8;
     /// A forward jump of the device clock larger than this resets the estimate (ms).
     pub const RESET_JUMP_MS: f64 = 60_000.0;
 
@@ -99,8 +101,13 @@ impl ClockSync {
         let ym = self.blocks.iter().map(|b| b.1).sum::<f64>() / n;
         let sxx: f64 = self.blocks.iter().map(|b| (b.0 - xm).powi(2)).sum();
         let sxy: f64 = self.blocks.iter().map(|b| (b.0 - xm) * (b.1 - ym)).sum();
-        let slope = if self.blocks.len() >= 2 && sxx > 0.0 { sxy / sxx } else { 0.0 };
-        self.fit = Some((xm, ym, slope));
+        if self.blocks.len() < Self::MIN_BLOCKS_FOR_DRIFT || sxx <= 0.0 {
+            // Too short a baseline for a slope: a plain min-filter over the blocks so far.
+            let (dm, ymin) = self.blocks.iter().fold((0.0, f64::MAX), |a, b| if b.1 < a.1 { *b } else { a });
+            self.fit = Some((dm, ymin, 0.0));
+            return;
+        }
+        self.fit = Some((xm, ym, sxy / sxx));
     }
 
     /// Offset relative to y0 at device time `d`: the fitted line, lowered to the current
@@ -122,9 +129,9 @@ impl ClockSync {
     }
 
     /// Estimated drift of the device clock against host (ppm; + = device clock slow, so host
-    /// minus device grows). Needs two closed blocks.
+    /// minus device grows). Needs [`Self::MIN_BLOCKS_FOR_DRIFT`] closed blocks.
     pub fn drift_ppm(&self) -> Option<f64> {
-        if self.blocks.len() < 2 {
+        if self.blocks.len() < Self::MIN_BLOCKS_FOR_DRIFT {
             return None;
         }
         self.fit.map(|(_, _, slope)| slope * 1e6)
@@ -172,13 +179,13 @@ mod tests {
     #[test]
     fn device_reboot_resets_the_estimate() {
         let mut sync = ClockSync::new();
-        for k in 0..500u32 {
+        for k in 0..1500u32 {
             sync.observe(100_000 + k * 10, 1e12 + f64::from(k) * 10.0);
         }
         assert!(sync.drift_ppm().is_some());
         // device rebooted: its clock starts near zero again
-        let est = sync.observe(5, 1e12 + 6000.0);
-        assert!((est - (1e12 + 6000.0)).abs() < 1e-6);
+        let est = sync.observe(5, 1e12 + 16000.0);
+        assert!((est - (1e12 + 16000.0)).abs() < 1e-6);
         assert!(sync.drift_ppm().is_none());
     }
 

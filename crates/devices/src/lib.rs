@@ -22,3 +22,9 @@ pub use sample::{
     frontal_tilt_deg, sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame, DeviceSample, ImuSample, SampleData,
     ShoeSample,
 };
+pub mod emulator;
+pub mod hub;
+pub mod reader;
+
+pub use emulator::{generate_frames, EmulatorControl, EmulatorState, GaitCondition};
+pub use hub::{spawn_devices, DeviceHub, DeviceSource, HubConfig};

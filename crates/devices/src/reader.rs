@@ -1,0 +1,443 @@
+//! One reader per device, on its own named thread: open, read, decode, clock-sync, forward.
+//!
+//! - Reconnect with backoff (100 ms doubling to 2 s) after an open failure or a disconnect.
+//! - `Ok(0)` from a read, EIO, hang-up and other I/O errors = Disconnected; the thread then
+//!   sleeps its backoff, so an unplugged port never spins a core.
+//! - Data watchdog: no good frame for [`WATCHDOG_MS`] while the port is open = Stalled.
+//! - Samples go into a bounded channel with `try_send`: when it is full the sample is dropped
+//!   and counted, and the reader never blocks.
+
+use std::collections::VecDeque;
+use std::io::Read;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use gaitcast_wire::{DeviceHealth, DeviceRole, LinkState};
+
+use crate::clock::ClockSync;
+use crate::config::{DeviceConfig, WireFormat};
+use crate::emulator::pty::InProcessPorts;
+use crate::protocol::{standard_layout, DecodeEvent, DeviceKind, Payload, StreamDecoder};
+use crate::sample::{DeviceSample, SampleData};
+use crate::text::{TextEvent, TextLineDecoder};
+
+/// No good frame for this long while connected = Stalled (ms).
+pub const WATCHDOG_MS: u64 = 500;
+/// Read timeout of a port (ms): how often the watchdog and the stop flag are checked.
+pub const READ_TIMEOUT_MS: u64 = 50;
+const BACKOFF_MIN_MS: u64 = 100;
+const BACKOFF_MAX_MS: u64 = 2000;
+
+/// Host clock: Unix epoch ms, advancing monotonically from one reading of the system clock.
+#[derive(Debug, Clone, Copy)]
+pub struct HostClock {
+    epoch_ms: f64,
+    start: Instant,
+}
+
+impl Default for HostClock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl HostClock {
+    pub fn new() -> Self {
+        HostClock { epoch_ms: gaitcast_wire::now_ms(), start: Instant::now() }
+    }
+    pub fn now_ms(&self) -> f64 {
+        self.epoch_ms + self.start.elapsed().as_secs_f64() * 1000.0
+    }
+}
+
+/// One device frame exactly as received (for `frames.bin`, docs/recording-format.md).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawFrame {
+    pub host_time_us: u64,
+    pub role: DeviceRole,
+    /// COBS-encoded frame without its 0x00 delimiter, or a text line without its newline.
+    pub bytes: Vec<u8>,
+}
+
+/// Opens a device's port (again, after a disconnect).
+pub trait PortOpener: Send {
+    fn open(&mut self) -> Result<Box<dyn Read + Send>, String>;
+    /// Port name for health reports.
+    fn port_name(&self) -> String;
+}
+
+/// A real serial port (or pty, or rfcomm device) by path.
+#[derive(Debug, Clone)]
+pub struct SerialOpener {
+    pub path: String,
+    pub baud: u32,
+}
+
+impl PortOpener for SerialOpener {
+    fn open(&mut self) -> Result<Box<dyn Read + Send>, String> {
+        let port = serialport::new(&self.path, self.baud)
+            .timeout(Duration::from_millis(READ_TIMEOUT_MS))
+            .open()
+            .map_err(|e| format!("cannot open {}: {e}", self.path))?;
+        // Drop whatever was buffered while nobody was reading.
+        let _ = port.clear(serialport::ClearBuffer::Input);
+        Ok(Box::new(port))
+    }
+    fn port_name(&self) -> String {
+        self.path.clone()
+    }
+}
+
+/// The reading end of an in-process emulated device.
+#[derive(Debug, Clone)]
+pub struct InProcessOpener {
+    pub ports: InProcessPorts,
+    pub role: DeviceRole,
+}
+
+struct ChannelReader {
+    rx: Receiver<Vec<u8>>,
+    chunk: Vec<u8>,
+    pos: usize,
+}
+
+impl Read for ChannelReader {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        if self.pos >= self.chunk.len() {
+            match self.rx.recv_timeout(Duration::from_millis(READ_TIMEOUT_MS)) {
+                Ok(c) => {
+                    self.chunk = c;
+                    self.pos = 0;
+                }
+                Err(RecvTimeoutError::Timeout) => return Err(std::io::ErrorKind::TimedOut.into()),
+                Err(RecvTimeoutError::Disconnected) => return Ok(0),
+            }
+        }
+        let n = buf.len().min(self.chunk.len() - self.pos);
+        buf[..n].copy_from_slice(&self.chunk[self.pos..self.pos + n]);
+        self.pos += n;
+        Ok(n)
+    }
+}
+
+impl PortOpener for InProcessOpener {
+    fn open(&mut self) -> Result<Box<dyn Read + Send>, String> {
+        match self.ports.open(self.role) {
+            Some(rx) => Ok(Box::new(ChannelReader { rx, chunk: Vec::new(), pos: 0 })),
+            None => Err(format!("emulated {} is unplugged", self.role.as_str())),
+        }
+    }
+    fn port_name(&self) -> String {
+        format!("emulator:{}", self.role.as_str())
+    }
+}
+
+/// Shared, lock-protected health of one device.
+#[derive(Debug)]
+pub struct HealthCell {
+    inner: Mutex<HealthInner>,
+}
+
+#[derive(Debug)]
+struct HealthInner {
+    health: DeviceHealth,
+    recent: VecDeque<Instant>,
+    last_good: Option<Instant>,
+    dropped_full: u64,
+}
+
+impl HealthCell {
+    fn new(role: DeviceRole, port: String) -> Self {
+        HealthCell {
+            inner: Mutex::new(HealthInner {
+                health: DeviceHealth {
+                    role,
+                    port,
+                    state: LinkState::Connecting,
+                    firmware: None,
+                    frames: 0,
+                    crc_errors: 0,
+                    seq_gaps: 0,
+                    bytes: 0,
+                    rate_hz: 0.0,
+                    last_seen_ms_ago: None,
+                    clock_offset_ms: None,
+                    clock_drift_ppm: None,
+                    last_error: None,
+                },
+                recent: VecDeque::new(),
+                last_good: None,
+                dropped_full: 0,
+            }),
+        }
+    }
+
+    fn with<R>(&self, f: impl FnOnce(&mut HealthInner) -> R) -> R {
+        match self.inner.lock() {
+            Ok(mut g) => f(&mut g),
+            Err(p) => f(&mut p.into_inner()),
+        }
+    }
+
+    /// A snapshot for the API: rate over the last second, time since the last good frame.
+    pub fn snapshot(&self) -> DeviceHealth {
+        self.with(|h| {
+            let now = Instant::now();
+            while h.recent.front().is_some_and(|t| now.duration_since(*t) > Duration::from_secs(1)) {
+                h.recent.pop_front();
+            }
+            let mut out = h.health.clone();
+            out.rate_hz = h.recent.len() as f64;
+            out.last_seen_ms_ago = h.last_good.map(|t| now.duration_since(t).as_secs_f64() * 1000.0);
+            out
+        })
+    }
+
+    /// Samples dropped because the hub's channel was full.
+    pub fn dropped_samples(&self) -> u64 {
+        self.with(|h| h.dropped_full)
+    }
+}
+
+/// Everything a reader thread needs.
+pub struct ReaderSetup {
+    pub role: DeviceRole,
+    pub format: WireFormat,
+    pub text: Option<crate::text::TextFormat>,
+    pub opener: Box<dyn PortOpener>,
+    pub samples: SyncSender<DeviceSample>,
+    pub raw: Option<SyncSender<RawFrame>>,
+    pub clock: HostClock,
+    pub stop: Arc<AtomicBool>,
+}
+
+impl ReaderSetup {
+    /// Setup for a configured serial device.
+    pub fn serial(cfg: &DeviceConfig, samples: SyncSender<DeviceSample>, raw: Option<SyncSender<RawFrame>>, clock: HostClock, stop: Arc<AtomicBool>) -> Self {
+        ReaderSetup {
+            role: cfg.role,
+            format: cfg.format,
+            text: cfg.text.clone(),
+            opener: Box::new(SerialOpener { path: cfg.port.clone(), baud: cfg.baud }),
+            samples,
+            raw,
+            clock,
+            stop,
+        }
+    }
+}
+
+enum Decoder {
+    Binary(StreamDecoder),
+    Text(TextLineDecoder),
+}
+
+enum Decoded {
+    Sample { device_ms: Option<u32>, data: SampleData, wire: Vec<u8> },
+    Hello { firmware: String, layout_ok: bool },
+    Error(String),
+}
+
+impl Decoder {
+    fn feed(&mut self, kind: DeviceKind, bytes: &[u8], out: &mut Vec<Decoded>) {
+        match self {
+            Decoder::Binary(d) => d.feed(bytes, |e| {
+                out.push(match e {
+                    DecodeEvent::Frame { frame, wire } if frame.kind != kind => {
+                        let _ = wire;
+                        Decoded::Error(format!("frame from a {:?} device on a {:?} port", frame.kind, kind))
+                    }
+                    DecodeEvent::Frame { frame, wire } => match frame.payload {
+                        Payload::Imu(raw) => Decoded::Sample { device_ms: Some(frame.device_ms), data: SampleData::Imu(raw.to_sample()), wire },
+                        Payload::Shoe(raw) => Decoded::Sample { device_ms: Some(frame.device_ms), data: SampleData::Shoe(raw.to_sample()), wire },
+                        Payload::Hello(h) => Decoded::Hello { layout_ok: h.channels == standard_layout(kind), firmware: h.firmware },
+                    },
+                    DecodeEvent::Error(err) => Decoded::Error(err.to_string()),
+                })
+            }),
+            Decoder::Text(d) => d.feed(bytes, |e| match e {
+                TextEvent::Sample { device_ms, data, line, .. } => out.push(Decoded::Sample { device_ms, data, wire: line }),
+                TextEvent::Header(_) => {}
+                TextEvent::Error(err) => out.push(Decoded::Error(err.to_string())),
+            }),
+        }
+    }
+
+    fn reset_stream(&mut self) {
+        match self {
+            Decoder::Binary(d) => d.reset_stream(),
+            Decoder::Text(d) => d.reset_stream(),
+        }
+    }
+
+    /// (bytes, good frames, bad frames, seq gaps)
+    fn counts(&self) -> (u64, u64, u64, u64) {
+        match self {
+            Decoder::Binary(d) => {
+                let s = d.stats();
+                (s.bytes, s.frames, s.crc_errors + s.framing_errors, s.seq_gaps)
+            }
+            Decoder::Text(d) => {
+                let s = d.stats();
+                (s.bytes, s.samples, s.errors, s.seq_gaps)
+            }
+        }
+    }
+}
+
+/// Spawn the reader thread `gaitcast-dev-<role>`; returns its health cell.
+pub fn spawn_reader(setup: ReaderSetup) -> std::io::Result<(Arc<HealthCell>, std::thread::JoinHandle<()>)> {
+    let health = Arc::new(HealthCell::new(setup.role, setup.opener.port_name()));
+    let h = health.clone();
+    let handle = std::thread::Builder::new()
+        .name(format!("gaitcast-dev-{}", setup.role.as_str()))
+        .spawn(move || run_reader(setup, &h))?;
+    Ok((health, handle))
+}
+
+fn sleep_unless_stopped(stop: &AtomicBool, total: Duration) {
+    let until = Instant::now() + total;
+    while !stop.load(Ordering::Relaxed) {
+        let now = Instant::now();
+        if now >= until {
+            return;
+        }
+        std::thread::sleep((until - now).min(Duration::from_millis(20)));
+    }
+}
+
+fn run_reader(mut setup: ReaderSetup, health: &HealthCell) {
+    let kind = DeviceKind::of_role(setup.role);
+    let mut decoder = match setup.format {
+        WireFormat::Binary => Decoder::Binary(StreamDecoder::new()),
+        WireFormat::Text => match TextLineDecoder::new(kind, &setup.text.clone().unwrap_or_default()) {
+            Ok(d) => Decoder::Text(d),
+            Err(e) => {
+                health.with(|h| {
+                    h.health.state = LinkState::Disconnected;
+                    h.health.last_error = Some(e.to_string());
+                });
+                return;
+            }
+        },
+    };
+    let mut sync = ClockSync::new();
+    let mut backoff_ms = BACKOFF_MIN_MS;
+    while !setup.stop.load(Ordering::Relaxed) {
+        health.with(|h| h.health.state = LinkState::Connecting);
+        match setup.opener.open() {
+            Ok(port) => {
+                decoder.reset_stream();
+                let got_data = read_until_disconnect(&mut setup, port, &mut decoder, &mut sync, health, kind);
+                if got_data {
+                    backoff_ms = BACKOFF_MIN_MS;
+                }
+            }
+            Err(e) => health.with(|h| {
+                h.health.state = LinkState::Disconnected;
+                h.health.last_error = Some(e);
+            }),
+        }
+        if setup.stop.load(Ordering::Relaxed) {
+            break;
+        }
+        sleep_unless_stopped(&setup.stop, Duration::from_millis(backoff_ms));
+        backoff_ms = (backoff_ms * 2).min(BACKOFF_MAX_MS);
+    }
+}
+
+/// Read one connection until it drops or stop is set. Returns whether any good frame came.
+fn read_until_disconnect(
+    setup: &mut ReaderSetup,
+    mut port: Box<dyn Read + Send>,
+    decoder: &mut Decoder,
+    sync: &mut ClockSync,
+    health: &HealthCell,
+    kind: DeviceKind,
+) -> bool {
+    let mut buf = [0u8; 512];
+    let mut events = Vec::with_capacity(16);
+    let opened = Instant::now();
+    let mut last_good: Option<Instant> = None;
+    let mut got_data = false;
+    health.with(|h| h.health.state = LinkState::Connecting);
+    while !setup.stop.load(Ordering::Relaxed) {
+        let n = match port.read(&mut buf) {
+            Ok(0) => {
+                health.with(|h| {
+                    h.health.state = LinkState::Disconnected;
+                    h.health.last_error = Some("read returned 0 bytes (port closed)".into());
+                });
+                return got_data;
+            }
+            Ok(n) => n,
+            Err(e) if matches!(e.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted) => 0,
+            Err(e) => {
+                health.with(|h| {
+                    h.health.state = LinkState::Disconnected;
+                    h.health.last_error = Some(format!("read error: {e}"));
+                });
+                return got_data;
+            }
+        };
+        let arrival = setup.clock.now_ms();
+        if n > 0 {
+            events.clear();
+            decoder.feed(kind, &buf[..n], &mut events);
+            for ev in events.drain(..) {
+                match ev {
+                    Decoded::Sample { device_ms, data, wire } => {
+                        got_data = true;
+                        last_good = Some(Instant::now());
+                        let t_host_ms = match device_ms {
+                            Some(d) => sync.observe(d, arrival),
+                            None => arrival,
+                        };
+                        if let Some(raw) = &setup.raw {
+                            let _ = raw.try_send(RawFrame { host_time_us: (arrival * 1000.0) as u64, role: setup.role, bytes: wire });
+                        }
+                        let sample = DeviceSample { role: setup.role, t_host_ms, arrival_host_ms: arrival, data };
+                        let full = matches!(setup.samples.try_send(sample), Err(TrySendError::Full(_)));
+                        health.with(|h| {
+                            h.recent.push_back(Instant::now());
+                            h.last_good = last_good;
+                            if full {
+                                h.dropped_full += 1;
+                            }
+                        });
+                    }
+                    Decoded::Hello { firmware, layout_ok } => {
+                        last_good = Some(Instant::now());
+                        health.with(|h| {
+                            if !layout_ok {
+                                h.health.last_error = Some(format!("{firmware}: channel layout differs from the standard {kind:?} layout"));
+                            }
+                            h.health.firmware = Some(firmware);
+                        });
+                    }
+                    Decoded::Error(msg) => health.with(|h| h.health.last_error = Some(msg)),
+                }
+            }
+        }
+        let (bytes, frames, bad, gaps) = decoder.counts();
+        let stalled = last_good.unwrap_or(opened).elapsed() > Duration::from_millis(WATCHDOG_MS);
+        health.with(|h| {
+            h.health.bytes = bytes;
+            h.health.frames = frames;
+            h.health.crc_errors = bad;
+            h.health.seq_gaps = gaps;
+            h.health.clock_offset_ms = sync.offset_ms();
+            h.health.clock_drift_ppm = sync.drift_ppm();
+            h.health.state = if stalled {
+                LinkState::Stalled
+            } else if last_good.is_none() {
+                LinkState::Connecting
+            } else {
+                LinkState::Streaming
+            };
+        });
+    }
+    got_data
+}
