@@ -79,6 +79,17 @@ pub struct Actions {
     pub calls: Vec<ApiCall>,
     pub downloads: Vec<String>,
     pub stop_replay: bool,
+    /// Screen rectangles (egui points = CSS px) of named controls, published in the test
+    /// hook so a browser test can click them without guessing coordinates.
+    pub targets: Vec<(String, egui::Rect)>,
+}
+
+impl Actions {
+    /// Publishes `response`'s rectangle under `name` and passes the response on.
+    pub fn target(&mut self, name: &str, response: egui::Response) -> egui::Response {
+        self.targets.push((name.to_string(), response.rect));
+        response
+    }
 }
 
 /// Everything a view may read (and the live state it may change: pause, history length).
@@ -156,6 +167,8 @@ pub struct Dashboard {
     pub frame_cpu_ms: Option<f64>,
     pub now_ms: f64,
     pub frames_drawn: u64,
+    /// Click targets of the last frame (see [`Actions::targets`]).
+    pub targets: Vec<(String, egui::Rect)>,
 }
 
 impl Dashboard {
@@ -178,6 +191,7 @@ impl Dashboard {
             frame_cpu_ms: None,
             now_ms: 0.0,
             frames_drawn: 0,
+            targets: Vec::new(),
         }
     }
 
@@ -258,6 +272,7 @@ impl Dashboard {
     }
 
     fn perform(&mut self, actions: Actions) {
+        self.targets = actions.targets;
         for call in actions.calls {
             self.transport.request(call);
         }
@@ -510,7 +525,10 @@ impl Dashboard {
             ui.heading("gaitcast");
             ui.separator();
             for (i, view) in View::ALL.into_iter().enumerate() {
-                let tab = ui.selectable_label(self.view == view, view.label());
+                let tab = actions.target(
+                    view.label(),
+                    ui.selectable_label(self.view == view, view.label()),
+                );
                 if tab.on_hover_text(format!("key {}", i + 1)).clicked() {
                     self.set_view(view);
                 }
@@ -608,6 +626,7 @@ impl Dashboard {
             "worst_frame_interval_ms": self.fps.worst_interval_ms,
             "frame_cpu_ms": self.frame_cpu_ms,
             "errors": self.errors,
+            "targets": self.targets.iter().map(|(name, r)| (name.clone(), [r.min.x, r.min.y, r.width(), r.height()])).collect::<std::collections::BTreeMap<_, _>>(),
             "error_count": self.error_count,
         })
     }

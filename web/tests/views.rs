@@ -258,6 +258,15 @@ fn tare_button_posts_the_leg_and_shows_the_result() {
     harness.key_press(egui::Key::Num3);
     harness.run();
     assert_eq!(harness.state().dash.view, View::Lacing);
+    let button_rect = harness.get_by_label("Tare left").rect();
+    let hook = harness.state().dash.hook_summary();
+    let target = &hook["targets"]["Tare left"];
+    assert_eq!(
+        target[0].as_f64(),
+        Some(f64::from(button_rect.min.x)),
+        "hook publishes the click target: {target}"
+    );
+    assert_eq!(target[2].as_f64(), Some(f64::from(button_rect.width())));
     harness.get_by_label("Tare left").click();
     harness.run();
     assert!(

@@ -197,10 +197,9 @@ fn imu_ui(ui: &mut egui::Ui, leg: Leg, ctx: &mut ViewCtx<'_>, state: &mut Fittin
 
     let can_save =
         state.distance_above_ankle_cm[i] > 0.0 && !state.subject.trim().is_empty() && ctx.connected;
-    let button = ui.add_enabled(
-        can_save,
-        egui::Button::new(format!("Save {} reference", leg.as_str())),
-    );
+    let name = format!("Save {} reference", leg.as_str());
+    let button = ui.add_enabled(can_save, egui::Button::new(&name));
+    let button = ctx.actions.target(&name, button);
     if button.clicked() {
         ctx.actions.calls.push(ApiCall::Mount {
             leg,

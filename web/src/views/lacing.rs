@@ -118,10 +118,9 @@ fn shoe_ui(ui: &mut egui::Ui, leg: Leg, ctx: &mut ViewCtx<'_>, state: &mut Lacin
     }
     preload_history_ui(ui, leg, ring, state.target_max_counts);
     ui.horizontal(|ui| {
-        let button = ui.add_enabled(
-            ctx.connected,
-            egui::Button::new(format!("Tare {}", leg.as_str())),
-        );
+        let name = format!("Tare {}", leg.as_str());
+        let button = ui.add_enabled(ctx.connected, egui::Button::new(&name));
+        let button = ctx.actions.target(&name, button);
         if button
             .on_hover_text("store the current readings as zero offsets")
             .clicked()

@@ -118,10 +118,8 @@ fn train_ui(
         .as_ref()
         .is_some_and(|p| p.model_id.is_none() && p.error.is_none());
     let can_train = !state.selected.is_empty() && ctx.connected && !training;
-    if ui
-        .add_enabled(can_train, egui::Button::new("Train model"))
-        .clicked()
-    {
+    let train = ui.add_enabled(can_train, egui::Button::new("Train model"));
+    if ctx.actions.target("Train model", train).clicked() {
         state.progress = None;
         state.train_error = None;
         ctx.actions

@@ -103,6 +103,7 @@ fn record_form_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, state: &mut Sessions
     ui.horizontal(|ui| match &ctx.recording.session_id {
         None => {
             let start = ui.add_enabled(ctx.connected, egui::Button::new("Start recording"));
+            let start = ctx.actions.target("Start recording", start);
             if start.clicked() {
                 ctx.actions
                     .calls
@@ -117,7 +118,11 @@ fn record_form_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, state: &mut Sessions
                 ))
                 .color(colors::ALARM),
             );
-            if ui.button("Stop recording").clicked() {
+            if ctx
+                .actions
+                .target("Stop recording", ui.button("Stop recording"))
+                .clicked()
+            {
                 ctx.actions.calls.push(ApiCall::StopSession(id.clone()));
             }
         }
