@@ -1,8 +1,132 @@
-//! `gaitcast eval`.
+//! `gaitcast eval`: train on some recordings, score the phase methods on others, and write the
+//! report with the thesis' analyses.
 
-#[derive(clap::Args, Default)]
-pub struct Args {}
+use std::io::Write;
+use std::path::PathBuf;
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`gaitcast eval` is not built yet")
+use anyhow::Context;
+use gaitcast_eval::ReportContext;
+use gaitcast_method::PhaseMethod;
+
+use crate::cmd_train::{load_config, load_trials, resolve_recordings};
+
+/// Evaluate the phase methods on held-out recordings.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Training recordings: session folders or folders of sessions (a shell glob works).
+    #[arg(long, required = true, num_args = 1.., value_name = "RECORDING")]
+    pub train: Vec<PathBuf>,
+    /// Test recordings, same forms as --train.
+    #[arg(long, required = true, num_args = 1.., value_name = "RECORDING")]
+    pub test: Vec<PathBuf>,
+    /// Comma-separated methods: cip, cip-polar, bip, enkf, mean.
+    #[arg(long, default_value = "cip,cip-polar,bip,enkf,mean", value_name = "LIST")]
+    pub methods: String,
+    /// Forecast horizon (ms).
+    #[arg(long, default_value_t = 100.0, value_name = "MS")]
+    pub horizon_ms: f64,
+    /// Print exactly one JSON object on stdout (everything else goes to stderr).
+    #[arg(long)]
+    pub json: bool,
+    /// Write report.md and PNG figures into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
+    /// Per-trial standing calibration of the forces (the walking-pipino README allows it:
+    /// only the standing period before the first step is read to set each trial's scale).
+    #[arg(long)]
+    pub calibrate_standing: bool,
+    /// Training configuration as JSON (fields of TrainConfig).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Choose the number of bases and their width by held-out reproduction error.
+    #[arg(long)]
+    pub select_basis: bool,
+}
+
+impl Default for Args {
+    fn default() -> Self {
+        Args {
+            train: Vec::new(),
+            test: Vec::new(),
+            methods: "cip,cip-polar,bip,enkf,mean".into(),
+            horizon_ms: 100.0,
+            json: false,
+            report: None,
+            calibrate_standing: false,
+            config: None,
+            select_basis: false,
+        }
+    }
+}
+
+fn parse_methods(list: &str) -> anyhow::Result<Vec<PhaseMethod>> {
+    let methods: Vec<PhaseMethod> = list
+        .split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| s.parse::<PhaseMethod>().map_err(|e| anyhow::anyhow!("--methods: {e}")))
+        .collect::<anyhow::Result<_>>()?;
+    if methods.is_empty() {
+        anyhow::bail!("--methods names no method (expected a list like cip,bip,mean)");
+    }
+    Ok(methods)
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let methods = parse_methods(&args.methods)?;
+    if !(args.horizon_ms >= 0.0 && args.horizon_ms.is_finite()) {
+        anyhow::bail!("--horizon-ms must be a number >= 0, got {}", args.horizon_ms);
+    }
+    let train_dirs = resolve_recordings(&args.train).context("--train")?;
+    let test_dirs = resolve_recordings(&args.test).context("--test")?;
+    if let Some(d) = train_dirs.iter().find(|d| test_dirs.contains(d)) {
+        anyhow::bail!("{} is in both --train and --test", d.display());
+    }
+    let (train, train_ids) = load_trials(&train_dirs)?;
+    let (test, test_ids) = load_trials(&test_dirs)?;
+    let mut cfg = load_config(args.config.as_deref(), args.select_basis)?;
+    cfg.standing_calibration = args.calibrate_standing;
+    eprintln!("training on {} recordings ({} legs), testing on {} ({} legs)...", train_ids.len(), train.len(), test_ids.len(), test.len());
+    let out = gaitcast_eval::run(&train, &test, &methods, args.horizon_ms, &cfg)?;
+    if let Some(dir) = &args.report {
+        let ctx = ReportContext {
+            command: std::env::args().collect::<Vec<_>>().join(" "),
+            train_ids: train_ids.clone(),
+            test_ids: test_ids.clone(),
+            title: String::new(),
+        };
+        let files = gaitcast_eval::write_report(&out, dir, &ctx)?;
+        eprintln!("report: {}", files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "));
+    }
+    if args.json {
+        let v = out.to_json()?;
+        let mut stdout = std::io::stdout().lock();
+        serde_json::to_writer(&mut stdout, &v).context("writing JSON to stdout")?;
+        writeln!(stdout).context("writing JSON to stdout")?;
+    } else {
+        print_table(&out);
+    }
+    Ok(())
+}
+
+fn print_table(out: &gaitcast_eval::EvalOutput) {
+    let r = &out.result;
+    println!(
+        "{:<10} {:>10} {:>12} {:>10} {:>10} {:>10}",
+        "method",
+        "nrmse_now",
+        format!("nrmse_+{}ms", r.horizon_ms),
+        "cov_now",
+        "r2_now",
+        "us/sample"
+    );
+    for (m, mr) in &r.methods {
+        println!(
+            "{:<10} {:>10.3} {:>12.3} {:>10.3} {:>10.3} {:>10.2}",
+            m, mr.nrmse_now, mr.nrmse_ahead, mr.coverage_2sigma, mr.r2_now, mr.us_per_sample
+        );
+    }
+    println!(
+        "phase (cip): heel strike {:.1} % +- {:.2} %, push-off {:.1} % +- {:.2} %",
+        r.phase.heel_strike_mean_pct, r.phase.heel_strike_sd_pct, r.phase.push_off_mean_pct, r.phase.push_off_sd_pct
+    );
 }

@@ -1,8 +1,109 @@
-//! `gaitcast train`.
+//! `gaitcast train`: a model file from recordings.
 
-#[derive(clap::Args, Default)]
-pub struct Args {}
+use std::path::{Path, PathBuf};
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`gaitcast train` is not built yet")
+use anyhow::Context;
+use gaitcast_method::{train, TrainConfig, Trial};
+use gaitcast_recording::{Recording, SessionStatus, META_FILE};
+
+/// Train a model (versioned JSON: configuration, prior, phase surface) from recordings.
+#[derive(clap::Args, Default, Debug)]
+pub struct Args {
+    /// Where to write the model file (JSON).
+    #[arg(long, value_name = "MODEL")]
+    pub out: PathBuf,
+    /// Training configuration as JSON (fields of TrainConfig; missing fields take defaults).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Choose the number of bases and their width by held-out reproduction error.
+    #[arg(long)]
+    pub select_basis: bool,
+    /// Session folders, or folders of session folders (a shell glob works).
+    #[arg(required = true, value_name = "RECORDING")]
+    pub recordings: Vec<PathBuf>,
+}
+
+/// Expand RECORDING arguments: a session folder (has session.json) or a folder whose
+/// sub-folders are sessions (sorted by name).
+pub fn resolve_recordings(args: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in args {
+        if p.join(META_FILE).is_file() {
+            out.push(p.clone());
+            continue;
+        }
+        if !p.is_dir() {
+            anyhow::bail!("{}: not found, or not a folder (expected a session folder or a folder of sessions)", p.display());
+        }
+        let mut subs: Vec<PathBuf> = std::fs::read_dir(p)
+            .with_context(|| format!("cannot list {}", p.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|d| d.join(META_FILE).is_file())
+            .collect();
+        if subs.is_empty() {
+            anyhow::bail!("{}: neither a session folder (no {META_FILE}) nor a folder of sessions", p.display());
+        }
+        subs.sort();
+        out.extend(subs);
+    }
+    Ok(out)
+}
+
+/// Open recordings and turn every leg into a trial. Returns the trials and the session ids.
+pub fn load_trials(dirs: &[PathBuf]) -> anyhow::Result<(Vec<Trial>, Vec<String>)> {
+    let mut trials = Vec::new();
+    let mut ids = Vec::new();
+    for d in dirs {
+        let rec = Recording::open(d).with_context(|| format!("cannot read recording {}", d.display()))?;
+        for w in &rec.warnings {
+            eprintln!("warning: {w}");
+        }
+        if rec.meta.status == SessionStatus::Interrupted {
+            eprintln!("warning: {} was interrupted; using its {} recorded samples", rec.id(), rec.len());
+        }
+        let t = rec.trials().with_context(|| format!("recording {}", d.display()))?;
+        if t.is_empty() {
+            anyhow::bail!("recording {} has no leg with a `<leg>_shank_sag_gyro_dps` column", d.display());
+        }
+        trials.extend(t);
+        ids.push(rec.id().to_string());
+    }
+    Ok((trials, ids))
+}
+
+/// The training configuration: defaults, or the JSON file's fields over them.
+pub fn load_config(path: Option<&Path>, select_basis: bool) -> anyhow::Result<TrainConfig> {
+    let mut cfg = match path {
+        None => TrainConfig::default(),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("{}: not a valid training configuration", p.display()))?
+        }
+    };
+    if select_basis {
+        cfg.select_basis = true;
+    }
+    Ok(cfg)
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let dirs = resolve_recordings(&args.recordings)?;
+    let (trials, ids) = load_trials(&dirs)?;
+    let cfg = load_config(args.config.as_deref(), args.select_basis)?;
+    let model = train(&trials, &cfg).context("training failed")?;
+    let json = model.to_json().context("cannot serialise the model")?;
+    let tmp = args.out.with_extension("json.tmp");
+    std::fs::write(&tmp, json).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, &args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
+    eprintln!(
+        "model {} from {} recordings ({} legs, {} steps): observed {:?}, controlled {:?} -> {}",
+        model.id(),
+        ids.len(),
+        trials.len(),
+        model.training.n_steps,
+        model.observed_names(),
+        model.controlled_names(),
+        args.out.display()
+    );
+    Ok(())
 }
