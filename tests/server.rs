@@ -243,3 +243,103 @@ fn index_page_explains_how_to_build_the_frontend() {
     assert_eq!(wasm.header("content-type"), Some("application/wasm"));
     assert_eq!(get(t.addr(), "/pkg/missing.js").status, 404);
 }
+
+/// The default `serve` setup: in-process emulated devices (real protocol, real readers) and a
+/// first model trained from emulated walking with the real method.
+#[test]
+fn emulated_devices_stream_predictions_and_obey_emulator_controls() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let config = test_config(&dir, gaitcast::SourceSpec::Emulated { seed: 5 });
+    let server = gaitcast::RunningServer::start(config).expect("server");
+    let addr = server.addr;
+    let trained = wait_until(Duration::from_secs(25), || get(addr, "/api/status").json()["active_model_id"].is_string());
+    assert!(trained, "no first model after 25 s: {}", get(addr, "/api/status").text());
+    let mut ws = ws_connect(addr, "").expect("connect");
+    let _ = collect_for(&mut ws, Duration::from_millis(500));
+    let got = collect_for(&mut ws, Duration::from_secs(2));
+    assert_rate(got.frames.len(), 2.0, "emulated devices");
+    let with_pred = got.frames.iter().filter(|f| f.left.predicted_now[0].is_some() && f.right.predicted_now[0].is_some()).count();
+    assert!(with_pred * 10 >= got.frames.len() * 9, "{with_pred} of {} frames have predictions", got.frames.len());
+    let devices = get(addr, "/api/devices").json();
+    assert_eq!(devices.as_array().map(Vec::len), Some(4), "{devices}");
+    assert!(devices.as_array().into_iter().flatten().all(|d| d["state"] == "streaming"), "{devices}");
+
+    // Foot off the ground on the left shoe: its tared forces fall to about zero.
+    let r = post(addr, "/api/emulator", r#"{"faults": {"foot_off_ground": true}, "device": "left_shoe"}"#);
+    assert_eq!(r.status, 200, "{}", r.text());
+    let _ = collect_for(&mut ws, Duration::from_millis(300));
+    let got = collect_for(&mut ws, Duration::from_secs(1));
+    let off = got.frames.iter().filter(|f| f.left.foot_off_ground).count();
+    assert!(off * 10 >= got.frames.len() * 9, "{off} of {} frames off the ground", got.frames.len());
+    let refused = post(addr, "/api/emulator", r#"{"speed_mph": 9.0}"#);
+    assert_eq!(refused.status, 400, "{}", refused.text());
+    assert!(refused.json()["error"].as_str().unwrap_or("").contains("9"), "{}", refused.text());
+
+    // A session records the raw device frames too.
+    let id = post(addr, "/api/sessions", "{}").json()["id"].as_str().expect("id").to_string();
+    std::thread::sleep(Duration::from_millis(1000));
+    assert_eq!(post(addr, &format!("/api/sessions/{id}/stop"), "").status, 200);
+    let raw = std::fs::metadata(dir.path().join("recordings").join(&id).join("frames.bin")).map(|m| m.len()).unwrap_or(0);
+    assert!(raw > 4 * 50 * 20, "frames.bin has {raw} bytes for ~1 s of 4 devices");
+}
+
+#[test]
+fn a_model_trains_from_recorded_sessions_and_goes_live() {
+    let t = start_synthetic(false, |_| {});
+    let mut ws = ws_connect(t.addr(), "").expect("connect");
+    let id = post(t.addr(), "/api/sessions", r#"{"subject":"s02"}"#).json()["id"].as_str().expect("id").to_string();
+    // Tare while recording: the session's metadata gets the calibration too.
+    std::thread::sleep(Duration::from_millis(700));
+    assert_eq!(post(t.addr(), "/api/calibration/tare", "{}").status, 200);
+    std::thread::sleep(Duration::from_millis(5800));
+    assert_eq!(post(t.addr(), &format!("/api/sessions/{id}/stop"), "").status, 200);
+    let meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(t.recordings().join(&id).join("session.json")).expect("session.json")).expect("json");
+    assert!(meta["calibration"]["left"]["tare_taken_ms"].is_number(), "tare not in session.json: {}", meta["calibration"]);
+
+    let r = post(t.addr(), "/api/models", &format!(r#"{{"sessions": ["{id}"]}}"#));
+    assert_eq!(r.status, 202, "{}", r.text());
+    let job = r.json()["job_id"].as_str().expect("job id").to_string();
+    let mut model_id = None;
+    let end = std::time::Instant::now() + Duration::from_secs(20);
+    while model_id.is_none() && std::time::Instant::now() < end {
+        for m in collect_for(&mut ws, Duration::from_millis(200)).others {
+            if let ServerMsg::Train { progress, .. } = m {
+                assert_eq!(progress.job_id, job);
+                assert_eq!(progress.error, None, "training failed");
+                model_id = progress.model_id.or(model_id);
+            }
+        }
+    }
+    let model_id = model_id.expect("a train message naming the new model");
+    let models = get(t.addr(), "/api/models").json();
+    let row = models.as_array().and_then(|a| a.iter().find(|m| m["id"] == model_id.as_str())).cloned().expect("model listed");
+    assert_eq!(row["active"], true);
+    assert_eq!(row["sessions"][0], id.as_str());
+    assert_eq!(get(t.addr(), "/api/status").json()["active_model_id"], model_id.as_str());
+    let got = collect_for(&mut ws, Duration::from_millis(500));
+    assert!(got.frames.iter().any(|f| f.left.predicted_now[0].is_some()), "no predictions from the new model");
+    let again = post(t.addr(), &format!("/api/models/{model_id}/activate"), "");
+    assert_eq!(again.status, 200, "{}", again.text());
+}
+
+#[test]
+fn a_session_cut_by_a_crash_is_listed_as_interrupted_and_still_downloads() {
+    let t = start_synthetic(false, |_| {});
+    // A writer that never finishes (the process died mid-session): rows flushed so far stay.
+    let meta = gaitcast_recording::SessionMeta::new("crashed-1", 100.0, vec![gaitcast_wire::Leg::Left], "live");
+    let columns = vec!["t_s".to_string(), "seq".to_string(), "left_heel_counts".to_string()];
+    let mut writer = gaitcast_recording::SessionWriter::create(&t.recordings(), meta, columns, None).expect("writer");
+    for i in 0..30 {
+        writer.append_values(&[Some(f64::from(i) / 100.0), Some(f64::from(i)), Some(100.0)]).expect("row");
+    }
+    writer.flush().expect("flush");
+    std::mem::forget(writer);
+    let listed: Vec<SessionSummary> = serde_json::from_value(get(t.addr(), "/api/sessions").json()).expect("summaries");
+    let row = listed.iter().find(|s| s.id == "crashed-1").expect("listed");
+    assert_eq!(row.status, "interrupted");
+    assert_eq!(row.frames, 30);
+    let csv = get(t.addr(), "/api/sessions/crashed-1/download?format=csv");
+    assert_eq!(csv.status, 200, "{}", csv.text());
+    assert_eq!(csv.text().lines().count(), 31);
+}

@@ -1,8 +1,351 @@
-//! `gaitcast bench`.
+//! `gaitcast bench`: end-to-end latency from a frame's last byte written to a pty to the
+//! websocket message that carries it, p50/p99, for sets of 4 emulated devices on pty pairs
+//! and websocket clients.
+//!
+//! Each set of 4 devices (left/right IMU, left/right shoe) is served by its own in-process
+//! server reading the ptys through the devices crate's serial readers, exactly as hardware
+//! (`--devices FILE`), with a trained model running. A writer thread per set writes one
+//! frame per device every 10 ms (real protocol: COBS + CRC-16, hello every second) and
+//! notes when the last byte of each tick went out. The left shoe's `met_outer` count
+//! carries the tick number (mod 4000), so a client finds the write time of every frame it
+//! receives in `force_raw_counts[3]`. Clients are spread round-robin over the servers.
 
-#[derive(clap::Args, Default)]
-pub struct Args {}
+use std::io::Write;
+use std::net::TcpStream;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`gaitcast bench` is not built yet")
+use anyhow::Context;
+use gaitcast_devices::emulator::{FrameGenerator, GaitCondition};
+use gaitcast_devices::protocol::{encode_frame, standard_layout, DeviceKind, Frame, Hello, ImuRaw, Payload, ShoeRaw};
+use gaitcast_devices::sample::role_index;
+use gaitcast_devices::{AssembledFrame, DeviceConfig, DevicesConfig, WireFormat};
+use gaitcast_wire::{DeviceRole, ServerMsg};
+use serialport::{SerialPort, TTYPort};
+use tokio_tungstenite::tungstenite;
+
+use crate::config::{ServeConfig, SourceSpec};
+use crate::models::{ModelMeta, ModelStore, Trainer};
+use crate::server::RunningServer;
+
+/// The tick number rides in the left shoe's met_outer count, modulo this.
+const MARKER_MODULO: u64 = 4000;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Seconds measured per configuration (after 2 s of warm-up).
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// Websocket clients per configuration.
+    #[arg(long, default_value_t = 8)]
+    pub clients: usize,
+    /// Device counts to measure (multiples of 4), comma separated.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![4usize, 32])]
+    pub devices: Vec<usize>,
+    /// Websocket batch interval (ms); 0 = send each frame at once.
+    #[arg(long, default_value_t = 0)]
+    pub batch_ms: u64,
+}
+
+impl Default for Args {
+    fn default() -> Self {
+        Self { seconds: 10.0, clients: 8, devices: vec![4, 32], batch_ms: 0 }
+    }
+}
+
+/// Latency figures of one configuration (ms).
+#[derive(Debug, Clone)]
+pub struct BenchResult {
+    pub devices: usize,
+    pub clients: usize,
+    pub batch_ms: u64,
+    pub frames_written: u64,
+    pub frames_received: u64,
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub max_ms: f64,
+    /// Last byte written to the server's `sent_ms` (wall clock; the part before the socket).
+    pub server_p50_ms: f64,
+    pub server_p99_ms: f64,
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    crate::cmd_serve::init_logging_quiet();
+    anyhow::ensure!(args.seconds > 0.0 && args.seconds.is_finite(), "--seconds must be positive");
+    anyhow::ensure!(args.clients > 0, "--clients must be at least 1");
+    let work = std::env::temp_dir().join(format!("gaitcast-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&work).with_context(|| format!("cannot create {}", work.display()))?;
+    let result = (|| {
+        let models_dir = work.join("models");
+        println!("training the benchmark model from emulated walking ...");
+        prepare_model(&models_dir)?;
+        let mut results = Vec::new();
+        for &devices in &args.devices {
+            anyhow::ensure!(devices >= 4 && devices % 4 == 0, "--devices {devices}: give multiples of 4");
+            println!("measuring {devices} devices, {} clients, {:.0} s ...", args.clients, args.seconds);
+            results.push(measure(&work, &models_dir, devices / 4, &args)?);
+        }
+        print_table(&results);
+        Ok(())
+    })();
+    let _ = std::fs::remove_dir_all(&work);
+    result
+}
+
+/// Trains one model (as the server would at first start) into `dir`.
+fn prepare_model(dir: &Path) -> anyhow::Result<()> {
+    let trainer = crate::method_adapter::MethodTrainer;
+    let model = trainer.train_first(&|_, _| {})?;
+    let store = ModelStore::new(dir.to_path_buf(), None);
+    store.save(&*model, &ModelMeta { id: model.id(), created_ms: gaitcast_wire::now_ms(), sessions: Vec::new(), eval: None })?;
+    Ok(())
+}
+
+/// Write times of ticks, ns since `base`, indexed by tick mod [`MARKER_MODULO`].
+struct WriteLog {
+    base: Instant,
+    ns: Vec<AtomicU64>,
+    /// The same instants as wall-clock ms since the Unix epoch (f64 bits), to compare with
+    /// the server's `sent_ms`.
+    wall_ms: Vec<AtomicU64>,
+}
+
+/// Four pty pairs and the server reading them.
+struct DeviceSet {
+    masters: Vec<(DeviceRole, TTYPort, TTYPort)>,
+    server: RunningServer,
+}
+
+fn open_set(work: &Path, models_dir: &Path, index: usize, batch_ms: u64) -> anyhow::Result<DeviceSet> {
+    let mut masters = Vec::new();
+    let mut devices = Vec::new();
+    for role in DeviceRole::ALL {
+        let (master, slave) = TTYPort::pair().context("cannot open a pty pair")?;
+        let port = slave.name().context("pty slave has no name")?;
+        devices.push(DeviceConfig { role, port, baud: 115_200, format: WireFormat::Binary, text: None });
+        masters.push((role, master, slave));
+    }
+    let dir = work.join(format!("set{index}"));
+    std::fs::create_dir_all(&dir)?;
+    let devices_file = dir.join("devices.toml");
+    std::fs::write(&devices_file, DevicesConfig { device: devices }.to_toml()?)?;
+    let config = ServeConfig {
+        port: 0,
+        recordings_dir: dir.join("recordings"),
+        models_dir: Some(models_dir.to_path_buf()),
+        static_dir: dir.join("static"),
+        batch_ms,
+        first_model: false,
+        source: SourceSpec::DevicesFile(devices_file),
+        ..Default::default()
+    };
+    let server = RunningServer::start(config)?;
+    Ok(DeviceSet { masters, server })
+}
+
+/// One device frame of tick `k` for `role`.
+fn device_frame(role: DeviceRole, k: u64, frame: &AssembledFrame) -> Frame {
+    let kind = DeviceKind::of_role(role);
+    let payload = match role {
+        DeviceRole::LeftImu => Payload::Imu(ImuRaw::from_sample(&frame.left_imu.unwrap_or_default())),
+        DeviceRole::RightImu => Payload::Imu(ImuRaw::from_sample(&frame.right_imu.unwrap_or_default())),
+        DeviceRole::LeftShoe => {
+            let mut shoe = frame.left_shoe.unwrap_or_default();
+            shoe.counts[3] = (k % MARKER_MODULO) as f64;
+            Payload::Shoe(ShoeRaw::from_sample(&shoe))
+        }
+        DeviceRole::RightShoe => Payload::Shoe(ShoeRaw::from_sample(&frame.right_shoe.unwrap_or_default())),
+    };
+    Frame { kind, device_id: role_index(role) as u8, seq: k as u16, device_ms: 5_000 + (k * 10) as u32, payload }
+}
+
+fn hello_frame(role: DeviceRole, k: u64) -> Frame {
+    let kind = DeviceKind::of_role(role);
+    let hello = Hello { firmware: "gaitcast-bench 1.0.0".into(), channels: standard_layout(kind) };
+    Frame { kind, device_id: role_index(role) as u8, seq: k as u16, device_ms: 5_000 + (k * 10) as u32, payload: Payload::Hello(hello) }
+}
+
+/// Writes ticks at 100 Hz until `stop`; returns ticks written.
+fn write_ticks(masters: &mut [(DeviceRole, TTYPort, TTYPort)], log: &WriteLog, stop: &AtomicBool, seed: u64) -> anyhow::Result<u64> {
+    let start = Instant::now();
+    let mut signal = FrameGenerator::new(GaitCondition::default(), seed);
+    let mut bytes = Vec::with_capacity(256);
+    for k in 0u64.. {
+        if stop.load(Ordering::Relaxed) {
+            return Ok(k);
+        }
+        if let Some(wait) = (start + Duration::from_millis(k * 10)).checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        let frame = signal.next().context("emulated signal ended")?;
+        for (role, master, _slave) in masters.iter_mut() {
+            bytes.clear();
+            if k % 100 == 0 {
+                bytes.extend(encode_frame(&hello_frame(*role, k)));
+            }
+            bytes.extend(encode_frame(&device_frame(*role, k, &frame)));
+            master.write_all(&bytes).with_context(|| format!("writing to the {} pty", role.as_str()))?;
+        }
+        let ns = log.base.elapsed().as_nanos() as u64;
+        let slot = (k % MARKER_MODULO) as usize;
+        log.wall_ms[slot].store(gaitcast_wire::now_ms().to_bits(), Ordering::Release);
+        log.ns[slot].store(ns, Ordering::Release);
+    }
+    Ok(0)
+}
+
+/// Reads websocket messages until `stop`, recording latencies after `warm_up`.
+/// Latencies one client saw (ms): last byte written to message received, and to the
+/// server's `sent_ms` (the server-side part).
+#[derive(Default)]
+struct Latencies {
+    received_ms: Vec<f64>,
+    sent_ms: Vec<f64>,
+}
+
+fn client(addr: std::net::SocketAddr, logs: &[Arc<WriteLog>], set: usize, warm_up: Instant, stop: &AtomicBool, out: &Mutex<Latencies>) -> anyhow::Result<u64> {
+    let stream = TcpStream::connect(addr)?;
+    stream.set_read_timeout(Some(Duration::from_millis(500)))?;
+    stream.set_nodelay(true)?;
+    let (mut ws, _) = tungstenite::client(format!("ws://{addr}/ws"), stream).map_err(|e| anyhow::anyhow!("websocket handshake: {e}"))?;
+    let log = &logs[set];
+    let mut latencies = Latencies::default();
+    let mut received = 0;
+    while !stop.load(Ordering::Relaxed) {
+        let msg = match ws.read() {
+            Ok(tungstenite::Message::Text(t)) => t,
+            Ok(_) => continue,
+            Err(tungstenite::Error::Io(e)) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => continue,
+            Err(e) => return Err(anyhow::anyhow!("websocket read: {e}")),
+        };
+        let now_ns = log.base.elapsed().as_nanos() as u64;
+        let Ok(ServerMsg::Frames { frames, .. }) = serde_json::from_str::<ServerMsg>(&msg) else { continue };
+        if Instant::now() < warm_up {
+            continue;
+        }
+        for f in frames {
+            let Some(marker) = f.left.force_raw_counts[3] else { continue };
+            let slot = (marker as u64 % MARKER_MODULO) as usize;
+            let written_ns = log.ns[slot].load(Ordering::Acquire);
+            if written_ns > 0 && now_ns >= written_ns {
+                latencies.received_ms.push((now_ns - written_ns) as f64 / 1e6);
+                latencies.sent_ms.push(f.sent_ms - f64::from_bits(log.wall_ms[slot].load(Ordering::Acquire)));
+                received += 1;
+            }
+        }
+    }
+    if let Ok(mut all) = out.lock() {
+        all.received_ms.extend(latencies.received_ms);
+        all.sent_ms.extend(latencies.sent_ms);
+    }
+    Ok(received)
+}
+
+fn measure(work: &Path, models_dir: &Path, sets: usize, args: &Args) -> anyhow::Result<BenchResult> {
+    let mut device_sets = (0..sets).map(|i| open_set(work, models_dir, i, args.batch_ms)).collect::<anyhow::Result<Vec<_>>>()?;
+    let base = Instant::now();
+    let logs: Vec<Arc<WriteLog>> = (0..sets)
+        .map(|_| {
+            let zeros = || (0..MARKER_MODULO).map(|_| AtomicU64::new(0)).collect();
+            Arc::new(WriteLog { base, ns: zeros(), wall_ms: zeros() })
+        })
+        .collect();
+    let stop = Arc::new(AtomicBool::new(false));
+    let latencies = Arc::new(Mutex::new(Latencies::default()));
+    let warm_up = Instant::now() + Duration::from_secs(2);
+    let addrs: Vec<_> = device_sets.iter().map(|s| s.server.addr).collect();
+    let result = std::thread::scope(|scope| -> anyhow::Result<BenchResult> {
+        let writers: Vec<_> = device_sets
+            .iter_mut()
+            .enumerate()
+            .map(|(i, set)| {
+                let (log, stop) = (logs[i].clone(), stop.clone());
+                std::thread::Builder::new().name(format!("bench-writer-{i}")).spawn_scoped(scope, move || write_ticks(&mut set.masters, &log, &stop, 100 + i as u64))
+            })
+            .collect::<Result<_, _>>()?;
+        std::thread::sleep(Duration::from_millis(300));
+        let clients: Vec<_> = (0..args.clients)
+            .map(|c| {
+                let (set, addr) = (c % sets, addrs[c % sets]);
+                let (logs, stop, latencies) = (&logs, stop.clone(), latencies.clone());
+                std::thread::Builder::new().name(format!("bench-client-{c}")).spawn_scoped(scope, move || client(addr, logs, set, warm_up, &stop, &latencies))
+            })
+            .collect::<Result<_, _>>()?;
+        std::thread::sleep(Duration::from_secs_f64(2.0 + args.seconds));
+        stop.store(true, Ordering::Relaxed);
+        let mut written = 0;
+        for w in writers {
+            written += w.join().map_err(|_| anyhow::anyhow!("writer thread panicked"))??;
+        }
+        let mut received = 0;
+        for c in clients {
+            received += c.join().map_err(|_| anyhow::anyhow!("client thread panicked"))??;
+        }
+        let (mut all, mut server_side) = match latencies.lock() {
+            Ok(l) => (l.received_ms.clone(), l.sent_ms.clone()),
+            Err(_) => anyhow::bail!("a client thread panicked while reporting"),
+        };
+        anyhow::ensure!(!all.is_empty(), "no frame reached a client");
+        all.sort_by(f64::total_cmp);
+        server_side.sort_by(f64::total_cmp);
+        Ok(BenchResult {
+            devices: sets * 4,
+            clients: args.clients,
+            batch_ms: args.batch_ms,
+            frames_written: written,
+            frames_received: received,
+            p50_ms: percentile(&all, 0.50),
+            p99_ms: percentile(&all, 0.99),
+            max_ms: all.last().copied().unwrap_or(f64::NAN),
+            server_p50_ms: percentile(&server_side, 0.50),
+            server_p99_ms: percentile(&server_side, 0.99),
+        })
+    });
+    for set in device_sets {
+        set.server.stop();
+    }
+    result
+}
+
+/// Nearest-rank percentile of sorted values.
+pub fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let rank = (q * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+fn print_table(results: &[BenchResult]) {
+    println!();
+    println!("| devices | ws clients | batch ms | ticks written | frames received | p50 ms | p99 ms | max ms | to sent_ms p50 | to sent_ms p99 |");
+    println!("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
+    for r in results {
+        println!(
+            "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            r.devices, r.clients, r.batch_ms, r.frames_written, r.frames_received, r.p50_ms, r.p99_ms, r.max_ms, r.server_p50_ms, r.server_p99_ms
+        );
+    }
+    if let (Some(first), Some(last)) = (results.first(), results.last()) {
+        if results.len() > 1 && first.p99_ms > 0.0 {
+            println!("\np99 ratio {} devices / {} devices: {:.2}", last.devices, first.devices, last.p99_ms / first.p99_ms);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nearest_rank_percentiles() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(percentile(&v, 0.5), 50.0);
+        assert_eq!(percentile(&v, 0.99), 99.0);
+        assert_eq!(percentile(&v, 1.0), 100.0);
+        assert_eq!(percentile(&[3.0], 0.99), 3.0);
+        assert!(percentile(&[], 0.5).is_nan());
+    }
 }

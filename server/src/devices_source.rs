@@ -1,23 +1,184 @@
 //! Frame sources from the devices crate (gaitcast-devices): the in-process emulator and
 //! hardware from a devices file, adapted to [`crate::source::FrameSource`].
+//!
+//! The devices crate's hub runs one reader per device, clock sync and the frame assembler;
+//! a named adapter thread (`gaitcast-devices-adapter`) turns each [`AssembledFrame`] into a
+//! [`SourceFrame`] (sagittal angle, gyro and tilt by the devices crate's mounting convention),
+//! attaches the raw device frames received since the previous frame (for frames.bin), and
+//! offers it to the pipeline's bounded queue (dropped and counted when full).
 
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
-use gaitcast_method::Trial;
+use anyhow::Context;
+use gaitcast_devices::emulator::{generate_frames, EmulatorControl, GaitCondition};
+use gaitcast_devices::hub::{spawn_devices, DeviceHub, DeviceSource, HubConfig};
+use gaitcast_devices::reader::RawFrame;
+use gaitcast_devices::{frontal_tilt_deg, sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame, DevicesConfig, ImuSample, ShoeSample};
+use gaitcast_method::{Channel, Trial};
+use gaitcast_wire::{DeviceHealth, EmulatorRequest, SHOE_SENSORS};
 
-use crate::source::StartedSource;
+use crate::source::{FrameSource, ImuInput, LegInput, RawDeviceFrame, SourceError, SourceFrame, StartedSource, SOURCE_QUEUE_FRAMES};
 
-/// Starts emulated devices in-process.
+/// Raw device frames buffered between the readers and the adapter (4 devices x ~2.5 s).
+const RAW_CAPACITY: usize = 1024;
+
+/// The devices crate's hub as a [`FrameSource`].
+struct DevicesFrameSource {
+    description: String,
+    hub: Mutex<DeviceHub>,
+    control: Option<EmulatorControl>,
+    stop: Arc<AtomicBool>,
+    /// Frames the pipeline queue could not take.
+    dropped: Arc<AtomicU64>,
+}
+
+impl FrameSource for DevicesFrameSource {
+    fn describe(&self) -> String {
+        self.description.clone()
+    }
+    fn health(&self) -> Vec<DeviceHealth> {
+        self.hub.lock().map(|h| h.health()).unwrap_or_default()
+    }
+    fn control(&self, request: &EmulatorRequest) -> Result<(), SourceError> {
+        let control = self.control.as_ref().ok_or_else(|| SourceError::NotEmulated(self.description.clone()))?;
+        control.apply(request).map(|_| ()).map_err(|e| SourceError::Refused(e.to_string()))
+    }
+    fn stop(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Ok(mut hub) = self.hub.lock() {
+            hub.stop();
+        }
+        let dropped = self.dropped.load(Ordering::Relaxed);
+        if dropped > 0 {
+            tracing::warn!(dropped, "frames the pipeline did not take in time");
+        }
+    }
+}
+
+/// Starts emulated devices in-process (they speak the real protocol to the real readers).
 pub fn start_emulated(seed: u64) -> anyhow::Result<StartedSource> {
-    anyhow::bail!("emulated devices (seed {seed}) need the gaitcast-devices emulator, which this build does not have yet")
+    start(DeviceSource::emulated_in_process(seed), "emulator".into())
 }
 
-/// Starts the hardware devices named in `path`.
+/// Starts the hardware devices named in the devices file `path`.
 pub fn start_hardware(path: &Path) -> anyhow::Result<StartedSource> {
-    anyhow::bail!("hardware devices from {} need the gaitcast-devices readers, which this build does not have yet", path.display())
+    let config = DevicesConfig::load(path).with_context(|| format!("devices file {}", path.display()))?;
+    start(DeviceSource::Devices(config), format!("devices:{}", path.display()))
 }
 
-/// Trials (one per leg) of emulated level walking, for a first model.
+fn start(source: DeviceSource, description: String) -> anyhow::Result<StartedSource> {
+    let mut config = HubConfig::new(source);
+    config.raw_capacity = Some(RAW_CAPACITY);
+    let mut hub = spawn_devices(config).with_context(|| format!("could not start {description}"))?;
+    let frames = hub.take_frames().context("device hub gave no frame stream")?;
+    let raw = hub.take_raw_frames();
+    let control = hub.emulator();
+    let stop = Arc::new(AtomicBool::new(false));
+    let dropped = Arc::new(AtomicU64::new(0));
+    let (tx, rx) = std::sync::mpsc::sync_channel(SOURCE_QUEUE_FRAMES);
+    let (thread_stop, thread_dropped) = (stop.clone(), dropped.clone());
+    std::thread::Builder::new()
+        .name("gaitcast-devices-adapter".into())
+        .spawn(move || adapt(&frames, raw.as_ref(), &tx, &thread_stop, &thread_dropped))
+        .context("could not start the devices adapter thread")?;
+    let handle = Arc::new(DevicesFrameSource { description, hub: Mutex::new(hub), control, stop, dropped });
+    Ok(StartedSource { handle, frames: rx })
+}
+
+fn adapt(frames: &Receiver<AssembledFrame>, raw: Option<&Receiver<RawFrame>>, tx: &SyncSender<SourceFrame>, stop: &AtomicBool, dropped: &AtomicU64) {
+    while !stop.load(Ordering::Relaxed) {
+        let frame = match frames.recv_timeout(Duration::from_millis(100)) {
+            Ok(f) => f,
+            Err(RecvTimeoutError::Timeout) => continue,
+            Err(RecvTimeoutError::Disconnected) => return,
+        };
+        let mut source_frame = to_source_frame(&frame);
+        if let Some(raw) = raw {
+            source_frame.raw.extend(raw.try_iter().map(|r| RawDeviceFrame { host_time_us: r.host_time_us, role: r.role, bytes: r.bytes }));
+        }
+        match tx.try_send(source_frame) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_)) => {
+                dropped.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(TrySendError::Disconnected(_)) => return,
+        }
+    }
+}
+
+fn imu_input(imu: &ImuSample) -> ImuInput {
+    ImuInput {
+        angle_deg: sagittal_angle_deg(imu),
+        sag_gyro_dps: sagittal_gyro_dps(imu),
+        tilt_frontal_deg: frontal_tilt_deg(imu),
+        gyro_dps: imu.gyro_dps,
+        acc_ms2: imu.acc_ms2,
+    }
+}
+
+fn leg_input(imu: Option<&ImuSample>, shoe: Option<&ShoeSample>) -> LegInput {
+    LegInput { imu: imu.map(imu_input), shoe_raw_counts: shoe.map(|s| s.counts) }
+}
+
+/// The pipeline's view of one assembled frame.
+pub fn to_source_frame(frame: &AssembledFrame) -> SourceFrame {
+    SourceFrame {
+        seq: frame.seq,
+        t_host_ms: frame.t_host_ms,
+        legs: [
+            leg_input(frame.left_imu.as_ref(), frame.left_shoe.as_ref()),
+            leg_input(frame.right_imu.as_ref(), frame.right_shoe.as_ref()),
+        ],
+        raw: Vec::new(),
+    }
+}
+
+/// Trials (one per leg) of `minutes` of emulated level walking, for a first model: observed
+/// `shank_angle_deg`, `shank_sag_gyro_dps`; controlled the four `<sensor>_counts`; gaps NaN.
 pub fn emulated_trials(minutes: f64, seed: u64) -> anyhow::Result<Vec<Trial>> {
-    anyhow::bail!("emulated walking ({minutes} min, seed {seed}) needs the gaitcast-devices emulator, which this build does not have yet")
+    let frames: Vec<SourceFrame> = generate_frames(GaitCondition::default(), minutes, seed).map(|f| to_source_frame(&f)).collect();
+    anyhow::ensure!(!frames.is_empty(), "the emulator generated no frames for {minutes} min");
+    Ok([0usize, 1].iter().map(|&leg| trial_of(&frames, leg, &format!("emulated-seed{seed}:{}", ["left", "right"][leg]))).collect())
+}
+
+fn trial_of(frames: &[SourceFrame], leg: usize, name: &str) -> Trial {
+    let imu = |f: fn(&ImuInput) -> f64| frames.iter().map(|fr| fr.legs[leg].imu.as_ref().map_or(f64::NAN, f)).collect();
+    let force = |s: usize| frames.iter().map(|fr| fr.legs[leg].shoe_raw_counts.map_or(f64::NAN, |c| c[s])).collect();
+    Trial {
+        name: name.to_string(),
+        sample_rate_hz: 100.0,
+        imu_raw: Vec::new(),
+        observed: vec![
+            Channel { name: "shank_angle_deg".into(), values: imu(|m| m.angle_deg) },
+            Channel { name: "shank_sag_gyro_dps".into(), values: imu(|m| m.sag_gyro_dps) },
+        ],
+        controlled: SHOE_SENSORS.iter().enumerate().map(|(s, n)| Channel { name: format!("{n}_counts"), values: force(s) }).collect(),
+        heel_index: Some(0),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn emulated_trials_have_both_legs_and_real_signal() {
+        let trials = emulated_trials(0.2, 3).expect("trials");
+        assert_eq!(trials.len(), 2);
+        for t in &trials {
+            t.validate().expect("valid trial");
+            assert_eq!(t.len(), 1200);
+            let heel = &t.controlled[0].values;
+            let max = heel.iter().copied().filter(|v| v.is_finite()).fold(f64::MIN, f64::max);
+            let min = heel.iter().copied().filter(|v| v.is_finite()).fold(f64::MAX, f64::min);
+            assert!(max - min > 200.0, "heel force barely moves: {min}..{max}");
+            let angle = &t.observed[0].values;
+            let span = angle.iter().copied().fold(f64::MIN, f64::max) - angle.iter().copied().fold(f64::MAX, f64::min);
+            assert!(span > 10.0, "shank angle span {span} deg");
+        }
+    }
 }

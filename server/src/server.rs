@@ -138,6 +138,13 @@ pub async fn serve_with_trainer(config: ServeConfig, trainer: Option<Arc<dyn Tra
     tokio::spawn(health_ticker(state.clone()));
     let (shutdown_tx, shutdown_rx) = oneshot::channel::<()>();
     let app = router(state.clone());
+    // TCP_NODELAY on every accepted socket: with Nagle's algorithm a small websocket message
+    // that follows another unacknowledged one waits for the client's delayed ACK (~40 ms).
+    let listener = axum::serve::ListenerExt::tap_io(listener, |tcp: &mut tokio::net::TcpStream| {
+        if let Err(e) = tcp.set_nodelay(true) {
+            tracing::warn!(error = %e, "could not set TCP_NODELAY on a connection");
+        }
+    });
     let serve_task = tokio::spawn(async move {
         axum::serve(listener, app)
             .with_graceful_shutdown(async move {
