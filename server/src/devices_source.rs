@@ -2,14 +2,14 @@
 //! hardware from a devices file, adapted to [`crate::source::FrameSource`].
 //!
 //! The devices crate's hub runs one reader per device, clock sync and the frame assembler;
-//! a named adapter thread (`gaitcast-devices-adapter`) turns each [`AssembledFrame`] into a
-//! [`SourceFrame`] (sagittal angle, gyro and tilt by the devices crate's mounting convention),
-//! attaches the raw device frames received since the previous frame (for frames.bin), and
-//! offers it to the pipeline's bounded queue (dropped and counted when full).
+//! the pipeline thread pulls each [`AssembledFrame`] from the hub's bounded queue (the hub
+//! drops and counts frames when it is full) and turns it into a [`SourceFrame`] (sagittal
+//! angle, gyro and tilt by the devices crate's mounting convention) with the raw device frames
+//! received since the previous frame (for frames.bin).
 
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -21,10 +21,12 @@ use gaitcast_devices::{frontal_tilt_deg, sagittal_angle_deg, sagittal_gyro_dps, 
 use gaitcast_method::{Channel, Trial};
 use gaitcast_wire::{DeviceHealth, EmulatorRequest, SHOE_SENSORS};
 
-use crate::source::{FrameSource, ImuInput, LegInput, RawDeviceFrame, SourceError, SourceFrame, StartedSource, SOURCE_QUEUE_FRAMES};
+use crate::source::{FrameReceiver, FrameSource, ImuInput, LegInput, RawDeviceFrame, SourceError, SourceFrame, StartedSource};
 
-/// Raw device frames buffered between the readers and the adapter (4 devices x ~2.5 s).
+/// Raw device frames buffered between the readers and the pipeline (4 devices x ~2.5 s).
 const RAW_CAPACITY: usize = 1024;
+/// Assembled frames buffered between the assembler and the pipeline (2.5 s).
+const FRAME_CAPACITY: usize = 256;
 
 /// The devices crate's hub as a [`FrameSource`].
 struct DevicesFrameSource {
@@ -32,8 +34,6 @@ struct DevicesFrameSource {
     hub: Mutex<DeviceHub>,
     control: Option<EmulatorControl>,
     stop: Arc<AtomicBool>,
-    /// Frames the pipeline queue could not take.
-    dropped: Arc<AtomicU64>,
 }
 
 impl FrameSource for DevicesFrameSource {
@@ -50,11 +50,11 @@ impl FrameSource for DevicesFrameSource {
     fn stop(&self) {
         self.stop.store(true, Ordering::Relaxed);
         if let Ok(mut hub) = self.hub.lock() {
+            let dropped = hub.counters().frames_dropped.load(Ordering::Relaxed);
+            if dropped > 0 {
+                tracing::warn!(dropped, "assembled frames the pipeline did not take in time");
+            }
             hub.stop();
-        }
-        let dropped = self.dropped.load(Ordering::Relaxed);
-        if dropped > 0 {
-            tracing::warn!(dropped, "frames the pipeline did not take in time");
         }
     }
 }
@@ -73,40 +73,36 @@ pub fn start_hardware(path: &Path) -> anyhow::Result<StartedSource> {
 fn start(source: DeviceSource, description: String) -> anyhow::Result<StartedSource> {
     let mut config = HubConfig::new(source);
     config.raw_capacity = Some(RAW_CAPACITY);
+    config.frame_capacity = FRAME_CAPACITY;
     let mut hub = spawn_devices(config).with_context(|| format!("could not start {description}"))?;
     let frames = hub.take_frames().context("device hub gave no frame stream")?;
     let raw = hub.take_raw_frames();
     let control = hub.emulator();
     let stop = Arc::new(AtomicBool::new(false));
-    let dropped = Arc::new(AtomicU64::new(0));
-    let (tx, rx) = std::sync::mpsc::sync_channel(SOURCE_QUEUE_FRAMES);
-    let (thread_stop, thread_dropped) = (stop.clone(), dropped.clone());
-    std::thread::Builder::new()
-        .name("gaitcast-devices-adapter".into())
-        .spawn(move || adapt(&frames, raw.as_ref(), &tx, &thread_stop, &thread_dropped))
-        .context("could not start the devices adapter thread")?;
-    let handle = Arc::new(DevicesFrameSource { description, hub: Mutex::new(hub), control, stop, dropped });
-    Ok(StartedSource { handle, frames: rx })
+    let receiver = DevicesReceiver { frames, raw, stop: stop.clone() };
+    let handle = Arc::new(DevicesFrameSource { description, hub: Mutex::new(hub), control, stop });
+    Ok(StartedSource { handle, frames: Box::new(receiver) })
 }
 
-fn adapt(frames: &Receiver<AssembledFrame>, raw: Option<&Receiver<RawFrame>>, tx: &SyncSender<SourceFrame>, stop: &AtomicBool, dropped: &AtomicU64) {
-    while !stop.load(Ordering::Relaxed) {
-        let frame = match frames.recv_timeout(Duration::from_millis(100)) {
-            Ok(f) => f,
-            Err(RecvTimeoutError::Timeout) => continue,
-            Err(RecvTimeoutError::Disconnected) => return,
-        };
+/// Pulls assembled frames (and the raw device frames that came with them) on the pipeline
+/// thread. When the pipeline falls behind, the devices hub drops and counts frames.
+struct DevicesReceiver {
+    frames: Receiver<AssembledFrame>,
+    raw: Option<Receiver<RawFrame>>,
+    stop: Arc<AtomicBool>,
+}
+
+impl FrameReceiver for DevicesReceiver {
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<SourceFrame, RecvTimeoutError> {
+        if self.stop.load(Ordering::Relaxed) {
+            return Err(RecvTimeoutError::Disconnected);
+        }
+        let frame = self.frames.recv_timeout(timeout)?;
         let mut source_frame = to_source_frame(&frame);
-        if let Some(raw) = raw {
+        if let Some(raw) = &self.raw {
             source_frame.raw.extend(raw.try_iter().map(|r| RawDeviceFrame { host_time_us: r.host_time_us, role: r.role, bytes: r.bytes }));
         }
-        match tx.try_send(source_frame) {
-            Ok(()) => {}
-            Err(TrySendError::Full(_)) => {
-                dropped.fetch_add(1, Ordering::Relaxed);
-            }
-            Err(TrySendError::Disconnected(_)) => return,
-        }
+        Ok(source_frame)
     }
 }
 

@@ -5,7 +5,7 @@
 //! oldest per client, the recorder queue drops and counts when full.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::sync::mpsc::RecvTimeoutError;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -16,7 +16,7 @@ use crate::hub::Hub;
 use crate::models::ModelStore;
 use crate::predictor::{controlled_slots, observed_inputs, observed_vector, to_slots, LegEstimator, ObservedInput};
 use crate::recorder::{RecordRow, Recorder};
-use crate::source::{LegInput, SourceFrame};
+use crate::source::{FrameReceiver, LegInput, SourceFrame};
 
 /// A foot whose tared sensors all read below this is judged off the ground (counts, of 4095).
 pub const OFF_GROUND_COUNTS: f64 = 40.0;
@@ -82,14 +82,14 @@ impl Predictors {
 
 /// Starts the pipeline thread. It ends when the source disconnects or `stop` is set.
 pub fn spawn(
-    frames: Receiver<SourceFrame>,
+    mut frames: Box<dyn FrameReceiver>,
     deps: PipelineDeps,
     stop: Arc<AtomicBool>,
 ) -> std::io::Result<std::thread::JoinHandle<()>> {
-    std::thread::Builder::new().name("gaitcast-pipeline".into()).spawn(move || run(&frames, &deps, &stop))
+    std::thread::Builder::new().name("gaitcast-pipeline".into()).spawn(move || run(&mut *frames, &deps, &stop))
 }
 
-fn run(frames: &Receiver<SourceFrame>, deps: &PipelineDeps, stop: &AtomicBool) {
+fn run(frames: &mut dyn FrameReceiver, deps: &PipelineDeps, stop: &AtomicBool) {
     let mut predictors = Predictors { generation: u64::MAX, legs: None };
     while !stop.load(Ordering::Relaxed) {
         let source_frame = match frames.recv_timeout(Duration::from_millis(100)) {

@@ -2,8 +2,9 @@
 //! pipeline, so the pipeline, hub and recorder do not depend on how frames are produced
 //! (in-process emulator, hardware from a devices file, or a test source).
 
-use std::sync::mpsc::{Receiver, SyncSender};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender};
 use std::sync::Arc;
+use std::time::Duration;
 
 use gaitcast_wire::{DeviceHealth, DeviceRole, EmulatorRequest};
 
@@ -76,10 +77,23 @@ pub trait FrameSource: Send + Sync {
     fn stop(&self);
 }
 
+/// The pipeline's end of a source: it pulls frames on the pipeline thread, so a source can
+/// convert its own frames there without an extra thread hop.
+pub trait FrameReceiver: Send {
+    /// The next frame, waiting at most `timeout`.
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<SourceFrame, RecvTimeoutError>;
+}
+
+impl FrameReceiver for Receiver<SourceFrame> {
+    fn recv_timeout(&mut self, timeout: Duration) -> Result<SourceFrame, RecvTimeoutError> {
+        Receiver::recv_timeout(self, timeout)
+    }
+}
+
 /// A started source: its handle and the bounded frame queue it fills.
 pub struct StartedSource {
     pub handle: Arc<dyn FrameSource>,
-    pub frames: Receiver<SourceFrame>,
+    pub frames: Box<dyn FrameReceiver>,
 }
 
 /// Starts a custom source given the sending half of the bounded frame queue.
@@ -90,5 +104,5 @@ pub type SourceFactory =
 pub fn start_custom(factory: &SourceFactory) -> anyhow::Result<StartedSource> {
     let (tx, frames) = std::sync::mpsc::sync_channel(SOURCE_QUEUE_FRAMES);
     let handle = factory(tx)?;
-    Ok(StartedSource { handle, frames })
+    Ok(StartedSource { handle, frames: Box::new(frames) })
 }
