@@ -173,21 +173,11 @@ impl Estimator for BipEstimator {
         let hs_aid = (heel_strike && self.aid != PhaseAid::None && self.model.config.fuse_heel_strike)
             .then(|| (self.model.clock.detector_phase, self.model.clock.detector_phase_sd.max(0.01)));
         if let Some(s) = self.state.as_mut() {
-            for (z, sd) in aid.into_iter().chain(hs_aid) {
-                let phi = s.mean[0];
-                let innov = wrap_diff(z, phi);
-                let var = s.cov[0] + sd * sd;
-                if innov.abs() <= self.model.config.tracker.gate_sd * var.sqrt() {
-                    let o = [ObsRow { offset: 0, row: &[], value: phi + innov, noise_var: sd * sd, phase_coef: 1.0, predicted: Some(phi) }];
-                    s.update(&o);
-                    s.mean[0] = wrap01(s.mean[0]);
-                }
-            }
             let phase = s.mean[0];
             self.model.basis.row_into(phase, &mut self.row);
             self.model.basis.d_row_into(phase, &mut self.drow);
-            let n_obs = self.model.observed_names.len().min(16);
-            let mut obs: [ObsRow<'_>; 16] = [ObsRow { offset: 0, row: &self.row, value: f64::NAN, noise_var: 1.0, phase_coef: 0.0, predicted: None }; 16];
+            let n_obs = self.model.observed_names.len().min(14);
+            let mut obs: [ObsRow<'_>; 16] = [ObsRow { offset: 0, row: &[], value: f64::NAN, noise_var: 1.0, phase_coef: 0.0, predicted: None }; 16];
             for (d, o) in obs.iter_mut().enumerate().take(n_obs) {
                 let off = 2 + d * b;
                 let w = &s.mean[off..off + b];
@@ -200,7 +190,16 @@ impl Estimator for BipEstimator {
                     predicted: Some(linalg::dot(&self.row, w)),
                 };
             }
-            s.update(&obs[..n_obs]);
+            // direct phase measurements (gated on their innovation), in the same update
+            let mut k = n_obs;
+            for (z, sd) in aid.into_iter().chain(hs_aid) {
+                let innov = wrap_diff(z, phase);
+                if innov.abs() <= self.model.config.tracker.gate_sd * (s.cov[0] + sd * sd).sqrt() {
+                    obs[k] = ObsRow { offset: 0, row: &[], value: phase + innov, noise_var: sd * sd, phase_coef: 1.0, predicted: Some(phase) };
+                    k += 1;
+                }
+            }
+            s.update(&obs[..k]);
             s.mean[0] = wrap01(s.mean[0]);
             s.mean[1] = s.mean[1].clamp(MIN_RATE_HZ, MAX_RATE_HZ);
         }

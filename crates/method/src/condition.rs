@@ -124,23 +124,30 @@ impl Belief {
                 self.mean[i] += self.p[j * n + i] * a;
             }
         }
-        // U = P L^-T : row i of U solves L u_i = P_i (P_i = row i of P, length m).
+        // U = P L^-T (row i of U solves L u_i = P_i), stored column-major: u[j*n + i].
         self.u.resize(n * m, 0.0);
-        let u = &mut self.u;
+        let mut tmp = [0.0f64; 32];
         for i in 0..n {
-            let ui = &mut u[i * m..(i + 1) * m];
             for j in 0..m {
-                ui[j] = self.p[j * n + i];
+                tmp[j] = self.p[j * n + i];
             }
-            linalg::forward_subst(&self.s, m, ui);
+            linalg::forward_subst(&self.s, m, &mut tmp[..m]);
+            for j in 0..m {
+                self.u[j * n + i] = tmp[j];
+            }
         }
-        for i in 0..n {
-            let ui = &u[i * m..(i + 1) * m];
-            for jj in i..n {
-                let d = linalg::dot(ui, &u[jj * m..(jj + 1) * m]);
-                self.cov[i * n + jj] -= d;
-                if jj != i {
-                    self.cov[jj * n + i] = self.cov[i * n + jj];
+        // Sigma -= U U^T as m rank-1 downdates over contiguous rows (vectorises); the products
+        // u_i u_k and u_k u_i are bitwise equal, so the result stays exactly symmetric.
+        for j in 0..m {
+            let col = &self.u[j * n..(j + 1) * n];
+            for i in 0..n {
+                let ui = col[i];
+                if ui == 0.0 {
+                    continue;
+                }
+                let row = &mut self.cov[i * n..(i + 1) * n];
+                for (c, &uk) in row.iter_mut().zip(col) {
+                    *c -= ui * uk;
                 }
             }
         }
