@@ -24,6 +24,7 @@ pub use sample::{
 };
 pub mod emulator;
 pub mod hub;
+pub mod probe;
 pub mod reader;
 
 pub use emulator::{generate_frames, EmulatorControl, EmulatorState, GaitCondition};
