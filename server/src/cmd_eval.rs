@@ -130,3 +130,17 @@ fn print_table(out: &gaitcast_eval::EvalOutput) {
         r.phase.heel_strike_mean_pct, r.phase.heel_strike_sd_pct, r.phase.push_off_mean_pct, r.phase.push_off_sd_pct
     );
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn method_lists_parse_and_unknown_names_are_named() {
+        let m = parse_methods("cip, mean,bip").expect("valid list");
+        assert_eq!(m, vec![PhaseMethod::Cip, PhaseMethod::Mean, PhaseMethod::Bip]);
+        let err = parse_methods("cip,kalman").expect_err("unknown").to_string();
+        assert!(err.contains("kalman"), "{err}");
+        assert!(parse_methods(" , ").is_err());
+    }
+}

@@ -79,8 +79,8 @@ pub fn plot_step(tr: &Trace, names: &[String], path: &Path) -> Result<(), EvalEr
     let (lo, hi) = (a.saturating_sub(margin), (b + margin).min(tr.phase.len().saturating_sub(1)));
     let fs = tr.sample_rate_hz;
     let h = tr.horizon_samples;
-    let panel_h = 260u32;
-    let root = BitMapBackend::new(path, (900, panel_h * names.len().max(1) as u32)).into_drawing_area();
+    let panel_h = 230u32;
+    let root = BitMapBackend::new(path, (760, panel_h * names.len().max(1) as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(perr(path))?;
     let panels = root.split_evenly((names.len().max(1), 1));
     for (c, (name, area)) in names.iter().zip(panels.iter()).enumerate() {
@@ -166,7 +166,7 @@ pub fn plot_limit_cycle(tr: &Trace, path: &Path) -> Result<(), EvalError> {
         _ => (0, tr.angle.len().saturating_sub(1)),
     };
     let pts: Vec<(f64, f64, f64)> = (a..=b).map(|k| (tr.angle[k], tr.velocity[k], tr.phase[k])).filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite()).collect();
-    let root = BitMapBackend::new(path, (800, 700)).into_drawing_area();
+    let root = BitMapBackend::new(path, (600, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(perr(path))?;
     let xr = finite_range(pts.iter().map(|p| p.0));
     let yr = finite_range(pts.iter().map(|p| p.1));
@@ -182,10 +182,10 @@ pub fn plot_phase_surface(model: &Model, tr: &Trace, path: &Path) -> Result<(), 
     let xr = finite_range(tr.angle.iter().copied());
     let yr = finite_range(tr.velocity.iter().copied());
     let (xr, yr) = ((xr.0 - 0.2 * (xr.1 - xr.0), xr.1 + 0.2 * (xr.1 - xr.0)), (yr.0 - 0.2 * (yr.1 - yr.0), yr.1 + 0.2 * (yr.1 - yr.0)));
-    let root = BitMapBackend::new(path, (800, 700)).into_drawing_area();
+    let root = BitMapBackend::new(path, (600, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(perr(path))?;
     let mut chart = portrait_chart(&root, "Phase Projection surface: phase over the tibia phase plane", xr, yr, path)?;
-    let n = 120usize;
+    let n = 90usize;
     let (dx, dy) = ((xr.1 - xr.0) / n as f64, (yr.1 - yr.0) / n as f64);
     let cells = (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).filter_map(|(i, j)| {
         let (x, y) = (xr.0 + (i as f64 + 0.5) * dx, yr.0 + (j as f64 + 0.5) * dy);

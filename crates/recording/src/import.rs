@@ -12,7 +12,7 @@ use serde::Deserialize;
 
 use crate::error::{io_at, RecordingError, Result};
 use crate::meta::{sanitize_id, session_dir, SessionMeta};
-use crate::orientation_fallback::{acc_inclination_deg, complementary_angle_deg, DEFAULT_TAU_S};
+use crate::orientation_fallback::{shank_angle_deg, TAU_SECS};
 use crate::writer::{Cell, SessionWriter};
 
 /// Three sensor-axis columns and a scale to the gaitcast unit.
@@ -243,7 +243,8 @@ fn read_table(path: &Path, needed: &[&str]) -> Result<Table> {
 
 /// Import one CSV file with `map` into a new session folder under `out_root`, named after the
 /// file stem. Returns the folder. Writes `t_s`, `seq`, `{leg}_shank_angle_deg` (estimated from
-/// gyro and accelerometer by a complementary filter, see [`crate::orientation_fallback`]),
+/// gyro and accelerometer by the method library's complementary filter, see
+/// [`crate::orientation_fallback`]),
 /// `{leg}_shank_sag_gyro_dps`, raw `{leg}_gyro_*_dps`, `{leg}_acc_*_ms2` and
 /// `{leg}_{sensor}_counts`.
 pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathBuf> {
@@ -290,8 +291,7 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
     let long = &acc[axis_index(&map.sagittal.acc_long_axis)];
     let ap = &acc[axis_index(&map.sagittal.acc_ap_axis)];
     let ap_sign = map.sagittal.acc_ap_sign.get(leg);
-    let incl: Vec<f64> = long.iter().zip(ap).map(|(&l, &p)| acc_inclination_deg(l, p, ap_sign)).collect();
-    let angle = complementary_angle_deg(&sag, &incl, map.sample_rate_hz, DEFAULT_TAU_S);
+    let angle = shank_angle_deg(&sag, long, ap, ap_sign, map.sample_rate_hz);
 
     let mut forces: Vec<(&str, &[f64])> = Vec::new();
     for sensor in SHOE_SENSORS {
@@ -319,7 +319,7 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
         speed_mph: map.speed_mph,
         grade_pct: map.grade_pct,
         notes: format!(
-            "imported from {}{}; shank angle estimated (complementary filter, tau {DEFAULT_TAU_S} s)",
+            "imported from {}{}; shank angle estimated (complementary filter, tau {TAU_SECS} s)",
             csv_path.display(),
             if map.description.is_empty() { String::new() } else { format!(" ({})", map.description) }
         ),

@@ -1,53 +1,32 @@
 //! Sagittal shank angle from gyro and accelerometer when a recording has no fused angle.
 //!
 //! Used by the import (which writes the estimate as `{leg}_shank_angle_deg`) and by
-//! [`crate::Recording::trial`] for recordings without an angle column. A causal complementary
-//! filter (Mahony-style first-order fusion): the gyro integrates the sagittal rate and the
-//! accelerometer's inclination pulls the integral back with time constant `tau_s`, so gyro
-//! drift cannot accumulate while walking.
+//! [`crate::Recording::trial`] for recordings without an angle column. The filter itself is
+//! the method library's causal complementary filter
+//! ([`gaitcast_method::orientation::sagittal_angle_deg`]): the gyro integrates the sagittal
+//! rate and the accelerometer's inclination pulls the integral back with time constant
+//! [`TAU_SECS`], so gyro drift cannot accumulate while walking.
 
+use gaitcast_method::orientation::{accel_tilt_deg, sagittal_angle_deg, ComplementaryFilter};
 use gaitcast_wire::Leg;
 
 use crate::Recording;
 
-/// Time constant of the accelerometer correction (s). Longer than a stride (~1.1 s) so the
-/// swing-phase linear accelerations average out, short enough to remove gyro bias drift.
-pub const DEFAULT_TAU_S: f64 = 2.0;
+/// Time constant of the accelerometer correction (s), the value the method library uses
+/// for data without a fused angle (`gaitcast_method::with_estimated_angle`).
+pub const TAU_SECS: f64 = 1.0;
 
-/// Inclination of the shank in the sagittal plane from the accelerometer (deg):
-/// `atan2(ap_sign * acc_ap, acc_long)`, 0 when the shank is vertical and at rest.
-/// `acc_long_ms2`: along the shank (+g at rest); `acc_ap_ms2`: antero-posterior axis.
-pub fn acc_inclination_deg(acc_long_ms2: f64, acc_ap_ms2: f64, ap_sign: f64) -> f64 {
-    (ap_sign * acc_ap_ms2).atan2(acc_long_ms2).to_degrees()
-}
-
-/// Complementary filter, one sample at a time (all slices the same length `n`; output deg).
-///
-/// `theta_k = a (theta_{k-1} + omega_k dt) + (1 - a) theta_acc_k`, with `a = tau/(tau + dt)`.
-/// Starts at the first valid accelerometer inclination. `NaN` inputs hold the previous angle
-/// (gyro gap) or skip the correction (accelerometer gap); the output is `NaN` until the first
-/// valid inclination.
-pub fn complementary_angle_deg(gyro_sag_dps: &[f64], incl_deg: &[f64], sample_rate_hz: f64, tau_s: f64) -> Vec<f64> {
-    let dt = 1.0 / sample_rate_hz;
-    let a = tau_s / (tau_s + dt);
-    let mut out = Vec::with_capacity(gyro_sag_dps.len());
-    let mut theta = f64::NAN;
-    for (&w, &acc) in gyro_sag_dps.iter().zip(incl_deg) {
-        if theta.is_nan() {
-            theta = acc;
-        } else {
-            let predicted = if w.is_finite() { theta + w * dt } else { theta };
-            theta = if acc.is_finite() { a * predicted + (1.0 - a) * acc } else { predicted };
-        }
-        out.push(theta);
-    }
-    out
+/// Shank angle (deg) from the sagittal gyro (deg/s), the accelerometer axis along the shank
+/// and the antero-posterior axis (m/s^2); `ap_sign` orients the inclination like the gyro.
+/// Output has the input length; NaN where an input is a gap.
+pub fn shank_angle_deg(gyro_sag_dps: &[f64], acc_long_ms2: &[f64], acc_ap_ms2: &[f64], ap_sign: f64, sample_rate_hz: f64) -> Vec<f64> {
+    sagittal_angle_deg(gyro_sag_dps, acc_long_ms2, acc_ap_ms2, ap_sign, ComplementaryFilter { tau_secs: TAU_SECS, dt_secs: 1.0 / sample_rate_hz })
 }
 
 /// The sign of the antero-posterior accelerometer axis that makes the inclination turn the
 /// same way as the sagittal gyro (Pearson correlation of its derivative with the gyro).
 pub fn infer_ap_sign(gyro_sag_dps: &[f64], acc_long_ms2: &[f64], acc_ap_ms2: &[f64], sample_rate_hz: f64) -> f64 {
-    let incl: Vec<f64> = acc_long_ms2.iter().zip(acc_ap_ms2).map(|(&l, &p)| acc_inclination_deg(l, p, 1.0)).collect();
+    let incl: Vec<f64> = acc_long_ms2.iter().zip(acc_ap_ms2).map(|(&l, &p)| accel_tilt_deg(l, p, 1.0)).collect();
     let half = 5usize;
     let (mut sxy, mut sx, mut sy, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for i in half..incl.len().saturating_sub(half) {
@@ -77,8 +56,7 @@ pub fn estimate_from_recording(rec: &Recording, leg: Leg, gyro_sag_dps: &[f64]) 
     let ap = rec.numeric(&format!("{l}_acc_y_ms2"))?;
     let fs = rec.meta.sample_rate_hz;
     let sign = infer_ap_sign(gyro_sag_dps, long, ap, fs);
-    let incl: Vec<f64> = long.iter().zip(ap).map(|(&a, &p)| acc_inclination_deg(a, p, sign)).collect();
-    Some(complementary_angle_deg(gyro_sag_dps, &incl, fs, DEFAULT_TAU_S))
+    Some(shank_angle_deg(gyro_sag_dps, long, ap, sign, fs))
 }
 
 #[cfg(test)]
@@ -86,36 +64,27 @@ mod tests {
     use super::*;
 
     /// A shank swinging sinusoidally: exact angle known, gyro = its derivative plus a bias,
-    /// accelerometer = gravity seen at that angle plus noise-like linear acceleration.
+    /// accelerometer = gravity seen at that angle plus a linear-acceleration disturbance.
     #[test]
-    fn complementary_filter_tracks_a_known_swing_despite_gyro_bias() {
+    fn angle_tracks_a_known_swing_despite_gyro_bias_and_the_ap_sign_is_found() {
         let fs = 100.0;
-        let n = 3000;
-        let amp_deg = 30.0;
-        let f_hz = 0.9;
-        let bias_dps = 3.0;
-        let mut gyro = Vec::new();
-        let mut incl = Vec::new();
-        let mut truth = Vec::new();
-        for k in 0..n {
+        let (amp_deg, f_hz, bias_dps, g) = (30.0, 0.9, 3.0, 9.81);
+        let (mut gyro, mut long, mut ap, mut truth) = (vec![], vec![], vec![], vec![]);
+        for k in 0..3000 {
             let t = k as f64 / fs;
-            let th = amp_deg * (2.0 * std::f64::consts::PI * f_hz * t).sin();
-            let w = amp_deg * 2.0 * std::f64::consts::PI * f_hz * (2.0 * std::f64::consts::PI * f_hz * t).cos();
+            let w = std::f64::consts::TAU * f_hz;
+            let th = amp_deg * (w * t).sin();
             truth.push(th);
-            gyro.push(w + bias_dps);
-            let g = 9.81;
-            let disturb = 2.0 * (2.0 * std::f64::consts::PI * 2.7 * t).sin();
-            let (long, ap) = (g * th.to_radians().cos(), g * th.to_radians().sin() + disturb);
-            incl.push(acc_inclination_deg(long, ap, 1.0));
+            gyro.push(amp_deg * w * (w * t).cos() + bias_dps);
+            long.push(g * th.to_radians().cos());
+            ap.push(g * th.to_radians().sin() + 2.0 * (std::f64::consts::TAU * 2.7 * t).sin());
         }
-        let est = complementary_angle_deg(&gyro, &incl, fs, DEFAULT_TAU_S);
-        // After the start-up transient, the error stays bounded (pure integration would
-        // drift by bias * t = 3 deg/s * 30 s = 90 deg).
+        let est = shank_angle_deg(&gyro, &long, &ap, 1.0, fs);
+        // Pure integration would drift by bias * t = 3 deg/s * 30 s = 90 deg.
         let max_err = est[1000..].iter().zip(&truth[1000..]).map(|(e, t)| (e - t).abs()).fold(0.0, f64::max);
-        assert!(max_err < 8.0, "max error {max_err} deg");
-        assert_eq!(infer_ap_sign(&gyro, &incl.iter().map(|d| d.to_radians().cos()).collect::<Vec<_>>(), &incl.iter().map(|d| d.to_radians().sin()).collect::<Vec<_>>(), fs), 1.0);
-        let flipped: Vec<f64> = incl.iter().map(|d| -d.to_radians().sin()).collect();
-        let long: Vec<f64> = incl.iter().map(|d| d.to_radians().cos()).collect();
+        assert!(max_err < 10.0, "max error {max_err} deg");
+        assert_eq!(infer_ap_sign(&gyro, &long, &ap, fs), 1.0);
+        let flipped: Vec<f64> = ap.iter().map(|v| -v).collect();
         assert_eq!(infer_ap_sign(&gyro, &long, &flipped, fs), -1.0);
     }
 }
