@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 use gaitcast::cmd_bench;
 mod cmd_devices;
 mod cmd_eval;
+mod cmd_experiments;
 mod cmd_import;
 use gaitcast::cmd_serve;
 mod cmd_simulate;
@@ -35,6 +36,8 @@ enum Command {
     Train(cmd_train::Args),
     /// Evaluate the phase methods on held-out recordings.
     Eval(cmd_eval::Args),
+    /// Reproduce the thesis' condition experiments and the model-library experiments on the emulator.
+    Experiments(cmd_experiments::Args),
     /// Measure pipeline latency (pty byte to websocket message).
     Bench(cmd_bench::Args),
 }
@@ -50,6 +53,7 @@ fn main() -> std::process::ExitCode {
         Some(Command::Train(a)) => cmd_train::run(a),
         Some(Command::Eval(a)) => cmd_eval::run(a),
         Some(Command::Bench(a)) => cmd_bench::run(a),
+        Some(Command::Experiments(a)) => cmd_experiments::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
