@@ -122,7 +122,13 @@ fn recording_round_trips_through_download() {
     assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "recorded rows skip frames");
 
     let mcap_bytes = get(t.addr(), &format!("/api/sessions/{id}/download?format=mcap")).body;
-    let messages = mcap::MessageStream::new(&mcap_bytes).expect("mcap").map(|m| m.expect("mcap message")).count();
+    let mut messages = 0;
+    for message in mcap::MessageStream::new(&mcap_bytes).expect("mcap") {
+        let message = message.expect("mcap message");
+        assert_eq!(message.channel.message_encoding, "json", "topic {}", message.channel.topic);
+        serde_json::from_slice::<serde_json::Value>(&message.data).expect("JSON message body");
+        messages += 1;
+    }
     assert!(messages as u64 >= summary.frames, "{messages} MCAP messages for {} frames", summary.frames);
 
     let zip_bytes = get(t.addr(), &format!("/api/sessions/{id}/download?format=zip")).body;
@@ -242,6 +248,14 @@ fn index_page_explains_how_to_build_the_frontend() {
     assert_eq!(wasm.status, 200);
     assert_eq!(wasm.header("content-type"), Some("application/wasm"));
     assert_eq!(get(t.addr(), "/pkg/missing.js").status, 404);
+    // Nothing outside static/ is served, however the path is spelled.
+    let secret = t.dir.path().join("secret.txt");
+    std::fs::write(&secret, "do-not-serve").expect("write");
+    for path in ["/../secret.txt", "/%2e%2e/secret.txt", "/..%2fsecret.txt", "/pkg/..%2f..%2fsecret.txt", "/%2e%2e%5csecret.txt"] {
+        let r = get(t.addr(), path);
+        assert!(!r.text().contains("do-not-serve"), "{path} served a file outside static/");
+        assert!((400..500).contains(&r.status), "{path}: {}", r.status);
+    }
 }
 
 /// The default `serve` setup: in-process emulated devices (real protocol, real readers) and a
