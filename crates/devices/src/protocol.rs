@@ -662,6 +662,27 @@ mod tests {
         (frames, errors)
     }
 
+    /// The worked example of docs/protocol.md (computed there with an independent script).
+    #[test]
+    fn decodes_the_documented_example_frame() {
+        let wire: [u8; 22] = [
+            0x0a, 0xa1, 0x01, 0x02, 0x02, 0x02, 0x01, 0x45, 0x23, 0x01, 0x04, 0xe8, 0x03, 0x14, 0x03, 0xff, 0x0f, 0x01,
+            0x03, 0x5b, 0xaa, 0x00,
+        ];
+        let mut dec = StreamDecoder::new();
+        let (frames, errors) = decode_all(&mut dec, &wire);
+        assert!(errors.is_empty(), "{errors:?}");
+        let expected = Frame {
+            kind: DeviceKind::Shoe,
+            device_id: 2,
+            seq: 0x0102,
+            device_ms: 74_565,
+            payload: Payload::Shoe(ShoeRaw { counts: [1000, 20, 4095, 0] }),
+        };
+        assert_eq!(frames, vec![expected.clone()]);
+        assert_eq!(encode_frame(&expected), wire.to_vec());
+    }
+
     #[test]
     fn crc_check_value_matches_the_catalogue() {
         assert_eq!(crc16(b"123456789"), 0x29B1);
@@ -742,6 +763,8 @@ mod tests {
                 channels: standard_layout(DeviceKind::Imu),
             }),
         };
+        // docs/protocol.md bandwidth table: the emulator's IMU hello is 300 bytes on the wire
+        assert_eq!(encode_frame(&hello).len(), 300 - (22 - "gaitcast-imu 1.0.0".len()));
         let mut stream = imu.clone();
         stream.extend(encode_frame(&hello));
         stream.extend(&shoe);

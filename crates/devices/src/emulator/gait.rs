@@ -187,7 +187,7 @@ impl GaitShape {
         ];
         let impact = (0.7 + 0.3 * v_ms / REF_SPEED_MS) * (1.0 - 0.06 * grade).max(0.3);
         let fore = (0.85 + 0.15 * v_ms / REF_SPEED_MS) * (1.0 + 0.04 * grade);
-        let late = 0.006 * grade; // forefoot peak later uphill
+        let late = 0.01 * grade; // forefoot peak later uphill
         let force = [
             vec![bump(0.12, 0.12, 2300.0 * impact), bump(0.32, 0.20, 700.0 * impact)],
             vec![bump(0.55 + late, 0.25, 350.0 * fore), bump(0.82 + late, 0.16, 1400.0 * fore)],

@@ -136,7 +136,7 @@ fn conditions_differ_as_documented() {
     assert!(level.first_peak_time < 0.3);
     // Incline: less heel, forefoot peak later.
     assert!(incline.heel_toe_ratio < 0.8 * level.heel_toe_ratio, "{incline:?}");
-    assert!(incline.forefoot_peak_time > level.forefoot_peak_time + 0.01);
+    assert!(incline.forefoot_peak_time > level.forefoot_peak_time + 0.015);
     // Stairs: forefoot dominant, little heel.
     assert!(stairs.heel_toe_ratio < 0.3, "{stairs:?}");
     // Tibia: smaller range on stairs, mostly proximal-forward (negative) there.
