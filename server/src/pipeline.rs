@@ -9,7 +9,7 @@ use std::sync::mpsc::RecvTimeoutError;
 use std::sync::Arc;
 use std::time::Duration;
 
-use gaitcast_wire::{Frame, LegCalibration, LegFrame};
+use gaitcast_wire::{Estimate, Frame, LegCalibration, LegFrame};
 
 use crate::calibration::Calibration;
 use crate::hub::Hub;
@@ -148,13 +148,23 @@ fn leg_frame(input: &LegInput, cal: &LegCalibration, predictor: Option<&mut LegP
     if let Some(p) = predictor {
         observed_vector(&p.inputs, &imu, &mut p.observed);
         let est = p.estimator.step(&p.observed);
-        out.phase = Some(est.phase);
-        out.phase_rate_hz = Some(est.phase_rate_hz);
+        // Before the estimator has locked on, it answers NaN: that is "no estimate" on the
+        // wire (JSON has no NaN; serde would write null where the client expects a number).
+        out.phase = finite(est.phase);
+        out.phase_rate_hz = finite(est.phase_rate_hz);
         out.heel_strike = est.heel_strike;
-        out.predicted_now = to_slots(&p.slots, &est.now);
-        out.predicted_ahead = to_slots(&p.slots, &est.ahead);
+        out.predicted_now = to_slots(&p.slots, &est.now).map(finite_estimate);
+        out.predicted_ahead = to_slots(&p.slots, &est.ahead).map(finite_estimate);
     }
     out
+}
+
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+fn finite_estimate(e: Option<Estimate>) -> Option<Estimate> {
+    e.filter(|e| e.mean.is_finite() && e.sd.is_finite())
 }
 
 #[cfg(test)]
@@ -162,7 +172,7 @@ mod tests {
     use super::*;
     use crate::predictor::LegEstimate;
     use crate::source::ImuInput;
-    use gaitcast_wire::{Estimate, MountReference};
+    use gaitcast_wire::MountReference;
 
     /// Echoes its observed input as the heel estimate so the test sees what it was fed.
     struct Echo;
@@ -207,6 +217,32 @@ mod tests {
         assert_eq!(gap.force_counts, [None; 4]);
         assert_eq!(gap.phase, None);
         assert_eq!(gap.predicted_now, [None; 4]);
+    }
+
+    /// An estimator that has not locked on yet (NaN everywhere).
+    struct NotYet;
+    impl LegEstimator for NotYet {
+        fn step(&mut self, _observed: &[f64]) -> LegEstimate {
+            let nan = Estimate { mean: f64::NAN, sd: f64::NAN };
+            LegEstimate { phase: f64::NAN, phase_rate_hz: f64::NAN, heel_strike: false, now: vec![nan], ahead: vec![nan] }
+        }
+    }
+
+    #[test]
+    fn nan_estimates_are_gaps_and_the_frame_stays_valid_json() {
+        let input = LegInput { imu: Some(ImuInput::default()), shoe_raw_counts: None };
+        let mut p = LegPredictor {
+            estimator: Box::new(NotYet),
+            inputs: vec![ObservedInput::AngleDeg],
+            slots: vec![Some(0)],
+            observed: Vec::new(),
+        };
+        let leg = leg_frame(&input, &LegCalibration::default(), Some(&mut p));
+        assert_eq!((leg.phase, leg.predicted_now[0], leg.predicted_ahead[0]), (None, None, None));
+        let frame = Frame { left: leg, ..Default::default() };
+        let text = serde_json::to_string(&frame).expect("serialise");
+        let back: Frame = serde_json::from_str(&text).expect("a client can read it back");
+        assert_eq!(back, frame);
     }
 
     #[test]
