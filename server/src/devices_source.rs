@@ -41,7 +41,7 @@ impl FrameSource for DevicesFrameSource {
         self.description.clone()
     }
     fn health(&self) -> Vec<DeviceHealth> {
-        self.hub.lock().map(|h| h.health()).unwrap_or_default()
+        self.hub.lock().map(|h| h.health()).unwrap_or_default().into_iter().map(finite_health).collect()
     }
     fn control(&self, request: &EmulatorRequest) -> Result<(), SourceError> {
         let control = self.control.as_ref().ok_or_else(|| SourceError::NotEmulated(self.description.clone()))?;
@@ -57,6 +57,19 @@ impl FrameSource for DevicesFrameSource {
             hub.stop();
         }
     }
+}
+
+/// JSON has no NaN (serde writes `null`, which a client cannot read as a number): a
+/// non-finite rate reads 0, a non-finite optional figure reads "unknown".
+fn finite_health(mut h: DeviceHealth) -> DeviceHealth {
+    let opt = |v: Option<f64>| v.filter(|x| x.is_finite());
+    if !h.rate_hz.is_finite() {
+        h.rate_hz = 0.0;
+    }
+    h.last_seen_ms_ago = opt(h.last_seen_ms_ago);
+    h.clock_offset_ms = opt(h.clock_offset_ms);
+    h.clock_drift_ppm = opt(h.clock_drift_ppm);
+    h
 }
 
 /// Starts emulated devices in-process (they speak the real protocol to the real readers).
@@ -160,6 +173,29 @@ fn trial_of(frames: &[SourceFrame], leg: usize, name: &str) -> Trial {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn health_with_nan_still_reads_back_as_json() {
+        let h = DeviceHealth {
+            role: gaitcast_wire::DeviceRole::LeftImu,
+            port: "emulator:left_imu".into(),
+            state: gaitcast_wire::LinkState::Connecting,
+            firmware: None,
+            frames: 0,
+            crc_errors: 0,
+            seq_gaps: 0,
+            bytes: 0,
+            rate_hz: f64::NAN,
+            last_seen_ms_ago: Some(f64::INFINITY),
+            clock_offset_ms: Some(f64::NAN),
+            clock_drift_ppm: Some(3.0),
+            last_error: None,
+        };
+        let fixed = finite_health(h);
+        let text = serde_json::to_string(&fixed).expect("serialise");
+        let back: DeviceHealth = serde_json::from_str(&text).expect("read back");
+        assert_eq!((back.rate_hz, back.last_seen_ms_ago, back.clock_offset_ms, back.clock_drift_ppm), (0.0, None, None, Some(3.0)));
+    }
 
     #[test]
     fn emulated_trials_have_both_legs_and_real_signal() {
