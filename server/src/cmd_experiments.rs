@@ -31,11 +31,15 @@ pub struct Args {
     /// (docs/experiments/). About 0.4 MB each, so not committed.
     #[arg(long)]
     pub figures: bool,
+    /// Also write the model library of the switching experiment (experts for level,
+    /// incline and stairs trained on emulated walking) to FILE, for the live server.
+    #[arg(long, value_name = "FILE")]
+    pub library_out: Option<PathBuf>,
 }
 
 impl Default for Args {
     fn default() -> Self {
-        Args { out: PathBuf::from("docs/experiments.md"), minutes: 5.0, seed: 1, quick: false, horizon_ms: 100.0, figures: false }
+        Args { out: PathBuf::from("docs/experiments.md"), minutes: 5.0, seed: 1, quick: false, horizon_ms: 100.0, figures: false, library_out: None }
     }
 }
 
@@ -70,6 +74,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             gaitcast_eval::plots::plot_step(tr, &c.result.controlled_names, &path).with_context(|| format!("plotting {}", path.display()))?;
             figures.push((format!("{} {}: one test step, cip, measured vs estimate now (+-2 sd) and forecast", c.section, c.label), format!("{rel}/{name}")));
         }
+    }
+    if let Some(path) = &args.library_out {
+        let json = report.switching.library.to_json().context("serialising the model library")?;
+        std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
+        eprintln!("experiments: wrote the model library {} ({}) to {}", report.switching.library.id, report.switching.library.conditions().join(", "), path.display());
     }
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     let md = markdown(&report, &command, &figures);

@@ -144,6 +144,8 @@ pub struct SwitchResult {
     pub initial_condition: String,
     pub window_samples: usize,
     pub total_samples: usize,
+    /// The library the experiment ran (experts trained on the conditions' training steps).
+    pub library: ModelLibrary,
 }
 
 /// One cell of the transfer experiment.
@@ -340,7 +342,7 @@ pub fn switching_experiment(cfg: &ExperimentConfig, experts: &[LabelledTrial]) -
         })
         .collect();
     let initial_condition = segments.first().and_then(|s| active.get(s.end.saturating_sub(1))).and_then(|&i| conds.get(i)).cloned().unwrap_or_default();
-    Ok(SwitchResult { segments, changes, systems, initial_condition, window_samples: lib_est.window_samples(), total_samples: n })
+    Ok(SwitchResult { segments, changes, systems, initial_condition, window_samples: lib_est.window_samples(), total_samples: n, library })
 }
 
 /// Speed transfer on level walking.
@@ -492,6 +494,7 @@ pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String
             pct(c.correct_fraction)
         );
     }
+    let _ = writeln!(o, "\nReading the selector: a switch waits until the new condition's samples outweigh the old ones in the {:.1}-stride window by the margin, and then for the {:.1}-stride hold; a shorter window or hold would switch sooner and flicker more (not measured here).", r.selector.window_strides, r.selector.hold_strides);
     let _ = writeln!(o, "\n\"Steps to switch\" counts the heel strikes (heel force) from the change up to the switch, at least 1: 1 means the library switched within the first step of the new condition.\n");
     let _ = writeln!(o, "Force error during the change (first {} steps after each change) and after it (rest of each {} s stretch); NRMSE normalised by each channel's p1..p99 range over the whole switching trial:\n", r.during_steps, r.switch_segment_secs);
     let _ = writeln!(o, "| system | NRMSE now, during | NRMSE ahead, during | NRMSE now, after | NRMSE ahead, after | coverage now, after |");
@@ -499,6 +502,7 @@ pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String
     for e in &s.systems {
         let _ = writeln!(o, "| {} | {} | {} | {} | {} | {} |", e.system, f3(e.during_nrmse_now), f3(e.during_nrmse_ahead), f3(e.after_nrmse_now), f3(e.after_nrmse_ahead), pct(e.after_coverage_2sigma));
     }
+    let _ = writeln!(o, "\nThe library file: `{{\"format\": \"gaitcast-model-library\", \"format_version\": 1, \"id\", \"selector\", \"experts\": [{{\"condition\", \"model\"}}]}}`, each `model` a complete `gaitcast-model` file (crates/library/src/library.rs). `gaitcast experiments --library-out FILE` writes the library of this experiment; `ModelLibrary::train_from_recordings` builds one from labelled sessions (grouped by `labels.condition`).");
     if !r.transfer.is_empty() {
         let _ = writeln!(o, "\n## Speed transfer (level walking)\n");
         let speeds: Vec<f64> = {
