@@ -27,7 +27,7 @@ pub struct AssemblerConfig {
 
 impl Default for AssemblerConfig {
     fn default() -> Self {
-        AssemblerConfig { period_ms: 10.0, tolerance_ms: 7.5, max_wait_ms: 30.0, expect_window_ms: 250.0 }
+        AssemblerConfig { period_ms: 10.0, tolerance_ms: 7.5, max_wait_ms: 50.0, expect_window_ms: 250.0 }
     }
 }
 

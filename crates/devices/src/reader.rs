@@ -441,3 +441,61 @@ fn read_until_disconnect(
     }
     got_data
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::AtomicU64;
+    use std::sync::mpsc::sync_channel;
+
+    /// A port that opens fine and then reads `Ok(0)` forever, like an unplugged USB serial
+    /// adapter on Linux.
+    struct ZeroOpener {
+        opens: Arc<AtomicU64>,
+    }
+
+    struct ZeroReader;
+
+    impl Read for ZeroReader {
+        fn read(&mut self, _buf: &mut [u8]) -> std::io::Result<usize> {
+            Ok(0)
+        }
+    }
+
+    impl PortOpener for ZeroOpener {
+        fn open(&mut self) -> Result<Box<dyn Read + Send>, String> {
+            self.opens.fetch_add(1, Ordering::Relaxed);
+            Ok(Box::new(ZeroReader))
+        }
+        fn port_name(&self) -> String {
+            "zero".into()
+        }
+    }
+
+    #[test]
+    fn read_of_zero_bytes_is_a_disconnect_with_backoff_not_a_spin() {
+        let opens = Arc::new(AtomicU64::new(0));
+        let (tx, _rx) = sync_channel(4);
+        let stop = Arc::new(AtomicBool::new(false));
+        let setup = ReaderSetup {
+            role: DeviceRole::LeftImu,
+            format: WireFormat::Binary,
+            text: None,
+            opener: Box::new(ZeroOpener { opens: opens.clone() }),
+            samples: tx,
+            raw: None,
+            clock: HostClock::new(),
+            stop: stop.clone(),
+        };
+        let (health, handle) = spawn_reader(setup).expect("thread");
+        std::thread::sleep(Duration::from_millis(1600));
+        let h = health.snapshot();
+        stop.store(true, Ordering::Relaxed);
+        handle.join().expect("join");
+        assert_eq!(h.state, LinkState::Disconnected, "{h:?}");
+        assert!(h.last_error.as_deref().is_some_and(|e| e.contains("0 bytes")), "{h:?}");
+        // backoff 100, 200, 400, 800 ms: about 4-5 opens in 1.6 s, not millions
+        let n = opens.load(Ordering::Relaxed);
+        assert!((2..=6).contains(&n), "{n} opens in 1.6 s");
+    }
+}
