@@ -32,8 +32,41 @@ fn main() -> Result<(), String> {
         if let Some(v) = a.strip_prefix("--bases=") { cfg.basis = gaitcast_method::basis::Basis::von_mises_auto(v.parse().map_err(|e| format!("{e}"))?, 1.0); }
         if let Some(v) = a.strip_prefix("--q=") { cfg.bip_phase_accel_var = v.parse().map_err(|e| format!("{e}"))?; }
     }
+    if args.iter().any(|a| a == "--table52") {
+        // Thesis Table 5.2 on this data: reproduction of every training step of the within split.
+        let (_, tr, _) = splits(&dir)?.into_iter().next().ok_or("no split")?;
+        let trials: Vec<Trial> = tr.iter().map(|p| read_trial(p)).collect::<Result<_, _>>()?;
+        let mut per_channel: Vec<(String, Vec<Vec<f64>>)> = Vec::new();
+        for t in &trials {
+            let hs = gaitcast_method::model::trial_heel_strikes(t, &cfg.segmentation).map_err(|e| e.to_string())?;
+            for (ci, c) in t.observed.iter().chain(&t.controlled).enumerate() {
+                if per_channel.len() <= ci { per_channel.push((c.name.clone(), Vec::new())); }
+                for w in hs.windows(2) {
+                    if (w[1] - w[0]) as f64 / t.sample_rate_hz <= cfg.max_step_secs { per_channel[ci].1.push(c.values[w[0]..w[1]].to_vec()); }
+                }
+            }
+        }
+        use gaitcast_method::basis::{reproduction_error, Basis};
+        for basis in [Basis::von_mises_auto(16, 1.0), Basis::von_mises_auto(20, 1.0), Basis::Fourier { n_harmonics: 7 }, Basis::Fourier { n_harmonics: 3 }] {
+            for (name, trajs) in &per_channel {
+                let r = reproduction_error(&basis, trajs, cfg.ridge);
+                println!("table52 {basis:?} {name}: steps {} mse {:.3} mape_stance {:.2}% gap {:.4}%", trajs.len(), r.mse, r.mape_pct, r.gap_pct);
+            }
+        }
+        return Ok(());
+    }
     let methods = PhaseMethod::ALL;
-    for (label, tr, te) in splits(&dir)? {
+    let mut all = splits(&dir)?;
+    if args.iter().any(|a| a == "--perleg") {
+        all = all
+            .into_iter()
+            .flat_map(|(l, tr, te)| {
+                let leg = |v: &Vec<std::path::PathBuf>, s: &str| v.iter().filter(|p| p.to_string_lossy().ends_with(s)).cloned().collect::<Vec<_>>();
+                [(l, leg(&tr, "_L.csv"), leg(&te, "_L.csv")), (l, leg(&tr, "_R.csv"), leg(&te, "_R.csv"))]
+            })
+            .collect();
+    }
+    for (label, tr, te) in all {
         if which != "both" && which != label {
             continue;
         }
