@@ -16,6 +16,9 @@ use std::collections::VecDeque;
 
 use crate::sample::{role_index, AssembledFrame, DeviceSample, SampleData};
 
+/// Most samples held per device while waiting for their tick (2 s at 100 Hz).
+pub const MAX_PENDING: usize = 200;
+
 /// Assembler settings (ms of host time).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AssemblerConfig {
@@ -89,6 +92,11 @@ impl FrameAssembler {
         self.latest_t[i] = Some(self.latest_t[i].map_or(s.t_host_ms, |t| t.max(s.t_host_ms)));
         self.last_arrival[i] = Some(s.arrival_host_ms);
         self.pending[i].push_back(s);
+        // A device stamped far ahead of the others (bad clock) must not grow memory.
+        while self.pending[i].len() > MAX_PENDING {
+            self.pending[i].pop_front();
+            self.stats.discarded += 1;
+        }
     }
 
     /// Host time by which the next tick will be emitted even if devices are missing.

@@ -401,7 +401,11 @@ fn read_until_disconnect(
                         let sample = DeviceSample { role: setup.role, t_host_ms, arrival_host_ms: arrival, data };
                         let full = matches!(setup.samples.try_send(sample), Err(TrySendError::Full(_)));
                         health.with(|h| {
-                            h.recent.push_back(Instant::now());
+                            let now = Instant::now();
+                            h.recent.push_back(now);
+                            while h.recent.front().is_some_and(|t| now.duration_since(*t) > Duration::from_secs(1)) {
+                                h.recent.pop_front();
+                            }
                             h.last_good = last_good;
                             if full {
                                 h.dropped_full += 1;

@@ -195,3 +195,44 @@ fn control_validates_requests_and_keeps_the_old_state_on_error() {
     let s = ctl.apply(&EmulatorRequest { speed_mph: Some(2.0), ..Default::default() }).expect("speed only");
     assert_eq!(s.condition, GaitCondition::incline(2.0, 3.0), "speed change keeps the grade");
 }
+
+/// The emulated devices' clocks, decoded and synced with a simulated Bluetooth latency
+/// (2 ms + exponential 6 ms, 1 % of frames 40 ms late), come out at their true drift.
+#[test]
+fn clock_sync_recovers_the_emulated_device_clocks() {
+    use rand_distr::{Distribution, Exp};
+    let mut e = EmulatorEngine::new(&[DeviceRole::LeftImu, DeviceRole::RightShoe], EmulatorControl::default(), 21);
+    let mut rng = rand::rngs::SmallRng::seed_from_u64(99);
+    let lat = Exp::new(1.0 / 6.0).expect("rate");
+    let mut syncs = [crate::clock::ClockSync::new(), crate::clock::ClockSync::new()];
+    let mut decs = [StreamDecoder::new(), StreamDecoder::new()];
+    let host0 = 1.7e12;
+    let mut worst = [0.0f64; 2];
+    for _ in 0..2 * 30_000 {
+        let Some(b) = e.step() else { break };
+        let i = usize::from(b.role == DeviceRole::RightShoe);
+        let true_ms = host0 + b.t_s * 1000.0;
+        let arrival = true_ms + 2.0 + lat.sample(&mut rng) + if rng.random_bool(0.01) { 40.0 } else { 0.0 };
+        let mut stamps = Vec::new();
+        decs[i].feed(&b.bytes, |ev| {
+            if let DecodeEvent::Frame { frame, .. } = ev {
+                if !matches!(frame.payload, Payload::Hello(_)) {
+                    stamps.push(frame.device_ms);
+                }
+            }
+        });
+        for d in stamps {
+            let est = syncs[i].observe(d, arrival);
+            if b.t_s > 20.0 {
+                worst[i] = worst[i].max((est - (true_ms + 2.0)).abs());
+            }
+        }
+    }
+    for (i, role) in [DeviceRole::LeftImu, DeviceRole::RightShoe].into_iter().enumerate() {
+        let (_, drift) = e.device_clock(role).expect("device");
+        // device clock slow by `drift` ppm: host minus device grows by drift ppm
+        let est = syncs[i].drift_ppm().expect("drift");
+        assert!((est - drift).abs() < 5.0, "{role:?}: estimated {est} ppm, true {drift} ppm");
+        assert!(worst[i] < 1.5, "{role:?}: samples placed within {} ms of true time + min latency", worst[i]);
+    }
+}
