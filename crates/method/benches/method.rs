@@ -3,6 +3,7 @@
 //! inner and outer metatarsal), and a training fit of 300 steps.
 //!
 //! `cargo bench -p gaitcast-method --bench method`
+#![allow(clippy::needless_range_loop, clippy::type_complexity, clippy::cloned_ref_to_slice_refs)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gaitcast_method::basis::Basis;

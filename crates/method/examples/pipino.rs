@@ -3,6 +3,7 @@
 //! `cargo run --release -p gaitcast-method --example pipino -- [within|across|both] [--cal]`
 //! Reads ../shared/datasets/walking-pipino/trials/*.csv relative to the repository root
 //! (or $PIPINO_DIR); prints one JSON object per split. Examples may do I/O; the library may not.
+#![allow(clippy::needless_range_loop, clippy::type_complexity, clippy::cloned_ref_to_slice_refs, clippy::field_reassign_with_default)]
 
 #[path = "../tests/common/pipino.rs"]
 mod pipino;

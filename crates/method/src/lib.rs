@@ -11,6 +11,9 @@
 //!        --> controlled DOFs now and at +horizon, each mean +- sd
 //! ```
 
+// `!(x > 0.0)` is used on purpose: it is also true for NaN. Index loops mirror the equations.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 use serde::{Deserialize, Serialize};
 
 pub mod basis;

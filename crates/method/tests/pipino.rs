@@ -1,6 +1,7 @@
 //! Real-data check on walking-pipino (skips with a message when ../shared is absent): the
 //! across-people split with the per-trial standing calibration. cip must beat the mean
 //! baseline and meet the bar (NRMSE <= 0.25), with a sane +-2 sd coverage.
+#![allow(clippy::needless_range_loop, clippy::type_complexity, clippy::cloned_ref_to_slice_refs)]
 
 #[path = "common/pipino.rs"]
 mod pipino;
