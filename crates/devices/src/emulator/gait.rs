@@ -384,8 +384,8 @@ impl GaitSynth {
             duty[l] = (self.shape.duty + 0.008 * n01(&mut self.rng)).clamp(0.5, 0.8);
             angle_scale[l] = 1.0 + 0.03 * n01(&mut self.rng);
             angle_offset_deg[l] = 0.6 * n01(&mut self.rng);
-            for k in 0..4 {
-                force_scale[l][k] = (1.0 + 0.06 * n01(&mut self.rng)).max(0.5);
+            for scale in force_scale[l].iter_mut() {
+                *scale = (1.0 + 0.06 * n01(&mut self.rng)).max(0.5);
             }
         }
         Stride {

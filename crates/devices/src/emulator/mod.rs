@@ -35,17 +35,11 @@ pub const GARBAGE_PROBABILITY: f64 = 0.1;
 pub const GARBAGE_MAX_BYTES: usize = 40;
 
 /// The emulator's settings: condition and per-device faults.
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct EmulatorState {
     pub condition: GaitCondition,
     /// Faults per device, in [`DeviceRole::ALL`] order.
     pub faults: [EmulatorFaults; 4],
-}
-
-impl Default for EmulatorState {
-    fn default() -> Self {
-        EmulatorState { condition: GaitCondition::default(), faults: Default::default() }
-    }
 }
 
 impl EmulatorState {

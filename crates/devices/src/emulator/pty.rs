@@ -131,10 +131,13 @@ pub fn start_pty(dir: &Path, roles: &[DeviceRole], control: EmulatorControl, see
     spawn_runner(Box::new(factory), initial, roles, control, seed, Some(dir.to_path_buf()))
 }
 
+/// The reading end of one in-process port: chunks of bytes as the device wrote them.
+pub type PortEnd = Receiver<Vec<u8>>;
+
 /// In-process ports: the reader side of each emulated device.
 #[derive(Debug, Clone, Default)]
 pub struct InProcessPorts {
-    slots: Arc<Mutex<[Option<Receiver<Vec<u8>>>; 4]>>,
+    slots: Arc<Mutex<[Option<PortEnd>; 4]>>,
 }
 
 impl InProcessPorts {
