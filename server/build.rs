@@ -146,6 +146,7 @@ fn bind(wasm: &Path, pkg_dir: &Path) -> Result<(), String> {
         .input_path(wasm)
         .out_name("gaitcast_web")
         .typescript(false)
+        .omit_default_module_path(false)
         .web(true)
         .map_err(|e| format!("wasm-bindgen setup: {e:#}"))?
         .generate(pkg_dir)

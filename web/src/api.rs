@@ -112,14 +112,21 @@ impl ApiCall {
     }
 
     /// JSON body, for POSTs that carry one.
+    // `..Default::default()` keeps this compiling when the wire types gain optional fields
+    // (they are extended additively).
+    #[allow(clippy::needless_update)]
     pub fn body(&self) -> Option<String> {
         let text = match self {
             ApiCall::StartSession(labels) => serde_json::to_string(labels),
             ApiCall::Train(sessions) => serde_json::to_string(&TrainRequest {
                 sessions: sessions.clone(),
                 activate: Some(true),
+                ..Default::default()
             }),
-            ApiCall::Tare(leg) => serde_json::to_string(&TareRequest { leg: Some(*leg) }),
+            ApiCall::Tare(leg) => serde_json::to_string(&TareRequest {
+                leg: Some(*leg),
+                ..Default::default()
+            }),
             ApiCall::Mount {
                 leg,
                 distance_above_ankle_cm,
@@ -131,6 +138,7 @@ impl ApiCall {
                     subject: Some(subject.clone()),
                     left_distance_above_ankle_cm: distance.filter(|_| *leg == Leg::Left),
                     right_distance_above_ankle_cm: distance.filter(|_| *leg == Leg::Right),
+                    ..Default::default()
                 })
             }
             _ => return None,

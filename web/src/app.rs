@@ -197,6 +197,10 @@ impl Dashboard {
 
     /// One frame: events in, UI, requests out.
     pub fn ui(&mut self, ui: &mut egui::Ui, now_ms: f64) {
+        // eframe hands over a Ui without background: paint one so no frame shows the clear
+        // colour where panels resize between frames.
+        ui.painter()
+            .rect_filled(ui.max_rect(), 0.0, ui.visuals().panel_fill);
         self.now_ms = now_ms;
         self.frames_drawn += 1;
         self.fps.tick(now_ms);

@@ -346,7 +346,9 @@ fn tilt_history_ui(ui: &mut egui::Ui, leg: Leg, ring: &Ring<LegSample>, toleranc
         plot_ui.hline(HLine::new("+tol", tolerance_deg).color(colors::OK));
         plot_ui.hline(HLine::new("-tol", -tolerance_deg).color(colors::OK));
         plot_ui.line(
-            Line::new("tilt", crate::ring::decimate_min_max(&points, 400)).color(Color32::WHITE),
+            Line::new("tilt", crate::ring::decimate_min_max(&points, 400))
+                .color(colors::SENSOR[0])
+                .width(1.5),
         );
     });
 }

@@ -64,6 +64,18 @@ fn flatten(prefix: &str, value: &Value, rows: &mut Vec<(String, String)>) {
     }
 }
 
+/// `id (subject, condition, 65 s)`, leaving out empty labels.
+pub fn session_choice_text(session: &SessionSummary) -> String {
+    let labels = [&session.labels.subject, &session.labels.condition];
+    let mut parts: Vec<String> = labels
+        .iter()
+        .filter(|l| !l.is_empty())
+        .map(|l| l.to_string())
+        .collect();
+    parts.push(format!("{:.0} s", session.duration_secs));
+    format!("{} ({})", session.id, parts.join(", "))
+}
+
 pub fn models_ui(
     ui: &mut egui::Ui,
     ctx: &mut ViewCtx<'_>,
@@ -97,13 +109,7 @@ fn train_ui(
         .show(ui, |ui| {
             for session in completed {
                 let mut chosen = state.selected.contains(&session.id);
-                let text = format!(
-                    "{} ({}, {}, {:.0} s)",
-                    session.id,
-                    session.labels.subject,
-                    session.labels.condition,
-                    session.duration_secs
-                );
+                let text = session_choice_text(session);
                 if ui.checkbox(&mut chosen, text).changed() {
                     if chosen {
                         state.selected.insert(session.id.clone());

@@ -17,7 +17,7 @@ pub fn status_color(status: DeviceStatus) -> Color32 {
     }
 }
 
-/// The text of one badge, e.g. `left_imu: streaming 100 Hz, drops 0, seen 12 ms ago`.
+/// The text of one badge, e.g. `left_imu: streaming 100 Hz, drops 0, 12 ms ago`.
 pub fn badge_text(live: &LiveState, role: DeviceRole, now_ms: f64) -> String {
     let status = live.device_status(role, now_ms);
     let Some(device) = live.devices.iter().find(|d| d.role == role) else {
@@ -35,9 +35,7 @@ pub fn badge_text(live: &LiveState, role: DeviceRole, now_ms: f64) -> String {
     };
     let seen = device
         .last_seen_ms_ago
-        .map_or("never seen".to_string(), |ms| {
-            format!("seen {ms:.0} ms ago")
-        });
+        .map_or("never seen".to_string(), |ms| format!("{ms:.0} ms ago"));
     format!(
         "{}: {state} {:.0} Hz, drops {}, {seen}",
         role.as_str(),
@@ -48,7 +46,7 @@ pub fn badge_text(live: &LiveState, role: DeviceRole, now_ms: f64) -> String {
 
 /// Draws the strip.
 pub fn device_strip_ui(ui: &mut egui::Ui, live: &LiveState, now_ms: f64, connected: bool) {
-    ui.horizontal_wrapped(|ui| {
+    ui.horizontal(|ui| {
         for role in DeviceRole::ALL {
             let status = if connected {
                 live.device_status(role, now_ms)

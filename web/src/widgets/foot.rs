@@ -84,7 +84,7 @@ pub fn foot_ui(
         .iter()
         .map(|p| to_screen(frame, mirror(*p)))
         .collect();
-    let visuals = ui.visuals();
+    let visuals = ui.visuals().clone();
     painter.add(Shape::convex_polygon(
         outline.clone(),
         visuals.faint_bg_color,
@@ -112,7 +112,7 @@ pub fn foot_ui(
     let n = trail_points.len().max(1) as f32;
     for (k, pair) in trail_points.windows(2).enumerate() {
         let alpha = (k as f32 + 1.0) / n;
-        let color = egui::Color32::WHITE.gamma_multiply(alpha * 0.8);
+        let color = visuals.strong_text_color().gamma_multiply(alpha * 0.8);
         painter.line_segment([pair[0], pair[1]], Stroke::new(1.5, color));
     }
     if let Some(last) = trail_points.last() {
@@ -120,7 +120,7 @@ pub fn foot_ui(
             *last,
             4.0,
             egui::Color32::BLACK,
-            Stroke::new(2.0, egui::Color32::WHITE),
+            Stroke::new(2.0, visuals.strong_text_color()),
         );
     }
 }
