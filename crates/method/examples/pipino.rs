@@ -78,8 +78,8 @@ fn main() -> Result<(), String> {
         for (m, s) in &r.methods {
             let ch: Vec<String> = s.channels.iter().map(|(n, c)| format!("{n} {:.3}/{:.3}", c.now.nrmse, c.ahead.nrmse)).collect();
             println!(
-                "{m:10} now {:.3} ahead {:.3} cov {:.3}/{:.3} r2 {:.2} mape {:.1}% stand {:.3}/{:.3} {:.1} us  [{}]  hs {:.1}+-{:.1}% po {:.1}+-{:.1}%",
-                s.nrmse_now, s.nrmse_ahead, s.coverage_2sigma, s.coverage_2sigma_ahead, s.r2_now, s.mape_stance_pct_now, s.nrmse_standing_before, s.nrmse_standing_after, s.us_per_sample, ch.join(", "),
+                "{m:10} now {:.3} ahead {:.3} pertrial {:.3}/{:.3} cov {:.3}/{:.3} r2 {:.2} mape {:.1}% stand {:.3}/{:.3} {:.1} us  [{}]  hs {:.1}+-{:.1}% po {:.1}+-{:.1}%",
+                s.nrmse_now, s.nrmse_ahead, s.nrmse_now_per_trial, s.nrmse_ahead_per_trial, s.coverage_2sigma, s.coverage_2sigma_ahead, s.r2_now, s.mape_stance_pct_now, s.nrmse_standing_before, s.nrmse_standing_after, s.us_per_sample, ch.join(", "),
                 r.phase.by_method[m].heel_strike_mean_pct, r.phase.by_method[m].heel_strike_sd_pct, r.phase.by_method[m].push_off_mean_pct, r.phase.by_method[m].push_off_sd_pct
             );
         }

@@ -31,9 +31,13 @@ pub struct ChannelResult {
 /// Scores of one method.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MethodResult {
-    /// Mean over controlled channels of the NRMSE now.
+    /// Mean over controlled channels of the NRMSE now (pooled over test trials).
     pub nrmse_now: f64,
     pub nrmse_ahead: f64,
+    /// The same with each test trial normalised by its own p99 - p1 and the trial NRMSEs
+    /// averaged (equal weight per trial): an alternative convention, for comparison.
+    pub nrmse_now_per_trial: f64,
+    pub nrmse_ahead_per_trial: f64,
     /// Fraction of scored samples (now, all channels) inside +-2 sd.
     pub coverage_2sigma: f64,
     pub coverage_2sigma_ahead: f64,
@@ -196,6 +200,7 @@ pub fn evaluate(train_trials: &[Trial], test: &[Trial], methods: &[PhaseMethod],
         let mut after: Vec<Pool> = (0..nc).map(|_| Pool::new()).collect();
         let (mut us_sum, mut us_n) = (0.0, 0usize);
         let (mut hs_ph, mut po_ph) = (Vec::new(), Vec::new());
+        let (mut per_trial_now, mut per_trial_ahead) = (Vec::new(), Vec::new());
         for t in &test_t {
             let hs = trial_heel_strikes(t, &cfg.segmentation)?;
             let (mut tr, us) = run_trial(&model, method, horizon_ms, t)?;
@@ -206,6 +211,18 @@ pub fn evaluate(train_trials: &[Trial], test: &[Trial], methods: &[PhaseMethod],
                 let h = tr.horizon_samples;
                 for c in 0..nc {
                     let meas = &t.controlled[c].values;
+                    let win = &meas[a..=b];
+                    let range = metrics::range_p1_p99(win);
+                    let now_mu: Vec<f64> = tr.now[c][a..=b].iter().map(|g| g.mean).collect();
+                    per_trial_now.push(metrics::rmse(win, &now_mu) / range);
+                    let (mut m_ahead, mut p_ahead) = (Vec::new(), Vec::new());
+                    for k in a.saturating_sub(h)..=b.saturating_sub(h) {
+                        if k + h >= a && k + h <= b {
+                            m_ahead.push(meas[k + h]);
+                            p_ahead.push(tr.ahead[c][k].mean);
+                        }
+                    }
+                    per_trial_ahead.push(metrics::rmse(&m_ahead, &p_ahead) / range);
                     for k in 0..t.len() {
                         if k < a {
                             before[c].push(meas[k], tr.now[c][k]);
@@ -260,6 +277,8 @@ pub fn evaluate(train_trials: &[Trial], test: &[Trial], methods: &[PhaseMethod],
             MethodResult {
                 nrmse_now: avg(&|c| c.now.nrmse),
                 nrmse_ahead: avg(&|c| c.ahead.nrmse),
+                nrmse_now_per_trial: mean_of(per_trial_now.iter().copied()),
+                nrmse_ahead_per_trial: mean_of(per_trial_ahead.iter().copied()),
                 coverage_2sigma: cov_n.1 / cov_n.0.max(1) as f64,
                 coverage_2sigma_ahead: cov_n.3 / cov_n.2.max(1) as f64,
                 mape_stance_pct_now: avg(&|c| c.now.mape_stance_pct),
