@@ -177,6 +177,9 @@ impl Trainer for SyntheticTrainer {
     fn train_sessions(&self, dir: &std::path::Path, ids: &[String], progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>> {
         gaitcast::method_adapter::MethodTrainer.train_sessions(dir, ids, progress)
     }
+    fn train_library(&self, dir: &std::path::Path, ids: &[String], progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>> {
+        gaitcast::method_adapter::MethodTrainer.train_library(dir, ids, progress)
+    }
     fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>> {
         gaitcast::method_adapter::MethodTrainer::train(&self.0.trials(30.0), progress)
     }

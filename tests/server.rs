@@ -357,3 +357,70 @@ fn a_session_cut_by_a_crash_is_listed_as_interrupted_and_still_downloads() {
     assert_eq!(csv.status, 200, "{}", csv.text());
     assert_eq!(csv.text().lines().count(), 31);
 }
+
+/// Issue 5 on the live server: a model library trained from sessions labelled with their
+/// condition recognises the condition live, says so on the websocket and records it.
+#[test]
+fn a_model_library_from_labelled_sessions_reports_the_condition() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut config = test_config(&dir, gaitcast::SourceSpec::Emulated { seed: 9 });
+    config.first_model = false;
+    let server = gaitcast::RunningServer::start(config).expect("server");
+    let addr = server.addr;
+    let mut ids = Vec::new();
+    for condition in ["level", "incline"] {
+        let r = post(addr, "/api/emulator", &format!(r#"{{"condition": "{condition}"}}"#));
+        assert_eq!(r.status, 200, "{}", r.text());
+        std::thread::sleep(Duration::from_millis(1500)); // let the gait settle into the new condition
+        let id = post(addr, "/api/sessions", &format!(r#"{{"subject": "s03", "condition": "{condition}"}}"#)).json()["id"]
+            .as_str()
+            .expect("id")
+            .to_string();
+        std::thread::sleep(Duration::from_secs(6));
+        assert_eq!(post(addr, &format!("/api/sessions/{id}/stop"), "").status, 200);
+        ids.push(id);
+    }
+    let mut ws = ws_connect(addr, "").expect("connect");
+    let body = serde_json::json!({ "sessions": ids, "library": true }).to_string();
+    let r = post(addr, "/api/models", &body);
+    assert_eq!(r.status, 202, "{}", r.text());
+    let mut trained = None;
+    let end = std::time::Instant::now() + Duration::from_secs(25);
+    while std::time::Instant::now() < end && trained.is_none() {
+        for m in collect_for(&mut ws, Duration::from_millis(200)).others {
+            if let ServerMsg::Train { progress, .. } = m {
+                assert_eq!(progress.error, None, "library training failed");
+                trained = progress.model_id.or(trained);
+            }
+        }
+    }
+    let model_id = trained.expect("library trained");
+    assert!(model_id.starts_with("lib-"), "{model_id}");
+    // The selector needs its likelihood window (a few strides) to settle: watch 4 s, judge
+    // the last 2 s (a `condition` message comes on every change and once a second).
+    let _settle = collect_for(&mut ws, Duration::from_secs(2));
+    let conditions: Vec<(String, Vec<(String, f64)>)> = collect_for(&mut ws, Duration::from_secs(2))
+        .others
+        .into_iter()
+        .filter_map(|m| match m {
+            ServerMsg::Condition { condition: Some(c), weights, .. } => Some((c, weights)),
+            _ => None,
+        })
+        .collect();
+    let (condition, weights) = conditions.last().cloned().expect("condition messages once the library is live");
+    let names: Vec<&str> = weights.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, vec!["incline", "level"]);
+    let total: f64 = weights.iter().map(|(_, w)| w).sum();
+    assert!((total - 1.0).abs() < 1e-6, "weights sum to {total}");
+    // The emulator walks the incline now: the library should say so.
+    assert_eq!(condition, "incline", "recognised {condition} with weights {weights:?} while walking the incline ({conditions:?})");
+    // And a session records the recognised condition per frame.
+    let id = post(addr, "/api/sessions", "{}").json()["id"].as_str().expect("id").to_string();
+    std::thread::sleep(Duration::from_millis(600));
+    assert_eq!(post(addr, &format!("/api/sessions/{id}/stop"), "").status, 200);
+    let csv = get(addr, &format!("/api/sessions/{id}/download")).text();
+    let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
+    let col = header.iter().position(|h| *h == "condition").expect("condition column");
+    let last = csv.lines().last().expect("row").split(',').nth(col).unwrap_or("").to_string();
+    assert_eq!(last, "incline");
+}

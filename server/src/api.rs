@@ -240,7 +240,7 @@ async fn train_model(State(s): State<AppState>, JsonBody(req): JsonBody<TrainReq
         }
     }
     let job_id = s.models.next_job_id();
-    let source = TrainSource::Sessions { recordings_dir: s.recorder.root().to_path_buf(), ids: req.sessions };
+    let source = TrainSource::Sessions { recordings_dir: s.recorder.root().to_path_buf(), ids: req.sessions, library: req.library.unwrap_or(false) };
     spawn_training(s.models.clone(), s.hub.clone(), job_id.clone(), source, req.activate.unwrap_or(true))
         .map_err(model_failure)?;
     Ok((StatusCode::ACCEPTED, Json(serde_json::json!({ "job_id": job_id }))))

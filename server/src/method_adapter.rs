@@ -8,12 +8,13 @@ use std::path::Path;
 use std::sync::Arc;
 
 use anyhow::Context;
+use gaitcast_library::{is_library_json, LibraryEstimator, ModelLibrary, SelectorConfig};
 use gaitcast_method::{Estimator, Model, PhaseMethod, TrainConfig, Trial};
 use gaitcast_recording::Recording;
 use gaitcast_wire::Estimate;
 
 use crate::models::{Progress, Trainer};
-use crate::predictor::{LegEstimate, LegEstimator, LiveModel};
+use crate::predictor::{ConditionEstimate, LegEstimate, LegEstimator, LiveModel};
 
 /// Minutes of emulated walking the first model is trained from (per condition).
 pub const FIRST_MODEL_MINUTES: f64 = 1.0;
@@ -41,7 +42,46 @@ impl LegEstimator for MethodEstimator {
             heel_strike: est.heel_strike,
             now: est.now.iter().map(to_estimate).collect(),
             ahead: est.ahead.iter().map(to_estimate).collect(),
+            condition: None,
         }
+    }
+}
+
+/// A model library (issue 5): one CIP expert per walking condition, the live one chosen by
+/// predictive likelihood over the last step with hysteresis (gaitcast-library).
+pub struct LibraryModel(pub ModelLibrary);
+
+struct LibraryLegEstimator(LibraryEstimator);
+
+impl LegEstimator for LibraryLegEstimator {
+    fn step(&mut self, observed: &[f64]) -> LegEstimate {
+        let est = self.0.step(observed);
+        LegEstimate {
+            phase: est.phase,
+            phase_rate_hz: est.phase_rate_hz,
+            heel_strike: est.heel_strike,
+            now: est.now.iter().map(to_estimate).collect(),
+            ahead: est.ahead.iter().map(to_estimate).collect(),
+            condition: Some(ConditionEstimate { condition: self.0.active_condition().to_string(), weights: self.0.weights() }),
+        }
+    }
+}
+
+impl LiveModel for LibraryModel {
+    fn id(&self) -> String {
+        self.0.id.clone()
+    }
+    fn observed_names(&self) -> Vec<String> {
+        self.0.experts.first().map(|e| e.model.observed_names().to_vec()).unwrap_or_default()
+    }
+    fn controlled_names(&self) -> Vec<String> {
+        self.0.experts.first().map(|e| e.model.controlled_names().to_vec()).unwrap_or_default()
+    }
+    fn estimator(&self, horizon_ms: f64) -> anyhow::Result<Box<dyn LegEstimator>> {
+        Ok(Box::new(LibraryLegEstimator(self.0.estimator(PhaseMethod::Cip, horizon_ms)?)))
+    }
+    fn to_json(&self) -> anyhow::Result<String> {
+        Ok(self.0.to_json()?)
     }
 }
 
@@ -96,7 +136,24 @@ impl Trainer for MethodTrainer {
         Self::train(&trials, progress)
     }
 
+    fn train_library(&self, recordings_dir: &Path, session_ids: &[String], progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>> {
+        let mut recordings = Vec::new();
+        for (i, id) in session_ids.iter().enumerate() {
+            progress(0.4 * i as f64 / session_ids.len().max(1) as f64, &format!("reading session {id}"));
+            let dir = gaitcast_recording::session_dir(recordings_dir, id)?;
+            recordings.push(Recording::open(&dir).with_context(|| format!("session {id}"))?);
+        }
+        progress(0.5, &format!("training one expert per condition from {} sessions", recordings.len()));
+        let lib = ModelLibrary::train_from_recordings(&recordings, &TrainConfig::default(), SelectorConfig::default())
+            .context("training the model library failed")?;
+        progress(0.95, "saving");
+        Ok(Arc::new(LibraryModel(lib)))
+    }
+
     fn load(&self, json: &str) -> anyhow::Result<Arc<dyn LiveModel>> {
+        if is_library_json(json) {
+            return Ok(Arc::new(LibraryModel(ModelLibrary::from_json(json)?)));
+        }
         Ok(Arc::new(MethodModel(Model::from_json(json)?)))
     }
 }

@@ -26,6 +26,13 @@ pub trait Trainer: Send + Sync {
         session_ids: &[String],
         progress: Progress<'_>,
     ) -> anyhow::Result<Arc<dyn LiveModel>>;
+    /// Trains a model library (one expert per `labels.condition`) from recorded sessions.
+    fn train_library(
+        &self,
+        recordings_dir: &Path,
+        session_ids: &[String],
+        progress: Progress<'_>,
+    ) -> anyhow::Result<Arc<dyn LiveModel>>;
     /// Trains a first model from emulated walking (no recordings needed).
     fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>>;
     /// Loads a model file's JSON text.
@@ -189,8 +196,8 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 pub enum TrainSource {
     /// Emulated walking (first start).
     Emulated,
-    /// Recorded sessions.
-    Sessions { recordings_dir: PathBuf, ids: Vec<String> },
+    /// Recorded sessions; with `library`, one expert per condition label.
+    Sessions { recordings_dir: PathBuf, ids: Vec<String>, library: bool },
 }
 
 /// Runs a training job on a named background thread, reporting progress to the hub. When it
@@ -222,7 +229,8 @@ fn run_training(store: &ModelStore, hub: &Hub, trainer: &dyn Trainer, job_id: &s
     send(0.0, "starting", None, None);
     let (trained, sessions) = match source {
         TrainSource::Emulated => (trainer.train_first(&progress), Vec::new()),
-        TrainSource::Sessions { recordings_dir, ids } => (trainer.train_sessions(recordings_dir, ids, &progress), ids.clone()),
+        TrainSource::Sessions { recordings_dir, ids, library: false } => (trainer.train_sessions(recordings_dir, ids, &progress), ids.clone()),
+        TrainSource::Sessions { recordings_dir, ids, library: true } => (trainer.train_library(recordings_dir, ids, &progress), ids.clone()),
     };
     let outcome = trained.and_then(|model| {
         let meta = ModelMeta { id: model.id(), created_ms: gaitcast_wire::now_ms(), sessions, eval: None };

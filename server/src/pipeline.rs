@@ -9,12 +9,12 @@ use std::sync::mpsc::RecvTimeoutError;
 use std::sync::Arc;
 use std::time::Duration;
 
-use gaitcast_wire::{Estimate, Frame, LegCalibration, LegFrame};
+use gaitcast_wire::{Estimate, Frame, LegCalibration, LegFrame, ServerMsg, WIRE_VERSION};
 
 use crate::calibration::Calibration;
 use crate::hub::Hub;
 use crate::models::ModelStore;
-use crate::predictor::{controlled_slots, observed_inputs, observed_vector, to_slots, LegEstimator, ObservedInput};
+use crate::predictor::{controlled_slots, observed_inputs, observed_vector, to_slots, ConditionEstimate, LegEstimator, ObservedInput};
 use crate::recorder::{RecordRow, Recorder};
 use crate::source::{FrameReceiver, LegInput, SourceFrame};
 
@@ -91,6 +91,7 @@ pub fn spawn(
 
 fn run(frames: &mut dyn FrameReceiver, deps: &PipelineDeps, stop: &AtomicBool) {
     let mut predictors = Predictors { generation: u64::MAX, legs: None };
+    let mut condition = ConditionReporter::default();
     while !stop.load(Ordering::Relaxed) {
         let source_frame = match frames.recv_timeout(Duration::from_millis(100)) {
             Ok(f) => f,
@@ -99,40 +100,66 @@ fn run(frames: &mut dyn FrameReceiver, deps: &PipelineDeps, stop: &AtomicBool) {
         };
         predictors.refresh(&deps.models, deps.horizon_ms);
         let cal = deps.calibration.observe(&source_frame.legs);
-        let frame = Arc::new(process(&source_frame, &cal, predictors.legs.as_mut(), deps.horizon_ms));
+        let (frame, recognised) = process(&source_frame, &cal, predictors.legs.as_mut(), deps.horizon_ms);
+        let frame = Arc::new(frame);
         deps.hub.publish(Arc::clone(&frame));
+        if let Some(msg) = condition.update(recognised.as_ref()) {
+            deps.hub.event(msg);
+        }
         if deps.recorder.is_recording() {
             let imu = [source_frame.legs[0].imu, source_frame.legs[1].imu];
-            deps.recorder.offer(RecordRow { frame, imu, raw: source_frame.raw });
+            let condition = recognised.map(|c| c.condition);
+            deps.recorder.offer(RecordRow { frame, imu, raw: source_frame.raw, condition });
         }
     }
     tracing::info!("pipeline thread ends");
 }
 
-/// Builds the wire frame for one source frame.
+/// Sends `condition` messages: at once when the recognised condition changes, and once a
+/// second (100 frames) with the current weights.
+#[derive(Default)]
+struct ConditionReporter {
+    last: Option<String>,
+    frames_since: u32,
+}
+
+impl ConditionReporter {
+    fn update(&mut self, recognised: Option<&ConditionEstimate>) -> Option<ServerMsg> {
+        let Some(c) = recognised else {
+            return self.last.take().map(|_| ServerMsg::Condition { v: WIRE_VERSION, condition: None, weights: Vec::new() });
+        };
+        self.frames_since += 1;
+        let changed = self.last.as_deref() != Some(c.condition.as_str());
+        if !changed && self.frames_since < 100 {
+            return None;
+        }
+        self.frames_since = 0;
+        self.last = Some(c.condition.clone());
+        Some(ServerMsg::Condition { v: WIRE_VERSION, condition: Some(c.condition.clone()), weights: c.weights.clone() })
+    }
+}
+
+/// Builds the wire frame for one source frame, and the condition a model library recognised
+/// (from the left leg, else the right).
 fn process(
     source: &SourceFrame,
     cal: &[LegCalibration; 2],
     predictors: Option<&mut [LegPredictor; 2]>,
     horizon_ms: f64,
-) -> Frame {
+) -> (Frame, Option<ConditionEstimate>) {
     let (left_pred, right_pred) = match predictors {
         Some([l, r]) => (Some(l), Some(r)),
         None => (None, None),
     };
-    Frame {
-        seq: source.seq,
-        t_ms: source.t_host_ms,
-        left: leg_frame(&source.legs[0], &cal[0], left_pred),
-        right: leg_frame(&source.legs[1], &cal[1], right_pred),
-        horizon_ms,
-        sent_ms: 0.0,
-    }
+    let (left, left_condition) = leg_frame(&source.legs[0], &cal[0], left_pred);
+    let (right, right_condition) = leg_frame(&source.legs[1], &cal[1], right_pred);
+    let frame = Frame { seq: source.seq, t_ms: source.t_host_ms, left, right, horizon_ms, sent_ms: 0.0 };
+    (frame, left_condition.or(right_condition))
 }
 
 /// One leg: calibration applied, then the estimator stepped on the IMU channels. A frame
 /// without IMU data has no prediction (the estimator is not stepped on invented data).
-fn leg_frame(input: &LegInput, cal: &LegCalibration, predictor: Option<&mut LegPredictor>) -> LegFrame {
+fn leg_frame(input: &LegInput, cal: &LegCalibration, predictor: Option<&mut LegPredictor>) -> (LegFrame, Option<ConditionEstimate>) {
     let mut out = LegFrame::default();
     if let Some(raw) = input.shoe_raw_counts {
         out.force_raw_counts = raw.map(Some);
@@ -140,23 +167,22 @@ fn leg_frame(input: &LegInput, cal: &LegCalibration, predictor: Option<&mut LegP
         out.force_counts = tared.map(Some);
         out.foot_off_ground = tared.iter().all(|f| *f < OFF_GROUND_COUNTS);
     }
-    let Some(mut imu) = input.imu else { return out };
+    let Some(mut imu) = input.imu else { return (out, None) };
     imu.angle_deg -= cal.mount.as_ref().map_or(0.0, |m| m.angle_offset_deg);
     out.tibia_angle_deg = Some(imu.angle_deg);
     out.tibia_vel_dps = Some(imu.sag_gyro_dps);
     out.tilt_frontal_deg = Some(imu.tilt_frontal_deg);
-    if let Some(p) = predictor {
-        observed_vector(&p.inputs, &imu, &mut p.observed);
-        let est = p.estimator.step(&p.observed);
-        // Before the estimator has locked on, it answers NaN: that is "no estimate" on the
-        // wire (JSON has no NaN; serde would write null where the client expects a number).
-        out.phase = finite(est.phase);
-        out.phase_rate_hz = finite(est.phase_rate_hz);
-        out.heel_strike = est.heel_strike;
-        out.predicted_now = to_slots(&p.slots, &est.now).map(finite_estimate);
-        out.predicted_ahead = to_slots(&p.slots, &est.ahead).map(finite_estimate);
-    }
-    out
+    let Some(p) = predictor else { return (out, None) };
+    observed_vector(&p.inputs, &imu, &mut p.observed);
+    let est = p.estimator.step(&p.observed);
+    // Before the estimator has locked on, it answers NaN: that is "no estimate" on the
+    // wire (JSON has no NaN; serde would write null where the client expects a number).
+    out.phase = finite(est.phase);
+    out.phase_rate_hz = finite(est.phase_rate_hz);
+    out.heel_strike = est.heel_strike;
+    out.predicted_now = to_slots(&p.slots, &est.now).map(finite_estimate);
+    out.predicted_ahead = to_slots(&p.slots, &est.ahead).map(finite_estimate);
+    (out, est.condition)
 }
 
 fn finite(x: f64) -> Option<f64> {
@@ -184,6 +210,7 @@ mod tests {
                 heel_strike: false,
                 now: vec![Estimate { mean: observed[0], sd: observed[1] }],
                 ahead: vec![],
+                condition: None,
             }
         }
     }
@@ -205,7 +232,7 @@ mod tests {
             slots: vec![Some(0)],
             observed: Vec::new(),
         };
-        let leg = leg_frame(&input, &cal, Some(&mut p));
+        let (leg, _) = leg_frame(&input, &cal, Some(&mut p));
         assert_eq!(leg.force_counts, [Some(80.0), Some(30.0), Some(10.0), Some(0.0)]);
         assert_eq!(leg.force_raw_counts[0], Some(100.0));
         assert!(!leg.foot_off_ground);
@@ -213,7 +240,7 @@ mod tests {
         assert_eq!(leg.predicted_now[0], Some(Estimate { mean: 20.0, sd: 5.0 }), "model sees the mounted angle");
         assert_eq!(leg.predicted_now[1], None);
 
-        let gap = leg_frame(&LegInput::default(), &cal, Some(&mut p));
+        let (gap, _) = leg_frame(&LegInput::default(), &cal, Some(&mut p));
         assert_eq!(gap.force_counts, [None; 4]);
         assert_eq!(gap.phase, None);
         assert_eq!(gap.predicted_now, [None; 4]);
@@ -224,7 +251,7 @@ mod tests {
     impl LegEstimator for NotYet {
         fn step(&mut self, _observed: &[f64]) -> LegEstimate {
             let nan = Estimate { mean: f64::NAN, sd: f64::NAN };
-            LegEstimate { phase: f64::NAN, phase_rate_hz: f64::NAN, heel_strike: false, now: vec![nan], ahead: vec![nan] }
+            LegEstimate { phase: f64::NAN, phase_rate_hz: f64::NAN, heel_strike: false, now: vec![nan], ahead: vec![nan], condition: None }
         }
     }
 
@@ -237,7 +264,7 @@ mod tests {
             slots: vec![Some(0)],
             observed: Vec::new(),
         };
-        let leg = leg_frame(&input, &LegCalibration::default(), Some(&mut p));
+        let (leg, _) = leg_frame(&input, &LegCalibration::default(), Some(&mut p));
         assert_eq!((leg.phase, leg.predicted_now[0], leg.predicted_ahead[0]), (None, None, None));
         let frame = Frame { left: leg, ..Default::default() };
         let text = serde_json::to_string(&frame).expect("serialise");
@@ -246,10 +273,21 @@ mod tests {
     }
 
     #[test]
+    fn condition_messages_on_change_and_once_a_second() {
+        let mut r = ConditionReporter::default();
+        let level = ConditionEstimate { condition: "level".into(), weights: vec![("level".into(), 0.9), ("stairs".into(), 0.1)] };
+        let stairs = ConditionEstimate { condition: "stairs".into(), weights: vec![("level".into(), 0.2), ("stairs".into(), 0.8)] };
+        let sent: Vec<usize> = (0..250).filter(|i| r.update(Some(if *i < 150 { &level } else { &stairs })).is_some()).collect();
+        assert_eq!(sent, vec![0, 100, 150]);
+        assert!(matches!(r.update(None), Some(ServerMsg::Condition { condition: None, .. })));
+        assert!(r.update(None).is_none());
+    }
+
+    #[test]
     fn unloaded_foot_is_off_the_ground() {
         let input = LegInput { imu: None, shoe_raw_counts: Some([300.0, 310.0, 290.0, 305.0]) };
         let cal = LegCalibration { tare_counts: [290.0, 290.0, 290.0, 290.0], ..Default::default() };
-        assert!(leg_frame(&input, &cal, None).foot_off_ground);
-        assert!(!leg_frame(&input, &LegCalibration::default(), None).foot_off_ground);
+        assert!(leg_frame(&input, &cal, None).0.foot_off_ground);
+        assert!(!leg_frame(&input, &LegCalibration::default(), None).0.foot_off_ground);
     }
 }

@@ -23,6 +23,16 @@ pub struct LegEstimate {
     pub now: Vec<Estimate>,
     /// Controlled channels at `horizon_ms` ahead, model order.
     pub ahead: Vec<Estimate>,
+    /// With a model library: the recognised condition and each expert's weight.
+    pub condition: Option<ConditionEstimate>,
+}
+
+/// The model library's view of the walking condition.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ConditionEstimate {
+    pub condition: String,
+    /// (condition, weight in 0..1), library order.
+    pub weights: Vec<(String, f64)>,
 }
 
 /// A stateful per-leg estimator (one per leg, reset on model swap).

@@ -13,7 +13,7 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use gaitcast_recording::{columns, DeviceInfo, LiveSessions, SessionMeta, SessionWriter};
+use gaitcast_recording::{columns, Cell, DeviceInfo, LiveSessions, SessionMeta, SessionWriter};
 use gaitcast_wire::{DeviceHealth, Frame, Leg, LegFrame, SessionLabels};
 
 use crate::source::{ImuInput, RawDeviceFrame};
@@ -27,6 +27,8 @@ pub struct RecordRow {
     /// Raw IMU axes, `[left, right]`.
     pub imu: [Option<ImuInput>; 2],
     pub raw: Vec<RawDeviceFrame>,
+    /// Condition recognised by a model library, if one is live.
+    pub condition: Option<String>,
 }
 
 enum RecMsg {
@@ -113,7 +115,7 @@ impl Recorder {
             .iter()
             .map(|d| DeviceInfo { role: d.role, port: d.port.clone(), firmware: d.firmware.clone() })
             .collect();
-        let writer = SessionWriter::create(&self.root, meta, columns::live_both_legs(), Some(&self.live))?;
+        let writer = SessionWriter::create(&self.root, meta, live_columns(), Some(&self.live))?;
         let (tx, rx) = std::sync::mpsc::sync_channel(RECORDER_QUEUE_FRAMES);
         let written = Arc::new(AtomicU64::new(0));
         let thread_written = Arc::clone(&written);
@@ -196,7 +198,9 @@ fn write_loop(
         match rx.recv_timeout(Duration::from_millis(200)) {
             Ok(RecMsg::Row(row)) => {
                 row_values(&row, started_ms, &mut values);
-                writer.append_values(&values)?;
+                let mut cells: Vec<Cell<'_>> = values.iter().map(|v| Cell::from(*v)).collect();
+                cells.push(row.condition.as_deref().map_or(Cell::Gap, Cell::Text));
+                writer.append_row(&cells)?;
                 for raw in &row.raw {
                     writer.append_raw_frame(raw.host_time_us, raw.role, &raw.bytes)?;
                 }
@@ -210,7 +214,14 @@ fn write_loop(
     }
 }
 
-/// One samples row in the order of `columns::live_both_legs()`.
+/// The samples columns of a live session: `columns::live_both_legs()` then `condition`.
+pub fn live_columns() -> Vec<String> {
+    let mut c = columns::live_both_legs();
+    c.push("condition".into());
+    c
+}
+
+/// One samples row in the order of `columns::live_both_legs()` (the `condition` cell follows).
 pub fn row_values(row: &RecordRow, started_ms: f64, out: &mut Vec<Option<f64>>) {
     out.clear();
     out.push(Some((row.frame.t_ms - started_ms) / 1000.0));
@@ -276,7 +287,7 @@ mod tests {
         frame.left.phase = Some(0.25);
         frame.right.predicted_ahead[3] = Some(Estimate { mean: 9.0, sd: 2.0 });
         let imu = ImuInput { acc_ms2: [0.0, 9.81, 0.0], ..Default::default() };
-        let row = RecordRow { frame: Arc::new(frame), imu: [None, Some(imu)], raw: Vec::new() };
+        let row = RecordRow { frame: Arc::new(frame), imu: [None, Some(imu)], raw: Vec::new(), condition: None };
         let mut values = Vec::new();
         row_values(&row, 500.0, &mut values);
         let names = columns::live_both_legs();

@@ -272,6 +272,10 @@ pub struct TrainRequest {
     /// Activate the model when training succeeds (default true).
     #[serde(default)]
     pub activate: Option<bool>,
+    /// Train a model library: one expert per condition label of the sessions
+    /// (`labels.condition`), chosen live by predictive likelihood (default false).
+    #[serde(default)]
+    pub library: Option<bool>,
 }
 
 /// `POST /api/calibration/tare` body: `leg` null or absent = both legs.
