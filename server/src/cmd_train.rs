@@ -107,3 +107,41 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fake_session(dir: &Path) {
+        std::fs::create_dir_all(dir).expect("mkdir");
+        std::fs::write(dir.join(META_FILE), "{}").expect("write");
+    }
+
+    #[test]
+    fn recording_arguments_expand_folders_of_sessions_and_reject_others() {
+        let tmp = tempfile::tempdir().expect("tmp");
+        let root = tmp.path().join("recs");
+        fake_session(&root.join("b"));
+        fake_session(&root.join("a"));
+        std::fs::create_dir_all(root.join("not_a_session")).expect("mkdir");
+        let got = resolve_recordings(&[root.clone()]).expect("folder of sessions");
+        assert_eq!(got, vec![root.join("a"), root.join("b")]);
+        let got = resolve_recordings(&[root.join("b")]).expect("one session");
+        assert_eq!(got, vec![root.join("b")]);
+        let err = resolve_recordings(&[root.join("not_a_session")]).expect_err("empty folder").to_string();
+        assert!(err.contains("not_a_session") && err.contains("session.json"), "{err}");
+        let err = resolve_recordings(&[tmp.path().join("missing")]).expect_err("missing").to_string();
+        assert!(err.contains("missing") && err.contains("not found"), "{err}");
+    }
+
+    #[test]
+    fn a_bad_training_config_names_the_file() {
+        let tmp = tempfile::tempdir().expect("tmp");
+        let p = tmp.path().join("cfg.json");
+        std::fs::write(&p, "{\"ridge\": \"lots\"}").expect("write");
+        let err = format!("{:#}", load_config(Some(&p), false).expect_err("bad config"));
+        assert!(err.contains("cfg.json"), "{err}");
+        let cfg = load_config(None, true).expect("defaults");
+        assert!(cfg.select_basis);
+    }
+}

@@ -97,6 +97,7 @@ pub fn plot_step(tr: &Trace, names: &[String], path: &Path) -> Result<(), EvalEr
         }
         let mut chart = cb.build_cartesian_2d(t(lo)..t(hi), y0..y1).map_err(perr(path))?;
         let mut mesh = chart.configure_mesh();
+        mesh.light_line_style(WHITE);
         if text {
             mesh.x_desc("time from heel strike (s)").y_desc(name.as_str());
         } else {
@@ -149,6 +150,7 @@ fn portrait_chart<'a, 'b>(
     }
     let mut chart = cb.build_cartesian_2d(xr.0..xr.1, yr.0..yr.1).map_err(perr(path))?;
     let mut mesh = chart.configure_mesh();
+    mesh.light_line_style(WHITE);
     if text {
         mesh.x_desc("shank angle (deg)").y_desc("sagittal angular velocity (deg/s)");
     } else {

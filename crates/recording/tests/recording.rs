@@ -449,3 +449,29 @@ fn import_of_a_real_walking_pipino_file() {
     assert!(corr > 0.0);
     assert_eq!(trial.controlled.len(), 2);
 }
+
+#[test]
+fn trial_estimates_the_angle_when_the_recording_has_none() {
+    // A left leg with gyro and accelerometer but no angle column: the trial must carry an
+    // estimated angle that follows the swing (its derivative agrees with the gyro).
+    let root = tempfile::tempdir().expect("tmp");
+    let cols: Vec<String> = ["t_s", "left_shank_sag_gyro_dps", "left_acc_x_ms2", "left_acc_y_ms2", "left_heel_counts"].iter().map(|s| s.to_string()).collect();
+    let mut w = SessionWriter::create(root.path(), meta("noangle"), cols, None).expect("create");
+    for k in 0..2000 {
+        let t = k as f64 / 100.0;
+        let wr = std::f64::consts::TAU * 0.9;
+        let th = 30f64 * (wr * t).sin();
+        let gyro = 30.0 * wr * (wr * t).cos();
+        // mirrored mount: antero-posterior axis reads the other way
+        let (long, ap) = (9.81 * th.to_radians().cos(), -9.81 * th.to_radians().sin());
+        w.append_values(&[Some(t), Some(gyro), Some(long), Some(ap), Some(0.0)]).expect("append");
+    }
+    w.finish().expect("finish");
+    let rec = Recording::open(&root.path().join("noangle")).expect("open");
+    let trial = rec.trial(Leg::Left).expect("trial");
+    assert_eq!(trial.observed[0].name, "shank_angle_deg");
+    let angle = &trial.observed[0].values;
+    let truth: Vec<f64> = (0..2000).map(|k| 30f64 * (std::f64::consts::TAU * 0.9 * k as f64 / 100.0).sin()).collect();
+    let max_err = angle[500..].iter().zip(&truth[500..]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(max_err < 3.0, "estimated angle off by {max_err} deg");
+}
