@@ -68,9 +68,11 @@ impl EmulatorState {
         if req.condition.is_some() || req.speed_mph.is_some() || req.grade_pct.is_some() {
             let name = req.condition.clone().unwrap_or_else(|| self.condition.name().to_string());
             let cur = self.condition;
-            let same_kind = name == cur.name() || (name == "level" && cur.kind == ConditionKind::Level);
-            let speed = req.speed_mph.or(if same_kind && cur.kind != ConditionKind::Stairs { Some(cur.speed_mph) } else { None });
-            let grade = req.grade_pct.or(if same_kind && cur.kind != ConditionKind::Stairs { Some(cur.grade_pct) } else { None });
+            let treadmill = cur.kind != ConditionKind::Stairs;
+            // Keep the treadmill speed across level/incline; keep the grade within a condition.
+            let speed = req.speed_mph.or(treadmill.then_some(cur.speed_mph));
+            let same = name.trim().eq_ignore_ascii_case(cur.name());
+            let grade = req.grade_pct.or((treadmill && same).then_some(cur.grade_pct));
             self.condition = GaitCondition::from_parts(&name, speed, grade)?;
         }
         if let Some(f) = &req.faults {

@@ -194,6 +194,10 @@ fn control_validates_requests_and_keeps_the_old_state_on_error() {
     assert!(!s.faults(DeviceRole::LeftImu).unplug);
     let s = ctl.apply(&EmulatorRequest { speed_mph: Some(2.0), ..Default::default() }).expect("speed only");
     assert_eq!(s.condition, GaitCondition::incline(2.0, 3.0), "speed change keeps the grade");
+    let s = ctl.apply(&EmulatorRequest { condition: Some("level".into()), ..Default::default() }).expect("level");
+    assert_eq!(s.condition, GaitCondition::level(2.0), "back to level keeps the speed, grade 0");
+    let s = ctl.apply(&EmulatorRequest { condition: Some("stairs".into()), ..Default::default() }).expect("stairs");
+    assert_eq!(s.condition, GaitCondition::stairs());
 }
 
 /// The emulated devices' clocks, decoded and synced with a simulated Bluetooth latency
