@@ -424,3 +424,33 @@ fn a_model_library_from_labelled_sessions_reports_the_condition() {
     let last = csv.lines().last().expect("row").split(',').nth(col).unwrap_or("").to_string();
     assert_eq!(last, "incline");
 }
+
+/// `gaitcast serve --devices FILE`: the emulator on real pty pairs, read through the devices
+/// file like hardware.
+#[test]
+fn serve_reads_hardware_ports_from_a_devices_file() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let control = gaitcast_devices::EmulatorControl::new(gaitcast_devices::EmulatorState::default());
+    let emulator = gaitcast_devices::emulator::pty::start_pty(&dir.path().join("ports"), &gaitcast_wire::DeviceRole::ALL, control, 4)
+        .expect("pty emulator");
+    let devices = emulator.devices_config().expect("devices config");
+    let file = dir.path().join("devices.toml");
+    std::fs::write(&file, devices.to_toml().expect("toml")).expect("write devices file");
+    let mut config = test_config(&dir, gaitcast::SourceSpec::DevicesFile(file.clone()));
+    config.first_model = false;
+    let server = gaitcast::RunningServer::start(config).expect("server");
+    let status = get(server.addr, "/api/status").json();
+    assert_eq!(status["source"], format!("devices:{}", file.display()));
+    let mut ws = ws_connect(server.addr, "").expect("connect");
+    let _ = collect_for(&mut ws, Duration::from_millis(700));
+    let got = collect_for(&mut ws, Duration::from_secs(2));
+    assert_rate(got.frames.len(), 2.0, "pty devices");
+    let complete = got.frames.iter().filter(|f| f.left.tibia_angle_deg.is_some() && f.right.force_raw_counts[0].is_some()).count();
+    assert!(complete * 10 >= got.frames.len() * 9, "{complete} of {} frames have every device", got.frames.len());
+    let health = get(server.addr, "/api/devices").json();
+    let ports: Vec<String> = health.as_array().into_iter().flatten().map(|d| d["port"].as_str().unwrap_or("").to_string()).collect();
+    assert!(ports.iter().all(|p| p.starts_with(&dir.path().join("ports").display().to_string())), "{ports:?}");
+    // Hardware is not an emulator: its controls are refused.
+    assert_eq!(post(server.addr, "/api/emulator", r#"{"condition": "level"}"#).status, 409);
+    drop(emulator);
+}
