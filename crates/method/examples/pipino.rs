@@ -23,6 +23,7 @@ fn main() -> Result<(), String> {
     cfg.select_basis = args.iter().any(|a| a == "--select");
     cfg.register_features = !args.iter().any(|a| a == "--noreg");
     if args.iter().any(|a| a == "--nofuse") { cfg.fuse_heel_strike = false; }
+    if args.iter().any(|a| a == "--calchannel") { cfg.standing_calibration = true; cfg.standing_calibration_per_channel = true; }
     if args.iter().any(|a| a == "--decoupled") { cfg.cip_joint = false; }
     if args.iter().any(|a| a == "--startnow") { cfg.start_at_heel_strike = false; }
     for a in &args {

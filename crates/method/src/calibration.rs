@@ -2,10 +2,11 @@
 //! zeroes and scales its shoes at the start of a session).
 //!
 //! The standing window is every sample before the IMU first shows motion (|sagittal velocity|
-//! above `motion_threshold_dps`), less a `margin_secs` guard. Each controlled channel is divided
-//! by its median over that window (floored at 10 % of the largest channel's median so a sensor
-//! that carries no load while standing does not blow up). The result is in "standing units"
-//! (1.0 = the channel's standing load). Nothing after the window is read to set the scale.
+//! above `motion_threshold_dps`), less a `margin_secs` guard. By default every controlled
+//! channel is divided by one scale, the mean of the channels' medians over that window (the
+//! trial's heel/toe ratio is kept); with `per_channel` each channel is divided by its own median
+//! (floored at 10 % of the largest channel's median so a sensor that carries no load while
+//! standing does not blow up). Nothing after the window is read to set the scale.
 
 use serde::{Deserialize, Serialize};
 
@@ -19,11 +20,14 @@ pub struct StandingCalibration {
     pub margin_secs: f64,
     /// Shortest usable standing window (s).
     pub min_window_secs: f64,
+    /// Scale each channel by its own standing median (else all channels of the foot by the
+    /// mean of their standing medians, which keeps the trial's heel/toe ratio).
+    pub per_channel: bool,
 }
 
 impl Default for StandingCalibration {
     fn default() -> Self {
-        StandingCalibration { motion_threshold_dps: 60.0, margin_secs: 0.3, min_window_secs: 0.3 }
+        StandingCalibration { motion_threshold_dps: 60.0, margin_secs: 0.3, min_window_secs: 0.3, per_channel: false }
     }
 }
 
@@ -52,7 +56,13 @@ pub fn standing_scales(trial: &Trial, velocity_index: usize, cal: &StandingCalib
     if !(top > 0.0) {
         return Err(bad("standing calibration: no force channel is loaded while standing".into()));
     }
-    let scale = meds.iter().map(|m| if m.is_finite() { m.max(0.1 * top) } else { top }).collect();
+    let scale = if cal.per_channel {
+        meds.iter().map(|m| if m.is_finite() { m.max(0.1 * top) } else { top }).collect()
+    } else {
+        let finite: Vec<f64> = meds.iter().copied().filter(|m| m.is_finite()).collect();
+        let mean = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
+        vec![mean; meds.len()]
+    };
     Ok(CalibrationResult { scale, window_end_sample: end })
 }
 

@@ -181,7 +181,7 @@ fn mean_of(xs: impl Iterator<Item = f64>) -> f64 {
 
 /// Trains on `train`, evaluates `methods` on `test` (see the module doc).
 pub fn evaluate(train_trials: &[Trial], test: &[Trial], methods: &[PhaseMethod], horizon_ms: f64, cfg: &TrainConfig) -> Result<EvalResult, MethodError> {
-    let cal = StandingCalibration::default();
+    let cal = StandingCalibration { per_channel: cfg.standing_calibration_per_channel, ..StandingCalibration::default() };
     let prep = |ts: &[Trial]| -> Result<Vec<Trial>, MethodError> {
         ts.iter().map(|t| if cfg.standing_calibration { calibrate_standing(t, cfg.velocity_index, &cal) } else { Ok(t.clone()) }).collect()
     };

@@ -69,6 +69,8 @@ pub struct TrainConfig {
     /// Normalise every trial's forces by its standing period before the first step (the
     /// calibration the walking-pipino README allows; used by [`crate::evaluate`]).
     pub standing_calibration: bool,
+    /// Per-channel standing scale (else one scale per foot); see [`crate::calibration`].
+    pub standing_calibration_per_channel: bool,
     /// BIP: white phase-acceleration noise (cycles/s^2)^2 per second.
     pub bip_phase_accel_var: f64,
     /// Ensemble size for `enkf`.
@@ -102,6 +104,7 @@ impl Default for TrainConfig {
             obs_noise_scale: 10.0,
             carryover_per_cycle: 0.3,
             standing_calibration: false,
+            standing_calibration_per_channel: false,
             bip_phase_accel_var: 0.1,
             enkf_members: 32,
             seed: 7,
