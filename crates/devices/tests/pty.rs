@@ -216,8 +216,11 @@ fn a_dead_device_does_not_stop_a_live_one() {
 #[test]
 fn in_process_emulator_feeds_the_hub_on_host_time() {
     let _turn = serial();
-    let mut hub = spawn_devices(HubConfig::new(DeviceSource::emulated_in_process(4))).expect("hub");
+    let mut config = HubConfig::new(DeviceSource::emulated_in_process(4));
+    config.raw_capacity = Some(8192);
+    let mut hub = spawn_devices(config).expect("hub");
     let frames = hub.take_frames().expect("frames");
+    let raw = hub.take_raw_frames().expect("raw frames");
     let start = Instant::now();
     let mut got = Vec::new();
     while start.elapsed() < Duration::from_millis(2500) {
@@ -236,6 +239,16 @@ fn in_process_emulator_feeds_the_hub_on_host_time() {
     for h in hub.health() {
         assert_eq!(h.state, LinkState::Streaming, "{h:?}");
         assert!(h.clock_offset_ms.is_some(), "{h:?}");
+    }
+    // Raw frames (for frames.bin) are the wire bytes without the delimiter and decode again.
+    let raws: Vec<_> = raw.try_iter().collect();
+    assert!(raws.len() > 4 * 200, "{} raw frames", raws.len());
+    let mut body = Vec::new();
+    for r in &raws {
+        assert!(!r.bytes.contains(&0));
+        assert!(gaitcast_devices::protocol::cobs_decode(&r.bytes, &mut body).is_some());
+        let f = gaitcast_devices::protocol::parse_body(&body, 0).expect("raw frame parses");
+        assert_eq!(f.kind, DeviceKind::of_role(r.role));
     }
 }
 
