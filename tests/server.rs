@@ -371,7 +371,7 @@ fn a_model_library_from_labelled_sessions_reports_the_condition() {
     for condition in ["level", "incline"] {
         let r = post(addr, "/api/emulator", &format!(r#"{{"condition": "{condition}"}}"#));
         assert_eq!(r.status, 200, "{}", r.text());
-        std::thread::sleep(Duration::from_millis(1500)); // let the gait settle into the new condition
+        std::thread::sleep(Duration::from_millis(500)); // let the gait settle into the new condition
         let id = post(addr, "/api/sessions", &format!(r#"{{"subject": "s03", "condition": "{condition}"}}"#)).json()["id"]
             .as_str()
             .expect("id")
