@@ -285,6 +285,15 @@ fn emulated_devices_stream_predictions_and_obey_emulator_controls() {
     let got = collect_for(&mut ws, Duration::from_secs(1));
     let off = got.frames.iter().filter(|f| f.left.foot_off_ground).count();
     assert!(off * 10 >= got.frames.len() * 9, "{off} of {} frames off the ground", got.frames.len());
+    // IMU dropouts: the measured angle has gaps, the prediction goes on through them.
+    let r = post(addr, "/api/emulator", r#"{"faults": {"dropout": true}, "device": "left_imu"}"#);
+    assert_eq!(r.status, 200, "{}", r.text());
+    let _ = collect_for(&mut ws, Duration::from_millis(300));
+    let got = collect_for(&mut ws, Duration::from_secs(1));
+    let gaps: Vec<_> = got.frames.iter().filter(|f| f.left.tibia_angle_deg.is_none()).collect();
+    assert!(gaps.len() >= 5, "dropout fault gave only {} IMU gaps in 1 s", gaps.len());
+    let predicted = gaps.iter().filter(|f| f.left.predicted_now[0].is_some() && f.left.phase.is_some()).count();
+    assert!(predicted * 10 >= gaps.len() * 9, "{predicted} of {} IMU gaps have a prediction", gaps.len());
     let refused = post(addr, "/api/emulator", r#"{"speed_mph": 9.0}"#);
     assert_eq!(refused.status, 400, "{}", refused.text());
     assert!(refused.json()["error"].as_str().unwrap_or("").contains("9"), "{}", refused.text());

@@ -20,6 +20,9 @@ use crate::source::{FrameReceiver, LegInput, SourceFrame};
 
 /// A foot whose tared sensors all read below this is judged off the ground (counts, of 4095).
 pub const OFF_GROUND_COUNTS: f64 = 40.0;
+/// Through an IMU gap up to this many frames (0.5 s) the estimator keeps predicting from its
+/// phase rate with no observation (its sd grows); after that the leg shows no prediction.
+pub const MAX_PREDICT_THROUGH_GAP_FRAMES: u32 = 50;
 
 /// What the pipeline thread shares with the rest of the server.
 pub struct PipelineDeps {
@@ -36,6 +39,8 @@ struct LegPredictor {
     inputs: Vec<ObservedInput>,
     slots: Vec<Option<usize>>,
     observed: Vec<f64>,
+    /// Consecutive frames without IMU data.
+    gap_frames: u32,
 }
 
 /// Per-leg estimators for the active model generation.
@@ -62,6 +67,7 @@ impl Predictors {
                         inputs: inputs.clone(),
                         slots: slots.clone(),
                         observed: Vec::with_capacity(inputs.len()),
+                        gap_frames: 0,
                     })
                 };
                 Ok([leg()?, leg()?])
@@ -167,13 +173,31 @@ fn leg_frame(input: &LegInput, cal: &LegCalibration, predictor: Option<&mut LegP
         out.force_counts = tared.map(Some);
         out.foot_off_ground = tared.iter().all(|f| *f < OFF_GROUND_COUNTS);
     }
-    let Some(mut imu) = input.imu else { return (out, None) };
-    imu.angle_deg -= cal.mount.as_ref().map_or(0.0, |m| m.angle_offset_deg);
-    out.tibia_angle_deg = Some(imu.angle_deg);
-    out.tibia_vel_dps = Some(imu.sag_gyro_dps);
-    out.tilt_frontal_deg = Some(imu.tilt_frontal_deg);
-    let Some(p) = predictor else { return (out, None) };
-    observed_vector(&p.inputs, &imu, &mut p.observed);
+    match (input.imu, predictor) {
+        (Some(mut imu), predictor) => {
+            imu.angle_deg -= cal.mount.as_ref().map_or(0.0, |m| m.angle_offset_deg);
+            out.tibia_angle_deg = Some(imu.angle_deg);
+            out.tibia_vel_dps = Some(imu.sag_gyro_dps);
+            out.tilt_frontal_deg = Some(imu.tilt_frontal_deg);
+            let Some(p) = predictor else { return (out, None) };
+            p.gap_frames = 0;
+            observed_vector(&p.inputs, &imu, &mut p.observed);
+            predict(out, p)
+        }
+        (None, Some(p)) if p.gap_frames < MAX_PREDICT_THROUGH_GAP_FRAMES => {
+            // A short IMU gap: the measured fields stay empty; the estimator predicts on with
+            // NaN observations (the method's "gap" input: no Kalman update).
+            p.gap_frames += 1;
+            p.observed.clear();
+            p.observed.resize(p.inputs.len(), f64::NAN);
+            predict(out, p)
+        }
+        (None, _) => (out, None),
+    }
+}
+
+/// Steps the estimator on `p.observed` and fills the estimate fields of `out`.
+fn predict(mut out: LegFrame, p: &mut LegPredictor) -> (LegFrame, Option<ConditionEstimate>) {
     let est = p.estimator.step(&p.observed);
     // Before the estimator has locked on, it answers NaN: that is "no estimate" on the
     // wire (JSON has no NaN; serde would write null where the client expects a number).
@@ -231,6 +255,7 @@ mod tests {
             inputs: vec![ObservedInput::AngleDeg, ObservedInput::SagGyroDps],
             slots: vec![Some(0)],
             observed: Vec::new(),
+            gap_frames: 0,
         };
         let (leg, _) = leg_frame(&input, &cal, Some(&mut p));
         assert_eq!(leg.force_counts, [Some(80.0), Some(30.0), Some(10.0), Some(0.0)]);
@@ -240,10 +265,21 @@ mod tests {
         assert_eq!(leg.predicted_now[0], Some(Estimate { mean: 20.0, sd: 5.0 }), "model sees the mounted angle");
         assert_eq!(leg.predicted_now[1], None);
 
-        let (gap, _) = leg_frame(&LegInput::default(), &cal, Some(&mut p));
-        assert_eq!(gap.force_counts, [None; 4]);
-        assert_eq!(gap.phase, None);
-        assert_eq!(gap.predicted_now, [None; 4]);
+        // An IMU gap: nothing measured is invented; the estimator predicts on (Echo answers
+        // phase 0.5 and echoes the NaN input, which goes on the wire as no estimate)...
+        for _ in 0..MAX_PREDICT_THROUGH_GAP_FRAMES {
+            let (gap, _) = leg_frame(&LegInput::default(), &cal, Some(&mut p));
+            assert_eq!(gap.force_counts, [None; 4]);
+            assert_eq!(gap.tibia_angle_deg, None);
+            assert_eq!(gap.phase, Some(0.5));
+            assert_eq!(gap.predicted_now, [None; 4]);
+        }
+        // ... for at most 0.5 s; then the leg shows no estimate until the IMU is back.
+        let (long_gap, _) = leg_frame(&LegInput::default(), &cal, Some(&mut p));
+        assert_eq!(long_gap.phase, None);
+        let (back, _) = leg_frame(&input, &cal, Some(&mut p));
+        assert_eq!(back.phase, Some(0.5));
+        assert_eq!(p.gap_frames, 0);
     }
 
     /// An estimator that has not locked on yet (NaN everywhere).
@@ -263,6 +299,7 @@ mod tests {
             inputs: vec![ObservedInput::AngleDeg],
             slots: vec![Some(0)],
             observed: Vec::new(),
+            gap_frames: 0,
         };
         let (leg, _) = leg_frame(&input, &LegCalibration::default(), Some(&mut p));
         assert_eq!((leg.phase, leg.predicted_now[0], leg.predicted_ahead[0]), (None, None, None));
