@@ -27,6 +27,8 @@ struct ExpertRun {
     window: Window,
     scratch: PredictiveScratch,
     last: StepEstimate,
+    /// Consecutive samples this expert trailed the active one by more than the margin.
+    trailing_samples: usize,
 }
 
 /// The live estimator of a [`ModelLibrary`] (implements [`Estimator`]).
@@ -38,6 +40,9 @@ pub struct LibraryEstimator {
     weights: Vec<f64>,
     /// Samples per window, for reporting.
     window_samples: usize,
+    rearm_samples: usize,
+    /// Number of expert restarts so far (re-arming).
+    rearms: u64,
 }
 
 /// Mean stride (s) over the experts' training rates.
@@ -64,6 +69,7 @@ impl LibraryEstimator {
                 est,
                 window: Window::new(window_samples),
                 last: StepEstimate::default(),
+                trailing_samples: 0,
             });
         }
         let n = experts.len();
@@ -74,6 +80,8 @@ impl LibraryEstimator {
             scores: vec![f64::NAN; n],
             weights: vec![1.0 / n as f64; n],
             window_samples,
+            rearm_samples: (lib.selector.rearm_strides * stride_samples).round().max(1.0) as usize,
+            rearms: 0,
         })
     }
 
@@ -122,7 +130,35 @@ impl LibraryEstimator {
             self.scores[k] = tempering * e.window.mean();
         }
         self.weights = softmax(&self.scores);
-        self.hysteresis.step(&self.scores, full);
+        let active = self.hysteresis.step(&self.scores, full);
+        self.rearm(active);
+    }
+
+    /// Restarts inactive experts that have trailed for `rearm_samples` (see
+    /// [`crate::selector`]); a restarted expert's phase tracker locks again from the next
+    /// observations.
+    fn rearm(&mut self, active: usize) {
+        let lead = self.scores[active];
+        let margin = self.cfg.switch_margin_nats;
+        for (k, e) in self.experts.iter_mut().enumerate() {
+            if k == active {
+                e.trailing_samples = 0;
+                continue;
+            }
+            let s = self.scores[k];
+            let trails = !s.is_finite() || (lead.is_finite() && s < lead - margin);
+            e.trailing_samples = if trails { e.trailing_samples + 1 } else { 0 };
+            if e.trailing_samples >= self.rearm_samples {
+                e.est.reset();
+                e.trailing_samples = 0;
+                self.rearms += 1;
+            }
+        }
+    }
+
+    /// How many times an inactive expert was restarted.
+    pub fn rearms(&self) -> u64 {
+        self.rearms
     }
 
     fn blend(&self) -> StepEstimate {
@@ -178,6 +214,7 @@ impl Estimator for LibraryEstimator {
             e.est.reset();
             e.window.reset();
             e.last = StepEstimate::default();
+            e.trailing_samples = 0;
         }
         self.hysteresis.reset();
         let n = self.experts.len();

@@ -14,6 +14,11 @@
 //!   (acquisition). After that, a challenger replaces the active expert only when its score
 //!   exceeds the active one's by `switch_margin_nats` on every sample for `hold_strides`
 //!   strides in a row.
+//! - Re-arming: an inactive expert that has trailed the active one by more than the margin
+//!   for `rearm_strides` strides is restarted (its estimator reset to the prior; its tracker
+//!   locks again from the next observations). An expert's own phase tracker can lose lock while it
+//!   watches a condition it does not model; without this it may never lock again when its
+//!   condition returns.
 //! - Robustness: a sample whose Mahalanobis distance exceeds `outlier_sd` per DOF counts as
 //!   an outlier (its log-likelihood is capped), so an expert whose phase estimate is briefly
 //!   wrong loses a bounded amount of evidence.
@@ -47,11 +52,15 @@ pub struct SelectorConfig {
     /// Mahalanobis distance (in sd per observed DOF) beyond which a sample is an outlier
     /// whose log-likelihood is held at the value there ([`crate::predictive::log_predictive`]).
     pub outlier_sd: f64,
+    /// An inactive expert that has trailed the active one by more than the margin for this
+    /// many strides is restarted from its prior, so that an expert whose phase tracking was
+    /// lost on another condition can lock again.
+    pub rearm_strides: f64,
 }
 
 impl Default for SelectorConfig {
     fn default() -> Self {
-        SelectorConfig { mode: SelectionMode::Switch, window_strides: 1.5, independent_samples_per_stride: 10.0, switch_margin_nats: 3.0, hold_strides: 0.3, outlier_sd: 3.0 }
+        SelectorConfig { mode: SelectionMode::Switch, window_strides: 1.5, independent_samples_per_stride: 10.0, switch_margin_nats: 3.0, hold_strides: 0.3, outlier_sd: 3.0, rearm_strides: 2.0 }
     }
 }
 
@@ -62,6 +71,7 @@ impl SelectorConfig {
         pos("window_strides", self.window_strides)?;
         pos("independent_samples_per_stride", self.independent_samples_per_stride)?;
         pos("outlier_sd", self.outlier_sd)?;
+        pos("rearm_strides", self.rearm_strides)?;
         if !(self.switch_margin_nats >= 0.0 && self.switch_margin_nats.is_finite()) {
             return Err(format!("selector.switch_margin_nats must be >= 0, got {}", self.switch_margin_nats));
         }
