@@ -87,7 +87,8 @@ pub fn markdown(out: &EvalOutput, ctx: &ReportContext, figures: &[(String, Strin
         s,
         "Each test trial is scored from its first to its last heel strike (heel force, used for scoring only); \
 standing before and after is scored separately. RMSE is in the channel's unit (counts, or standing units when calibrated). \
-NRMSE = RMSE / (p99 - p1 of the measured channel over the scored test samples). MAPE is over stance samples only: \
+NRMSE = RMSE / (p99 - p1 of the measured channel over the scored test samples, pooled over the test trials); \
+\"per-trial\" normalises each test trial by its own p99 - p1 and averages the trials. MAPE is over stance samples only: \
 reference above p1 + 10 % of the p1..p99 range (the stance threshold convention of in-shoe pressure systems); \
 near-zero swing samples are excluded. R2 = 1 - SSE/SST. Coverage = fraction of samples whose measurement lies inside \
 the estimate's +-2 sd band. \"Now\" is the estimate at the current sample; \"ahead\" is the forecast made at sample t for \
@@ -95,14 +96,20 @@ t + horizon, scored against the measurement at t + horizon. us/sample is the wal
 single thread, as measured during this run.\n"
     );
     let _ = writeln!(s, "## Summary (mean over channels)\n");
-    let _ = writeln!(s, "| method | NRMSE now | NRMSE +{} ms | coverage now | coverage ahead | MAPE stance now | R2 now | us/sample |", f(r.horizon_ms, 0));
-    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- | --- | --- |");
+    let _ = writeln!(
+        s,
+        "| method | NRMSE now | NRMSE +{} ms | per-trial NRMSE now / ahead | coverage now | coverage ahead | MAPE stance now | R2 now | us/sample |",
+        f(r.horizon_ms, 0)
+    );
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     for (m, mr) in &r.methods {
         let _ = writeln!(
             s,
-            "| {m} | {} | {} | {} | {} | {} % | {} | {} |",
+            "| {m} | {} | {} | {} / {} | {} | {} | {} % | {} | {} |",
             f(mr.nrmse_now, 3),
             f(mr.nrmse_ahead, 3),
+            f(mr.nrmse_now_per_trial, 3),
+            f(mr.nrmse_ahead_per_trial, 3),
             pct(mr.coverage_2sigma),
             pct(mr.coverage_2sigma_ahead),
             f(mr.mape_stance_pct_now, 1),
