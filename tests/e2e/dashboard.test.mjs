@@ -139,6 +139,18 @@ test("dashboard loads, streams, and every view works", { timeout: 300_000 }, asy
   assert.ok(done.frames > 100, `a 2.5 s recording should hold more than 100 frames: ${JSON.stringify(done)}`);
   assert.ok(done.duration_secs > 1.5, JSON.stringify(done));
 
+  // Replay the recording into the live views (client side, 1x).
+  await clickTarget(`Replay ${recording.session_id}`);
+  await until("replay running in the live view", async () => {
+    const s = await hook(page);
+    return s?.replaying === recording.session_id && s.view === "Live" ? s : null;
+  }, 20_000);
+  await sleep(1500);
+  await shoot("Replay");
+  // A 2.5 s session may already have played out; stop it if not.
+  if ((await hook(page))?.replaying) await clickTarget("Stop replay").catch(() => {});
+  await until("replay stopped", async () => (await hook(page))?.replaying === null, 10_000);
+
   await openView(4);
   await shoot("Models");
 

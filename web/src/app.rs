@@ -555,7 +555,10 @@ impl Dashboard {
                     "replaying {} {played:.1}/{total:.1} s",
                     player.session_id
                 ));
-                if ui.button("Stop replay").clicked() {
+                if actions
+                    .target("Stop replay", ui.button("Stop replay"))
+                    .clicked()
+                {
                     actions.stop_replay = true;
                 }
             }

@@ -207,8 +207,10 @@ fn session_row_ui(
             }
         }
         let recording_this = ctx.recording.session_id.as_deref() == Some(session.id.as_str());
-        if ui
-            .add_enabled(!recording_this, egui::Button::new("Replay").small())
+        let replay = ui.add_enabled(!recording_this, egui::Button::new("Replay").small());
+        if ctx
+            .actions
+            .target(&format!("Replay {}", session.id), replay)
             .clicked()
         {
             ctx.actions
