@@ -46,6 +46,18 @@ fn subscribe_decimates() {
     ws.send(tokio_tungstenite::tungstenite::Message::text("not json")).expect("send");
     let errs = collect_for(&mut ws, Duration::from_millis(300));
     assert!(errs.others.iter().any(|m| matches!(m, ServerMsg::Error { .. })), "bad client message gets an error");
+    // A clean close: the server answers the closing handshake.
+    ws.close(None).expect("close");
+    let end = std::time::Instant::now() + Duration::from_secs(3);
+    let closed = loop {
+        match ws.read() {
+            Ok(_) if std::time::Instant::now() < end => continue,
+            Ok(_) => break false,
+            Err(tokio_tungstenite::tungstenite::Error::ConnectionClosed) => break true,
+            Err(e) => panic!("closing handshake not answered: {e}"),
+        }
+    };
+    assert!(closed, "server kept sending after the close");
 }
 
 #[test]

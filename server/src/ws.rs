@@ -78,7 +78,11 @@ async fn client_loop(mut socket: WebSocket, state: AppState) -> Result<(), Strin
                         send(&mut socket, &reply).await?;
                     }
                 }
-                Some(Ok(Message::Close(_))) => return Err("client closed".into()),
+                Some(Ok(Message::Close(_))) => {
+                    // Completes the closing handshake (an error here only means it already ended).
+                    let _closing = socket.send(Message::Close(None)).await;
+                    return Err("client closed".into());
+                }
                 Some(Ok(_)) => {}
             },
         }
