@@ -181,7 +181,8 @@ fn force_plot_ui(
     height: f32,
 ) {
     let series = force_series(ring, sensor);
-    let max_points = (ui.available_width() as usize).clamp(100, 1200);
+    // About one point per 2 px of plot width: min-max decimation keeps the envelope.
+    let max_points = (ui.available_width() as usize / 2).clamp(60, 600);
     let horizon_secs = ring.last().map_or(0.0, |s| s.horizon_ms / 1000.0);
     let color = SENSOR[sensor];
     let plot = Plot::new(("force", leg.as_str(), sensor))
