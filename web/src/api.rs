@@ -3,7 +3,7 @@
 //! Each [`ApiCall`] knows its method, path and body, so a transport can perform it and the
 //! app can tell what an answer is for.
 
-use gaitcast_wire::{Leg, MountRequest, SessionLabels, TareRequest, TrainRequest};
+use gaitcast_wire::{EmulatorRequest, Leg, MountRequest, SessionLabels, TareRequest, TrainRequest};
 
 /// HTTP method of a call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -70,6 +70,8 @@ pub enum ApiCall {
     },
     /// Current calibration; with a subject, also that subject's saved reference.
     Calibration(Option<String>),
+    /// Change the emulated devices (faults), only when the server runs on the emulator.
+    Emulator(EmulatorRequest),
 }
 
 impl ApiCall {
@@ -87,7 +89,8 @@ impl ApiCall {
             | ApiCall::Train(_)
             | ApiCall::ActivateModel(_)
             | ApiCall::Tare(_)
-            | ApiCall::Mount { .. } => Method::Post,
+            | ApiCall::Mount { .. }
+            | ApiCall::Emulator(_) => Method::Post,
         }
     }
 
@@ -104,6 +107,7 @@ impl ApiCall {
             ApiCall::ActivateModel(id) => format!("/api/models/{}/activate", encode(id)),
             ApiCall::Tare(_) => "/api/calibration/tare".into(),
             ApiCall::Mount { .. } => "/api/calibration/mount".into(),
+            ApiCall::Emulator(_) => "/api/emulator".into(),
             ApiCall::Calibration(None) => "/api/calibration".into(),
             ApiCall::Calibration(Some(subject)) => {
                 format!("/api/calibration?subject={}", encode(subject))
@@ -123,6 +127,7 @@ impl ApiCall {
                 activate: Some(true),
                 ..Default::default()
             }),
+            ApiCall::Emulator(request) => serde_json::to_string(request),
             ApiCall::Tare(leg) => serde_json::to_string(&TareRequest {
                 leg: Some(*leg),
                 ..Default::default()

@@ -64,6 +64,8 @@ pub struct Connection {
     pub opens: u32,
     pub last_close_reason: Option<String>,
     pub server_version: Option<String>,
+    /// The server's device source ("emulator" or "devices:<file>"), from `/api/status`.
+    pub source: Option<String>,
 }
 
 /// Recording state from the server's `recording` messages.
@@ -99,6 +101,9 @@ pub struct ViewCtx<'a> {
     pub connected: bool,
     pub calibration: &'a Calibration,
     pub recording: &'a Recording,
+    /// Fault switches of the emulated devices; `Some` only when the server runs on the
+    /// emulator (views then offer them to rehearse fitting and lacing).
+    pub emulator: Option<&'a mut gaitcast_wire::EmulatorFaults>,
     pub actions: &'a mut Actions,
 }
 
@@ -158,6 +163,8 @@ pub struct Dashboard {
     pub lacing: lacing::LacingState,
     pub sessions: sessions::SessionsState,
     pub models: models::ModelsState,
+    /// Fault switches last sent to the emulator.
+    pub emulator_faults: gaitcast_wire::EmulatorFaults,
     pub replay: Option<ReplayPlayer>,
     /// Recent errors, newest last (bounded).
     pub errors: Vec<String>,
@@ -184,6 +191,7 @@ impl Dashboard {
             lacing: lacing::LacingState::default(),
             sessions: sessions::SessionsState::default(),
             models: models::ModelsState::default(),
+            emulator_faults: gaitcast_wire::EmulatorFaults::default(),
             replay: None,
             errors: Vec::new(),
             error_count: 0,
@@ -224,6 +232,8 @@ impl Dashboard {
             connected: self.connection.connected,
             calibration: &self.calibration,
             recording: &self.recording,
+            emulator: (self.connection.source.as_deref() == Some("emulator"))
+                .then_some(&mut self.emulator_faults),
             actions,
         };
         match self.view {
@@ -422,6 +432,7 @@ impl Dashboard {
                 let status: ServerStatus =
                     serde_json::from_str(body).map_err(|e| format!("bad status: {e}"))?;
                 self.connection.server_version = Some(status.server_version);
+                self.connection.source = Some(status.source);
                 self.live.active_model_id = status.active_model_id;
                 if self.recording.session_id != status.recording_session_id {
                     self.recording = Recording {
@@ -468,6 +479,7 @@ impl Dashboard {
                     .map(str::to_string);
             }
             ApiCall::ActivateModel(_) => self.transport.request(ApiCall::ListModels),
+            ApiCall::Emulator(_) => {}
             ApiCall::Tare(leg) => {
                 self.calibration = Calibration::from_state(parse_calibration(body)?);
                 self.lacing

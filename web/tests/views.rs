@@ -607,3 +607,54 @@ fn replay_feeds_a_session_csv_through_the_live_views() {
     harness.run();
     assert!(harness.state().dash.replay.is_none());
 }
+
+fn status(source: &str) -> String {
+    serde_json::json!({
+        "server_version": "0.1.0", "wire_version": 1, "source": source, "active_model_id": null,
+        "recording_session_id": null, "uptime_secs": 1.0, "horizon_ms": 100.0, "ws_clients": 1, "frames": 10
+    })
+    .to_string()
+}
+
+#[test]
+fn emulator_fault_switches_only_on_the_emulator_and_send_all_faults() {
+    let (mut harness, fake) = harness();
+    connect(&mut harness, &fake);
+    harness.state_mut().dash.set_view(View::Lacing);
+    fake.push(Incoming::Api {
+        call: ApiCall::Status,
+        result: ok(200, &status("devices:lab.toml")),
+    });
+    harness.run();
+    assert!(
+        harness
+            .query_by_label("emulator: hold the feet off the ground")
+            .is_none(),
+        "real devices: no switches"
+    );
+    fake.push(Incoming::Api {
+        call: ApiCall::Status,
+        result: ok(200, &status("emulator")),
+    });
+    harness.run();
+    harness.get_by_label("emulator: lacing preload").click();
+    harness.run();
+    harness
+        .get_by_label("emulator: hold the feet off the ground")
+        .click();
+    harness.run();
+    let sent: Vec<_> = fake
+        .requests()
+        .into_iter()
+        .filter_map(|c| match c {
+            ApiCall::Emulator(request) => request.faults,
+            _ => None,
+        })
+        .collect();
+    assert_eq!(sent.len(), 2, "{sent:?}");
+    assert!(sent[0].preload && !sent[0].foot_off_ground);
+    assert!(
+        sent[1].preload && sent[1].foot_off_ground,
+        "the second request keeps the first switch on"
+    );
+}

@@ -140,6 +140,7 @@ pub fn fitting_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, state: &mut FittingS
         );
     });
     ui.label("Mount each IMU the measured distance above the ankle, have the subject stand still in a normal stance, and align the sensor with the frontal plane by eye (thesis 3.3).");
+    super::emulator_switch_ui(ui, ctx, "emulator: sensor slip", |f| &mut f.slip);
     ui.separator();
     ui.columns(2, |columns| {
         for (column, leg) in columns.iter_mut().zip(Leg::BOTH) {

@@ -70,6 +70,12 @@ pub fn lacing_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, state: &mut LacingSta
         );
     });
     ui.label("Lace with the foot off the ground until the foot is snug while the sensors stay in the target band; the inner and outer metatarsal sensors are the ones lacing loads most. Then tare.");
+    ui.horizontal(|ui| {
+        super::emulator_switch_ui(ui, ctx, "emulator: hold the feet off the ground", |f| {
+            &mut f.foot_off_ground
+        });
+        super::emulator_switch_ui(ui, ctx, "emulator: lacing preload", |f| &mut f.preload);
+    });
     ui.separator();
     ui.columns(2, |columns| {
         for (column, leg) in columns.iter_mut().zip(Leg::BOTH) {

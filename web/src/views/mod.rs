@@ -5,3 +5,27 @@ pub mod live;
 pub mod models;
 pub mod series;
 pub mod sessions;
+
+use crate::api::ApiCall;
+use crate::app::ViewCtx;
+use gaitcast_wire::{EmulatorFaults, EmulatorRequest};
+
+/// A checkbox that switches one emulator fault (only drawn when the server runs on the
+/// emulator); a change sends all fault switches (`POST /api/emulator` replaces the set).
+pub fn emulator_switch_ui(
+    ui: &mut egui::Ui,
+    ctx: &mut ViewCtx<'_>,
+    text: &str,
+    field: fn(&mut EmulatorFaults) -> &mut bool,
+) {
+    let Some(faults) = ctx.emulator.as_deref_mut() else {
+        return;
+    };
+    if ui.checkbox(field(faults), text).changed() {
+        let request = EmulatorRequest {
+            faults: Some(faults.clone()),
+            ..Default::default()
+        };
+        ctx.actions.calls.push(ApiCall::Emulator(request));
+    }
+}
