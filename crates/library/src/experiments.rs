@@ -435,7 +435,7 @@ pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String
         r.seed,
         r.minutes,
         r.horizon_ms,
-        if cfg!(debug_assertions) { "debug (us/sample figures are not representative)" } else { "release" }
+        if cfg!(debug_assertions) { "debug (us/sample figures are not representative)" } else { "release; us/sample is the wall-clock compute per sample of one leg on whatever else the machine was running, so compare it within a table" }
     );
     let _ = writeln!(
         o,
@@ -501,6 +501,25 @@ pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String
     let _ = writeln!(o, "|---|---|---|---|---|---|");
     for e in &s.systems {
         let _ = writeln!(o, "| {} | {} | {} | {} | {} | {} |", e.system, f3(e.during_nrmse_now), f3(e.during_nrmse_ahead), f3(e.after_nrmse_now), f3(e.after_nrmse_ahead), pct(e.after_coverage_2sigma));
+    }
+    let find = |p: &str| s.systems.iter().find(|e| e.system.starts_with(p));
+    if let (Some(lib), Some(single), Some(oracle)) = (find("library (switch)"), find("single"), find("oracle")) {
+        let _ = writeln!(
+            o,
+            "\nReading it: after the changes the library's NRMSE now is {} against {} for the single model trained on all conditions (oracle {}); during the first {} steps of a change it is {} against {} (oracle {}).{}",
+            f3(lib.after_nrmse_now),
+            f3(single.after_nrmse_now),
+            f3(oracle.after_nrmse_now),
+            r.during_steps,
+            f3(lib.during_nrmse_now),
+            f3(single.during_nrmse_now),
+            f3(oracle.during_nrmse_now),
+            if (lib.during_nrmse_now - oracle.during_nrmse_now).abs() < 0.01 {
+                " The oracle runs the same experts and is no better than the library during a change, so the extra error during a change is in the new expert's own estimate right after the change (it had been running on a condition it does not model), not in the selector's delay."
+            } else {
+                ""
+            }
+        );
     }
     let _ = writeln!(o, "\nThe library file: `{{\"format\": \"gaitcast-model-library\", \"format_version\": 1, \"id\", \"selector\", \"experts\": [{{\"condition\", \"model\"}}]}}`, each `model` a complete `gaitcast-model` file (crates/library/src/library.rs). `gaitcast experiments --library-out FILE` writes the library of this experiment; `ModelLibrary::train_from_recordings` builds one from labelled sessions (grouped by `labels.condition`).");
     if !r.transfer.is_empty() {
