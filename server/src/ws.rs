@@ -21,6 +21,9 @@ use crate::state::AppState;
 /// A client that has not taken a message for this long is disconnected.
 pub const SEND_TIMEOUT: Duration = Duration::from_secs(5);
 
+/// How long a closing client gets to receive our close reply.
+const CLOSE_DRAIN: Duration = Duration::from_secs(1);
+
 pub async fn handler(State(state): State<AppState>, upgrade: WebSocketUpgrade) -> Response {
     upgrade.on_upgrade(move |socket| async move {
         if let Err(reason) = client_loop(socket, state).await {
@@ -79,8 +82,13 @@ async fn client_loop(mut socket: WebSocket, state: AppState) -> Result<(), Strin
                     }
                 }
                 Some(Ok(Message::Close(_))) => {
-                    // Completes the closing handshake (an error here only means it already ended).
-                    let _closing = socket.send(Message::Close(None)).await;
+                    // tungstenite queued the close reply when it read the client's Close; keep
+                    // polling the socket (bounded) so the reply is flushed and the stream ends,
+                    // instead of dropping the TCP connection under the client.
+                    let _drained = tokio::time::timeout(CLOSE_DRAIN, async {
+                        while let Some(Ok(_)) = socket.recv().await {}
+                    })
+                    .await;
                     return Err("client closed".into());
                 }
                 Some(Ok(_)) => {}
