@@ -146,6 +146,8 @@ pub struct SwitchResult {
     pub total_samples: usize,
     /// The library the experiment ran (experts trained on the conditions' training steps).
     pub library: ModelLibrary,
+    /// How many times the switch-mode library restarted a trailing expert (re-arming).
+    pub rearms: u64,
 }
 
 /// One cell of the transfer experiment.
@@ -342,7 +344,7 @@ pub fn switching_experiment(cfg: &ExperimentConfig, experts: &[LabelledTrial]) -
         })
         .collect();
     let initial_condition = segments.first().and_then(|s| active.get(s.end.saturating_sub(1))).and_then(|&i| conds.get(i)).cloned().unwrap_or_default();
-    Ok(SwitchResult { segments, changes, systems, initial_condition, window_samples: lib_est.window_samples(), total_samples: n, library })
+    Ok(SwitchResult { segments, changes, systems, initial_condition, window_samples: lib_est.window_samples(), total_samples: n, library, rearms: lib_est.rearms() })
 }
 
 /// Speed transfer on level walking.
@@ -495,6 +497,7 @@ pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String
         );
     }
     let _ = writeln!(o, "\nReading the selector: a switch waits until the new condition's samples outweigh the old ones in the {:.1}-stride window by the margin, and then for the {:.1}-stride hold; a shorter window or hold would switch sooner and flicker more (not measured here).", r.selector.window_strides, r.selector.hold_strides);
+    let _ = writeln!(o, "\nInactive experts that trailed for {} strides were restarted {} times over the trial (re-arming, crates/library/src/selector.rs).", r.selector.rearm_strides, s.rearms);
     let _ = writeln!(o, "\n\"Steps to switch\" counts the heel strikes (heel force) from the change up to the switch, at least 1: 1 means the library switched within the first step of the new condition.\n");
     let _ = writeln!(o, "Force error during the change (first {} steps after each change) and after it (rest of each {} s stretch); NRMSE normalised by each channel's p1..p99 range over the whole switching trial:\n", r.during_steps, r.switch_segment_secs);
     let _ = writeln!(o, "| system | NRMSE now, during | NRMSE ahead, during | NRMSE now, after | NRMSE ahead, after | coverage now, after |");

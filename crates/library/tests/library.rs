@@ -119,6 +119,8 @@ fn recognises_condition_changes_within_five_steps() {
         assert!(c.flips_after_switch <= 1, "{} -> {}: {} flips after switching", c.from, c.to, c.flips_after_switch);
         assert!(c.correct_fraction > 0.7, "{} -> {}: right expert only {:.2} of the time", c.from, c.to, c.correct_fraction);
     }
+    // experts that watched another condition for more than two strides were restarted
+    assert!(r.rearms > 0, "no expert was re-armed");
     let lib = r.systems.iter().find(|s| s.system.starts_with("library (switch)")).expect("library row");
     let single = r.systems.iter().find(|s| s.system.starts_with("single")).expect("single row");
     let oracle = r.systems.iter().find(|s| s.system.starts_with("oracle")).expect("oracle row");
