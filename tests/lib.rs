@@ -42,7 +42,8 @@ impl SyntheticGait {
         let phase = (self.cadence_hz * t_secs + offset).rem_euclid(1.0);
         let w = tau * self.cadence_hz;
         let angle_deg = 20.0 * (tau * phase).sin() + 6.0 * (2.0 * tau * phase + 1.0).sin();
-        let sag_gyro_dps = 20.0 * w * (tau * phase).cos() + 12.0 * w * (2.0 * tau * phase + 1.0).cos();
+        let sag_gyro_dps =
+            20.0 * w * (tau * phase).cos() + 12.0 * w * (2.0 * tau * phase + 1.0).cos();
         let shoe = [
             2400.0 * bump(phase, 0.0, 0.32),
             2000.0 * bump(phase, 0.30, 0.62),
@@ -68,21 +69,40 @@ impl SyntheticGait {
             .iter()
             .enumerate()
             .map(|(k, offset)| {
-                let legs: Vec<LegInput> = (0..n).map(|i| self.leg(i as f64 / 100.0, *offset)).collect();
-                let imu = |f: fn(&ImuInput) -> f64| legs.iter().map(|l| l.imu.as_ref().map_or(f64::NAN, f)).collect();
-                let force = |s: usize| legs.iter().map(|l| l.shoe_raw_counts.map_or(f64::NAN, |c| c[s] - 30.0)).collect();
+                let legs: Vec<LegInput> = (0..n)
+                    .map(|i| self.leg(i as f64 / 100.0, *offset))
+                    .collect();
+                let imu = |f: fn(&ImuInput) -> f64| {
+                    legs.iter()
+                        .map(|l| l.imu.as_ref().map_or(f64::NAN, f))
+                        .collect()
+                };
+                let force = |s: usize| {
+                    legs.iter()
+                        .map(|l| l.shoe_raw_counts.map_or(f64::NAN, |c| c[s] - 30.0))
+                        .collect()
+                };
                 Trial {
                     name: format!("synthetic:{k}"),
                     sample_rate_hz: 100.0,
                     imu_raw: Vec::new(),
                     observed: vec![
-                        Channel { name: "shank_angle_deg".into(), values: imu(|m| m.angle_deg) },
-                        Channel { name: "shank_sag_gyro_dps".into(), values: imu(|m| m.sag_gyro_dps) },
+                        Channel {
+                            name: "shank_angle_deg".into(),
+                            values: imu(|m| m.angle_deg),
+                        },
+                        Channel {
+                            name: "shank_sag_gyro_dps".into(),
+                            values: imu(|m| m.sag_gyro_dps),
+                        },
                     ],
                     controlled: ["heel", "toe", "met_inner", "met_outer"]
                         .iter()
                         .enumerate()
-                        .map(|(s, name)| Channel { name: format!("{name}_counts"), values: force(s) })
+                        .map(|(s, name)| Channel {
+                            name: format!("{name}_counts"),
+                            values: force(s),
+                        })
                         .collect(),
                     heel_index: Some(0),
                 }
@@ -138,33 +158,35 @@ impl SyntheticSource {
             let stop = Arc::new(AtomicBool::new(false));
             let frames_sent = Arc::new(std::sync::atomic::AtomicU64::new(0));
             let (s, f) = (stop.clone(), frames_sent.clone());
-            std::thread::Builder::new().name("synthetic-source".into()).spawn(move || {
-                let start = Instant::now();
-                let t0_ms = gaitcast_wire::now_ms();
-                for seq in 0u64.. {
-                    if s.load(Ordering::Relaxed) {
-                        break;
-                    }
-                    let due = start + Duration::from_millis(seq * 10);
-                    if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                        std::thread::sleep(wait);
-                    }
-                    let t = seq as f64 / 100.0;
-                    let frame = SourceFrame {
-                        seq,
-                        t_host_ms: t0_ms + t * 1000.0,
-                        legs: [gait.leg(t, 0.0), gait.leg(t, 0.5)],
-                        raw: Vec::new(),
-                    };
-                    match tx.try_send(frame) {
-                        Ok(()) => {
-                            f.fetch_add(1, Ordering::Relaxed);
+            std::thread::Builder::new()
+                .name("synthetic-source".into())
+                .spawn(move || {
+                    let start = Instant::now();
+                    let t0_ms = gaitcast_wire::now_ms();
+                    for seq in 0u64.. {
+                        if s.load(Ordering::Relaxed) {
+                            break;
                         }
-                        Err(std::sync::mpsc::TrySendError::Full(_)) => {}
-                        Err(std::sync::mpsc::TrySendError::Disconnected(_)) => break,
+                        let due = start + Duration::from_millis(seq * 10);
+                        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                            std::thread::sleep(wait);
+                        }
+                        let t = seq as f64 / 100.0;
+                        let frame = SourceFrame {
+                            seq,
+                            t_host_ms: t0_ms + t * 1000.0,
+                            legs: [gait.leg(t, 0.0), gait.leg(t, 0.5)],
+                            raw: Vec::new(),
+                        };
+                        match tx.try_send(frame) {
+                            Ok(()) => {
+                                f.fetch_add(1, Ordering::Relaxed);
+                            }
+                            Err(std::sync::mpsc::TrySendError::Full(_)) => {}
+                            Err(std::sync::mpsc::TrySendError::Disconnected(_)) => break,
+                        }
                     }
-                }
-            })?;
+                })?;
             Ok(Arc::new(SyntheticSource { stop, frames_sent }) as Arc<dyn FrameSource>)
         })
     }
@@ -174,10 +196,20 @@ impl SyntheticSource {
 pub struct SyntheticTrainer(pub SyntheticGait);
 
 impl Trainer for SyntheticTrainer {
-    fn train_sessions(&self, dir: &std::path::Path, ids: &[String], progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>> {
+    fn train_sessions(
+        &self,
+        dir: &std::path::Path,
+        ids: &[String],
+        progress: Progress<'_>,
+    ) -> anyhow::Result<Arc<dyn LiveModel>> {
         gaitcast::method_adapter::MethodTrainer.train_sessions(dir, ids, progress)
     }
-    fn train_library(&self, dir: &std::path::Path, ids: &[String], progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>> {
+    fn train_library(
+        &self,
+        dir: &std::path::Path,
+        ids: &[String],
+        progress: Progress<'_>,
+    ) -> anyhow::Result<Arc<dyn LiveModel>> {
         gaitcast::method_adapter::MethodTrainer.train_library(dir, ids, progress)
     }
     fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>> {
@@ -224,7 +256,13 @@ pub fn start_synthetic(first_model: bool, edit: impl FnOnce(&mut ServeConfig)) -
         Err(e) => panic!("tempdir: {e}"),
     };
     let gait = SyntheticGait { cadence_hz: 0.9 };
-    let mut config = test_config(&dir, SourceSpec::Custom { name: "synthetic".into(), factory: SyntheticSource::factory(gait) });
+    let mut config = test_config(
+        &dir,
+        SourceSpec::Custom {
+            name: "synthetic".into(),
+            factory: SyntheticSource::factory(gait),
+        },
+    );
     config.first_model = first_model;
     edit(&mut config);
     let trainer: Arc<dyn Trainer> = Arc::new(SyntheticTrainer(gait));
@@ -246,7 +284,10 @@ pub struct HttpResponse {
 
 impl HttpResponse {
     pub fn header(&self, name: &str) -> Option<&str> {
-        self.headers.iter().find(|(k, _)| k.eq_ignore_ascii_case(name)).map(|(_, v)| v.as_str())
+        self.headers
+            .iter()
+            .find(|(k, _)| k.eq_ignore_ascii_case(name))
+            .map(|(_, v)| v.as_str())
     }
     pub fn text(&self) -> String {
         String::from_utf8_lossy(&self.body).into_owned()
@@ -260,10 +301,19 @@ impl HttpResponse {
 }
 
 /// One HTTP/1.1 request over a fresh TCP connection (`Connection: close`).
-pub fn http(addr: SocketAddr, method: &str, path: &str, headers: &[(&str, &str)], body: &[u8]) -> std::io::Result<HttpResponse> {
+pub fn http(
+    addr: SocketAddr,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: &[u8],
+) -> std::io::Result<HttpResponse> {
     let mut stream = TcpStream::connect(addr)?;
     stream.set_read_timeout(Some(Duration::from_secs(20)))?;
-    let mut req = format!("{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Length: {}\r\n", body.len());
+    let mut req = format!(
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Length: {}\r\n",
+        body.len()
+    );
     for (k, v) in headers {
         req.push_str(&format!("{k}: {v}\r\n"));
     }
@@ -272,7 +322,12 @@ pub fn http(addr: SocketAddr, method: &str, path: &str, headers: &[(&str, &str)]
     stream.write_all(body)?;
     let mut raw = Vec::new();
     stream.read_to_end(&mut raw)?;
-    parse_response(&raw).ok_or_else(|| std::io::Error::other(format!("unparseable HTTP answer: {:?}", String::from_utf8_lossy(&raw[..raw.len().min(300)]))))
+    parse_response(&raw).ok_or_else(|| {
+        std::io::Error::other(format!(
+            "unparseable HTTP answer: {:?}",
+            String::from_utf8_lossy(&raw[..raw.len().min(300)])
+        ))
+    })
 }
 
 fn parse_response(raw: &[u8]) -> Option<HttpResponse> {
@@ -281,12 +336,25 @@ fn parse_response(raw: &[u8]) -> Option<HttpResponse> {
     let mut lines = head.split("\r\n");
     let status: u16 = lines.next()?.split(' ').nth(1)?.parse().ok()?;
     let headers: Vec<(String, String)> = lines
-        .filter_map(|l| l.split_once(':').map(|(k, v)| (k.trim().to_string(), v.trim().to_string())))
+        .filter_map(|l| {
+            l.split_once(':')
+                .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
+        })
         .collect();
     let rest = &raw[split + 4..];
-    let chunked = headers.iter().any(|(k, v)| k.eq_ignore_ascii_case("transfer-encoding") && v.contains("chunked"));
-    let body = if chunked { dechunk(rest)? } else { rest.to_vec() };
-    Some(HttpResponse { status, headers, body })
+    let chunked = headers
+        .iter()
+        .any(|(k, v)| k.eq_ignore_ascii_case("transfer-encoding") && v.contains("chunked"));
+    let body = if chunked {
+        dechunk(rest)?
+    } else {
+        rest.to_vec()
+    };
+    Some(HttpResponse {
+        status,
+        headers,
+        body,
+    })
 }
 
 fn dechunk(mut data: &[u8]) -> Option<Vec<u8>> {
@@ -311,7 +379,14 @@ pub fn get(addr: SocketAddr, path: &str) -> HttpResponse {
 
 /// POST a JSON body.
 pub fn post(addr: SocketAddr, path: &str, body: &str) -> HttpResponse {
-    http(addr, "POST", path, &[("Content-Type", "application/json")], body.as_bytes()).unwrap_or_else(|e| panic!("POST {path}: {e}"))
+    http(
+        addr,
+        "POST",
+        path,
+        &[("Content-Type", "application/json")],
+        body.as_bytes(),
+    )
+    .unwrap_or_else(|e| panic!("POST {path}: {e}"))
 }
 
 // ---------------------------------------------------------------- websocket
@@ -327,7 +402,9 @@ pub fn ws_connect(addr: SocketAddr, query: &str) -> Result<Ws, tungstenite::Erro
     match tungstenite::client(url, stream) {
         Ok((ws, _response)) => Ok(ws),
         Err(tungstenite::HandshakeError::Failure(e)) => Err(e),
-        Err(tungstenite::HandshakeError::Interrupted(_)) => Err(tungstenite::Error::ConnectionClosed),
+        Err(tungstenite::HandshakeError::Interrupted(_)) => {
+            Err(tungstenite::Error::ConnectionClosed)
+        }
     }
 }
 
@@ -336,7 +413,8 @@ pub fn ws_next(ws: &mut Ws) -> Result<ServerMsg, tungstenite::Error> {
     loop {
         match ws.read()? {
             Message::Text(text) => {
-                return Ok(serde_json::from_str(&text).unwrap_or_else(|e| panic!("unknown server message ({e}): {text}")));
+                return Ok(serde_json::from_str(&text)
+                    .unwrap_or_else(|e| panic!("unknown server message ({e}): {text}")));
             }
             Message::Close(_) => return Err(tungstenite::Error::ConnectionClosed),
             _ => continue,
@@ -353,10 +431,16 @@ pub struct Received {
 
 pub fn collect_for(ws: &mut Ws, window: Duration) -> Received {
     let end = Instant::now() + window;
-    let mut out = Received { frames: Vec::new(), dropped: 0, others: Vec::new() };
+    let mut out = Received {
+        frames: Vec::new(),
+        dropped: 0,
+        others: Vec::new(),
+    };
     while Instant::now() < end {
         match ws_next(ws) {
-            Ok(ServerMsg::Frames { frames, dropped, .. }) => {
+            Ok(ServerMsg::Frames {
+                frames, dropped, ..
+            }) => {
                 out.frames.extend(frames);
                 out.dropped += dropped;
             }
@@ -381,6 +465,36 @@ pub fn wait_until(timeout: Duration, mut cond: impl FnMut() -> bool) -> bool {
 
 /// ../shared next to the repository root, when present.
 pub fn shared_dir() -> Option<PathBuf> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join("..").join("shared");
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("..")
+        .join("shared");
     dir.is_dir().then_some(dir)
+}
+
+/// Reads 300 ms windows until at least 90 % of the frames of three windows in a row satisfy `pred` (the
+/// pipeline's start-up transient is over: clock sync has seen prompt samples, the estimators
+/// have seen a first heel strike), or `timeout` passes. Returns the time it took, `None` if it
+/// never settled. The steady-state assertions that follow measure a fresh window.
+pub fn settle(
+    ws: &mut Ws,
+    timeout: Duration,
+    pred: impl Fn(&gaitcast_wire::Frame) -> bool,
+) -> Option<Duration> {
+    let start = Instant::now();
+    let mut good_windows = 0;
+    while start.elapsed() < timeout {
+        let got = collect_for(ws, Duration::from_millis(300));
+        let ok = got.frames.iter().filter(|f| pred(f)).count();
+        if !got.frames.is_empty() && ok * 10 >= got.frames.len() * 9 {
+            good_windows += 1;
+            if good_windows >= 3 {
+                eprintln!("settled after {:?}", start.elapsed());
+                return Some(start.elapsed());
+            }
+        } else {
+            good_windows = 0;
+        }
+    }
+    None
 }
