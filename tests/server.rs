@@ -723,6 +723,18 @@ fn a_model_library_from_labelled_sessions_reports_the_condition() {
     config.first_model = false;
     let server = gaitcast::RunningServer::start(config).expect("server");
     let addr = server.addr;
+    // Record only once every device streams complete frames (start-up transient, see
+    // `settle`): a step with a gap is not used for training.
+    {
+        let mut ws = ws_connect(addr, "").expect("connect");
+        let complete = |f: &gaitcast_wire::Frame| {
+            f.left.tibia_angle_deg.is_some()
+                && f.right.tibia_angle_deg.is_some()
+                && f.left.force_counts[0].is_some()
+                && f.right.force_counts[0].is_some()
+        };
+        assert!(settle(&mut ws, Duration::from_secs(15), complete).is_some(), "frames never complete in 15 s");
+    }
     let mut ids = Vec::new();
     for condition in ["level", "incline"] {
         let r = post(
