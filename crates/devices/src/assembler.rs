@@ -85,12 +85,16 @@ impl FrameAssembler {
             self.first_tick = Some(t);
             self.next_tick = t;
         }
+        // The device is streaming even when this sample comes too late for its tick: record
+        // the arrival first. Otherwise a device whose samples happen to arrive just after the
+        // other three would never count as streaming, every tick would leave without waiting
+        // for it, and all its later samples would be discarded too (a gap that never heals).
+        self.last_arrival[i] = Some(s.arrival_host_ms);
         if s.t_host_ms < self.tick_ms(self.next_tick) - self.cfg.tolerance_ms {
             self.stats.discarded += 1;
             return;
         }
         self.latest_t[i] = Some(self.latest_t[i].map_or(s.t_host_ms, |t| t.max(s.t_host_ms)));
-        self.last_arrival[i] = Some(s.arrival_host_ms);
         self.pending[i].push_back(s);
         // A device stamped far ahead of the others (bad clock) must not grow memory.
         while self.pending[i].len() > MAX_PENDING {
@@ -270,5 +274,28 @@ mod tests {
                 assert!(seen.insert(s.euler_deg[2] as i64), "sample used twice");
             }
         }
+    }
+
+    #[test]
+    fn a_device_that_always_arrives_last_is_waited_for_from_the_start() {
+        // Three devices stamped 6 ms after each tick arrive at once; the fourth is stamped just
+        // after the tick but always arrives 9.6 ms later, after the other three. The assembler
+        // must count it as streaming and wait for it, not leave it out of every frame.
+        let mut asm = FrameAssembler::new(AssemblerConfig::default());
+        let mut frames = Vec::new();
+        for k in 0..300 {
+            let tick = f64::from(k) * 10.0;
+            for role in [DeviceRole::LeftImu, DeviceRole::RightImu, DeviceRole::LeftShoe] {
+                asm.push(sample(role, tick + 6.0, f64::from(k)));
+            }
+            asm.poll(tick + 6.0, |f| frames.push(f));
+            let mut late = sample(DeviceRole::RightShoe, tick + 0.4, f64::from(k));
+            late.arrival_host_ms = tick + 9.6;
+            asm.push(late);
+            asm.poll(tick + 9.6, |f| frames.push(f));
+        }
+        let tail = &frames[frames.len() / 2..];
+        let complete = tail.iter().filter(|f| f.present() == 4).count();
+        assert!(complete * 10 >= tail.len() * 9, "{complete} of {} frames complete", tail.len());
     }
 }
