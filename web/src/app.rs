@@ -390,7 +390,11 @@ impl Dashboard {
                     self.transport.request(ApiCall::ListSessions);
                 }
             }
-            ServerMsg::Condition { condition, .. } => self.models.condition = condition,
+            ServerMsg::Condition { condition, weights, .. } => {
+                self.live.condition = condition.clone();
+                self.live.condition_weights = weights;
+                self.models.condition = condition;
+            }
             ServerMsg::Error { message, .. } => self.push_error(format!("server: {message}")),
         }
     }

@@ -56,7 +56,18 @@ fn controls_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>) {
         if ctx.live.left.is_empty() {
             ui.label("waiting for frames…");
         }
+        condition_ui(ui, &ctx.live.condition, &ctx.live.condition_weights);
     });
+}
+
+/// The model library's recognised condition and each expert's weight (issue 5).
+fn condition_ui(ui: &mut egui::Ui, condition: &Option<String>, weights: &[(String, f64)]) {
+    let Some(condition) = condition else { return };
+    ui.separator();
+    ui.strong(format!("condition: {condition}"));
+    for (name, weight) in weights {
+        ui.label(format!("{name} {:.0} %", 100.0 * weight));
+    }
 }
 
 fn leg_ui(ui: &mut egui::Ui, leg: Leg, ring: &Ring<LegSample>, history_secs: f64) {
