@@ -733,7 +733,10 @@ fn a_model_library_from_labelled_sessions_reports_the_condition() {
                 && f.left.force_counts[0].is_some()
                 && f.right.force_counts[0].is_some()
         };
-        assert!(settle(&mut ws, Duration::from_secs(15), complete).is_some(), "frames never complete in 15 s");
+        assert!(
+            settle(&mut ws, Duration::from_secs(15), complete).is_some(),
+            "frames never complete in 15 s"
+        );
     }
     let mut ids = Vec::new();
     for condition in ["level", "incline"] {

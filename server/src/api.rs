@@ -11,8 +11,9 @@ use axum::routing::{get, post};
 use axum::{Json, Router};
 use gaitcast_recording::Recording;
 use gaitcast_wire::{
-    CalibrationState, CreatedId, DeviceHealth, EmulatorRequest, ModelSummary, MountRequest, ServerMsg, ServerStatus,
-    SessionLabels, SessionSummary, TareRequest, TrainRequest, WIRE_VERSION,
+    CalibrationState, CreatedId, DeviceHealth, EmulatorRequest, ModelSummary, MountRequest,
+    ServerMsg, ServerStatus, SessionLabels, SessionSummary, TareRequest, TrainRequest,
+    WIRE_VERSION,
 };
 use serde::Deserialize;
 
@@ -47,12 +48,19 @@ async fn unknown_route(uri: Uri) -> ApiFailure {
 }
 
 async fn method_not_allowed(method: axum::http::Method, uri: Uri) -> ApiFailure {
-    ApiFailure::new(StatusCode::METHOD_NOT_ALLOWED, format!("{method} is not allowed on {}; see docs/api.md", uri.path()))
+    ApiFailure::new(
+        StatusCode::METHOD_NOT_ALLOWED,
+        format!("{method} is not allowed on {}; see docs/api.md", uri.path()),
+    )
 }
 
 /// Runs blocking file work off the async workers.
-async fn blocking<T: Send + 'static>(f: impl FnOnce() -> ApiResult<T> + Send + 'static) -> ApiResult<T> {
-    tokio::task::spawn_blocking(f).await.map_err(ApiFailure::internal)?
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> ApiResult<T> + Send + 'static,
+) -> ApiResult<T> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(ApiFailure::internal)?
 }
 
 async fn status(State(s): State<AppState>) -> Json<ServerStatus> {
@@ -73,7 +81,10 @@ async fn devices(State(s): State<AppState>) -> Json<Vec<DeviceHealth>> {
     Json(s.source.health())
 }
 
-async fn emulator(State(s): State<AppState>, JsonBody(req): JsonBody<EmulatorRequest>) -> ApiResult<Json<EmulatorRequest>> {
+async fn emulator(
+    State(s): State<AppState>,
+    JsonBody(req): JsonBody<EmulatorRequest>,
+) -> ApiResult<Json<EmulatorRequest>> {
     s.source.control(&req).map_err(|e| match e {
         SourceError::NotEmulated(_) => ApiFailure::conflict(e.to_string()),
         SourceError::Refused(_) => ApiFailure::bad_request(e.to_string()),
@@ -86,8 +97,9 @@ async fn emulator(State(s): State<AppState>, JsonBody(req): JsonBody<EmulatorReq
 async fn list_sessions(State(s): State<AppState>) -> ApiResult<Json<Vec<SessionSummary>>> {
     let recorder = s.recorder.clone();
     blocking(move || {
-        let listing = gaitcast_recording::list_sessions(recorder.root(), Some(recorder.live_sessions()))
-            .map_err(ApiFailure::internal)?;
+        let listing =
+            gaitcast_recording::list_sessions(recorder.root(), Some(recorder.live_sessions()))
+                .map_err(ApiFailure::internal)?;
         for (path, err) in &listing.unreadable {
             tracing::warn!(path = %path.display(), error = %err, "unreadable session folder");
         }
@@ -101,7 +113,11 @@ fn publish_recording_state(s: &AppState) {
         Some((id, written, _)) => (Some(id), written),
         None => (None, 0),
     };
-    s.hub.event(ServerMsg::Recording { v: WIRE_VERSION, session_id, frames_written });
+    s.hub.event(ServerMsg::Recording {
+        v: WIRE_VERSION,
+        session_id,
+        frames_written,
+    });
 }
 
 async fn start_session(
@@ -116,10 +132,12 @@ async fn start_session(
     };
     let recorder = s.recorder.clone();
     let id = blocking(move || {
-        recorder.start(ctx, gaitcast_wire::now_ms()).map_err(|e| match e {
-            RecorderError::AlreadyRecording(_) => ApiFailure::conflict(e.to_string()),
-            other => ApiFailure::internal(other),
-        })
+        recorder
+            .start(ctx, gaitcast_wire::now_ms())
+            .map_err(|e| match e {
+                RecorderError::AlreadyRecording(_) => ApiFailure::conflict(e.to_string()),
+                other => ApiFailure::internal(other),
+            })
     })
     .await?;
     publish_recording_state(&s);
@@ -138,7 +156,9 @@ async fn stop_session(
             other => ApiFailure::internal(other),
         })?;
         let dir = recorder.root().join(&meta.id);
-        Recording::open(&dir).map(|r| r.summary()).map_err(ApiFailure::internal)
+        Recording::open(&dir)
+            .map(|r| r.summary())
+            .map_err(ApiFailure::internal)
     })
     .await?;
     publish_recording_state(&s);
@@ -147,7 +167,8 @@ async fn stop_session(
 
 /// Opens session `id` (validated) or answers 404.
 fn open_session(s: &AppState, id: &str) -> ApiResult<Recording> {
-    let dir = gaitcast_recording::session_dir(s.recorder.root(), id).map_err(|e| ApiFailure::bad_request(e.to_string()))?;
+    let dir = gaitcast_recording::session_dir(s.recorder.root(), id)
+        .map_err(|e| ApiFailure::bad_request(e.to_string()))?;
     if !dir.join(gaitcast_recording::META_FILE).is_file() {
         return Err(ApiFailure::not_found(format!("no session {id:?}")));
     }
@@ -165,13 +186,18 @@ async fn download_session(
     query: Result<Query<DownloadQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Response> {
     let id = path_id("session", path)?;
-    let Query(query) = query.map_err(|e| ApiFailure::bad_request(format!("bad query string: {e}")))?;
+    let Query(query) =
+        query.map_err(|e| ApiFailure::bad_request(format!("bad query string: {e}")))?;
     let format = query.format.unwrap_or_else(|| "csv".into());
     let (content_type, ext) = match format.as_str() {
         "csv" => ("text/csv; charset=utf-8", "csv"),
         "mcap" => ("application/octet-stream", "mcap"),
         "zip" => ("application/zip", "zip"),
-        other => return Err(ApiFailure::bad_request(format!("unknown download format {other:?}; use csv, mcap or zip"))),
+        other => {
+            return Err(ApiFailure::bad_request(format!(
+                "unknown download format {other:?}; use csv, mcap or zip"
+            )))
+        }
     };
     let state = s.clone();
     let fmt = format.clone();
@@ -189,22 +215,39 @@ async fn download_session(
     })
     .await?;
     let disposition = format!("attachment; filename=\"{id}.{ext}\"");
-    Ok(([(header::CONTENT_TYPE, content_type.to_string()), (header::CONTENT_DISPOSITION, disposition)], bytes).into_response())
+    Ok((
+        [
+            (header::CONTENT_TYPE, content_type.to_string()),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        bytes,
+    )
+        .into_response())
 }
 
-async fn delete_session(State(s): State<AppState>, path: Result<Path<String>, PathRejection>) -> ApiResult<StatusCode> {
+async fn delete_session(
+    State(s): State<AppState>,
+    path: Result<Path<String>, PathRejection>,
+) -> ApiResult<StatusCode> {
     let id = path_id("session", path)?;
-    if s.recorder.status().is_some_and(|(rec_id, _, _)| rec_id == id) {
-        return Err(ApiFailure::conflict(format!("session {id} is recording; stop it before deleting it")));
+    if s.recorder
+        .status()
+        .is_some_and(|(rec_id, _, _)| rec_id == id)
+    {
+        return Err(ApiFailure::conflict(format!(
+            "session {id} is recording; stop it before deleting it"
+        )));
     }
     let state = s.clone();
     blocking(move || {
-        let dir = gaitcast_recording::session_dir(state.recorder.root(), &id).map_err(|e| ApiFailure::bad_request(e.to_string()))?;
+        let dir = gaitcast_recording::session_dir(state.recorder.root(), &id)
+            .map_err(|e| ApiFailure::bad_request(e.to_string()))?;
         if !dir.join(gaitcast_recording::META_FILE).is_file() {
             return Err(ApiFailure::not_found(format!("no session {id:?}")));
         }
-        std::fs::remove_dir_all(&dir)
-            .map_err(|e| ApiFailure::internal(format!("could not delete {}: {e}", dir.display())))?;
+        std::fs::remove_dir_all(&dir).map_err(|e| {
+            ApiFailure::internal(format!("could not delete {}: {e}", dir.display()))
+        })?;
         Ok(StatusCode::NO_CONTENT)
     })
     .await
@@ -226,32 +269,62 @@ async fn list_models(State(s): State<AppState>) -> ApiResult<Json<Vec<ModelSumma
     blocking(move || Ok(Json(models.list()))).await
 }
 
-async fn train_model(State(s): State<AppState>, JsonBody(req): JsonBody<TrainRequest>) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
+async fn train_model(
+    State(s): State<AppState>,
+    JsonBody(req): JsonBody<TrainRequest>,
+) -> ApiResult<(StatusCode, Json<serde_json::Value>)> {
     if req.sessions.is_empty() {
-        return Err(ApiFailure::bad_request("`sessions` is empty: name the recorded sessions to train from"));
+        return Err(ApiFailure::bad_request(
+            "`sessions` is empty: name the recorded sessions to train from",
+        ));
     }
     for id in &req.sessions {
-        let dir = gaitcast_recording::session_dir(s.recorder.root(), id).map_err(|e| ApiFailure::bad_request(e.to_string()))?;
+        let dir = gaitcast_recording::session_dir(s.recorder.root(), id)
+            .map_err(|e| ApiFailure::bad_request(e.to_string()))?;
         if !dir.join(gaitcast_recording::META_FILE).is_file() {
-            return Err(ApiFailure::not_found(format!("no session {id:?} to train from")));
+            return Err(ApiFailure::not_found(format!(
+                "no session {id:?} to train from"
+            )));
         }
         if s.recorder.status().is_some_and(|(rec, _, _)| &rec == id) {
-            return Err(ApiFailure::conflict(format!("session {id} is still recording; stop it first")));
+            return Err(ApiFailure::conflict(format!(
+                "session {id} is still recording; stop it first"
+            )));
         }
     }
     let job_id = s.models.next_job_id();
-    let source = TrainSource::Sessions { recordings_dir: s.recorder.root().to_path_buf(), ids: req.sessions, library: req.library.unwrap_or(false) };
-    spawn_training(s.models.clone(), s.hub.clone(), job_id.clone(), source, req.activate.unwrap_or(true))
-        .map_err(model_failure)?;
-    Ok((StatusCode::ACCEPTED, Json(serde_json::json!({ "job_id": job_id }))))
+    let source = TrainSource::Sessions {
+        recordings_dir: s.recorder.root().to_path_buf(),
+        ids: req.sessions,
+        library: req.library.unwrap_or(false),
+    };
+    spawn_training(
+        s.models.clone(),
+        s.hub.clone(),
+        job_id.clone(),
+        source,
+        req.activate.unwrap_or(true),
+    )
+    .map_err(model_failure)?;
+    Ok((
+        StatusCode::ACCEPTED,
+        Json(serde_json::json!({ "job_id": job_id })),
+    ))
 }
 
-async fn activate_model(State(s): State<AppState>, path: Result<Path<String>, PathRejection>) -> ApiResult<Json<ModelSummary>> {
+async fn activate_model(
+    State(s): State<AppState>,
+    path: Result<Path<String>, PathRejection>,
+) -> ApiResult<Json<ModelSummary>> {
     let id = path_id("model", path)?;
     let models = s.models.clone();
     let summary = blocking(move || {
         models.activate(&id).map_err(model_failure)?;
-        models.list().into_iter().find(|m| m.id == id).ok_or_else(|| ApiFailure::not_found(format!("no model {id:?}")))
+        models
+            .list()
+            .into_iter()
+            .find(|m| m.id == id)
+            .ok_or_else(|| ApiFailure::not_found(format!("no model {id:?}")))
     })
     .await?;
     Ok(Json(summary))
@@ -284,25 +357,44 @@ async fn calibration(
     State(s): State<AppState>,
     query: Result<Query<CalibrationQuery>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Json<CalibrationState>> {
-    let Query(query) = query.map_err(|e| ApiFailure::bad_request(format!("bad query string: {e}")))?;
+    let Query(query) =
+        query.map_err(|e| ApiFailure::bad_request(format!("bad query string: {e}")))?;
     match query.subject {
         Some(subject) => {
             let cal = s.calibration.clone();
-            blocking(move || cal.select_subject(&subject).map(Json).map_err(calibration_failure)).await
+            blocking(move || {
+                cal.select_subject(&subject)
+                    .map(Json)
+                    .map_err(calibration_failure)
+            })
+            .await
         }
         None => Ok(Json(s.calibration.state())),
     }
 }
 
-async fn tare(State(s): State<AppState>, JsonBody(req): JsonBody<TareRequest>) -> ApiResult<Json<CalibrationState>> {
-    let state = s.calibration.tare(req.leg, gaitcast_wire::now_ms()).map_err(calibration_failure)?;
+async fn tare(
+    State(s): State<AppState>,
+    JsonBody(req): JsonBody<TareRequest>,
+) -> ApiResult<Json<CalibrationState>> {
+    let state = s
+        .calibration
+        .tare(req.leg, gaitcast_wire::now_ms())
+        .map_err(calibration_failure)?;
     calibration_changed(&s, &state);
     Ok(Json(state))
 }
 
-async fn mount(State(s): State<AppState>, JsonBody(req): JsonBody<MountRequest>) -> ApiResult<Json<CalibrationState>> {
+async fn mount(
+    State(s): State<AppState>,
+    JsonBody(req): JsonBody<MountRequest>,
+) -> ApiResult<Json<CalibrationState>> {
     let cal = s.calibration.clone();
-    let state = blocking(move || cal.mount(&req, gaitcast_wire::now_ms()).map_err(calibration_failure)).await?;
+    let state = blocking(move || {
+        cal.mount(&req, gaitcast_wire::now_ms())
+            .map_err(calibration_failure)
+    })
+    .await?;
     calibration_changed(&s, &state);
     Ok(Json(state))
 }

@@ -12,8 +12,14 @@ use crate::error::ApiFailure;
 use crate::state::AppState;
 
 /// Middleware: passes the request on when no token is configured or the token matches.
-pub async fn require_token(State(state): State<AppState>, req: Request, next: Next) -> Result<Response, ApiFailure> {
-    let Some(expected) = state.config.token.as_deref() else { return Ok(next.run(req).await) };
+pub async fn require_token(
+    State(state): State<AppState>,
+    req: Request,
+    next: Next,
+) -> Result<Response, ApiFailure> {
+    let Some(expected) = state.config.token.as_deref() else {
+        return Ok(next.run(req).await);
+    };
     let from_header = req
         .headers()
         .get(header::AUTHORIZATION)
@@ -46,16 +52,14 @@ fn percent_decode(s: &str) -> String {
     while i < bytes.len() {
         let hex = |b: u8| (b as char).to_digit(16);
         match bytes[i] {
-            b'%' if i + 2 < bytes.len() => {
-                match (hex(bytes[i + 1]), hex(bytes[i + 2])) {
-                    (Some(h), Some(l)) => {
-                        out.push((h * 16 + l) as u8);
-                        i += 3;
-                        continue;
-                    }
-                    _ => out.push(b'%'),
+            b'%' if i + 2 < bytes.len() => match (hex(bytes[i + 1]), hex(bytes[i + 2])) {
+                (Some(h), Some(l)) => {
+                    out.push((h * 16 + l) as u8);
+                    i += 3;
+                    continue;
                 }
-            }
+                _ => out.push(b'%'),
+            },
             b'+' => out.push(b' '),
             b => out.push(b),
         }

@@ -8,7 +8,9 @@ use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-use gaitcast_wire::{CalibrationState, Leg, LegCalibration, MountReference, MountRequest, SubjectMount};
+use gaitcast_wire::{
+    CalibrationState, Leg, LegCalibration, MountReference, MountRequest, SubjectMount,
+};
 
 use crate::source::LegInput;
 
@@ -21,15 +23,28 @@ pub const MIN_SAMPLES: usize = 10;
 #[derive(Debug, thiserror::Error)]
 pub enum CalibrationError {
     #[error("no {what} data from the {leg} leg in the last 0.5 s ({got} of {WINDOW_FRAMES} frames, need {MIN_SAMPLES}): is the device streaming?")]
-    NotEnoughData { leg: &'static str, what: &'static str, got: usize },
+    NotEnoughData {
+        leg: &'static str,
+        what: &'static str,
+        got: usize,
+    },
     #[error("subject {0:?} is not a valid id (letters, digits, _ . -)")]
     BadSubject(String),
     #[error("could not read subject reference {path}: {source}")]
-    ReadSubject { path: PathBuf, source: std::io::Error },
+    ReadSubject {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("subject reference {path} is not valid JSON: {source}")]
-    ParseSubject { path: PathBuf, source: serde_json::Error },
+    ParseSubject {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
     #[error("could not save subject reference {path}: {source}")]
-    WriteSubject { path: PathBuf, source: std::io::Error },
+    WriteSubject {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 #[derive(Default)]
@@ -83,7 +98,10 @@ impl Calibration {
     /// `subjects_dir`: where `<subject>.json` mount references live.
     pub fn new(subjects_dir: PathBuf) -> Self {
         Self {
-            inner: Mutex::new(Inner { state: CalibrationState::default(), windows: Default::default() }),
+            inner: Mutex::new(Inner {
+                state: CalibrationState::default(),
+                windows: Default::default(),
+            }),
             subjects_dir,
         }
     }
@@ -101,18 +119,29 @@ impl Calibration {
     }
 
     pub fn state(&self) -> CalibrationState {
-        self.inner.lock().map(|i| i.state.clone()).unwrap_or_default()
+        self.inner
+            .lock()
+            .map(|i| i.state.clone())
+            .unwrap_or_default()
     }
 
     /// Sets the tare of `leg` (None = both) to the mean raw shoe reading of the last 0.5 s.
     /// All requested legs must have data, else nothing changes.
-    pub fn tare(&self, leg: Option<Leg>, now_ms: f64) -> Result<CalibrationState, CalibrationError> {
+    pub fn tare(
+        &self,
+        leg: Option<Leg>,
+        now_ms: f64,
+    ) -> Result<CalibrationState, CalibrationError> {
         let mut inner = self.lock();
         let mut offsets = Vec::new();
         for leg in legs_of(leg) {
             let window = &inner.windows[leg_index(leg)].shoe_raw_counts;
             if window.len() < MIN_SAMPLES {
-                return Err(CalibrationError::NotEnoughData { leg: leg.as_str(), what: "shoe", got: window.len() });
+                return Err(CalibrationError::NotEnoughData {
+                    leg: leg.as_str(),
+                    what: "shoe",
+                    got: window.len(),
+                });
             }
             offsets.push((leg, mean4(window.iter())));
         }
@@ -127,16 +156,25 @@ impl Calibration {
     /// Sets each requested IMU's mount reference to its mean angle and tilt over the last
     /// 0.5 s. With a subject, the previous saved reference is loaded for comparison
     /// (`subject_reference`) and the new one saved in its place.
-    pub fn mount(&self, req: &MountRequest, now_ms: f64) -> Result<CalibrationState, CalibrationError> {
+    pub fn mount(
+        &self,
+        req: &MountRequest,
+        now_ms: f64,
+    ) -> Result<CalibrationState, CalibrationError> {
         if let Some(subject) = &req.subject {
-            crate::ids::validate_id("subject", subject).map_err(|_| CalibrationError::BadSubject(subject.clone()))?;
+            crate::ids::validate_id("subject", subject)
+                .map_err(|_| CalibrationError::BadSubject(subject.clone()))?;
         }
         let mut inner = self.lock();
         let mut refs = Vec::new();
         for leg in legs_of(req.leg) {
             let window = &inner.windows[leg_index(leg)].imu_deg;
             if window.len() < MIN_SAMPLES {
-                return Err(CalibrationError::NotEnoughData { leg: leg.as_str(), what: "IMU", got: window.len() });
+                return Err(CalibrationError::NotEnoughData {
+                    leg: leg.as_str(),
+                    what: "IMU",
+                    got: window.len(),
+                });
             }
             let n = window.len() as f64;
             let distance = match leg {
@@ -158,7 +196,10 @@ impl Calibration {
         }
         if let Some(subject) = &req.subject {
             let previous = self.load_subject(subject)?;
-            let mut saved = previous.clone().unwrap_or_else(|| SubjectMount { subject: subject.clone(), ..Default::default() });
+            let mut saved = previous.clone().unwrap_or_else(|| SubjectMount {
+                subject: subject.clone(),
+                ..Default::default()
+            });
             for (leg, mount) in refs {
                 match leg {
                     Leg::Left => saved.left = Some(mount),
@@ -174,7 +215,8 @@ impl Calibration {
 
     /// Loads a subject's saved reference into the state (for `GET /api/calibration?subject=`).
     pub fn select_subject(&self, subject: &str) -> Result<CalibrationState, CalibrationError> {
-        crate::ids::validate_id("subject", subject).map_err(|_| CalibrationError::BadSubject(subject.to_string()))?;
+        crate::ids::validate_id("subject", subject)
+            .map_err(|_| CalibrationError::BadSubject(subject.to_string()))?;
         let saved = self.load_subject(subject)?;
         let mut inner = self.lock();
         inner.state.subject = Some(subject.to_string());
@@ -212,7 +254,9 @@ impl Calibration {
     fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
         // A panic while holding this lock cannot leave the state half-written (every update
         // is a whole-field assignment), so a poisoned lock is still usable.
-        self.inner.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+        self.inner
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 }
 
@@ -242,10 +286,20 @@ mod tests {
 
     fn input(shoe: [f64; 4], angle: f64, tilt: f64) -> [LegInput; 2] {
         let leg = LegInput {
-            imu: Some(ImuInput { angle_deg: angle, tilt_frontal_deg: tilt, ..Default::default() }),
+            imu: Some(ImuInput {
+                angle_deg: angle,
+                tilt_frontal_deg: tilt,
+                ..Default::default()
+            }),
             shoe_raw_counts: Some(shoe),
         };
-        [leg, LegInput { imu: None, shoe_raw_counts: None }]
+        [
+            leg,
+            LegInput {
+                imu: None,
+                shoe_raw_counts: None,
+            },
+        ]
     }
 
     #[test]
@@ -254,7 +308,11 @@ mod tests {
         let cal = Calibration::new(dir.path().join("subjects"));
         for i in 0..200 {
             // Old readings (far from the last 50) must not count.
-            let v = if i < 150 { 1000.0 } else { 100.0 + (i % 2) as f64 * 10.0 };
+            let v = if i < 150 {
+                1000.0
+            } else {
+                100.0 + (i % 2) as f64 * 10.0
+            };
             cal.observe(&input([v, v * 2.0, 0.0, 3.0], 0.0, 0.0));
         }
         let state = cal.tare(Some(Leg::Left), 5.0).expect("tare");
@@ -262,7 +320,10 @@ mod tests {
         assert_eq!(state.left.tare_taken_ms, Some(5.0));
         assert_eq!(state.right.tare_counts, [0.0; 4]);
         // Both legs: the right has no data, so nothing changes.
-        assert!(matches!(cal.tare(None, 6.0), Err(CalibrationError::NotEnoughData { leg: "right", .. })));
+        assert!(matches!(
+            cal.tare(None, 6.0),
+            Err(CalibrationError::NotEnoughData { leg: "right", .. })
+        ));
         assert_eq!(cal.state().left.tare_taken_ms, Some(5.0));
     }
 
@@ -281,7 +342,10 @@ mod tests {
         };
         let first = cal.mount(&req, 1.0).expect("mount");
         let left = first.left.mount.expect("left mount");
-        assert_eq!((left.angle_offset_deg, left.tilt_reference_deg), (4.0, -2.0));
+        assert_eq!(
+            (left.angle_offset_deg, left.tilt_reference_deg),
+            (4.0, -2.0)
+        );
         assert_eq!(first.subject_reference, None, "no earlier session for s01");
         assert!(dir.path().join("subjects/s01.json").is_file());
 
@@ -290,10 +354,20 @@ mod tests {
             cal2.observe(&input([0.0; 4], 1.0, 3.0));
         }
         let second = cal2.mount(&req, 2.0).expect("mount again");
-        let prev = second.subject_reference.expect("saved reference").left.expect("left");
+        let prev = second
+            .subject_reference
+            .expect("saved reference")
+            .left
+            .expect("left");
         assert_eq!(prev.tilt_reference_deg, -2.0);
         assert_eq!(prev.distance_above_ankle_cm, Some(12.5));
-        let bad = MountRequest { subject: Some("../x".into()), ..req };
-        assert!(matches!(cal2.mount(&bad, 3.0), Err(CalibrationError::BadSubject(_))));
+        let bad = MountRequest {
+            subject: Some("../x".into()),
+            ..req
+        };
+        assert!(matches!(
+            cal2.mount(&bad, 3.0),
+            Err(CalibrationError::BadSubject(_))
+        ));
     }
 }

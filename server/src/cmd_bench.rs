@@ -19,7 +19,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use gaitcast_devices::emulator::{FrameGenerator, GaitCondition};
-use gaitcast_devices::protocol::{encode_frame, standard_layout, DeviceKind, Frame, Hello, ImuRaw, Payload, ShoeRaw};
+use gaitcast_devices::protocol::{
+    encode_frame, standard_layout, DeviceKind, Frame, Hello, ImuRaw, Payload, ShoeRaw,
+};
 use gaitcast_devices::sample::role_index;
 use gaitcast_devices::{AssembledFrame, DeviceConfig, DevicesConfig, WireFormat};
 use gaitcast_wire::{DeviceRole, ServerMsg};
@@ -51,7 +53,12 @@ pub struct Args {
 
 impl Default for Args {
     fn default() -> Self {
-        Self { seconds: 10.0, clients: 8, devices: vec![4, 32], batch_ms: 0 }
+        Self {
+            seconds: 10.0,
+            clients: 8,
+            devices: vec![4, 32],
+            batch_ms: 0,
+        }
     }
 }
 
@@ -73,7 +80,10 @@ pub struct BenchResult {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     crate::cmd_serve::init_logging_quiet();
-    anyhow::ensure!(args.seconds > 0.0 && args.seconds.is_finite(), "--seconds must be positive");
+    anyhow::ensure!(
+        args.seconds > 0.0 && args.seconds.is_finite(),
+        "--seconds must be positive"
+    );
     anyhow::ensure!(args.clients > 0, "--clients must be at least 1");
     let work = std::env::temp_dir().join(format!("gaitcast-bench-{}", std::process::id()));
     std::fs::create_dir_all(&work).with_context(|| format!("cannot create {}", work.display()))?;
@@ -83,8 +93,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         prepare_model(&models_dir)?;
         let mut results = Vec::new();
         for &devices in &args.devices {
-            anyhow::ensure!(devices >= 4 && devices % 4 == 0, "--devices {devices}: give multiples of 4");
-            println!("measuring {devices} devices, {} clients, {:.0} s ...", args.clients, args.seconds);
+            anyhow::ensure!(
+                devices >= 4 && devices % 4 == 0,
+                "--devices {devices}: give multiples of 4"
+            );
+            println!(
+                "measuring {devices} devices, {} clients, {:.0} s ...",
+                args.clients, args.seconds
+            );
             results.push(measure(&work, &models_dir, devices / 4, &args)?);
         }
         print_table(&results);
@@ -99,7 +115,15 @@ fn prepare_model(dir: &Path) -> anyhow::Result<()> {
     let trainer = crate::method_adapter::MethodTrainer;
     let model = trainer.train_first(&|_, _| {})?;
     let store = ModelStore::new(dir.to_path_buf(), None);
-    store.save(&*model, &ModelMeta { id: model.id(), created_ms: gaitcast_wire::now_ms(), sessions: Vec::new(), eval: None })?;
+    store.save(
+        &*model,
+        &ModelMeta {
+            id: model.id(),
+            created_ms: gaitcast_wire::now_ms(),
+            sessions: Vec::new(),
+            eval: None,
+        },
+    )?;
     Ok(())
 }
 
@@ -118,13 +142,24 @@ struct DeviceSet {
     server: RunningServer,
 }
 
-fn open_set(work: &Path, models_dir: &Path, index: usize, batch_ms: u64) -> anyhow::Result<DeviceSet> {
+fn open_set(
+    work: &Path,
+    models_dir: &Path,
+    index: usize,
+    batch_ms: u64,
+) -> anyhow::Result<DeviceSet> {
     let mut masters = Vec::new();
     let mut devices = Vec::new();
     for role in DeviceRole::ALL {
         let (master, slave) = TTYPort::pair().context("cannot open a pty pair")?;
         let port = slave.name().context("pty slave has no name")?;
-        devices.push(DeviceConfig { role, port, baud: 115_200, format: WireFormat::Binary, text: None });
+        devices.push(DeviceConfig {
+            role,
+            port,
+            baud: 115_200,
+            format: WireFormat::Binary,
+            text: None,
+        });
         masters.push((role, master, slave));
     }
     let dir = work.join(format!("set{index}"));
@@ -149,26 +184,52 @@ fn open_set(work: &Path, models_dir: &Path, index: usize, batch_ms: u64) -> anyh
 fn device_frame(role: DeviceRole, k: u64, frame: &AssembledFrame) -> Frame {
     let kind = DeviceKind::of_role(role);
     let payload = match role {
-        DeviceRole::LeftImu => Payload::Imu(ImuRaw::from_sample(&frame.left_imu.unwrap_or_default())),
-        DeviceRole::RightImu => Payload::Imu(ImuRaw::from_sample(&frame.right_imu.unwrap_or_default())),
+        DeviceRole::LeftImu => {
+            Payload::Imu(ImuRaw::from_sample(&frame.left_imu.unwrap_or_default()))
+        }
+        DeviceRole::RightImu => {
+            Payload::Imu(ImuRaw::from_sample(&frame.right_imu.unwrap_or_default()))
+        }
         DeviceRole::LeftShoe => {
             let mut shoe = frame.left_shoe.unwrap_or_default();
             shoe.counts[3] = (k % MARKER_MODULO) as f64;
             Payload::Shoe(ShoeRaw::from_sample(&shoe))
         }
-        DeviceRole::RightShoe => Payload::Shoe(ShoeRaw::from_sample(&frame.right_shoe.unwrap_or_default())),
+        DeviceRole::RightShoe => {
+            Payload::Shoe(ShoeRaw::from_sample(&frame.right_shoe.unwrap_or_default()))
+        }
     };
-    Frame { kind, device_id: role_index(role) as u8, seq: k as u16, device_ms: 5_000 + (k * 10) as u32, payload }
+    Frame {
+        kind,
+        device_id: role_index(role) as u8,
+        seq: k as u16,
+        device_ms: 5_000 + (k * 10) as u32,
+        payload,
+    }
 }
 
 fn hello_frame(role: DeviceRole, k: u64) -> Frame {
     let kind = DeviceKind::of_role(role);
-    let hello = Hello { firmware: "gaitcast-bench 1.0.0".into(), channels: standard_layout(kind) };
-    Frame { kind, device_id: role_index(role) as u8, seq: k as u16, device_ms: 5_000 + (k * 10) as u32, payload: Payload::Hello(hello) }
+    let hello = Hello {
+        firmware: "gaitcast-bench 1.0.0".into(),
+        channels: standard_layout(kind),
+    };
+    Frame {
+        kind,
+        device_id: role_index(role) as u8,
+        seq: k as u16,
+        device_ms: 5_000 + (k * 10) as u32,
+        payload: Payload::Hello(hello),
+    }
 }
 
 /// Writes ticks at 100 Hz until `stop`; returns ticks written.
-fn write_ticks(masters: &mut [(DeviceRole, TTYPort, TTYPort)], log: &WriteLog, stop: &AtomicBool, seed: u64) -> anyhow::Result<u64> {
+fn write_ticks(
+    masters: &mut [(DeviceRole, TTYPort, TTYPort)],
+    log: &WriteLog,
+    stop: &AtomicBool,
+    seed: u64,
+) -> anyhow::Result<u64> {
     let start = Instant::now();
     let mut signal = FrameGenerator::new(GaitCondition::default(), seed);
     let mut bytes = Vec::with_capacity(256);
@@ -176,7 +237,9 @@ fn write_ticks(masters: &mut [(DeviceRole, TTYPort, TTYPort)], log: &WriteLog, s
         if stop.load(Ordering::Relaxed) {
             return Ok(k);
         }
-        if let Some(wait) = (start + Duration::from_millis(k * 10)).checked_duration_since(Instant::now()) {
+        if let Some(wait) =
+            (start + Duration::from_millis(k * 10)).checked_duration_since(Instant::now())
+        {
             std::thread::sleep(wait);
         }
         let frame = signal.next().context("emulated signal ended")?;
@@ -186,7 +249,9 @@ fn write_ticks(masters: &mut [(DeviceRole, TTYPort, TTYPort)], log: &WriteLog, s
                 bytes.extend(encode_frame(&hello_frame(*role, k)));
             }
             bytes.extend(encode_frame(&device_frame(*role, k, &frame)));
-            master.write_all(&bytes).with_context(|| format!("writing to the {} pty", role.as_str()))?;
+            master
+                .write_all(&bytes)
+                .with_context(|| format!("writing to the {} pty", role.as_str()))?;
         }
         let ns = log.base.elapsed().as_nanos() as u64;
         let slot = (k % MARKER_MODULO) as usize;
@@ -205,11 +270,19 @@ struct Latencies {
     sent_ms: Vec<f64>,
 }
 
-fn client(addr: std::net::SocketAddr, logs: &[Arc<WriteLog>], set: usize, warm_up: Instant, stop: &AtomicBool, out: &Mutex<Latencies>) -> anyhow::Result<u64> {
+fn client(
+    addr: std::net::SocketAddr,
+    logs: &[Arc<WriteLog>],
+    set: usize,
+    warm_up: Instant,
+    stop: &AtomicBool,
+    out: &Mutex<Latencies>,
+) -> anyhow::Result<u64> {
     let stream = TcpStream::connect(addr)?;
     stream.set_read_timeout(Some(Duration::from_millis(500)))?;
     stream.set_nodelay(true)?;
-    let (mut ws, _) = tungstenite::client(format!("ws://{addr}/ws"), stream).map_err(|e| anyhow::anyhow!("websocket handshake: {e}"))?;
+    let (mut ws, _) = tungstenite::client(format!("ws://{addr}/ws"), stream)
+        .map_err(|e| anyhow::anyhow!("websocket handshake: {e}"))?;
     let log = &logs[set];
     let mut latencies = Latencies::default();
     let mut received = 0;
@@ -217,21 +290,36 @@ fn client(addr: std::net::SocketAddr, logs: &[Arc<WriteLog>], set: usize, warm_u
         let msg = match ws.read() {
             Ok(tungstenite::Message::Text(t)) => t,
             Ok(_) => continue,
-            Err(tungstenite::Error::Io(e)) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => continue,
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                continue
+            }
             Err(e) => return Err(anyhow::anyhow!("websocket read: {e}")),
         };
         let now_ns = log.base.elapsed().as_nanos() as u64;
-        let Ok(ServerMsg::Frames { frames, .. }) = serde_json::from_str::<ServerMsg>(&msg) else { continue };
+        let Ok(ServerMsg::Frames { frames, .. }) = serde_json::from_str::<ServerMsg>(&msg) else {
+            continue;
+        };
         if Instant::now() < warm_up {
             continue;
         }
         for f in frames {
-            let Some(marker) = f.left.force_raw_counts[3] else { continue };
+            let Some(marker) = f.left.force_raw_counts[3] else {
+                continue;
+            };
             let slot = (marker as u64 % MARKER_MODULO) as usize;
             let written_ns = log.ns[slot].load(Ordering::Acquire);
             if written_ns > 0 && now_ns >= written_ns {
-                latencies.received_ms.push((now_ns - written_ns) as f64 / 1e6);
-                latencies.sent_ms.push(f.sent_ms - f64::from_bits(log.wall_ms[slot].load(Ordering::Acquire)));
+                latencies
+                    .received_ms
+                    .push((now_ns - written_ns) as f64 / 1e6);
+                latencies
+                    .sent_ms
+                    .push(f.sent_ms - f64::from_bits(log.wall_ms[slot].load(Ordering::Acquire)));
                 received += 1;
             }
         }
@@ -243,13 +331,24 @@ fn client(addr: std::net::SocketAddr, logs: &[Arc<WriteLog>], set: usize, warm_u
     Ok(received)
 }
 
-fn measure(work: &Path, models_dir: &Path, sets: usize, args: &Args) -> anyhow::Result<BenchResult> {
-    let mut device_sets = (0..sets).map(|i| open_set(work, models_dir, i, args.batch_ms)).collect::<anyhow::Result<Vec<_>>>()?;
+fn measure(
+    work: &Path,
+    models_dir: &Path,
+    sets: usize,
+    args: &Args,
+) -> anyhow::Result<BenchResult> {
+    let mut device_sets = (0..sets)
+        .map(|i| open_set(work, models_dir, i, args.batch_ms))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let base = Instant::now();
     let logs: Vec<Arc<WriteLog>> = (0..sets)
         .map(|_| {
             let zeros = || (0..MARKER_MODULO).map(|_| AtomicU64::new(0)).collect();
-            Arc::new(WriteLog { base, ns: zeros(), wall_ms: zeros() })
+            Arc::new(WriteLog {
+                base,
+                ns: zeros(),
+                wall_ms: zeros(),
+            })
         })
         .collect();
     let stop = Arc::new(AtomicBool::new(false));
@@ -262,7 +361,11 @@ fn measure(work: &Path, models_dir: &Path, sets: usize, args: &Args) -> anyhow::
             .enumerate()
             .map(|(i, set)| {
                 let (log, stop) = (logs[i].clone(), stop.clone());
-                std::thread::Builder::new().name(format!("bench-writer-{i}")).spawn_scoped(scope, move || write_ticks(&mut set.masters, &log, &stop, 100 + i as u64))
+                std::thread::Builder::new()
+                    .name(format!("bench-writer-{i}"))
+                    .spawn_scoped(scope, move || {
+                        write_ticks(&mut set.masters, &log, &stop, 100 + i as u64)
+                    })
             })
             .collect::<Result<_, _>>()?;
         std::thread::sleep(Duration::from_millis(300));
@@ -270,18 +373,26 @@ fn measure(work: &Path, models_dir: &Path, sets: usize, args: &Args) -> anyhow::
             .map(|c| {
                 let (set, addr) = (c % sets, addrs[c % sets]);
                 let (logs, stop, latencies) = (&logs, stop.clone(), latencies.clone());
-                std::thread::Builder::new().name(format!("bench-client-{c}")).spawn_scoped(scope, move || client(addr, logs, set, warm_up, &stop, &latencies))
+                std::thread::Builder::new()
+                    .name(format!("bench-client-{c}"))
+                    .spawn_scoped(scope, move || {
+                        client(addr, logs, set, warm_up, &stop, &latencies)
+                    })
             })
             .collect::<Result<_, _>>()?;
         std::thread::sleep(Duration::from_secs_f64(2.0 + args.seconds));
         stop.store(true, Ordering::Relaxed);
         let mut written = 0;
         for w in writers {
-            written += w.join().map_err(|_| anyhow::anyhow!("writer thread panicked"))??;
+            written += w
+                .join()
+                .map_err(|_| anyhow::anyhow!("writer thread panicked"))??;
         }
         let mut received = 0;
         for c in clients {
-            received += c.join().map_err(|_| anyhow::anyhow!("client thread panicked"))??;
+            received += c
+                .join()
+                .map_err(|_| anyhow::anyhow!("client thread panicked"))??;
         }
         let (mut all, mut server_side) = match latencies.lock() {
             Ok(l) => (l.received_ms.clone(), l.sent_ms.clone()),
@@ -325,12 +436,26 @@ fn print_table(results: &[BenchResult]) {
     for r in results {
         println!(
             "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
-            r.devices, r.clients, r.batch_ms, r.frames_written, r.frames_received, r.p50_ms, r.p99_ms, r.max_ms, r.server_p50_ms, r.server_p99_ms
+            r.devices,
+            r.clients,
+            r.batch_ms,
+            r.frames_written,
+            r.frames_received,
+            r.p50_ms,
+            r.p99_ms,
+            r.max_ms,
+            r.server_p50_ms,
+            r.server_p99_ms
         );
     }
     if let (Some(first), Some(last)) = (results.first(), results.last()) {
         if results.len() > 1 && first.p99_ms > 0.0 {
-            println!("\np99 ratio {} devices / {} devices: {:.2}", last.devices, first.devices, last.p99_ms / first.p99_ms);
+            println!(
+                "\np99 ratio {} devices / {} devices: {:.2}",
+                last.devices,
+                first.devices,
+                last.p99_ms / first.p99_ms
+            );
         }
     }
 }

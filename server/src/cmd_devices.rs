@@ -26,7 +26,12 @@ pub struct Args {
 
 impl Default for Args {
     fn default() -> Self {
-        Args { listen_ms: 1500, baud: DEFAULT_BAUD, no_probe: false, devices: None }
+        Args {
+            listen_ms: 1500,
+            baud: DEFAULT_BAUD,
+            no_probe: false,
+            devices: None,
+        }
     }
 }
 
@@ -36,7 +41,9 @@ fn port_kind(t: &serialport::SerialPortType) -> String {
             "usb {:04x}:{:04x}{}",
             u.vid,
             u.pid,
-            u.product.as_ref().map_or(String::new(), |p| format!(" {p}"))
+            u.product
+                .as_ref()
+                .map_or(String::new(), |p| format!(" {p}"))
         ),
         serialport::SerialPortType::BluetoothPort => "bluetooth".into(),
         serialport::SerialPortType::PciPort => "pci".into(),
@@ -61,10 +68,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if let Some(path) = &args.devices {
         let cfg = DevicesConfig::load(path)?;
-        println!("devices file {}: {} device(s), ok", path.display(), cfg.device.len());
+        println!(
+            "devices file {}: {} device(s), ok",
+            path.display(),
+            cfg.device.len()
+        );
         for d in &cfg.device {
-            let what = if args.no_probe { String::new() } else { probe_port(&d.port, d.baud, listen).describe() };
-            println!("  {:<10} {}  ({:?}, {} baud)  {what}", d.role.as_str(), d.port, d.format, d.baud);
+            let what = if args.no_probe {
+                String::new()
+            } else {
+                probe_port(&d.port, d.baud, listen).describe()
+            };
+            println!(
+                "  {:<10} {}  ({:?}, {} baud)  {what}",
+                d.role.as_str(),
+                d.port,
+                d.format,
+                d.baud
+            );
         }
     }
     Ok(())

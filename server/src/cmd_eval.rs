@@ -20,7 +20,11 @@ pub struct Args {
     #[arg(long, required = true, num_args = 1.., value_name = "RECORDING")]
     pub test: Vec<PathBuf>,
     /// Comma-separated methods: cip, cip-polar, bip, enkf, mean.
-    #[arg(long, default_value = "cip,cip-polar,bip,enkf,mean", value_name = "LIST")]
+    #[arg(
+        long,
+        default_value = "cip,cip-polar,bip,enkf,mean",
+        value_name = "LIST"
+    )]
     pub methods: String,
     /// Forecast horizon (ms).
     #[arg(long, default_value_t = 100.0, value_name = "MS")]
@@ -63,7 +67,10 @@ fn parse_methods(list: &str) -> anyhow::Result<Vec<PhaseMethod>> {
     let methods: Vec<PhaseMethod> = list
         .split(',')
         .filter(|s| !s.trim().is_empty())
-        .map(|s| s.parse::<PhaseMethod>().map_err(|e| anyhow::anyhow!("--methods: {e}")))
+        .map(|s| {
+            s.parse::<PhaseMethod>()
+                .map_err(|e| anyhow::anyhow!("--methods: {e}"))
+        })
         .collect::<anyhow::Result<_>>()?;
     if methods.is_empty() {
         anyhow::bail!("--methods names no method (expected a list like cip,bip,mean)");
@@ -74,7 +81,10 @@ fn parse_methods(list: &str) -> anyhow::Result<Vec<PhaseMethod>> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let methods = parse_methods(&args.methods)?;
     if !(args.horizon_ms >= 0.0 && args.horizon_ms.is_finite()) {
-        anyhow::bail!("--horizon-ms must be a number >= 0, got {}", args.horizon_ms);
+        anyhow::bail!(
+            "--horizon-ms must be a number >= 0, got {}",
+            args.horizon_ms
+        );
     }
     let train_dirs = resolve_recordings(&args.train).context("--train")?;
     let test_dirs = resolve_recordings(&args.test).context("--test")?;
@@ -85,7 +95,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (test, test_ids) = load_trials(&test_dirs)?;
     let mut cfg = load_config(args.config.as_deref(), args.select_basis)?;
     cfg.standing_calibration = args.calibrate_standing;
-    eprintln!("training on {} recordings ({} legs), testing on {} ({} legs)...", train_ids.len(), train.len(), test_ids.len(), test.len());
+    eprintln!(
+        "training on {} recordings ({} legs), testing on {} ({} legs)...",
+        train_ids.len(),
+        train.len(),
+        test_ids.len(),
+        test.len()
+    );
     let out = gaitcast_eval::run(&train, &test, &methods, args.horizon_ms, &cfg)?;
     if let Some(dir) = &args.report {
         let ctx = ReportContext {
@@ -95,7 +111,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             title: String::new(),
         };
         let files = gaitcast_eval::write_report(&out, dir, &ctx)?;
-        eprintln!("report: {}", files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "));
+        eprintln!(
+            "report: {}",
+            files
+                .iter()
+                .map(|f| f.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
     }
     if args.json {
         let v = out.to_json()?;
@@ -127,7 +150,10 @@ fn print_table(out: &gaitcast_eval::EvalOutput) {
     }
     println!(
         "phase (cip): heel strike {:.1} % +- {:.2} %, push-off {:.1} % +- {:.2} %",
-        r.phase.heel_strike_mean_pct, r.phase.heel_strike_sd_pct, r.phase.push_off_mean_pct, r.phase.push_off_sd_pct
+        r.phase.heel_strike_mean_pct,
+        r.phase.heel_strike_sd_pct,
+        r.phase.push_off_mean_pct,
+        r.phase.push_off_sd_pct
     );
 }
 
@@ -138,8 +164,13 @@ mod tests {
     #[test]
     fn method_lists_parse_and_unknown_names_are_named() {
         let m = parse_methods("cip, mean,bip").expect("valid list");
-        assert_eq!(m, vec![PhaseMethod::Cip, PhaseMethod::Mean, PhaseMethod::Bip]);
-        let err = parse_methods("cip,kalman").expect_err("unknown").to_string();
+        assert_eq!(
+            m,
+            vec![PhaseMethod::Cip, PhaseMethod::Mean, PhaseMethod::Bip]
+        );
+        let err = parse_methods("cip,kalman")
+            .expect_err("unknown")
+            .to_string();
         assert!(err.contains("kalman"), "{err}");
         assert!(parse_methods(" , ").is_err());
     }

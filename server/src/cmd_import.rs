@@ -26,17 +26,26 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let map = ImportMap::from_file(&args.map).with_context(|| "cannot use the import map".to_string())?;
+    let map =
+        ImportMap::from_file(&args.map).with_context(|| "cannot use the import map".to_string())?;
     let (mut ok, mut skipped, mut failed) = (0usize, 0usize, Vec::new());
     for input in &args.inputs {
         match gaitcast_recording::import(&map, input, &args.out) {
             Ok(dir) => {
                 let rows = Recording::open(&dir).map(|r| r.len()).unwrap_or(0);
-                eprintln!("imported {} -> {} ({rows} samples)", input.display(), dir.display());
+                eprintln!(
+                    "imported {} -> {} ({rows} samples)",
+                    input.display(),
+                    dir.display()
+                );
                 ok += 1;
             }
             Err(RecordingError::Exists(dir)) if args.skip_existing => {
-                eprintln!("skipped {}: {} already exists", input.display(), dir.display());
+                eprintln!(
+                    "skipped {}: {} already exists",
+                    input.display(),
+                    dir.display()
+                );
                 skipped += 1;
             }
             Err(e) => {
@@ -47,7 +56,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     eprintln!("{ok} imported, {skipped} skipped, {} failed", failed.len());
     if !failed.is_empty() {
-        anyhow::bail!("{} of {} inputs could not be imported: {}", failed.len(), args.inputs.len(), failed.join(", "));
+        anyhow::bail!(
+            "{} of {} inputs could not be imported: {}",
+            failed.len(),
+            args.inputs.len(),
+            failed.join(", ")
+        );
     }
     Ok(())
 }

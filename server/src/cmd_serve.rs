@@ -84,9 +84,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .context("could not start the async runtime")?;
     runtime.block_on(async move {
         let handle = crate::serve_with(config).await?;
-        println!("gaitcast: dashboard at http://{}/ (Ctrl-C to stop)", handle.addr);
-        let mut terminate = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-            .context("could not listen for SIGTERM")?;
+        println!(
+            "gaitcast: dashboard at http://{}/ (Ctrl-C to stop)",
+            handle.addr
+        );
+        let mut terminate =
+            tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+                .context("could not listen for SIGTERM")?;
         tokio::select! {
             result = tokio::signal::ctrl_c() => result.context("could not listen for Ctrl-C")?,
             _ = terminate.recv() => {}
@@ -98,12 +102,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// Logs to stderr, `RUST_LOG` filter (default info).
 pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _already_set_by_a_test = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _already_set_by_a_test = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
 }
 
 /// Logs warnings and errors only (for `gaitcast bench`, whose output is a table).
 pub fn init_logging_quiet() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
-    let _already_set = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let _already_set = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
 }

@@ -6,7 +6,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use gaitcast_devices::emulator::pty::start_pty;
-use gaitcast_devices::emulator::{EmulatorControl, EmulatorState, FrameGenerator, GaitCondition, IMU_FIRMWARE, SHOE_FIRMWARE};
+use gaitcast_devices::emulator::{
+    EmulatorControl, EmulatorState, FrameGenerator, GaitCondition, IMU_FIRMWARE, SHOE_FIRMWARE,
+};
 use gaitcast_devices::{frontal_tilt_deg, sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame};
 use gaitcast_recording::meta::write_meta_atomic;
 use gaitcast_recording::{Cell, DeviceInfo, SessionMeta, SessionWriter};
@@ -82,7 +84,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(dir) => {
             let segments = segments(&args)?;
             let meta = record(dir, &segments, args.seed, &args.subject)?;
-            println!("wrote {} ({} frames, {:.1} min)", dir.display(), frames_of(&segments), minutes_of(&segments));
+            println!(
+                "wrote {} ({} frames, {:.1} min)",
+                dir.display(),
+                frames_of(&segments),
+                minutes_of(&segments)
+            );
             println!("{}", serde_json::to_string(&meta.labels)?);
             Ok(())
         }
@@ -108,11 +115,15 @@ fn frames_of(s: &[Segment]) -> u64 {
 fn segments(args: &Args) -> anyhow::Result<Vec<Segment>> {
     match &args.schedule {
         None => {
-            let condition = GaitCondition::from_parts(&args.condition, args.speed_mph, args.grade_pct)?;
+            let condition =
+                GaitCondition::from_parts(&args.condition, args.speed_mph, args.grade_pct)?;
             if !(args.minutes > 0.0 && args.minutes <= 600.0) {
                 bail!("--minutes {} must be in (0, 600]", args.minutes);
             }
-            Ok(vec![Segment { condition, minutes: args.minutes }])
+            Ok(vec![Segment {
+                condition,
+                minutes: args.minutes,
+            }])
         }
         Some(s) => parse_schedule(s),
     }
@@ -123,17 +134,36 @@ pub fn parse_schedule(text: &str) -> anyhow::Result<Vec<Segment>> {
     let mut out = Vec::new();
     for (i, part) in text.split(',').map(str::trim).enumerate() {
         let at = || format!("--schedule segment {} ({part:?})", i + 1);
-        let (cond, minutes) = part.rsplit_once(':').with_context(|| format!("{}: expected name:minutes", at()))?;
-        let minutes: f64 = minutes.trim().parse().with_context(|| format!("{}: minutes is not a number", at()))?;
+        let (cond, minutes) = part
+            .rsplit_once(':')
+            .with_context(|| format!("{}: expected name:minutes", at()))?;
+        let minutes: f64 = minutes
+            .trim()
+            .parse()
+            .with_context(|| format!("{}: minutes is not a number", at()))?;
         if !(minutes > 0.0 && minutes <= 600.0) {
             bail!("{}: minutes must be in (0, 600]", at());
         }
         let (rest, grade) = match cond.split_once('/') {
-            Some((r, g)) => (r, Some(g.trim().parse::<f64>().with_context(|| format!("{}: grade is not a number", at()))?)),
+            Some((r, g)) => (
+                r,
+                Some(
+                    g.trim()
+                        .parse::<f64>()
+                        .with_context(|| format!("{}: grade is not a number", at()))?,
+                ),
+            ),
             None => (cond, None),
         };
         let (name, speed) = match rest.split_once('@') {
-            Some((n, v)) => (n, Some(v.trim().parse::<f64>().with_context(|| format!("{}: speed is not a number", at()))?)),
+            Some((n, v)) => (
+                n,
+                Some(
+                    v.trim()
+                        .parse::<f64>()
+                        .with_context(|| format!("{}: speed is not a number", at()))?,
+                ),
+            ),
             None => (rest, None),
         };
         let condition = GaitCondition::from_parts(name, speed, grade).with_context(at)?;
@@ -173,22 +203,41 @@ fn leg_cells(f: &AssembledFrame, leg: Leg, out: &mut Vec<Cell<'static>>) {
 }
 
 /// Write an emulated recording to the session folder `dir` (its name is the id).
-pub fn record(dir: &Path, segments: &[Segment], seed: u64, subject: &str) -> anyhow::Result<SessionMeta> {
-    let id = dir
-        .file_name()
-        .and_then(|n| n.to_str())
-        .with_context(|| format!("--record {}: the folder needs a name (the session id)", dir.display()))?;
-    let root = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+pub fn record(
+    dir: &Path,
+    segments: &[Segment],
+    seed: u64,
+    subject: &str,
+) -> anyhow::Result<SessionMeta> {
+    let id = dir.file_name().and_then(|n| n.to_str()).with_context(|| {
+        format!(
+            "--record {}: the folder needs a name (the session id)",
+            dir.display()
+        )
+    })?;
+    let root = dir
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     let first = segments.first().context("no segments")?;
     let mut meta = SessionMeta::new(id, 100.0, Leg::BOTH.to_vec(), "simulate");
     meta.started_ms = SIM_EPOCH_MS;
     let single = segments.len() == 1;
     meta.labels = SessionLabels {
         subject: subject.to_string(),
-        condition: if single { first.condition.name().to_string() } else { "mixed".to_string() },
-        speed_mph: (single && first.condition.name() != "stairs").then_some(first.condition.speed_mph),
-        grade_pct: (single && first.condition.name() != "stairs").then_some(first.condition.grade_pct),
-        notes: format!("gaitcast simulate, seed {seed}, schedule {}", describe_schedule(segments)),
+        condition: if single {
+            first.condition.name().to_string()
+        } else {
+            "mixed".to_string()
+        },
+        speed_mph: (single && first.condition.name() != "stairs")
+            .then_some(first.condition.speed_mph),
+        grade_pct: (single && first.condition.name() != "stairs")
+            .then_some(first.condition.grade_pct),
+        notes: format!(
+            "gaitcast simulate, seed {seed}, schedule {}",
+            describe_schedule(segments)
+        ),
     };
     meta.devices = DeviceRole::ALL
         .iter()
@@ -201,7 +250,8 @@ pub fn record(dir: &Path, segments: &[Segment], seed: u64, subject: &str) -> any
             }),
         })
         .collect();
-    meta.calibration = serde_json::json!({"tare_counts": {"left": [0, 0, 0, 0], "right": [0, 0, 0, 0]}});
+    meta.calibration =
+        serde_json::json!({"tare_counts": {"left": [0, 0, 0, 0], "right": [0, 0, 0, 0]}});
     let mut writer = SessionWriter::create(root, meta, columns(), None)
         .with_context(|| format!("cannot create recording {}", dir.display()))?;
     let mut gen = FrameGenerator::new(first.condition, seed);
@@ -236,7 +286,10 @@ fn describe_schedule(segments: &[Segment]) -> String {
         .iter()
         .map(|s| match s.condition.name() {
             "stairs" => format!("stairs:{}", s.minutes),
-            n => format!("{n}@{}/{}:{}", s.condition.speed_mph, s.condition.grade_pct, s.minutes),
+            n => format!(
+                "{n}@{}/{}:{}",
+                s.condition.speed_mph, s.condition.grade_pct, s.minutes
+            ),
         })
         .collect::<Vec<_>>()
         .join(",")
@@ -262,27 +315,44 @@ fn parse_role(name: &str) -> anyhow::Result<DeviceRole> {
     DeviceRole::ALL
         .into_iter()
         .find(|r| r.as_str() == name)
-        .with_context(|| format!("unknown device {name:?} (left_imu, right_imu, left_shoe, right_shoe)"))
+        .with_context(|| {
+            format!("unknown device {name:?} (left_imu, right_imu, left_shoe, right_shoe)")
+        })
 }
 
 fn run_ptys(args: &Args) -> anyhow::Result<()> {
     let condition = GaitCondition::from_parts(&args.condition, args.speed_mph, args.grade_pct)?;
-    let control = EmulatorControl::new(EmulatorState { condition, ..Default::default() });
+    let control = EmulatorControl::new(EmulatorState {
+        condition,
+        ..Default::default()
+    });
     if let Some(list) = &args.faults {
         let device = args.fault_device.as_deref().map(parse_role).transpose()?;
-        control.apply(&EmulatorRequest { faults: Some(parse_faults(list)?), device, ..Default::default() })?;
+        control.apply(&EmulatorRequest {
+            faults: Some(parse_faults(list)?),
+            device,
+            ..Default::default()
+        })?;
     }
     let emu = start_pty(&args.dir, &DeviceRole::ALL, control, args.seed)?;
     let cfg = emu.devices_config().context("pty emulator has no ports")?;
     let devices_file = args.dir.join("devices.toml");
-    std::fs::write(&devices_file, cfg.to_toml()?).with_context(|| format!("cannot write {}", devices_file.display()))?;
+    std::fs::write(&devices_file, cfg.to_toml()?)
+        .with_context(|| format!("cannot write {}", devices_file.display()))?;
     for d in &cfg.device {
-        let target = std::fs::read_link(&d.port).map(|t| t.display().to_string()).unwrap_or_else(|_| "unplugged".into());
+        let target = std::fs::read_link(&d.port)
+            .map(|t| t.display().to_string())
+            .unwrap_or_else(|_| "unplugged".into());
         println!("{:<10} {} -> {target}", d.role.as_str(), d.port);
     }
     println!("devices file: {}", devices_file.display());
-    println!("serve with:   gaitcast serve --devices {}", devices_file.display());
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    println!(
+        "serve with:   gaitcast serve --devices {}",
+        devices_file.display()
+    );
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
     rt.block_on(async {
         match args.seconds {
             Some(s) if s.is_finite() && s >= 0.0 => {
@@ -331,8 +401,12 @@ mod tests {
         let read = |d: &Path, f: &str| std::fs::read(d.join(f)).expect("file");
         assert_eq!(read(&a, "samples.csv"), read(&b, "samples.csv"));
         assert_ne!(read(&a, "samples.csv"), read(&c, "samples.csv"));
-        let ja = String::from_utf8(read(&a, "session.json")).expect("utf8").replace("sim-a", "X");
-        let jb = String::from_utf8(read(&b, "session.json")).expect("utf8").replace("sim-b", "X");
+        let ja = String::from_utf8(read(&a, "session.json"))
+            .expect("utf8")
+            .replace("sim-a", "X");
+        let jb = String::from_utf8(read(&b, "session.json"))
+            .expect("utf8")
+            .replace("sim-b", "X");
         assert_eq!(ja, jb);
         let text = String::from_utf8(read(&a, "samples.csv")).expect("utf8");
         let lines: Vec<&str> = text.lines().collect();

@@ -41,7 +41,10 @@ pub fn resolve_recordings(args: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
             .filter(|d| d.join(META_FILE).is_file())
             .collect();
         if subs.is_empty() {
-            anyhow::bail!("{}: neither a session folder (no {META_FILE}) nor a folder of sessions", p.display());
+            anyhow::bail!(
+                "{}: neither a session folder (no {META_FILE}) nor a folder of sessions",
+                p.display()
+            );
         }
         subs.sort();
         out.extend(subs);
@@ -54,16 +57,26 @@ pub fn load_trials(dirs: &[PathBuf]) -> anyhow::Result<(Vec<Trial>, Vec<String>)
     let mut trials = Vec::new();
     let mut ids = Vec::new();
     for d in dirs {
-        let rec = Recording::open(d).with_context(|| format!("cannot read recording {}", d.display()))?;
+        let rec =
+            Recording::open(d).with_context(|| format!("cannot read recording {}", d.display()))?;
         for w in &rec.warnings {
             eprintln!("warning: {w}");
         }
         if rec.meta.status == SessionStatus::Interrupted {
-            eprintln!("warning: {} was interrupted; using its {} recorded samples", rec.id(), rec.len());
+            eprintln!(
+                "warning: {} was interrupted; using its {} recorded samples",
+                rec.id(),
+                rec.len()
+            );
         }
-        let t = rec.trials().with_context(|| format!("recording {}", d.display()))?;
+        let t = rec
+            .trials()
+            .with_context(|| format!("recording {}", d.display()))?;
         if t.is_empty() {
-            anyhow::bail!("recording {} has no leg with a `<leg>_shank_sag_gyro_dps` column", d.display());
+            anyhow::bail!(
+                "recording {} has no leg with a `<leg>_shank_sag_gyro_dps` column",
+                d.display()
+            );
         }
         trials.extend(t);
         ids.push(rec.id().to_string());
@@ -76,8 +89,10 @@ pub fn load_config(path: Option<&Path>, select_basis: bool) -> anyhow::Result<Tr
     let mut cfg = match path {
         None => TrainConfig::default(),
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-            serde_json::from_str(&text).with_context(|| format!("{}: not a valid training configuration", p.display()))?
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            serde_json::from_str(&text)
+                .with_context(|| format!("{}: not a valid training configuration", p.display()))?
         }
     };
     if select_basis {
@@ -94,7 +109,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let json = model.to_json().context("cannot serialise the model")?;
     let tmp = args.out.with_extension("json.tmp");
     std::fs::write(&tmp, json).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, &args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
+    std::fs::rename(&tmp, &args.out)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
     eprintln!(
         "model {} from {} recordings ({} legs, {} steps): observed {:?}, controlled {:?} -> {}",
         model.id(),
@@ -128,10 +144,20 @@ mod tests {
         assert_eq!(got, vec![root.join("a"), root.join("b")]);
         let got = resolve_recordings(&[root.join("b")]).expect("one session");
         assert_eq!(got, vec![root.join("b")]);
-        let err = resolve_recordings(&[root.join("not_a_session")]).expect_err("empty folder").to_string();
-        assert!(err.contains("not_a_session") && err.contains("session.json"), "{err}");
-        let err = resolve_recordings(&[tmp.path().join("missing")]).expect_err("missing").to_string();
-        assert!(err.contains("missing") && err.contains("not found"), "{err}");
+        let err = resolve_recordings(&[root.join("not_a_session")])
+            .expect_err("empty folder")
+            .to_string();
+        assert!(
+            err.contains("not_a_session") && err.contains("session.json"),
+            "{err}"
+        );
+        let err = resolve_recordings(&[tmp.path().join("missing")])
+            .expect_err("missing")
+            .to_string();
+        assert!(
+            err.contains("missing") && err.contains("not found"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -139,7 +165,10 @@ mod tests {
         let tmp = tempfile::tempdir().expect("tmp");
         let p = tmp.path().join("cfg.json");
         std::fs::write(&p, "{\"ridge\": \"lots\"}").expect("write");
-        let err = format!("{:#}", load_config(Some(&p), false).expect_err("bad config"));
+        let err = format!(
+            "{:#}",
+            load_config(Some(&p), false).expect_err("bad config")
+        );
         assert!(err.contains("cfg.json"), "{err}");
         let cfg = load_config(None, true).expect("defaults");
         assert!(cfg.select_basis);

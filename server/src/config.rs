@@ -13,7 +13,10 @@ pub enum SourceSpec {
     /// Hardware described by a devices TOML file (crates/devices).
     DevicesFile(PathBuf),
     /// A source built by the caller (tests, benchmarks).
-    Custom { name: String, factory: SourceFactory },
+    Custom {
+        name: String,
+        factory: SourceFactory,
+    },
 }
 
 impl std::fmt::Debug for SourceSpec {
@@ -104,7 +107,9 @@ impl ServeConfig {
     }
 
     pub fn models_dir(&self) -> PathBuf {
-        self.models_dir.clone().unwrap_or_else(|| self.recordings_dir.join("models"))
+        self.models_dir
+            .clone()
+            .unwrap_or_else(|| self.recordings_dir.join("models"))
     }
 }
 
@@ -114,7 +119,9 @@ pub fn default_static_dir() -> PathBuf {
     if here.is_dir() {
         return here;
     }
-    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join("static");
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("static");
     if repo.is_dir() {
         repo
     } else {
@@ -128,21 +135,33 @@ mod tests {
 
     #[test]
     fn token_required_beyond_loopback() {
-        let mut c = ServeConfig { bind: "0.0.0.0".parse().expect("addr"), ..Default::default() };
+        let mut c = ServeConfig {
+            bind: "0.0.0.0".parse().expect("addr"),
+            ..Default::default()
+        };
         assert_eq!(c.validate(), Err(ConfigError::TokenRequired(c.bind)));
         c.token = Some(String::new());
         assert_eq!(c.validate(), Err(ConfigError::EmptyToken));
         c.token = Some("s3cret".into());
         assert_eq!(c.validate(), Ok(()));
-        let local = ServeConfig { bind: "::1".parse().expect("addr"), ..Default::default() };
+        let local = ServeConfig {
+            bind: "::1".parse().expect("addr"),
+            ..Default::default()
+        };
         assert_eq!(local.validate(), Ok(()));
     }
 
     #[test]
     fn horizon_is_checked() {
-        let c = ServeConfig { horizon_ms: f64::NAN, ..Default::default() };
+        let c = ServeConfig {
+            horizon_ms: f64::NAN,
+            ..Default::default()
+        };
         assert!(matches!(c.validate(), Err(ConfigError::BadHorizon(_))));
-        let c = ServeConfig { horizon_ms: 5000.0, ..Default::default() };
+        let c = ServeConfig {
+            horizon_ms: 5000.0,
+            ..Default::default()
+        };
         assert!(matches!(c.validate(), Err(ConfigError::BadHorizon(_))));
     }
 }

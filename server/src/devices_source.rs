@@ -17,11 +17,17 @@ use anyhow::Context;
 use gaitcast_devices::emulator::{generate_frames, EmulatorControl, GaitCondition};
 use gaitcast_devices::hub::{spawn_devices, DeviceHub, DeviceSource, HubConfig};
 use gaitcast_devices::reader::RawFrame;
-use gaitcast_devices::{frontal_tilt_deg, sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame, DevicesConfig, ImuSample, ShoeSample};
+use gaitcast_devices::{
+    frontal_tilt_deg, sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame, DevicesConfig,
+    ImuSample, ShoeSample,
+};
 use gaitcast_method::{Channel, Trial};
 use gaitcast_wire::{DeviceHealth, EmulatorRequest, SHOE_SENSORS};
 
-use crate::source::{FrameReceiver, FrameSource, ImuInput, LegInput, RawDeviceFrame, SourceError, SourceFrame, StartedSource};
+use crate::source::{
+    FrameReceiver, FrameSource, ImuInput, LegInput, RawDeviceFrame, SourceError, SourceFrame,
+    StartedSource,
+};
 
 /// Raw device frames buffered between the readers and the pipeline (4 devices x ~2.5 s).
 const RAW_CAPACITY: usize = 1024;
@@ -41,18 +47,33 @@ impl FrameSource for DevicesFrameSource {
         self.description.clone()
     }
     fn health(&self) -> Vec<DeviceHealth> {
-        self.hub.lock().map(|h| h.health()).unwrap_or_default().into_iter().map(finite_health).collect()
+        self.hub
+            .lock()
+            .map(|h| h.health())
+            .unwrap_or_default()
+            .into_iter()
+            .map(finite_health)
+            .collect()
     }
     fn control(&self, request: &EmulatorRequest) -> Result<(), SourceError> {
-        let control = self.control.as_ref().ok_or_else(|| SourceError::NotEmulated(self.description.clone()))?;
-        control.apply(request).map(|_| ()).map_err(|e| SourceError::Refused(e.to_string()))
+        let control = self
+            .control
+            .as_ref()
+            .ok_or_else(|| SourceError::NotEmulated(self.description.clone()))?;
+        control
+            .apply(request)
+            .map(|_| ())
+            .map_err(|e| SourceError::Refused(e.to_string()))
     }
     fn stop(&self) {
         self.stop.store(true, Ordering::Relaxed);
         if let Ok(mut hub) = self.hub.lock() {
             let dropped = hub.counters().frames_dropped.load(Ordering::Relaxed);
             if dropped > 0 {
-                tracing::warn!(dropped, "assembled frames the pipeline did not take in time");
+                tracing::warn!(
+                    dropped,
+                    "assembled frames the pipeline did not take in time"
+                );
             }
             hub.stop();
         }
@@ -79,22 +100,41 @@ pub fn start_emulated(seed: u64) -> anyhow::Result<StartedSource> {
 
 /// Starts the hardware devices named in the devices file `path`.
 pub fn start_hardware(path: &Path) -> anyhow::Result<StartedSource> {
-    let config = DevicesConfig::load(path).with_context(|| format!("devices file {}", path.display()))?;
-    start(DeviceSource::Devices(config), format!("devices:{}", path.display()))
+    let config =
+        DevicesConfig::load(path).with_context(|| format!("devices file {}", path.display()))?;
+    start(
+        DeviceSource::Devices(config),
+        format!("devices:{}", path.display()),
+    )
 }
 
 fn start(source: DeviceSource, description: String) -> anyhow::Result<StartedSource> {
     let mut config = HubConfig::new(source);
     config.raw_capacity = Some(RAW_CAPACITY);
     config.frame_capacity = FRAME_CAPACITY;
-    let mut hub = spawn_devices(config).with_context(|| format!("could not start {description}"))?;
-    let frames = hub.take_frames().context("device hub gave no frame stream")?;
+    let mut hub =
+        spawn_devices(config).with_context(|| format!("could not start {description}"))?;
+    let frames = hub
+        .take_frames()
+        .context("device hub gave no frame stream")?;
     let raw = hub.take_raw_frames();
     let control = hub.emulator();
     let stop = Arc::new(AtomicBool::new(false));
-    let receiver = DevicesReceiver { frames, raw, stop: stop.clone() };
-    let handle = Arc::new(DevicesFrameSource { description, hub: Mutex::new(hub), control, stop });
-    Ok(StartedSource { handle, frames: Box::new(receiver) })
+    let receiver = DevicesReceiver {
+        frames,
+        raw,
+        stop: stop.clone(),
+    };
+    let handle = Arc::new(DevicesFrameSource {
+        description,
+        hub: Mutex::new(hub),
+        control,
+        stop,
+    });
+    Ok(StartedSource {
+        handle,
+        frames: Box::new(receiver),
+    })
 }
 
 /// Pulls assembled frames (and the raw device frames that came with them) on the pipeline
@@ -113,7 +153,13 @@ impl FrameReceiver for DevicesReceiver {
         let frame = self.frames.recv_timeout(timeout)?;
         let mut source_frame = to_source_frame(&frame);
         if let Some(raw) = &self.raw {
-            source_frame.raw.extend(raw.try_iter().map(|r| RawDeviceFrame { host_time_us: r.host_time_us, role: r.role, bytes: r.bytes }));
+            source_frame
+                .raw
+                .extend(raw.try_iter().map(|r| RawDeviceFrame {
+                    host_time_us: r.host_time_us,
+                    role: r.role,
+                    bytes: r.bytes,
+                }));
         }
         Ok(source_frame)
     }
@@ -130,7 +176,10 @@ fn imu_input(imu: &ImuSample) -> ImuInput {
 }
 
 fn leg_input(imu: Option<&ImuSample>, shoe: Option<&ShoeSample>) -> LegInput {
-    LegInput { imu: imu.map(imu_input), shoe_raw_counts: shoe.map(|s| s.counts) }
+    LegInput {
+        imu: imu.map(imu_input),
+        shoe_raw_counts: shoe.map(|s| s.counts),
+    }
 }
 
 /// The pipeline's view of one assembled frame.
@@ -149,23 +198,60 @@ pub fn to_source_frame(frame: &AssembledFrame) -> SourceFrame {
 /// Trials (one per leg) of `minutes` of emulated level walking, for a first model: observed
 /// `shank_angle_deg`, `shank_sag_gyro_dps`; controlled the four `<sensor>_counts`; gaps NaN.
 pub fn emulated_trials(minutes: f64, seed: u64) -> anyhow::Result<Vec<Trial>> {
-    let frames: Vec<SourceFrame> = generate_frames(GaitCondition::default(), minutes, seed).map(|f| to_source_frame(&f)).collect();
-    anyhow::ensure!(!frames.is_empty(), "the emulator generated no frames for {minutes} min");
-    Ok([0usize, 1].iter().map(|&leg| trial_of(&frames, leg, &format!("emulated-seed{seed}:{}", ["left", "right"][leg]))).collect())
+    let frames: Vec<SourceFrame> = generate_frames(GaitCondition::default(), minutes, seed)
+        .map(|f| to_source_frame(&f))
+        .collect();
+    anyhow::ensure!(
+        !frames.is_empty(),
+        "the emulator generated no frames for {minutes} min"
+    );
+    Ok([0usize, 1]
+        .iter()
+        .map(|&leg| {
+            trial_of(
+                &frames,
+                leg,
+                &format!("emulated-seed{seed}:{}", ["left", "right"][leg]),
+            )
+        })
+        .collect())
 }
 
 fn trial_of(frames: &[SourceFrame], leg: usize, name: &str) -> Trial {
-    let imu = |f: fn(&ImuInput) -> f64| frames.iter().map(|fr| fr.legs[leg].imu.as_ref().map_or(f64::NAN, f)).collect();
-    let force = |s: usize| frames.iter().map(|fr| fr.legs[leg].shoe_raw_counts.map_or(f64::NAN, |c| c[s])).collect();
+    let imu = |f: fn(&ImuInput) -> f64| {
+        frames
+            .iter()
+            .map(|fr| fr.legs[leg].imu.as_ref().map_or(f64::NAN, f))
+            .collect()
+    };
+    let force = |s: usize| {
+        frames
+            .iter()
+            .map(|fr| fr.legs[leg].shoe_raw_counts.map_or(f64::NAN, |c| c[s]))
+            .collect()
+    };
     Trial {
         name: name.to_string(),
         sample_rate_hz: 100.0,
         imu_raw: Vec::new(),
         observed: vec![
-            Channel { name: "shank_angle_deg".into(), values: imu(|m| m.angle_deg) },
-            Channel { name: "shank_sag_gyro_dps".into(), values: imu(|m| m.sag_gyro_dps) },
+            Channel {
+                name: "shank_angle_deg".into(),
+                values: imu(|m| m.angle_deg),
+            },
+            Channel {
+                name: "shank_sag_gyro_dps".into(),
+                values: imu(|m| m.sag_gyro_dps),
+            },
         ],
-        controlled: SHOE_SENSORS.iter().enumerate().map(|(s, n)| Channel { name: format!("{n}_counts"), values: force(s) }).collect(),
+        controlled: SHOE_SENSORS
+            .iter()
+            .enumerate()
+            .map(|(s, n)| Channel {
+                name: format!("{n}_counts"),
+                values: force(s),
+            })
+            .collect(),
         heel_index: Some(0),
     }
 }
@@ -194,7 +280,15 @@ mod tests {
         let fixed = finite_health(h);
         let text = serde_json::to_string(&fixed).expect("serialise");
         let back: DeviceHealth = serde_json::from_str(&text).expect("read back");
-        assert_eq!((back.rate_hz, back.last_seen_ms_ago, back.clock_offset_ms, back.clock_drift_ppm), (0.0, None, None, Some(3.0)));
+        assert_eq!(
+            (
+                back.rate_hz,
+                back.last_seen_ms_ago,
+                back.clock_offset_ms,
+                back.clock_drift_ppm
+            ),
+            (0.0, None, None, Some(3.0))
+        );
     }
 
     #[test]
@@ -205,11 +299,20 @@ mod tests {
             t.validate().expect("valid trial");
             assert_eq!(t.len(), 1200);
             let heel = &t.controlled[0].values;
-            let max = heel.iter().copied().filter(|v| v.is_finite()).fold(f64::MIN, f64::max);
-            let min = heel.iter().copied().filter(|v| v.is_finite()).fold(f64::MAX, f64::min);
+            let max = heel
+                .iter()
+                .copied()
+                .filter(|v| v.is_finite())
+                .fold(f64::MIN, f64::max);
+            let min = heel
+                .iter()
+                .copied()
+                .filter(|v| v.is_finite())
+                .fold(f64::MAX, f64::min);
             assert!(max - min > 200.0, "heel force barely moves: {min}..{max}");
             let angle = &t.observed[0].values;
-            let span = angle.iter().copied().fold(f64::MIN, f64::max) - angle.iter().copied().fold(f64::MAX, f64::min);
+            let span = angle.iter().copied().fold(f64::MIN, f64::max)
+                - angle.iter().copied().fold(f64::MAX, f64::min);
             assert!(span > 10.0, "shank angle span {span} deg");
         }
     }

@@ -17,7 +17,10 @@ pub struct ApiFailure {
 
 impl ApiFailure {
     pub fn new(status: StatusCode, message: impl Into<String>) -> Self {
-        Self { status, message: message.into() }
+        Self {
+            status,
+            message: message.into(),
+        }
     }
     pub fn bad_request(message: impl Into<String>) -> Self {
         Self::new(StatusCode::BAD_REQUEST, message)
@@ -41,7 +44,13 @@ impl ApiFailure {
 
 impl IntoResponse for ApiFailure {
     fn into_response(self) -> Response {
-        (self.status, Json(ApiError { error: self.message })).into_response()
+        (
+            self.status,
+            Json(ApiError {
+                error: self.message,
+            }),
+        )
+            .into_response()
     }
 }
 
@@ -64,14 +73,20 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
     async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
         let bytes = axum::body::Bytes::from_request(req, state)
             .await
-            .map_err(|e| ApiFailure::bad_request(format!("could not read the request body: {e}")))?;
+            .map_err(|e| {
+                ApiFailure::bad_request(format!("could not read the request body: {e}"))
+            })?;
         parse_json_body(&bytes).map(JsonBody)
     }
 }
 
 /// Parses a request body as JSON (empty = `{}`), errors naming line and column.
 pub fn parse_json_body<T: DeserializeOwned>(bytes: &[u8]) -> ApiResult<T> {
-    let text: &[u8] = if bytes.iter().all(u8::is_ascii_whitespace) { b"{}" } else { bytes };
+    let text: &[u8] = if bytes.iter().all(u8::is_ascii_whitespace) {
+        b"{}"
+    } else {
+        bytes
+    };
     serde_json::from_slice(text).map_err(|e| {
         ApiFailure::bad_request(format!(
             "malformed JSON body at line {}, column {}: {e}",
@@ -83,7 +98,8 @@ pub fn parse_json_body<T: DeserializeOwned>(bytes: &[u8]) -> ApiResult<T> {
 
 /// The `{id}` path parameter, validated as an id of `kind`.
 pub fn path_id(kind: &'static str, path: Result<Path<String>, PathRejection>) -> ApiResult<String> {
-    let Path(id) = path.map_err(|e| ApiFailure::bad_request(format!("bad {kind} id in the path: {e}")))?;
+    let Path(id) =
+        path.map_err(|e| ApiFailure::bad_request(format!("bad {kind} id in the path: {e}")))?;
     crate::ids::validate_id(kind, &id)?;
     Ok(id)
 }

@@ -126,7 +126,10 @@ impl Hub {
 
     /// Connected clients.
     pub fn client_count(&self) -> usize {
-        self.clients.lock().map(|c| c.iter().filter(|w| w.strong_count() > 0).count()).unwrap_or(0)
+        self.clients
+            .lock()
+            .map(|c| c.iter().filter(|w| w.strong_count() > 0).count())
+            .unwrap_or(0)
     }
 
     /// Frames published since start.
@@ -148,7 +151,10 @@ impl Decimator {
     const FRAME_PERIOD_MS: f64 = 10.0;
 
     pub fn new(max_rate_hz: f64) -> Self {
-        let mut d = Self { min_interval_ms: 0.0, last_kept_ms: None };
+        let mut d = Self {
+            min_interval_ms: 0.0,
+            last_kept_ms: None,
+        };
         d.set_rate(max_rate_hz);
         d
     }
@@ -157,7 +163,9 @@ impl Decimator {
     /// asked. Non-finite or non-positive rates mean "everything".
     pub fn set_rate(&mut self, max_rate_hz: f64) {
         self.min_interval_ms = if max_rate_hz.is_finite() && max_rate_hz > 0.0 {
-            let every_k = (1000.0 / Self::FRAME_PERIOD_MS / max_rate_hz - 1e-9).ceil().max(1.0);
+            let every_k = (1000.0 / Self::FRAME_PERIOD_MS / max_rate_hz - 1e-9)
+                .ceil()
+                .max(1.0);
             // Half a frame period of slack absorbs jitter in the frame times.
             (every_k - 0.5) * Self::FRAME_PERIOD_MS
         } else {
@@ -183,7 +191,11 @@ mod tests {
     use super::*;
 
     fn frame(seq: u64) -> Arc<Frame> {
-        Arc::new(Frame { seq, t_ms: seq as f64 * 10.0, ..Default::default() })
+        Arc::new(Frame {
+            seq,
+            t_ms: seq as f64 * 10.0,
+            ..Default::default()
+        })
     }
 
     #[test]
@@ -232,7 +244,15 @@ mod tests {
 
     #[test]
     fn decimator_keeps_the_asked_rate() {
-        for (rate_hz, expected) in [(100.0, 100), (50.0, 50), (25.0, 25), (10.0, 10), (30.0, 25), (0.5, 1), (1000.0, 100)] {
+        for (rate_hz, expected) in [
+            (100.0, 100),
+            (50.0, 50),
+            (25.0, 25),
+            (10.0, 10),
+            (30.0, 25),
+            (0.5, 1),
+            (1000.0, 100),
+        ] {
             let mut d = Decimator::new(rate_hz);
             let kept = (0..100).filter(|i| d.keep(*i as f64 * 10.0)).count();
             assert_eq!(kept, expected, "rate {rate_hz}");

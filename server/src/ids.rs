@@ -11,7 +11,12 @@ pub enum IdError {
     #[error("{kind} id {id:?} is longer than 128 characters")]
     TooLong { kind: &'static str, id: String },
     #[error("{kind} id {id:?} has character {ch:?} at byte {offset}; ids use A-Z a-z 0-9 _ . - and start with a letter or digit")]
-    BadChar { kind: &'static str, id: String, ch: char, offset: usize },
+    BadChar {
+        kind: &'static str,
+        id: String,
+        ch: char,
+        offset: usize,
+    },
     #[error("{kind} id {id:?} contains \"..\"")]
     DotDot { kind: &'static str, id: String },
 }
@@ -22,16 +27,27 @@ pub fn validate_id(kind: &'static str, id: &str) -> Result<(), IdError> {
         return Err(IdError::Empty { kind });
     }
     if id.len() > 128 {
-        return Err(IdError::TooLong { kind, id: id.to_string() });
+        return Err(IdError::TooLong {
+            kind,
+            id: id.to_string(),
+        });
     }
     for (offset, ch) in id.char_indices() {
         let allowed = ch.is_ascii_alphanumeric() || (offset > 0 && matches!(ch, '_' | '.' | '-'));
         if !allowed {
-            return Err(IdError::BadChar { kind, id: id.to_string(), ch, offset });
+            return Err(IdError::BadChar {
+                kind,
+                id: id.to_string(),
+                ch,
+                offset,
+            });
         }
     }
     if id.contains("..") {
-        return Err(IdError::DotDot { kind, id: id.to_string() });
+        return Err(IdError::DotDot {
+            kind,
+            id: id.to_string(),
+        });
     }
     Ok(())
 }
@@ -41,7 +57,13 @@ pub fn validate_id(kind: &'static str, id: &str) -> Result<(), IdError> {
 pub fn sanitize_fragment(text: &str, max_len: usize) -> String {
     let mut out: String = text
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
         .take(max_len)
         .collect();
     while out.starts_with('_') {
@@ -63,8 +85,13 @@ mod tests {
 
     #[test]
     fn rejects_traversal_and_separators() {
-        for id in ["", "..", "../etc", "a/b", "a\\b", ".hidden", "_x", "a..b", "x y", "é"] {
-            assert!(validate_id("session", id).is_err(), "{id:?} should be refused");
+        for id in [
+            "", "..", "../etc", "a/b", "a\\b", ".hidden", "_x", "a..b", "x y", "é",
+        ] {
+            assert!(
+                validate_id("session", id).is_err(),
+                "{id:?} should be refused"
+            );
         }
         assert!(validate_id("session", &"a".repeat(129)).is_err());
         assert!(validate_id("session", &"a".repeat(128)).is_ok());
@@ -75,7 +102,11 @@ mod tests {
         for text in ["Subject 01", "../../x", "__a", "ünï"] {
             let frag = sanitize_fragment(text, 40);
             if !frag.is_empty() {
-                assert_eq!(validate_id("subject", &frag), Ok(()), "{text:?} -> {frag:?}");
+                assert_eq!(
+                    validate_id("subject", &frag),
+                    Ok(()),
+                    "{text:?} -> {frag:?}"
+                );
             }
         }
     }

@@ -30,7 +30,10 @@ pub struct MethodModel(pub Model);
 struct MethodEstimator(Box<dyn Estimator>);
 
 fn to_estimate(g: &gaitcast_method::Gaussian) -> Estimate {
-    Estimate { mean: g.mean, sd: g.sd }
+    Estimate {
+        mean: g.mean,
+        sd: g.sd,
+    }
 }
 
 impl LegEstimator for MethodEstimator {
@@ -62,7 +65,10 @@ impl LegEstimator for LibraryLegEstimator {
             heel_strike: est.heel_strike,
             now: est.now.iter().map(to_estimate).collect(),
             ahead: est.ahead.iter().map(to_estimate).collect(),
-            condition: Some(ConditionEstimate { condition: self.0.active_condition().to_string(), weights: self.0.weights() }),
+            condition: Some(ConditionEstimate {
+                condition: self.0.active_condition().to_string(),
+                weights: self.0.weights(),
+            }),
         }
     }
 }
@@ -72,13 +78,23 @@ impl LiveModel for LibraryModel {
         self.0.id.clone()
     }
     fn observed_names(&self) -> Vec<String> {
-        self.0.experts.first().map(|e| e.model.observed_names().to_vec()).unwrap_or_default()
+        self.0
+            .experts
+            .first()
+            .map(|e| e.model.observed_names().to_vec())
+            .unwrap_or_default()
     }
     fn controlled_names(&self) -> Vec<String> {
-        self.0.experts.first().map(|e| e.model.controlled_names().to_vec()).unwrap_or_default()
+        self.0
+            .experts
+            .first()
+            .map(|e| e.model.controlled_names().to_vec())
+            .unwrap_or_default()
     }
     fn estimator(&self, horizon_ms: f64) -> anyhow::Result<Box<dyn LegEstimator>> {
-        Ok(Box::new(LibraryLegEstimator(self.0.estimator(PhaseMethod::Cip, horizon_ms)?)))
+        Ok(Box::new(LibraryLegEstimator(
+            self.0.estimator(PhaseMethod::Cip, horizon_ms)?,
+        )))
     }
     fn to_json(&self) -> anyhow::Result<String> {
         Ok(self.0.to_json()?)
@@ -111,18 +127,30 @@ impl MethodTrainer {
     /// Trains from trials (one per leg and recording) with the default configuration.
     pub fn train(trials: &[Trial], progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>> {
         let steps_hint: usize = trials.iter().map(Trial::len).sum();
-        progress(0.5, &format!("training on {} trials ({steps_hint} samples)", trials.len()));
-        let model = gaitcast_method::train(trials, &TrainConfig::default()).context("training failed")?;
+        progress(
+            0.5,
+            &format!("training on {} trials ({steps_hint} samples)", trials.len()),
+        );
+        let model =
+            gaitcast_method::train(trials, &TrainConfig::default()).context("training failed")?;
         progress(0.95, "saving");
         Ok(Arc::new(MethodModel(model)))
     }
 }
 
 impl Trainer for MethodTrainer {
-    fn train_sessions(&self, recordings_dir: &Path, session_ids: &[String], progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>> {
+    fn train_sessions(
+        &self,
+        recordings_dir: &Path,
+        session_ids: &[String],
+        progress: Progress<'_>,
+    ) -> anyhow::Result<Arc<dyn LiveModel>> {
         let mut trials = Vec::new();
         for (i, id) in session_ids.iter().enumerate() {
-            progress(0.4 * i as f64 / session_ids.len().max(1) as f64, &format!("reading session {id}"));
+            progress(
+                0.4 * i as f64 / session_ids.len().max(1) as f64,
+                &format!("reading session {id}"),
+            );
             let dir = gaitcast_recording::session_dir(recordings_dir, id)?;
             let rec = Recording::open(&dir).with_context(|| format!("session {id}"))?;
             trials.extend(rec.trials().with_context(|| format!("session {id}"))?);
@@ -136,16 +164,34 @@ impl Trainer for MethodTrainer {
         Self::train(&trials, progress)
     }
 
-    fn train_library(&self, recordings_dir: &Path, session_ids: &[String], progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>> {
+    fn train_library(
+        &self,
+        recordings_dir: &Path,
+        session_ids: &[String],
+        progress: Progress<'_>,
+    ) -> anyhow::Result<Arc<dyn LiveModel>> {
         let mut recordings = Vec::new();
         for (i, id) in session_ids.iter().enumerate() {
-            progress(0.4 * i as f64 / session_ids.len().max(1) as f64, &format!("reading session {id}"));
+            progress(
+                0.4 * i as f64 / session_ids.len().max(1) as f64,
+                &format!("reading session {id}"),
+            );
             let dir = gaitcast_recording::session_dir(recordings_dir, id)?;
             recordings.push(Recording::open(&dir).with_context(|| format!("session {id}"))?);
         }
-        progress(0.5, &format!("training one expert per condition from {} sessions", recordings.len()));
-        let lib = ModelLibrary::train_from_recordings(&recordings, &TrainConfig::default(), SelectorConfig::default())
-            .context("training the model library failed")?;
+        progress(
+            0.5,
+            &format!(
+                "training one expert per condition from {} sessions",
+                recordings.len()
+            ),
+        );
+        let lib = ModelLibrary::train_from_recordings(
+            &recordings,
+            &TrainConfig::default(),
+            SelectorConfig::default(),
+        )
+        .context("training the model library failed")?;
         progress(0.95, "saving");
         Ok(Arc::new(LibraryModel(lib)))
     }

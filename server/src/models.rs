@@ -76,7 +76,13 @@ pub struct ModelStore {
 
 impl ModelStore {
     pub fn new(dir: PathBuf, trainer: Option<Arc<dyn Trainer>>) -> Self {
-        Self { dir, trainer, active: RwLock::new(None), generation: AtomicU64::new(0), jobs: AtomicU64::new(0) }
+        Self {
+            dir,
+            trainer,
+            active: RwLock::new(None),
+            generation: AtomicU64::new(0),
+            jobs: AtomicU64::new(0),
+        }
     }
 
     pub fn dir(&self) -> &Path {
@@ -125,28 +131,50 @@ impl ModelStore {
         let path = self.dir.join(format!("{id}.json"));
         let json = match std::fs::read_to_string(&path) {
             Ok(j) => j,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(ModelError::Unknown(id.to_string())),
-            Err(source) => return Err(ModelError::Io { id: id.to_string(), source }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(ModelError::Unknown(id.to_string()))
+            }
+            Err(source) => {
+                return Err(ModelError::Io {
+                    id: id.to_string(),
+                    source,
+                })
+            }
         };
-        let trainer = self.trainer.as_ref().ok_or_else(|| ModelError::NoTrainer("no model loader".into()))?;
-        trainer.load(&json).map_err(|e| ModelError::Load { path, message: format!("{e:#}") })
+        let trainer = self
+            .trainer
+            .as_ref()
+            .ok_or_else(|| ModelError::NoTrainer("no model loader".into()))?;
+        trainer.load(&json).map_err(|e| ModelError::Load {
+            path,
+            message: format!("{e:#}"),
+        })
     }
 
     /// Saves a model and its metadata (temp file + rename each).
     pub fn save(&self, model: &dyn LiveModel, meta: &ModelMeta) -> Result<(), ModelError> {
         let id = model.id();
-        let io = |source| ModelError::Io { id: id.clone(), source };
+        let io = |source| ModelError::Io {
+            id: id.clone(),
+            source,
+        };
         std::fs::create_dir_all(&self.dir).map_err(io)?;
-        let json = model.to_json().map_err(|e| ModelError::Load { path: self.dir.join(&id), message: format!("{e:#}") })?;
+        let json = model.to_json().map_err(|e| ModelError::Load {
+            path: self.dir.join(&id),
+            message: format!("{e:#}"),
+        })?;
         write_atomic(&self.dir.join(format!("{id}.json")), json.as_bytes()).map_err(io)?;
-        let meta_text = serde_json::to_vec_pretty(meta).map_err(|e| io(std::io::Error::other(e)))?;
+        let meta_text =
+            serde_json::to_vec_pretty(meta).map_err(|e| io(std::io::Error::other(e)))?;
         write_atomic(&self.dir.join(format!("{id}.meta.json")), &meta_text).map_err(io)
     }
 
     /// The library, newest first. Models without a meta file are listed with what is known.
     pub fn list(&self) -> Vec<ModelSummary> {
         let active = self.active_id();
-        let Ok(entries) = std::fs::read_dir(&self.dir) else { return Vec::new() };
+        let Ok(entries) = std::fs::read_dir(&self.dir) else {
+            return Vec::new();
+        };
         let mut out: Vec<ModelSummary> = entries
             .filter_map(Result::ok)
             .filter_map(|e| {
@@ -167,7 +195,11 @@ impl ModelStore {
                 })
             })
             .collect();
-        out.sort_by(|a, b| b.created_ms.total_cmp(&a.created_ms).then_with(|| a.id.cmp(&b.id)));
+        out.sort_by(|a, b| {
+            b.created_ms
+                .total_cmp(&a.created_ms)
+                .then_with(|| a.id.cmp(&b.id))
+        });
         out
     }
 
@@ -197,7 +229,11 @@ pub enum TrainSource {
     /// Emulated walking (first start).
     Emulated,
     /// Recorded sessions; with `library`, one expert per condition label.
-    Sessions { recordings_dir: PathBuf, ids: Vec<String>, library: bool },
+    Sessions {
+        recordings_dir: PathBuf,
+        ids: Vec<String>,
+        library: bool,
+    },
 }
 
 /// Runs a training job on a named background thread, reporting progress to the hub. When it
@@ -209,7 +245,9 @@ pub fn spawn_training(
     source: TrainSource,
     activate: bool,
 ) -> Result<(), ModelError> {
-    let trainer = store.trainer().ok_or_else(|| ModelError::NoTrainer("the method crate's trainer is not linked".into()))?;
+    let trainer = store
+        .trainer()
+        .ok_or_else(|| ModelError::NoTrainer("the method crate's trainer is not linked".into()))?;
     let thread_job = job_id.clone();
     std::thread::Builder::new()
         .name("gaitcast-train".into())
@@ -218,22 +256,54 @@ pub fn spawn_training(
     Ok(())
 }
 
-fn run_training(store: &ModelStore, hub: &Hub, trainer: &dyn Trainer, job_id: &str, source: &TrainSource, activate: bool) {
+fn run_training(
+    store: &ModelStore,
+    hub: &Hub,
+    trainer: &dyn Trainer,
+    job_id: &str,
+    source: &TrainSource,
+    activate: bool,
+) {
     let send = |fraction: f64, stage: &str, model_id: Option<String>, error: Option<String>| {
         hub.event(ServerMsg::Train {
             v: WIRE_VERSION,
-            progress: TrainProgress { job_id: job_id.to_string(), fraction, stage: stage.to_string(), model_id, error },
+            progress: TrainProgress {
+                job_id: job_id.to_string(),
+                fraction,
+                stage: stage.to_string(),
+                model_id,
+                error,
+            },
         });
     };
     let progress = |fraction: f64, stage: &str| send(fraction.clamp(0.0, 1.0), stage, None, None);
     send(0.0, "starting", None, None);
     let (trained, sessions) = match source {
         TrainSource::Emulated => (trainer.train_first(&progress), Vec::new()),
-        TrainSource::Sessions { recordings_dir, ids, library: false } => (trainer.train_sessions(recordings_dir, ids, &progress), ids.clone()),
-        TrainSource::Sessions { recordings_dir, ids, library: true } => (trainer.train_library(recordings_dir, ids, &progress), ids.clone()),
+        TrainSource::Sessions {
+            recordings_dir,
+            ids,
+            library: false,
+        } => (
+            trainer.train_sessions(recordings_dir, ids, &progress),
+            ids.clone(),
+        ),
+        TrainSource::Sessions {
+            recordings_dir,
+            ids,
+            library: true,
+        } => (
+            trainer.train_library(recordings_dir, ids, &progress),
+            ids.clone(),
+        ),
     };
     let outcome = trained.and_then(|model| {
-        let meta = ModelMeta { id: model.id(), created_ms: gaitcast_wire::now_ms(), sessions, eval: None };
+        let meta = ModelMeta {
+            id: model.id(),
+            created_ms: gaitcast_wire::now_ms(),
+            sessions,
+            eval: None,
+        };
         store.save(&*model, &meta)?;
         if activate {
             store.set_active(Arc::clone(&model))?;

@@ -14,7 +14,10 @@ use gaitcast_wire::{Estimate, Frame, LegCalibration, LegFrame, ServerMsg, WIRE_V
 use crate::calibration::Calibration;
 use crate::hub::Hub;
 use crate::models::ModelStore;
-use crate::predictor::{controlled_slots, observed_inputs, observed_vector, to_slots, ConditionEstimate, LegEstimator, ObservedInput};
+use crate::predictor::{
+    controlled_slots, observed_inputs, observed_vector, to_slots, ConditionEstimate, LegEstimator,
+    ObservedInput,
+};
 use crate::recorder::{RecordRow, Recorder};
 use crate::source::{FrameReceiver, LegInput, SourceFrame};
 
@@ -92,11 +95,16 @@ pub fn spawn(
     deps: PipelineDeps,
     stop: Arc<AtomicBool>,
 ) -> std::io::Result<std::thread::JoinHandle<()>> {
-    std::thread::Builder::new().name("gaitcast-pipeline".into()).spawn(move || run(&mut *frames, &deps, &stop))
+    std::thread::Builder::new()
+        .name("gaitcast-pipeline".into())
+        .spawn(move || run(&mut *frames, &deps, &stop))
 }
 
 fn run(frames: &mut dyn FrameReceiver, deps: &PipelineDeps, stop: &AtomicBool) {
-    let mut predictors = Predictors { generation: u64::MAX, legs: None };
+    let mut predictors = Predictors {
+        generation: u64::MAX,
+        legs: None,
+    };
     let mut condition = ConditionReporter::default();
     while !stop.load(Ordering::Relaxed) {
         let source_frame = match frames.recv_timeout(Duration::from_millis(100)) {
@@ -106,7 +114,12 @@ fn run(frames: &mut dyn FrameReceiver, deps: &PipelineDeps, stop: &AtomicBool) {
         };
         predictors.refresh(&deps.models, deps.horizon_ms);
         let cal = deps.calibration.observe(&source_frame.legs);
-        let (frame, recognised) = process(&source_frame, &cal, predictors.legs.as_mut(), deps.horizon_ms);
+        let (frame, recognised) = process(
+            &source_frame,
+            &cal,
+            predictors.legs.as_mut(),
+            deps.horizon_ms,
+        );
         let frame = Arc::new(frame);
         deps.hub.publish(Arc::clone(&frame));
         if let Some(msg) = condition.update(recognised.as_ref()) {
@@ -115,7 +128,12 @@ fn run(frames: &mut dyn FrameReceiver, deps: &PipelineDeps, stop: &AtomicBool) {
         if deps.recorder.is_recording() {
             let imu = [source_frame.legs[0].imu, source_frame.legs[1].imu];
             let condition = recognised.map(|c| c.condition);
-            deps.recorder.offer(RecordRow { frame, imu, raw: source_frame.raw, condition });
+            deps.recorder.offer(RecordRow {
+                frame,
+                imu,
+                raw: source_frame.raw,
+                condition,
+            });
         }
     }
     tracing::info!("pipeline thread ends");
@@ -132,7 +150,11 @@ struct ConditionReporter {
 impl ConditionReporter {
     fn update(&mut self, recognised: Option<&ConditionEstimate>) -> Option<ServerMsg> {
         let Some(c) = recognised else {
-            return self.last.take().map(|_| ServerMsg::Condition { v: WIRE_VERSION, condition: None, weights: Vec::new() });
+            return self.last.take().map(|_| ServerMsg::Condition {
+                v: WIRE_VERSION,
+                condition: None,
+                weights: Vec::new(),
+            });
         };
         self.frames_since += 1;
         let changed = self.last.as_deref() != Some(c.condition.as_str());
@@ -141,7 +163,11 @@ impl ConditionReporter {
         }
         self.frames_since = 0;
         self.last = Some(c.condition.clone());
-        Some(ServerMsg::Condition { v: WIRE_VERSION, condition: Some(c.condition.clone()), weights: c.weights.clone() })
+        Some(ServerMsg::Condition {
+            v: WIRE_VERSION,
+            condition: Some(c.condition.clone()),
+            weights: c.weights.clone(),
+        })
     }
 }
 
@@ -159,13 +185,24 @@ fn process(
     };
     let (left, left_condition) = leg_frame(&source.legs[0], &cal[0], left_pred);
     let (right, right_condition) = leg_frame(&source.legs[1], &cal[1], right_pred);
-    let frame = Frame { seq: source.seq, t_ms: source.t_host_ms, left, right, horizon_ms, sent_ms: 0.0 };
+    let frame = Frame {
+        seq: source.seq,
+        t_ms: source.t_host_ms,
+        left,
+        right,
+        horizon_ms,
+        sent_ms: 0.0,
+    };
     (frame, left_condition.or(right_condition))
 }
 
 /// One leg: calibration applied, then the estimator stepped on the IMU channels. A frame
 /// without IMU data has no prediction (the estimator is not stepped on invented data).
-fn leg_frame(input: &LegInput, cal: &LegCalibration, predictor: Option<&mut LegPredictor>) -> (LegFrame, Option<ConditionEstimate>) {
+fn leg_frame(
+    input: &LegInput,
+    cal: &LegCalibration,
+    predictor: Option<&mut LegPredictor>,
+) -> (LegFrame, Option<ConditionEstimate>) {
     let mut out = LegFrame::default();
     if let Some(raw) = input.shoe_raw_counts {
         out.force_raw_counts = raw.map(Some);
@@ -179,7 +216,9 @@ fn leg_frame(input: &LegInput, cal: &LegCalibration, predictor: Option<&mut LegP
             out.tibia_angle_deg = Some(imu.angle_deg);
             out.tibia_vel_dps = Some(imu.sag_gyro_dps);
             out.tilt_frontal_deg = Some(imu.tilt_frontal_deg);
-            let Some(p) = predictor else { return (out, None) };
+            let Some(p) = predictor else {
+                return (out, None);
+            };
             p.gap_frames = 0;
             observed_vector(&p.inputs, &imu, &mut p.observed);
             predict(out, p)
@@ -232,7 +271,10 @@ mod tests {
                 phase: 0.5,
                 phase_rate_hz: 1.0,
                 heel_strike: false,
-                now: vec![Estimate { mean: observed[0], sd: observed[1] }],
+                now: vec![Estimate {
+                    mean: observed[0],
+                    sd: observed[1],
+                }],
                 ahead: vec![],
                 condition: None,
             }
@@ -242,13 +284,20 @@ mod tests {
     #[test]
     fn calibration_is_applied_and_gaps_stay_gaps() {
         let input = LegInput {
-            imu: Some(ImuInput { angle_deg: 30.0, sag_gyro_dps: 5.0, ..Default::default() }),
+            imu: Some(ImuInput {
+                angle_deg: 30.0,
+                sag_gyro_dps: 5.0,
+                ..Default::default()
+            }),
             shoe_raw_counts: Some([100.0, 50.0, 10.0, 0.0]),
         };
         let cal = LegCalibration {
             tare_counts: [20.0, 20.0, 0.0, 0.0],
             tare_taken_ms: Some(0.0),
-            mount: Some(MountReference { angle_offset_deg: 10.0, ..Default::default() }),
+            mount: Some(MountReference {
+                angle_offset_deg: 10.0,
+                ..Default::default()
+            }),
         };
         let mut p = LegPredictor {
             estimator: Box::new(Echo),
@@ -258,11 +307,21 @@ mod tests {
             gap_frames: 0,
         };
         let (leg, _) = leg_frame(&input, &cal, Some(&mut p));
-        assert_eq!(leg.force_counts, [Some(80.0), Some(30.0), Some(10.0), Some(0.0)]);
+        assert_eq!(
+            leg.force_counts,
+            [Some(80.0), Some(30.0), Some(10.0), Some(0.0)]
+        );
         assert_eq!(leg.force_raw_counts[0], Some(100.0));
         assert!(!leg.foot_off_ground);
         assert_eq!(leg.tibia_angle_deg, Some(20.0));
-        assert_eq!(leg.predicted_now[0], Some(Estimate { mean: 20.0, sd: 5.0 }), "model sees the mounted angle");
+        assert_eq!(
+            leg.predicted_now[0],
+            Some(Estimate {
+                mean: 20.0,
+                sd: 5.0
+            }),
+            "model sees the mounted angle"
+        );
         assert_eq!(leg.predicted_now[1], None);
 
         // An IMU gap: nothing measured is invented; the estimator predicts on (Echo answers
@@ -286,14 +345,27 @@ mod tests {
     struct NotYet;
     impl LegEstimator for NotYet {
         fn step(&mut self, _observed: &[f64]) -> LegEstimate {
-            let nan = Estimate { mean: f64::NAN, sd: f64::NAN };
-            LegEstimate { phase: f64::NAN, phase_rate_hz: f64::NAN, heel_strike: false, now: vec![nan], ahead: vec![nan], condition: None }
+            let nan = Estimate {
+                mean: f64::NAN,
+                sd: f64::NAN,
+            };
+            LegEstimate {
+                phase: f64::NAN,
+                phase_rate_hz: f64::NAN,
+                heel_strike: false,
+                now: vec![nan],
+                ahead: vec![nan],
+                condition: None,
+            }
         }
     }
 
     #[test]
     fn nan_estimates_are_gaps_and_the_frame_stays_valid_json() {
-        let input = LegInput { imu: Some(ImuInput::default()), shoe_raw_counts: None };
+        let input = LegInput {
+            imu: Some(ImuInput::default()),
+            shoe_raw_counts: None,
+        };
         let mut p = LegPredictor {
             estimator: Box::new(NotYet),
             inputs: vec![ObservedInput::AngleDeg],
@@ -302,8 +374,14 @@ mod tests {
             gap_frames: 0,
         };
         let (leg, _) = leg_frame(&input, &LegCalibration::default(), Some(&mut p));
-        assert_eq!((leg.phase, leg.predicted_now[0], leg.predicted_ahead[0]), (None, None, None));
-        let frame = Frame { left: leg, ..Default::default() };
+        assert_eq!(
+            (leg.phase, leg.predicted_now[0], leg.predicted_ahead[0]),
+            (None, None, None)
+        );
+        let frame = Frame {
+            left: leg,
+            ..Default::default()
+        };
         let text = serde_json::to_string(&frame).expect("serialise");
         let back: Frame = serde_json::from_str(&text).expect("a client can read it back");
         assert_eq!(back, frame);
@@ -312,19 +390,46 @@ mod tests {
     #[test]
     fn condition_messages_on_change_and_once_a_second() {
         let mut r = ConditionReporter::default();
-        let level = ConditionEstimate { condition: "level".into(), weights: vec![("level".into(), 0.9), ("stairs".into(), 0.1)] };
-        let stairs = ConditionEstimate { condition: "stairs".into(), weights: vec![("level".into(), 0.2), ("stairs".into(), 0.8)] };
-        let sent: Vec<usize> = (0..250).filter(|i| r.update(Some(if *i < 150 { &level } else { &stairs })).is_some()).collect();
+        let level = ConditionEstimate {
+            condition: "level".into(),
+            weights: vec![("level".into(), 0.9), ("stairs".into(), 0.1)],
+        };
+        let stairs = ConditionEstimate {
+            condition: "stairs".into(),
+            weights: vec![("level".into(), 0.2), ("stairs".into(), 0.8)],
+        };
+        let sent: Vec<usize> = (0..250)
+            .filter(|i| {
+                r.update(Some(if *i < 150 { &level } else { &stairs }))
+                    .is_some()
+            })
+            .collect();
         assert_eq!(sent, vec![0, 100, 150]);
-        assert!(matches!(r.update(None), Some(ServerMsg::Condition { condition: None, .. })));
+        assert!(matches!(
+            r.update(None),
+            Some(ServerMsg::Condition {
+                condition: None,
+                ..
+            })
+        ));
         assert!(r.update(None).is_none());
     }
 
     #[test]
     fn unloaded_foot_is_off_the_ground() {
-        let input = LegInput { imu: None, shoe_raw_counts: Some([300.0, 310.0, 290.0, 305.0]) };
-        let cal = LegCalibration { tare_counts: [290.0, 290.0, 290.0, 290.0], ..Default::default() };
+        let input = LegInput {
+            imu: None,
+            shoe_raw_counts: Some([300.0, 310.0, 290.0, 305.0]),
+        };
+        let cal = LegCalibration {
+            tare_counts: [290.0, 290.0, 290.0, 290.0],
+            ..Default::default()
+        };
         assert!(leg_frame(&input, &cal, None).0.foot_off_ground);
-        assert!(!leg_frame(&input, &LegCalibration::default(), None).0.foot_off_ground);
+        assert!(
+            !leg_frame(&input, &LegCalibration::default(), None)
+                .0
+                .foot_off_ground
+        );
     }
 }

@@ -71,7 +71,9 @@ pub enum ChannelError {
 
 /// Strips a `left_`/`right_` prefix: models may name channels per leg.
 fn unprefixed(name: &str) -> &str {
-    name.strip_prefix("left_").or_else(|| name.strip_prefix("right_")).unwrap_or(name)
+    name.strip_prefix("left_")
+        .or_else(|| name.strip_prefix("right_"))
+        .unwrap_or(name)
 }
 
 /// Maps each observed channel name to the IMU quantity that feeds it.
@@ -127,16 +129,36 @@ mod tests {
 
     #[test]
     fn channels_map_by_name_with_or_without_leg_prefix() {
-        let obs = vec!["shank_angle_deg".to_string(), "left_shank_sag_gyro_dps".to_string()];
-        assert_eq!(observed_inputs(&obs), Ok(vec![ObservedInput::AngleDeg, ObservedInput::SagGyroDps]));
+        let obs = vec![
+            "shank_angle_deg".to_string(),
+            "left_shank_sag_gyro_dps".to_string(),
+        ];
+        assert_eq!(
+            observed_inputs(&obs),
+            Ok(vec![ObservedInput::AngleDeg, ObservedInput::SagGyroDps])
+        );
         assert!(observed_inputs(&["knee_deg".to_string()]).is_err());
-        let ctl: Vec<String> = ["toe_counts", "right_heel_counts", "hip_moment", "met_outer_counts"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        assert_eq!(controlled_slots(&ctl), vec![Some(1), Some(0), None, Some(3)]);
+        let ctl: Vec<String> = [
+            "toe_counts",
+            "right_heel_counts",
+            "hip_moment",
+            "met_outer_counts",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        assert_eq!(
+            controlled_slots(&ctl),
+            vec![Some(1), Some(0), None, Some(3)]
+        );
         let est = |m| Estimate { mean: m, sd: 1.0 };
-        let slots = to_slots(&controlled_slots(&ctl), &[est(1.0), est(2.0), est(3.0), est(4.0)]);
-        assert_eq!(slots, [Some(est(2.0)), Some(est(1.0)), None, Some(est(4.0))]);
+        let slots = to_slots(
+            &controlled_slots(&ctl),
+            &[est(1.0), est(2.0), est(3.0), est(4.0)],
+        );
+        assert_eq!(
+            slots,
+            [Some(est(2.0)), Some(est(1.0)), None, Some(est(4.0))]
+        );
     }
 }

@@ -77,7 +77,11 @@ pub struct Recorder {
 
 impl Recorder {
     pub fn new(root: PathBuf) -> Self {
-        Self { root, live: LiveSessions::new(), current: Mutex::new(None) }
+        Self {
+            root,
+            live: LiveSessions::new(),
+            current: Mutex::new(None),
+        }
     }
 
     pub fn root(&self) -> &Path {
@@ -91,12 +95,20 @@ impl Recorder {
 
     fn lock(&self) -> std::sync::MutexGuard<'_, Option<Active>> {
         // Every update replaces the whole Option, so a poisoned lock is still consistent.
-        self.current.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+        self.current
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
     /// The recording session id and rows written so far.
     pub fn status(&self) -> Option<(String, u64, u64)> {
-        self.lock().as_ref().map(|a| (a.id.clone(), a.written.load(Ordering::Relaxed), a.lost.load(Ordering::Relaxed)))
+        self.lock().as_ref().map(|a| {
+            (
+                a.id.clone(),
+                a.written.load(Ordering::Relaxed),
+                a.lost.load(Ordering::Relaxed),
+            )
+        })
     }
 
     /// Starts a session folder and its writer thread; returns the new id.
@@ -113,7 +125,11 @@ impl Recorder {
         meta.devices = ctx
             .devices
             .iter()
-            .map(|d| DeviceInfo { role: d.role, port: d.port.clone(), firmware: d.firmware.clone() })
+            .map(|d| DeviceInfo {
+                role: d.role,
+                port: d.port.clone(),
+                firmware: d.firmware.clone(),
+            })
             .collect();
         let writer = SessionWriter::create(&self.root, meta, live_columns(), Some(&self.live))?;
         let (tx, rx) = std::sync::mpsc::sync_channel(RECORDER_QUEUE_FRAMES);
@@ -123,14 +139,22 @@ impl Recorder {
             .name("gaitcast-recorder".into())
             .spawn(move || write_loop(writer, &rx, &thread_written))
             .map_err(RecorderError::Thread)?;
-        *current = Some(Active { id: id.clone(), tx, thread, written, lost: Arc::new(AtomicU64::new(0)) });
+        *current = Some(Active {
+            id: id.clone(),
+            tx,
+            thread,
+            written,
+            lost: Arc::new(AtomicU64::new(0)),
+        });
         Ok(id)
     }
 
     /// Offers a frame to the recording session, if any. Never blocks.
     pub fn offer(&self, row: RecordRow) {
         let current = self.lock();
-        let Some(active) = current.as_ref() else { return };
+        let Some(active) = current.as_ref() else {
+            return;
+        };
         match active.tx.try_send(RecMsg::Row(Box::new(row))) {
             Ok(()) => {}
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
@@ -161,9 +185,14 @@ impl Recorder {
                 _ => None,
             }
         };
-        let Some(active) = active else { return Err(RecorderError::NotRecording(id.to_string())) };
+        let Some(active) = active else {
+            return Err(RecorderError::NotRecording(id.to_string()));
+        };
         let _thread_may_have_ended = active.tx.send(RecMsg::Stop);
-        let meta = active.thread.join().map_err(|_| RecorderError::Panicked(active.id.clone()))??;
+        let meta = active
+            .thread
+            .join()
+            .map_err(|_| RecorderError::Panicked(active.id.clone()))??;
         Ok(meta)
     }
 
@@ -176,7 +205,11 @@ impl Recorder {
     fn unique_id(&self, subject: &str, now_ms: f64) -> String {
         let stamp = utc_stamp(now_ms);
         let subject = crate::ids::sanitize_fragment(subject, 40);
-        let base = if subject.is_empty() { stamp } else { format!("{stamp}_{subject}") };
+        let base = if subject.is_empty() {
+            stamp
+        } else {
+            format!("{stamp}_{subject}")
+        };
         let mut id = base.clone();
         let mut n = 1;
         while self.root.join(&id).exists() {
@@ -226,7 +259,10 @@ pub fn row_values(row: &RecordRow, started_ms: f64, out: &mut Vec<Option<f64>>) 
     out.clear();
     out.push(Some((row.frame.t_ms - started_ms) / 1000.0));
     out.push(Some(row.frame.seq as f64));
-    for (leg, imu) in [(&row.frame.left, row.imu[0]), (&row.frame.right, row.imu[1])] {
+    for (leg, imu) in [
+        (&row.frame.left, row.imu[0]),
+        (&row.frame.right, row.imu[1]),
+    ] {
         push_leg(leg, imu.as_ref(), out);
     }
 }
@@ -241,7 +277,12 @@ fn push_leg(leg: &LegFrame, imu: Option<&ImuInput>, out: &mut Vec<Option<f64>>) 
     out.extend(leg.force_raw_counts);
     out.push(leg.phase);
     for (now, ahead) in leg.predicted_now.iter().zip(&leg.predicted_ahead) {
-        out.extend([now.map(|e| e.mean), now.map(|e| e.sd), ahead.map(|e| e.mean), ahead.map(|e| e.sd)]);
+        out.extend([
+            now.map(|e| e.mean),
+            now.map(|e| e.sd),
+            ahead.map(|e| e.mean),
+            ahead.map(|e| e.sd),
+        ]);
     }
 }
 
@@ -250,7 +291,12 @@ pub fn utc_stamp(ms: f64) -> String {
     let secs = (ms / 1000.0).floor().max(0.0) as i64;
     let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
     let (y, m, d) = civil_from_days(days);
-    format!("{y:04}-{m:02}-{d:02}T{:02}-{:02}-{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}-{:02}-{:02}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
 }
 
 /// Days since 1970-01-01 to (year, month, day), proleptic Gregorian (H. Hinnant's algorithm).
@@ -282,12 +328,24 @@ mod tests {
 
     #[test]
     fn row_layout_matches_the_column_list() {
-        let mut frame = Frame { seq: 42, t_ms: 2500.0, ..Default::default() };
+        let mut frame = Frame {
+            seq: 42,
+            t_ms: 2500.0,
+            ..Default::default()
+        };
         frame.right.force_counts[1] = Some(7.0);
         frame.left.phase = Some(0.25);
         frame.right.predicted_ahead[3] = Some(Estimate { mean: 9.0, sd: 2.0 });
-        let imu = ImuInput { acc_ms2: [0.0, 9.81, 0.0], ..Default::default() };
-        let row = RecordRow { frame: Arc::new(frame), imu: [None, Some(imu)], raw: Vec::new(), condition: None };
+        let imu = ImuInput {
+            acc_ms2: [0.0, 9.81, 0.0],
+            ..Default::default()
+        };
+        let row = RecordRow {
+            frame: Arc::new(frame),
+            imu: [None, Some(imu)],
+            raw: Vec::new(),
+            condition: None,
+        };
         let mut values = Vec::new();
         row_values(&row, 500.0, &mut values);
         let names = columns::live_both_legs();

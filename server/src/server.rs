@@ -40,8 +40,12 @@ impl ServerHandle {
         if let Some(task) = self.serve_task.take() {
             // Open websockets keep the graceful shutdown waiting; do not wait for them forever.
             match tokio::time::timeout(Duration::from_secs(2), task).await {
-                Ok(joined) => joined.context("server task panicked")?.context("server failed")?,
-                Err(_) => tracing::warn!("websocket clients still connected after 2 s; closing anyway"),
+                Ok(joined) => joined
+                    .context("server task panicked")?
+                    .context("server failed")?,
+                Err(_) => {
+                    tracing::warn!("websocket clients still connected after 2 s; closing anyway")
+                }
             }
         }
         Ok(())
@@ -50,7 +54,9 @@ impl ServerHandle {
     /// Waits until the server ends by itself (listener error).
     pub async fn wait(mut self) -> anyhow::Result<()> {
         if let Some(task) = self.serve_task.take() {
-            task.await.context("server task panicked")?.context("server failed")?;
+            task.await
+                .context("server task panicked")?
+                .context("server failed")?;
         }
         Ok(())
     }
@@ -64,7 +70,9 @@ impl ServerHandle {
         if let Some(result) = self.state.recorder.stop_any() {
             match result {
                 Ok(meta) => tracing::info!(id = %meta.id, "recording finished at shutdown"),
-                Err(e) => tracing::error!(error = %e, "recording could not be finished at shutdown"),
+                Err(e) => {
+                    tracing::error!(error = %e, "recording could not be finished at shutdown")
+                }
             }
         }
         if let Some(p) = self.pipeline.take() {
@@ -90,10 +98,17 @@ fn start_source(config: &ServeConfig) -> anyhow::Result<StartedSource> {
 
 /// Builds the router for `state`.
 pub fn router(state: AppState) -> Router {
-    let api = api::router().layer(axum::middleware::from_fn_with_state(state.clone(), auth::require_token));
-    let live = Router::new()
-        .route("/ws", get(ws::handler))
-        .layer(axum::middleware::from_fn_with_state(state.clone(), auth::require_token));
+    let api = api::router().layer(axum::middleware::from_fn_with_state(
+        state.clone(),
+        auth::require_token,
+    ));
+    let live =
+        Router::new()
+            .route("/ws", get(ws::handler))
+            .layer(axum::middleware::from_fn_with_state(
+                state.clone(),
+                auth::require_token,
+            ));
     Router::new()
         .nest("/api", api)
         .merge(live)
@@ -111,17 +126,25 @@ pub async fn serve_with(config: ServeConfig) -> anyhow::Result<ServerHandle> {
 }
 
 /// As [`serve_with`], with a chosen model trainer (tests).
-pub async fn serve_with_trainer(config: ServeConfig, trainer: Option<Arc<dyn Trainer>>) -> anyhow::Result<ServerHandle> {
+pub async fn serve_with_trainer(
+    config: ServeConfig,
+    trainer: Option<Arc<dyn Trainer>>,
+) -> anyhow::Result<ServerHandle> {
     config.validate()?;
     let listener = tokio::net::TcpListener::bind(config.socket_addr())
         .await
         .with_context(|| format!("could not listen on {}", config.socket_addr()))?;
-    let addr = listener.local_addr().context("listener has no local address")?;
+    let addr = listener
+        .local_addr()
+        .context("listener has no local address")?;
     let hub = Arc::new(Hub::new(config.client_queue_frames));
     let models = Arc::new(ModelStore::new(config.models_dir(), trainer));
     let calibration = Arc::new(Calibration::new(config.recordings_dir.join("subjects")));
     let recorder = Arc::new(Recorder::new(config.recordings_dir.clone()));
-    let StartedSource { handle: source, frames } = start_source(&config)?;
+    let StartedSource {
+        handle: source,
+        frames,
+    } = start_source(&config)?;
     let state = AppState {
         config: Arc::new(config),
         hub: hub.clone(),
@@ -132,8 +155,15 @@ pub async fn serve_with_trainer(config: ServeConfig, trainer: Option<Arc<dyn Tra
         started: Instant::now(),
     };
     let pipeline_stop = Arc::new(AtomicBool::new(false));
-    let deps = pipeline::PipelineDeps { hub, calibration, models, recorder, horizon_ms: state.config.horizon_ms };
-    let pipeline = pipeline::spawn(frames, deps, pipeline_stop.clone()).context("could not start the pipeline thread")?;
+    let deps = pipeline::PipelineDeps {
+        hub,
+        calibration,
+        models,
+        recorder,
+        horizon_ms: state.config.horizon_ms,
+    };
+    let pipeline = pipeline::spawn(frames, deps, pipeline_stop.clone())
+        .context("could not start the pipeline thread")?;
     first_model(&state);
     tokio::spawn(health_ticker(state.clone()));
     let (shutdown_tx, shutdown_rx) = oneshot::channel::<()>();
@@ -170,7 +200,9 @@ fn first_model(state: &AppState) {
         tracing::warn!("no model trainer in this build: predictions stay empty");
         return;
     }
-    let existing = models.remembered_active().or_else(|| models.list().first().map(|m| m.id.clone()));
+    let existing = models
+        .remembered_active()
+        .or_else(|| models.list().first().map(|m| m.id.clone()));
     if let Some(id) = existing {
         match models.activate(&id) {
             Ok(()) => return,
@@ -182,7 +214,13 @@ fn first_model(state: &AppState) {
     }
     let job_id = models.next_job_id();
     tracing::info!(%job_id, "no model yet: training one from emulated walking");
-    if let Err(e) = spawn_training(models.clone(), state.hub.clone(), job_id, TrainSource::Emulated, true) {
+    if let Err(e) = spawn_training(
+        models.clone(),
+        state.hub.clone(),
+        job_id,
+        TrainSource::Emulated,
+        true,
+    ) {
         tracing::error!(error = %e, "could not start training the first model");
     }
 }
@@ -196,9 +234,16 @@ async fn health_ticker(state: AppState) {
         if Arc::strong_count(&state.hub) <= 1 {
             return; // everything else is gone
         }
-        state.hub.event(ServerMsg::Health { v: WIRE_VERSION, devices: state.source.health() });
+        state.hub.event(ServerMsg::Health {
+            v: WIRE_VERSION,
+            devices: state.source.health(),
+        });
         if let Some((id, written, _lost)) = state.recorder.status() {
-            state.hub.event(ServerMsg::Recording { v: WIRE_VERSION, session_id: Some(id), frames_written: written });
+            state.hub.event(ServerMsg::Recording {
+                v: WIRE_VERSION,
+                session_id: Some(id),
+                frames_written: written,
+            });
         }
     }
 }
@@ -218,35 +263,55 @@ impl RunningServer {
     }
 
     /// As [`RunningServer::start`]; `trainer` replaces the method trainer when given.
-    pub fn start_with(config: ServeConfig, trainer: Option<Arc<dyn Trainer>>) -> anyhow::Result<Self> {
+    pub fn start_with(
+        config: ServeConfig,
+        trainer: Option<Arc<dyn Trainer>>,
+    ) -> anyhow::Result<Self> {
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let (stop_tx, stop_rx) = std::sync::mpsc::channel::<()>();
-        let thread = std::thread::Builder::new().name("gaitcast-server".into()).spawn(move || {
-            let runtime = match tokio::runtime::Builder::new_multi_thread().worker_threads(2).thread_name("gaitcast-http").enable_all().build() {
-                Ok(r) => r,
-                Err(e) => {
-                    let _ = ready_tx.send(Err(anyhow::Error::new(e).context("could not start the tokio runtime")));
-                    return;
-                }
-            };
-            runtime.block_on(async move {
-                let trainer = trainer.or_else(crate::method_adapter::trainer);
-                let handle = match serve_with_trainer(config, trainer).await {
-                    Ok(h) => h,
+        let thread = std::thread::Builder::new()
+            .name("gaitcast-server".into())
+            .spawn(move || {
+                let runtime = match tokio::runtime::Builder::new_multi_thread()
+                    .worker_threads(2)
+                    .thread_name("gaitcast-http")
+                    .enable_all()
+                    .build()
+                {
+                    Ok(r) => r,
                     Err(e) => {
-                        let _ = ready_tx.send(Err(e));
+                        let _ =
+                            ready_tx
+                                .send(Err(anyhow::Error::new(e)
+                                    .context("could not start the tokio runtime")));
                         return;
                     }
                 };
-                let _ = ready_tx.send(Ok((handle.addr, handle.state.clone())));
-                let _ = tokio::task::spawn_blocking(move || stop_rx.recv()).await;
-                if let Err(e) = handle.shutdown().await {
-                    tracing::error!(error = %format!("{e:#}"), "server shutdown");
-                }
-            });
-        })?;
-        let (addr, state) = ready_rx.recv().context("server thread ended before listening")??;
-        Ok(Self { addr, state, stop_tx: Some(stop_tx), thread: Some(thread) })
+                runtime.block_on(async move {
+                    let trainer = trainer.or_else(crate::method_adapter::trainer);
+                    let handle = match serve_with_trainer(config, trainer).await {
+                        Ok(h) => h,
+                        Err(e) => {
+                            let _ = ready_tx.send(Err(e));
+                            return;
+                        }
+                    };
+                    let _ = ready_tx.send(Ok((handle.addr, handle.state.clone())));
+                    let _ = tokio::task::spawn_blocking(move || stop_rx.recv()).await;
+                    if let Err(e) = handle.shutdown().await {
+                        tracing::error!(error = %format!("{e:#}"), "server shutdown");
+                    }
+                });
+            })?;
+        let (addr, state) = ready_rx
+            .recv()
+            .context("server thread ended before listening")??;
+        Ok(Self {
+            addr,
+            state,
+            stop_tx: Some(stop_tx),
+            thread: Some(thread),
+        })
     }
 
     /// Stops the server and waits for it.

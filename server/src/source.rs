@@ -104,5 +104,8 @@ pub type SourceFactory =
 pub fn start_custom(factory: &SourceFactory) -> anyhow::Result<StartedSource> {
     let (tx, frames) = std::sync::mpsc::sync_channel(SOURCE_QUEUE_FRAMES);
     let handle = factory(tx)?;
-    Ok(StartedSource { handle, frames: Box::new(frames) })
+    Ok(StartedSource {
+        handle,
+        frames: Box::new(frames),
+    })
 }

@@ -27,7 +27,10 @@ and restart the server; <code>cargo run --release</code> does both.</p>\
 }
 
 fn html_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 /// `GET /` and `GET /index.html`.
@@ -40,7 +43,11 @@ pub async fn index(State(state): State<AppState>) -> Response {
         Ok(bytes) => ([(header::CONTENT_TYPE, "text/html; charset=utf-8")], bytes).into_response(),
         Err(e) => (
             StatusCode::NOT_FOUND,
-            Html(format!("<p>static/pkg exists but {}/index.html could not be read: {}</p>", html_escape(&dir.display().to_string()), html_escape(&e.to_string()))),
+            Html(format!(
+                "<p>static/pkg exists but {}/index.html could not be read: {}</p>",
+                html_escape(&dir.display().to_string()),
+                html_escape(&e.to_string())
+            )),
         )
             .into_response(),
     }

@@ -45,7 +45,8 @@ pub fn hello(state: &AppState) -> ServerMsg {
 }
 
 async fn send(socket: &mut WebSocket, msg: &ServerMsg) -> Result<(), String> {
-    let text = serde_json::to_string(msg).map_err(|e| format!("could not serialise {msg:?}: {e}"))?;
+    let text =
+        serde_json::to_string(msg).map_err(|e| format!("could not serialise {msg:?}: {e}"))?;
     match tokio::time::timeout(SEND_TIMEOUT, socket.send(Message::Text(text.into()))).await {
         Ok(Ok(())) => Ok(()),
         Ok(Err(e)) => Err(format!("send failed: {e}")),
@@ -104,18 +105,27 @@ fn frames_message(queue: &Arc<ClientQueue>, decimator: &mut Decimator) -> Option
     let frames: Vec<Frame> = frames
         .iter()
         .filter(|f| decimator.keep(f.t_ms))
-        .map(|f| Frame { sent_ms, ..Frame::clone(f) })
+        .map(|f| Frame {
+            sent_ms,
+            ..Frame::clone(f)
+        })
         .collect();
-    (!frames.is_empty() || dropped > 0).then_some(ServerMsg::Frames { v: WIRE_VERSION, frames, dropped })
+    (!frames.is_empty() || dropped > 0).then_some(ServerMsg::Frames {
+        v: WIRE_VERSION,
+        frames,
+        dropped,
+    })
 }
 
 /// Handles a client message; returns an `error` message for the client when it was bad.
 fn on_client_text(text: &str, decimator: &mut Decimator) -> Option<ServerMsg> {
     match serde_json::from_str::<ClientMsg>(text) {
-        Ok(ClientMsg::Subscribe { v, .. }) | Ok(ClientMsg::Ping { v, .. }) if v != WIRE_VERSION => Some(ServerMsg::Error {
-            v: WIRE_VERSION,
-            message: format!("message has wire version {v}; this server speaks {WIRE_VERSION}"),
-        }),
+        Ok(ClientMsg::Subscribe { v, .. }) | Ok(ClientMsg::Ping { v, .. }) if v != WIRE_VERSION => {
+            Some(ServerMsg::Error {
+                v: WIRE_VERSION,
+                message: format!("message has wire version {v}; this server speaks {WIRE_VERSION}"),
+            })
+        }
         Ok(ClientMsg::Subscribe { max_rate_hz, .. }) => {
             decimator.set_rate(max_rate_hz);
             None
@@ -123,7 +133,11 @@ fn on_client_text(text: &str, decimator: &mut Decimator) -> Option<ServerMsg> {
         Ok(ClientMsg::Ping { .. }) => None,
         Err(e) => Some(ServerMsg::Error {
             v: WIRE_VERSION,
-            message: format!("could not read client message at line {}, column {}: {e}", e.line(), e.column()),
+            message: format!(
+                "could not read client message at line {}, column {}: {e}",
+                e.line(),
+                e.column()
+            ),
         }),
     }
 }
@@ -135,12 +149,22 @@ mod tests {
     #[test]
     fn bad_client_messages_get_an_error_and_subscribe_sets_the_rate() {
         let mut d = Decimator::new(100.0);
-        assert!(matches!(on_client_text("{\"type\":\"nope\"}", &mut d), Some(ServerMsg::Error { .. })));
         assert!(matches!(
-            on_client_text("{\"type\":\"subscribe\",\"v\":99,\"max_rate_hz\":10}", &mut d),
+            on_client_text("{\"type\":\"nope\"}", &mut d),
             Some(ServerMsg::Error { .. })
         ));
-        assert!(on_client_text("{\"type\":\"subscribe\",\"v\":1,\"max_rate_hz\":10}", &mut d).is_none());
+        assert!(matches!(
+            on_client_text(
+                "{\"type\":\"subscribe\",\"v\":99,\"max_rate_hz\":10}",
+                &mut d
+            ),
+            Some(ServerMsg::Error { .. })
+        ));
+        assert!(on_client_text(
+            "{\"type\":\"subscribe\",\"v\":1,\"max_rate_hz\":10}",
+            &mut d
+        )
+        .is_none());
         let kept = (0..100).filter(|i| d.keep(f64::from(*i) * 10.0)).count();
         assert_eq!(kept, 10);
     }

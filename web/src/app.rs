@@ -390,7 +390,9 @@ impl Dashboard {
                     self.transport.request(ApiCall::ListSessions);
                 }
             }
-            ServerMsg::Condition { condition, weights, .. } => {
+            ServerMsg::Condition {
+                condition, weights, ..
+            } => {
                 self.live.condition = condition.clone();
                 self.live.condition_weights = weights;
                 self.models.condition = condition;

@@ -667,14 +667,22 @@ fn live_view_shows_the_recognised_condition_and_expert_weights() {
     fake.push_server(ServerMsg::Condition {
         v: WIRE_VERSION,
         condition: Some("stairs".into()),
-        weights: vec![("incline".into(), 0.06), ("level".into(), 0.04), ("stairs".into(), 0.9)],
+        weights: vec![
+            ("incline".into(), 0.06),
+            ("level".into(), 0.04),
+            ("stairs".into(), 0.9),
+        ],
     });
     harness.run();
     harness.get_by_label("condition: stairs");
     harness.get_by_label("stairs 90 %");
     harness.get_by_label("level 4 %");
     // a single model again: the line goes away
-    fake.push_server(ServerMsg::Condition { v: WIRE_VERSION, condition: None, weights: Vec::new() });
+    fake.push_server(ServerMsg::Condition {
+        v: WIRE_VERSION,
+        condition: None,
+        weights: Vec::new(),
+    });
     harness.run();
     assert!(harness.query_by_label("condition: stairs").is_none());
 }

@@ -48,14 +48,22 @@ fn bench_binary(c: &mut Criterion) {
 fn bench_text(c: &mut Criterion) {
     let mut lines = String::from("millis,heel,toe,met_inner,met_outer\n");
     for k in 0..1000 {
-        lines.push_str(&format!("{},{},{},{},{}\n", k * 10, 1000 + k % 7, 900 + k % 5, 20 + k % 3, 4000 - k % 11));
+        lines.push_str(&format!(
+            "{},{},{},{},{}\n",
+            k * 10,
+            1000 + k % 7,
+            900 + k % 5,
+            20 + k % 3,
+            4000 - k % 11
+        ));
     }
     let bytes = lines.into_bytes();
     let mut g = c.benchmark_group("decode_text");
     g.throughput(Throughput::Bytes(bytes.len() as u64));
     g.bench_function("shoe_csv", |b| {
         b.iter(|| {
-            let mut dec = TextLineDecoder::new(DeviceKind::Shoe, &TextFormat::default()).unwrap_or_else(|e| panic!("{e}"));
+            let mut dec = TextLineDecoder::new(DeviceKind::Shoe, &TextFormat::default())
+                .unwrap_or_else(|e| panic!("{e}"));
             let mut n = 0u64;
             for chunk in bytes.chunks(64) {
                 dec.feed(chunk, |e| {

@@ -30,7 +30,12 @@ pub struct AssemblerConfig {
 
 impl Default for AssemblerConfig {
     fn default() -> Self {
-        AssemblerConfig { period_ms: 10.0, tolerance_ms: 7.5, max_wait_ms: 50.0, expect_window_ms: 250.0 }
+        AssemblerConfig {
+            period_ms: 10.0,
+            tolerance_ms: 7.5,
+            max_wait_ms: 50.0,
+            expect_window_ms: 250.0,
+        }
     }
 }
 
@@ -110,12 +115,15 @@ impl FrameAssembler {
     }
 
     fn role_ready(&self, i: usize, tick_ms: f64, now_ms: f64) -> bool {
-        let streaming = self.last_arrival[i].is_some_and(|a| now_ms - a <= self.cfg.expect_window_ms);
+        let streaming =
+            self.last_arrival[i].is_some_and(|a| now_ms - a <= self.cfg.expect_window_ms);
         if !streaming {
             return true;
         }
         let tol = self.cfg.tolerance_ms;
-        let has_candidate = self.pending[i].iter().any(|s| (s.t_host_ms - tick_ms).abs() <= tol);
+        let has_candidate = self.pending[i]
+            .iter()
+            .any(|s| (s.t_host_ms - tick_ms).abs() <= tol);
         let passed = self.latest_t[i].is_some_and(|t| t > tick_ms + tol);
         has_candidate || passed
     }
@@ -185,12 +193,18 @@ mod tests {
 
     fn sample(role: DeviceRole, t: f64, value: f64) -> DeviceSample {
         let data = match role {
-            DeviceRole::LeftImu | DeviceRole::RightImu => {
-                SampleData::Imu(ImuSample { euler_deg: [0.0, 0.0, value], ..Default::default() })
-            }
+            DeviceRole::LeftImu | DeviceRole::RightImu => SampleData::Imu(ImuSample {
+                euler_deg: [0.0, 0.0, value],
+                ..Default::default()
+            }),
             _ => SampleData::Shoe(ShoeSample { counts: [value; 4] }),
         };
-        DeviceSample { role, t_host_ms: t, arrival_host_ms: t + 3.0, data }
+        DeviceSample {
+            role,
+            t_host_ms: t,
+            arrival_host_ms: t + 3.0,
+            data,
+        }
     }
 
     #[test]
@@ -205,7 +219,11 @@ mod tests {
                 if role == DeviceRole::RightShoe && (40..50).contains(&k) {
                     continue;
                 }
-                let dt = if role == DeviceRole::LeftImu { 3.0 } else { 0.0 };
+                let dt = if role == DeviceRole::LeftImu {
+                    3.0
+                } else {
+                    0.0
+                };
                 asm.push(sample(role, t + dt, f64::from(k)));
             }
             asm.poll(t + 4.0, |f| frames.push(f));
@@ -258,8 +276,16 @@ mod tests {
         let mut frames = Vec::new();
         // left IMU at 1 % slow (period 10.1 ms), right IMU 1 % fast, for 10 s
         for k in 0..1000 {
-            asm.push(sample(DeviceRole::LeftImu, f64::from(k) * 10.1, f64::from(k)));
-            asm.push(sample(DeviceRole::RightImu, f64::from(k) * 9.9, f64::from(k)));
+            asm.push(sample(
+                DeviceRole::LeftImu,
+                f64::from(k) * 10.1,
+                f64::from(k),
+            ));
+            asm.push(sample(
+                DeviceRole::RightImu,
+                f64::from(k) * 9.9,
+                f64::from(k),
+            ));
             asm.poll(f64::from(k) * 9.9, |f| frames.push(f));
         }
         asm.poll(20_000.0, |f| frames.push(f));
@@ -267,7 +293,10 @@ mod tests {
         let right = frames.iter().filter(|f| f.right_imu.is_some()).count();
         assert_eq!(left, 1000, "every slow sample is used once");
         let ticks_in_right_span = (999.0 * 9.9 / 10.0) as usize + 1;
-        assert!(right <= ticks_in_right_span + 1 && right + 15 >= ticks_in_right_span, "{right}");
+        assert!(
+            right <= ticks_in_right_span + 1 && right + 15 >= ticks_in_right_span,
+            "{right}"
+        );
         let mut seen = std::collections::HashSet::new();
         for f in &frames {
             if let Some(s) = f.left_imu {
@@ -285,7 +314,11 @@ mod tests {
         let mut frames = Vec::new();
         for k in 0..300 {
             let tick = f64::from(k) * 10.0;
-            for role in [DeviceRole::LeftImu, DeviceRole::RightImu, DeviceRole::LeftShoe] {
+            for role in [
+                DeviceRole::LeftImu,
+                DeviceRole::RightImu,
+                DeviceRole::LeftShoe,
+            ] {
                 asm.push(sample(role, tick + 6.0, f64::from(k)));
             }
             asm.poll(tick + 6.0, |f| frames.push(f));
@@ -296,6 +329,10 @@ mod tests {
         }
         let tail = &frames[frames.len() / 2..];
         let complete = tail.iter().filter(|f| f.present() == 4).count();
-        assert!(complete * 10 >= tail.len() * 9, "{complete} of {} frames complete", tail.len());
+        assert!(
+            complete * 10 >= tail.len() * 9,
+            "{complete} of {} frames complete",
+            tail.len()
+        );
     }
 }

@@ -103,7 +103,10 @@ impl ClockSync {
         let sxy: f64 = self.blocks.iter().map(|b| (b.0 - xm) * (b.1 - ym)).sum();
         if self.blocks.len() < Self::MIN_BLOCKS_FOR_DRIFT || sxx <= 0.0 {
             // Too short a baseline for a slope: a plain min-filter over the blocks so far.
-            let (dm, ymin) = self.blocks.iter().fold((0.0, f64::MAX), |a, b| if b.1 < a.1 { *b } else { a });
+            let (dm, ymin) =
+                self.blocks
+                    .iter()
+                    .fold((0.0, f64::MAX), |a, b| if b.1 < a.1 { *b } else { a });
             self.fit = Some((dm, ymin, 0.0));
             return;
         }
@@ -160,7 +163,10 @@ mod tests {
             let dev = boot_ms + f64::from(k) * 10.0;
             // true host time at which the device took the sample
             let host_true = host0 + (dev - boot_ms) * (1.0 + drift_ppm * 1e-6);
-            let arrival = host_true + min_latency + jitter.sample(&mut rng) + if rng.random_bool(0.02) { 60.0 } else { 0.0 };
+            let arrival = host_true
+                + min_latency
+                + jitter.sample(&mut rng)
+                + if rng.random_bool(0.02) { 60.0 } else { 0.0 };
             let est = sync.observe(dev.floor() as u32, arrival);
             if k > 1000 {
                 // placed at true time + minimal latency, within the 1 ms clock resolution

@@ -64,7 +64,10 @@ pub struct DevicesConfig {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("cannot read devices file {path}: {source}")]
-    Read { path: String, source: std::io::Error },
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("devices file {path}: {message}")]
     Parse { path: String, message: String },
     #[error("devices file {path}: role {role} is configured twice")]
@@ -72,21 +75,30 @@ pub enum ConfigError {
     #[error("devices file {path}: port {port} is configured twice")]
     DuplicatePort { path: String, port: String },
     #[error("devices file {path}: device {role}: {message}")]
-    Device { path: String, role: &'static str, message: String },
+    Device {
+        path: String,
+        role: &'static str,
+        message: String,
+    },
 }
 
 impl DevicesConfig {
     /// Read and check a devices file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: p.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: p.clone(),
+            source,
+        })?;
         Self::parse(&text, &p)
     }
 
     /// Parse and check devices TOML; `origin` names the file in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let cfg: DevicesConfig =
-            toml::from_str(text).map_err(|e| ConfigError::Parse { path: origin.to_string(), message: e.to_string() })?;
+        let cfg: DevicesConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_string(),
+            message: e.to_string(),
+        })?;
         cfg.check(origin)?;
         Ok(cfg)
     }
@@ -94,12 +106,22 @@ impl DevicesConfig {
     /// Check roles and ports are unique and text layouts are complete.
     pub fn check(&self, origin: &str) -> Result<(), ConfigError> {
         for (i, d) in self.device.iter().enumerate() {
-            let dev_err = |message: String| ConfigError::Device { path: origin.to_string(), role: d.role.as_str(), message };
+            let dev_err = |message: String| ConfigError::Device {
+                path: origin.to_string(),
+                role: d.role.as_str(),
+                message,
+            };
             if self.device[..i].iter().any(|o| o.role == d.role) {
-                return Err(ConfigError::DuplicateRole { path: origin.to_string(), role: d.role.as_str() });
+                return Err(ConfigError::DuplicateRole {
+                    path: origin.to_string(),
+                    role: d.role.as_str(),
+                });
             }
             if self.device[..i].iter().any(|o| o.port == d.port) {
-                return Err(ConfigError::DuplicatePort { path: origin.to_string(), port: d.port.clone() });
+                return Err(ConfigError::DuplicatePort {
+                    path: origin.to_string(),
+                    port: d.port.clone(),
+                });
             }
             if d.port.trim().is_empty() {
                 return Err(dev_err("empty port".into()));
@@ -113,7 +135,8 @@ impl DevicesConfig {
                 }
                 (WireFormat::Text, t) => {
                     let fmt = t.clone().unwrap_or_default();
-                    TextLineDecoder::new(DeviceKind::of_role(d.role), &fmt).map_err(|e| dev_err(e.to_string()))?;
+                    TextLineDecoder::new(DeviceKind::of_role(d.role), &fmt)
+                        .map_err(|e| dev_err(e.to_string()))?;
                 }
                 _ => {}
             }
@@ -123,7 +146,10 @@ impl DevicesConfig {
 
     /// The TOML text of this configuration.
     pub fn to_toml(&self) -> Result<String, ConfigError> {
-        toml::to_string_pretty(self).map_err(|e| ConfigError::Parse { path: "<generated>".into(), message: e.to_string() })
+        toml::to_string_pretty(self).map_err(|e| ConfigError::Parse {
+            path: "<generated>".into(),
+            message: e.to_string(),
+        })
     }
 }
 
@@ -155,12 +181,19 @@ text = { columns = ["millis", "heel", "toe", "met_inner", "met_outer"] }
 
     #[test]
     fn errors_name_the_file_and_the_problem() {
-        let dup = "[[device]]\nrole='left_imu'\nport='/a'\n[[device]]\nrole='left_imu'\nport='/b'\n";
+        let dup =
+            "[[device]]\nrole='left_imu'\nport='/a'\n[[device]]\nrole='left_imu'\nport='/b'\n";
         let e = DevicesConfig::parse(dup, "lab.toml").expect_err("duplicate");
-        assert!(e.to_string().contains("lab.toml") && e.to_string().contains("left_imu"), "{e}");
+        assert!(
+            e.to_string().contains("lab.toml") && e.to_string().contains("left_imu"),
+            "{e}"
+        );
         let bad_role = "[[device]]\nrole='left_knee'\nport='/a'\n";
         let e = DevicesConfig::parse(bad_role, "lab.toml").expect_err("role");
-        assert!(e.to_string().contains("line 2"), "toml error carries the line: {e}");
+        assert!(
+            e.to_string().contains("line 2"),
+            "toml error carries the line: {e}"
+        );
         let missing = "[[device]]\nrole='right_shoe'\nport='/a'\nformat='text'\ntext={columns=['heel','toe']}\n";
         let e = DevicesConfig::parse(missing, "lab.toml").expect_err("columns");
         assert!(e.to_string().contains("met_inner"), "{e}");

@@ -32,13 +32,20 @@ pub enum DeviceSource {
     /// Emulated devices feeding the readers through in-process channels.
     EmulatedInProcess { state: EmulatorState, seed: u64 },
     /// Emulated devices on pty pairs with symlinks in `dir`, read like real ports.
-    EmulatedPty { dir: PathBuf, state: EmulatorState, seed: u64 },
+    EmulatedPty {
+        dir: PathBuf,
+        state: EmulatorState,
+        seed: u64,
+    },
 }
 
 impl DeviceSource {
     /// Four emulated devices, level walking at 3.0 mph, in-process.
     pub fn emulated_in_process(seed: u64) -> Self {
-        DeviceSource::EmulatedInProcess { state: EmulatorState::default(), seed }
+        DeviceSource::EmulatedInProcess {
+            state: EmulatorState::default(),
+            seed,
+        }
     }
 }
 
@@ -55,7 +62,12 @@ pub struct HubConfig {
 
 impl HubConfig {
     pub fn new(source: DeviceSource) -> Self {
-        HubConfig { source, frame_capacity: 1024, raw_capacity: None, assembler: AssemblerConfig::default() }
+        HubConfig {
+            source,
+            frame_capacity: 1024,
+            raw_capacity: None,
+            assembler: AssemblerConfig::default(),
+        }
     }
 }
 
@@ -65,7 +77,10 @@ pub enum HubError {
     #[error(transparent)]
     Emulator(#[from] EmulatorError),
     #[error("cannot start thread {name}: {source}")]
-    Thread { name: String, source: std::io::Error },
+    Thread {
+        name: String,
+        source: std::io::Error,
+    },
     #[error("the devices file configures no device")]
     NoDevices,
 }
@@ -113,7 +128,13 @@ pub fn spawn_devices(config: HubConfig) -> Result<DeviceHub, HubError> {
                 return Err(HubError::NoDevices);
             }
             for d in &cfg.device {
-                setups.push(ReaderSetup::serial(d, sample_tx.clone(), raw_tx.clone(), clock, stop.clone()));
+                setups.push(ReaderSetup::serial(
+                    d,
+                    sample_tx.clone(),
+                    raw_tx.clone(),
+                    clock,
+                    stop.clone(),
+                ));
             }
         }
         DeviceSource::EmulatedInProcess { state, seed } => {
@@ -124,7 +145,10 @@ pub fn spawn_devices(config: HubConfig) -> Result<DeviceHub, HubError> {
                     role,
                     format: crate::config::WireFormat::Binary,
                     text: None,
-                    opener: Box::new(InProcessOpener { ports: ports.clone(), role }),
+                    opener: Box::new(InProcessOpener {
+                        ports: ports.clone(),
+                        role,
+                    }),
                     samples: sample_tx.clone(),
                     raw: raw_tx.clone(),
                     clock,
@@ -139,7 +163,13 @@ pub fn spawn_devices(config: HubConfig) -> Result<DeviceHub, HubError> {
             let emu = start_pty(dir, &DeviceRole::ALL, ctl.clone(), *seed)?;
             let devices = emu.devices_config().unwrap_or_default();
             for d in &devices.device {
-                setups.push(ReaderSetup::serial(d, sample_tx.clone(), raw_tx.clone(), clock, stop.clone()));
+                setups.push(ReaderSetup::serial(
+                    d,
+                    sample_tx.clone(),
+                    raw_tx.clone(),
+                    clock,
+                    stop.clone(),
+                ));
             }
             emulator = Some(emu);
             control = Some(ctl);
@@ -157,13 +187,33 @@ pub fn spawn_devices(config: HubConfig) -> Result<DeviceHub, HubError> {
     }
     let (frame_tx, frame_rx) = sync_channel(config.frame_capacity.max(1));
     let counters = Arc::new(HubCounters::default());
-    let asm = AssemblerThread { rx: sample_rx, tx: frame_tx, asm: FrameAssembler::new(config.assembler), clock, stop: stop.clone(), counters: counters.clone() };
+    let asm = AssemblerThread {
+        rx: sample_rx,
+        tx: frame_tx,
+        asm: FrameAssembler::new(config.assembler),
+        clock,
+        stop: stop.clone(),
+        counters: counters.clone(),
+    };
     let handle = std::thread::Builder::new()
         .name("gaitcast-assembler".into())
         .spawn(move || asm.run())
-        .map_err(|source| HubError::Thread { name: "gaitcast-assembler".into(), source })?;
+        .map_err(|source| HubError::Thread {
+            name: "gaitcast-assembler".into(),
+            source,
+        })?;
     threads.push(handle);
-    Ok(DeviceHub { frames: Some(frame_rx), raw: raw_rx, health, emulator, control, counters, stop, threads, clock })
+    Ok(DeviceHub {
+        frames: Some(frame_rx),
+        raw: raw_rx,
+        health,
+        emulator,
+        control,
+        counters,
+        stop,
+        threads,
+        clock,
+    })
 }
 
 struct AssemblerThread {
@@ -180,8 +230,14 @@ impl AssemblerThread {
         let mut last_gaps = 0;
         while !self.stop.load(Ordering::Relaxed) {
             let now = self.clock.now_ms();
-            let wait_ms = self.asm.next_deadline_ms().map_or(20.0, |d| (d - now).clamp(0.5, 20.0));
-            match self.rx.recv_timeout(Duration::from_secs_f64(wait_ms / 1000.0)) {
+            let wait_ms = self
+                .asm
+                .next_deadline_ms()
+                .map_or(20.0, |d| (d - now).clamp(0.5, 20.0));
+            match self
+                .rx
+                .recv_timeout(Duration::from_secs_f64(wait_ms / 1000.0))
+            {
                 Ok(s) => {
                     self.asm.push(s);
                     while let Ok(s) = self.rx.try_recv() {
@@ -205,7 +261,9 @@ impl AssemblerThread {
                 Err(TrySendError::Disconnected(_)) => gone = true,
             });
             let AssemblerStats { gaps, .. } = self.asm.stats();
-            self.counters.device_gaps.fetch_add(gaps - last_gaps, Ordering::Relaxed);
+            self.counters
+                .device_gaps
+                .fetch_add(gaps - last_gaps, Ordering::Relaxed);
             last_gaps = gaps;
             if gone {
                 return;

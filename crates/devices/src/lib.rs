@@ -19,8 +19,8 @@ pub use assembler::{AssemblerConfig, FrameAssembler};
 pub use clock::ClockSync;
 pub use config::{DeviceConfig, DevicesConfig, WireFormat};
 pub use sample::{
-    frontal_tilt_deg, sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame, DeviceSample, ImuSample, SampleData,
-    ShoeSample,
+    frontal_tilt_deg, sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame, DeviceSample,
+    ImuSample, SampleData, ShoeSample,
 };
 pub mod emulator;
 pub mod hub;

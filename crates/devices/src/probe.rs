@@ -39,7 +39,9 @@ impl ProbeReport {
 
     fn heard(&self) -> Option<String> {
         if self.sample_frames > 0 || self.firmware.is_some() {
-            let kind = self.kind.map_or("unknown device".to_string(), |k| format!("{k:?}").to_lowercase());
+            let kind = self.kind.map_or("unknown device".to_string(), |k| {
+                format!("{k:?}").to_lowercase()
+            });
             return Some(format!(
                 "gaitcast binary {kind} (id {}), firmware {}, {:.0} Hz, {} bad frames",
                 self.device_id.map_or("?".to_string(), |i| i.to_string()),
@@ -52,7 +54,9 @@ impl ProbeReport {
             return Some(format!(
                 "text lines ({} in the window){}",
                 self.text_lines,
-                self.text_header.as_ref().map_or(String::new(), |h| format!(", header: {h}"))
+                self.text_header
+                    .as_ref()
+                    .map_or(String::new(), |h| format!(", header: {h}"))
             ));
         }
         (self.bytes > 0).then(|| format!("{} bytes, not recognised", self.bytes))
@@ -61,12 +65,18 @@ impl ProbeReport {
 
 /// Open `path` at `baud` and listen for `listen`.
 pub fn probe_port(path: &str, baud: u32, listen: Duration) -> ProbeReport {
-    match serialport::new(path, baud).timeout(Duration::from_millis(50)).open() {
+    match serialport::new(path, baud)
+        .timeout(Duration::from_millis(50))
+        .open()
+    {
         Ok(mut port) => {
             let _ = port.clear(serialport::ClearBuffer::Input);
             probe_stream(&mut port, listen)
         }
-        Err(e) => ProbeReport { error: Some(format!("cannot open {path}: {e}")), ..Default::default() },
+        Err(e) => ProbeReport {
+            error: Some(format!("cannot open {path}: {e}")),
+            ..Default::default()
+        },
     }
 }
 
@@ -84,7 +94,16 @@ pub fn probe_stream(port: &mut dyn Read, listen: Duration) -> ProbeReport {
                 break;
             }
             Ok(n) => n,
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted) => continue,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::TimedOut
+                        | std::io::ErrorKind::WouldBlock
+                        | std::io::ErrorKind::Interrupted
+                ) =>
+            {
+                continue
+            }
             Err(e) => {
                 report.error = Some(format!("read error: {e}"));
                 break;
@@ -108,7 +127,11 @@ pub fn probe_stream(port: &mut dyn Read, listen: Duration) -> ProbeReport {
                 if let Ok(s) = std::str::from_utf8(&line) {
                     let s = s.trim();
                     let first = s.split([',', ';', '\t']).next().unwrap_or("");
-                    if report.text_header.is_none() && !first.is_empty() && first.parse::<f64>().is_err() && s.is_ascii() {
+                    if report.text_header.is_none()
+                        && !first.is_empty()
+                        && first.parse::<f64>().is_err()
+                        && s.is_ascii()
+                    {
                         report.text_header = Some(s.to_string());
                     }
                 }
@@ -149,6 +172,9 @@ mod tests {
         let csv = b"millis,heel,toe,met_inner,met_outer\n1,2,3,4,5\n2,2,3,4,5\n".to_vec();
         let r = probe_stream(&mut std::io::Cursor::new(csv), Duration::from_millis(50));
         assert_eq!(r.text_lines, 3);
-        assert_eq!(r.text_header.as_deref(), Some("millis,heel,toe,met_inner,met_outer"));
+        assert_eq!(
+            r.text_header.as_deref(),
+            Some("millis,heel,toe,met_inner,met_outer")
+        );
     }
 }

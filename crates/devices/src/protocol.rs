@@ -179,7 +179,9 @@ impl ShoeRaw {
         }
     }
     pub fn to_sample(&self) -> ShoeSample {
-        ShoeSample { counts: self.counts.map(f64::from) }
+        ShoeSample {
+            counts: self.counts.map(f64::from),
+        }
     }
     fn write(&self, out: &mut Vec<u8>) {
         for c in self.counts {
@@ -258,7 +260,11 @@ pub fn standard_layout(kind: DeviceKind) -> Vec<ChannelDesc> {
             .collect(),
         DeviceKind::Shoe => SHOE_CHANNELS
             .iter()
-            .map(|name| ChannelDesc { name: (*name).to_string(), wire_type: 2, unit_per_lsb: 1.0 })
+            .map(|name| ChannelDesc {
+                name: (*name).to_string(),
+                wire_type: 2,
+                unit_per_lsb: 1.0,
+            })
             .collect(),
     }
 }
@@ -279,7 +285,10 @@ impl Hello {
         }
     }
     fn read(payload: &[u8]) -> Option<Self> {
-        let mut cur = Cursor { bytes: payload, pos: 0 };
+        let mut cur = Cursor {
+            bytes: payload,
+            pos: 0,
+        };
         let fw_len = usize::from(cur.u8()?);
         let firmware = String::from_utf8(cur.take(fw_len)?.to_vec()).ok()?;
         let n = usize::from(cur.u8()?);
@@ -290,7 +299,11 @@ impl Hello {
             let wire_type = cur.u8()?;
             let b = cur.take(4)?;
             let unit_per_lsb = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-            channels.push(ChannelDesc { name, wire_type, unit_per_lsb });
+            channels.push(ChannelDesc {
+                name,
+                wire_type,
+                unit_per_lsb,
+            });
         }
         if cur.pos != payload.len() {
             return None;
@@ -438,16 +451,27 @@ pub fn cobs_decode(data: &[u8], out: &mut Vec<u8>) -> Option<()> {
 pub enum FrameError {
     #[error("invalid COBS encoding in a {len}-byte frame ending at stream byte {end_offset}")]
     Cobs { len: usize, end_offset: u64 },
-    #[error("frame of {len} bytes ending at stream byte {end_offset} is too short for header and CRC")]
+    #[error(
+        "frame of {len} bytes ending at stream byte {end_offset} is too short for header and CRC"
+    )]
     TooShort { len: usize, end_offset: u64 },
     #[error("frame longer than {MAX_BODY_LEN} bytes ending at stream byte {end_offset} dropped")]
     TooLong { end_offset: u64 },
     #[error("CRC mismatch (got {got:#06x}, computed {computed:#06x}) in frame ending at stream byte {end_offset}")]
-    Crc { got: u16, computed: u16, end_offset: u64 },
+    Crc {
+        got: u16,
+        computed: u16,
+        end_offset: u64,
+    },
     #[error("unknown magic/version byte {byte:#04x} in frame ending at stream byte {end_offset}")]
     Magic { byte: u8, end_offset: u64 },
     #[error("bad header or payload (msg type {msg_type:#04x}, device type {device_type:#04x}, {payload_len} payload bytes) in frame ending at stream byte {end_offset}")]
-    Payload { msg_type: u8, device_type: u8, payload_len: usize, end_offset: u64 },
+    Payload {
+        msg_type: u8,
+        device_type: u8,
+        payload_len: usize,
+        end_offset: u64,
+    },
 }
 
 /// Counters of a [`StreamDecoder`].
@@ -486,7 +510,10 @@ impl Default for StreamDecoder {
 #[derive(Debug, Clone, PartialEq)]
 pub enum DecodeEvent {
     /// A good frame, with its wire bytes (COBS encoded, without the 0x00).
-    Frame { frame: Frame, wire: Vec<u8> },
+    Frame {
+        frame: Frame,
+        wire: Vec<u8>,
+    },
     Error(FrameError),
 }
 
@@ -530,7 +557,9 @@ impl StreamDecoder {
                 self.overflow = false;
                 self.buf.clear();
                 self.stats.framing_errors += 1;
-                on_event(DecodeEvent::Error(FrameError::TooLong { end_offset: self.offset }));
+                on_event(DecodeEvent::Error(FrameError::TooLong {
+                    end_offset: self.offset,
+                }));
                 continue;
             }
             if self.buf.is_empty() {
@@ -550,7 +579,10 @@ impl StreamDecoder {
                 if !matches!(frame.payload, Payload::Hello(_)) {
                     self.track_seq(frame.seq);
                 }
-                DecodeEvent::Frame { frame, wire: self.buf.clone() }
+                DecodeEvent::Frame {
+                    frame,
+                    wire: self.buf.clone(),
+                }
             }
             Err(err) => {
                 match err {
@@ -584,7 +616,10 @@ impl StreamDecoder {
 /// Parse and check one decoded body (header, payload, CRC).
 pub fn parse_body(body: &[u8], end_offset: u64) -> Result<Frame, FrameError> {
     if body.len() < HEADER_LEN + CRC_LEN {
-        return Err(FrameError::TooShort { len: body.len(), end_offset });
+        return Err(FrameError::TooShort {
+            len: body.len(),
+            end_offset,
+        });
     }
     if body.len() > MAX_BODY_LEN {
         return Err(FrameError::TooLong { end_offset });
@@ -593,10 +628,17 @@ pub fn parse_body(body: &[u8], end_offset: u64) -> Result<Frame, FrameError> {
     let got = u16::from_le_bytes([crc_bytes[0], crc_bytes[1]]);
     let computed = crc16(content);
     if got != computed {
-        return Err(FrameError::Crc { got, computed, end_offset });
+        return Err(FrameError::Crc {
+            got,
+            computed,
+            end_offset,
+        });
     }
     if content[0] != MAGIC_VERSION {
-        return Err(FrameError::Magic { byte: content[0], end_offset });
+        return Err(FrameError::Magic {
+            byte: content[0],
+            end_offset,
+        });
     }
     let msg_type = content[1];
     let device_type = content[2];
@@ -623,7 +665,13 @@ pub fn parse_body(body: &[u8], end_offset: u64) -> Result<Frame, FrameError> {
         (MSG_HELLO, _) => Payload::Hello(Hello::read(payload_bytes).ok_or_else(bad)?),
         _ => return Err(bad()),
     };
-    Ok(Frame { kind, device_id, seq, device_ms, payload })
+    Ok(Frame {
+        kind,
+        device_id,
+        seq,
+        device_ms,
+        payload,
+    })
 }
 
 #[cfg(test)]
@@ -639,7 +687,13 @@ mod tests {
             acc: [981, -12, 0],
             lin_acc: [0, 0, -300],
         };
-        Frame { kind: DeviceKind::Imu, device_id: 3, seq, device_ms, payload: Payload::Imu(raw) }
+        Frame {
+            kind: DeviceKind::Imu,
+            device_id: 3,
+            seq,
+            device_ms,
+            payload: Payload::Imu(raw),
+        }
     }
 
     fn shoe_frame(seq: u16) -> Frame {
@@ -648,7 +702,9 @@ mod tests {
             device_id: 9,
             seq,
             device_ms: 1000 + u32::from(seq) * 10,
-            payload: Payload::Shoe(ShoeRaw { counts: [0, 4095, 256, 1] }),
+            payload: Payload::Shoe(ShoeRaw {
+                counts: [0, 4095, 256, 1],
+            }),
         }
     }
 
@@ -666,8 +722,8 @@ mod tests {
     #[test]
     fn decodes_the_documented_example_frame() {
         let wire: [u8; 22] = [
-            0x0a, 0xa1, 0x01, 0x02, 0x02, 0x02, 0x01, 0x45, 0x23, 0x01, 0x04, 0xe8, 0x03, 0x14, 0x03, 0xff, 0x0f, 0x01,
-            0x03, 0x5b, 0xaa, 0x00,
+            0x0a, 0xa1, 0x01, 0x02, 0x02, 0x02, 0x01, 0x45, 0x23, 0x01, 0x04, 0xe8, 0x03, 0x14,
+            0x03, 0xff, 0x0f, 0x01, 0x03, 0x5b, 0xaa, 0x00,
         ];
         let mut dec = StreamDecoder::new();
         let (frames, errors) = decode_all(&mut dec, &wire);
@@ -677,7 +733,9 @@ mod tests {
             device_id: 2,
             seq: 0x0102,
             device_ms: 74_565,
-            payload: Payload::Shoe(ShoeRaw { counts: [1000, 20, 4095, 0] }),
+            payload: Payload::Shoe(ShoeRaw {
+                counts: [1000, 20, 4095, 0],
+            }),
         };
         assert_eq!(frames, vec![expected.clone()]);
         assert_eq!(encode_frame(&expected), wire.to_vec());
@@ -695,9 +753,18 @@ mod tests {
             (vec![0x00], vec![0x01, 0x01]),
             (vec![0x00, 0x00], vec![0x01, 0x01, 0x01]),
             (vec![0x00, 0x11, 0x00], vec![0x01, 0x02, 0x11, 0x01]),
-            (vec![0x11, 0x22, 0x00, 0x33], vec![0x03, 0x11, 0x22, 0x02, 0x33]),
-            (vec![0x11, 0x22, 0x33, 0x44], vec![0x05, 0x11, 0x22, 0x33, 0x44]),
-            (vec![0x11, 0x00, 0x00, 0x00], vec![0x02, 0x11, 0x01, 0x01, 0x01]),
+            (
+                vec![0x11, 0x22, 0x00, 0x33],
+                vec![0x03, 0x11, 0x22, 0x02, 0x33],
+            ),
+            (
+                vec![0x11, 0x22, 0x33, 0x44],
+                vec![0x05, 0x11, 0x22, 0x33, 0x44],
+            ),
+            (
+                vec![0x11, 0x00, 0x00, 0x00],
+                vec![0x02, 0x11, 0x01, 0x01, 0x01],
+            ),
         ];
         for (raw, enc) in cases {
             let mut out = Vec::new();
@@ -734,7 +801,13 @@ mod tests {
         for _ in 0..500 {
             let n = rng.random_range(0..700);
             let raw: Vec<u8> = (0..n)
-                .map(|_| if rng.random_bool(0.2) { 0 } else { rng.random() })
+                .map(|_| {
+                    if rng.random_bool(0.2) {
+                        0
+                    } else {
+                        rng.random()
+                    }
+                })
                 .collect();
             let mut enc = Vec::new();
             cobs_encode(&raw, &mut enc);
@@ -764,7 +837,10 @@ mod tests {
             }),
         };
         // docs/protocol.md bandwidth table: the emulator's IMU hello is 300 bytes on the wire
-        assert_eq!(encode_frame(&hello).len(), 300 - (22 - "gaitcast-imu 1.0.0".len()));
+        assert_eq!(
+            encode_frame(&hello).len(),
+            300 - (22 - "gaitcast-imu 1.0.0".len())
+        );
         let mut stream = imu.clone();
         stream.extend(encode_frame(&hello));
         stream.extend(&shoe);
@@ -882,7 +958,9 @@ mod tests {
         long.extend(encode_frame(&imu_frame(1, 1)));
         let (frames, errors) = decode_all(&mut dec, &long);
         assert_eq!(frames.len(), 1);
-        assert!(errors.iter().any(|e| matches!(e, FrameError::TooLong { .. })));
+        assert!(errors
+            .iter()
+            .any(|e| matches!(e, FrameError::TooLong { .. })));
     }
 
     #[test]
@@ -894,7 +972,10 @@ mod tests {
         let n = body.len();
         let crc = crc16(&body[..n - 2]);
         body[n - 2..].copy_from_slice(&crc.to_le_bytes());
-        assert!(matches!(parse_body(&body, 0), Err(FrameError::Payload { .. })));
+        assert!(matches!(
+            parse_body(&body, 0),
+            Err(FrameError::Payload { .. })
+        ));
     }
 
     #[test]

@@ -45,7 +45,10 @@ impl Default for HostClock {
 
 impl HostClock {
     pub fn new() -> Self {
-        HostClock { epoch_ms: gaitcast_wire::now_ms(), start: Instant::now() }
+        HostClock {
+            epoch_ms: gaitcast_wire::now_ms(),
+            start: Instant::now(),
+        }
     }
     pub fn now_ms(&self) -> f64 {
         self.epoch_ms + self.start.elapsed().as_secs_f64() * 1000.0
@@ -125,7 +128,11 @@ impl Read for ChannelReader {
 impl PortOpener for InProcessOpener {
     fn open(&mut self) -> Result<Box<dyn Read + Send>, String> {
         match self.ports.open(self.role) {
-            Some(rx) => Ok(Box::new(ChannelReader { rx, chunk: Vec::new(), pos: 0 })),
+            Some(rx) => Ok(Box::new(ChannelReader {
+                rx,
+                chunk: Vec::new(),
+                pos: 0,
+            })),
             None => Err(format!("emulated {} is unplugged", self.role.as_str())),
         }
     }
@@ -185,12 +192,18 @@ impl HealthCell {
     pub fn snapshot(&self) -> DeviceHealth {
         self.with(|h| {
             let now = Instant::now();
-            while h.recent.front().is_some_and(|t| now.duration_since(*t) > Duration::from_secs(1)) {
+            while h
+                .recent
+                .front()
+                .is_some_and(|t| now.duration_since(*t) > Duration::from_secs(1))
+            {
                 h.recent.pop_front();
             }
             let mut out = h.health.clone();
             out.rate_hz = h.recent.len() as f64;
-            out.last_seen_ms_ago = h.last_good.map(|t| now.duration_since(t).as_secs_f64() * 1000.0);
+            out.last_seen_ms_ago = h
+                .last_good
+                .map(|t| now.duration_since(t).as_secs_f64() * 1000.0);
             out
         })
     }
@@ -215,12 +228,21 @@ pub struct ReaderSetup {
 
 impl ReaderSetup {
     /// Setup for a configured serial device.
-    pub fn serial(cfg: &DeviceConfig, samples: SyncSender<DeviceSample>, raw: Option<SyncSender<RawFrame>>, clock: HostClock, stop: Arc<AtomicBool>) -> Self {
+    pub fn serial(
+        cfg: &DeviceConfig,
+        samples: SyncSender<DeviceSample>,
+        raw: Option<SyncSender<RawFrame>>,
+        clock: HostClock,
+        stop: Arc<AtomicBool>,
+    ) -> Self {
         ReaderSetup {
             role: cfg.role,
             format: cfg.format,
             text: cfg.text.clone(),
-            opener: Box::new(SerialOpener { path: cfg.port.clone(), baud: cfg.baud }),
+            opener: Box::new(SerialOpener {
+                path: cfg.port.clone(),
+                baud: cfg.baud,
+            }),
             samples,
             raw,
             clock,
@@ -235,8 +257,15 @@ enum Decoder {
 }
 
 enum Decoded {
-    Sample { device_ms: Option<u32>, data: SampleData, wire: Vec<u8> },
-    Hello { firmware: String, layout_ok: bool },
+    Sample {
+        device_ms: Option<u32>,
+        data: SampleData,
+        wire: Vec<u8>,
+    },
+    Hello {
+        firmware: String,
+        layout_ok: bool,
+    },
     Error(String),
 }
 
@@ -247,18 +276,41 @@ impl Decoder {
                 out.push(match e {
                     DecodeEvent::Frame { frame, wire } if frame.kind != kind => {
                         let _ = wire;
-                        Decoded::Error(format!("frame from a {:?} device on a {:?} port", frame.kind, kind))
+                        Decoded::Error(format!(
+                            "frame from a {:?} device on a {:?} port",
+                            frame.kind, kind
+                        ))
                     }
                     DecodeEvent::Frame { frame, wire } => match frame.payload {
-                        Payload::Imu(raw) => Decoded::Sample { device_ms: Some(frame.device_ms), data: SampleData::Imu(raw.to_sample()), wire },
-                        Payload::Shoe(raw) => Decoded::Sample { device_ms: Some(frame.device_ms), data: SampleData::Shoe(raw.to_sample()), wire },
-                        Payload::Hello(h) => Decoded::Hello { layout_ok: h.channels == standard_layout(kind), firmware: h.firmware },
+                        Payload::Imu(raw) => Decoded::Sample {
+                            device_ms: Some(frame.device_ms),
+                            data: SampleData::Imu(raw.to_sample()),
+                            wire,
+                        },
+                        Payload::Shoe(raw) => Decoded::Sample {
+                            device_ms: Some(frame.device_ms),
+                            data: SampleData::Shoe(raw.to_sample()),
+                            wire,
+                        },
+                        Payload::Hello(h) => Decoded::Hello {
+                            layout_ok: h.channels == standard_layout(kind),
+                            firmware: h.firmware,
+                        },
                     },
                     DecodeEvent::Error(err) => Decoded::Error(err.to_string()),
                 })
             }),
             Decoder::Text(d) => d.feed(bytes, |e| match e {
-                TextEvent::Sample { device_ms, data, line, .. } => out.push(Decoded::Sample { device_ms, data, wire: line }),
+                TextEvent::Sample {
+                    device_ms,
+                    data,
+                    line,
+                    ..
+                } => out.push(Decoded::Sample {
+                    device_ms,
+                    data,
+                    wire: line,
+                }),
                 TextEvent::Header(_) => {}
                 TextEvent::Error(err) => out.push(Decoded::Error(err.to_string())),
             }),
@@ -277,7 +329,12 @@ impl Decoder {
         match self {
             Decoder::Binary(d) => {
                 let s = d.stats();
-                (s.bytes, s.frames, s.crc_errors + s.framing_errors, s.seq_gaps)
+                (
+                    s.bytes,
+                    s.frames,
+                    s.crc_errors + s.framing_errors,
+                    s.seq_gaps,
+                )
             }
             Decoder::Text(d) => {
                 let s = d.stats();
@@ -288,7 +345,9 @@ impl Decoder {
 }
 
 /// Spawn the reader thread `gaitcast-dev-<role>`; returns its health cell.
-pub fn spawn_reader(setup: ReaderSetup) -> std::io::Result<(Arc<HealthCell>, std::thread::JoinHandle<()>)> {
+pub fn spawn_reader(
+    setup: ReaderSetup,
+) -> std::io::Result<(Arc<HealthCell>, std::thread::JoinHandle<()>)> {
     let health = Arc::new(HealthCell::new(setup.role, setup.opener.port_name()));
     let h = health.clone();
     let handle = std::thread::Builder::new()
@@ -312,16 +371,18 @@ fn run_reader(mut setup: ReaderSetup, health: &HealthCell) {
     let kind = DeviceKind::of_role(setup.role);
     let mut decoder = match setup.format {
         WireFormat::Binary => Decoder::Binary(StreamDecoder::new()),
-        WireFormat::Text => match TextLineDecoder::new(kind, &setup.text.clone().unwrap_or_default()) {
-            Ok(d) => Decoder::Text(d),
-            Err(e) => {
-                health.with(|h| {
-                    h.health.state = LinkState::Disconnected;
-                    h.health.last_error = Some(e.to_string());
-                });
-                return;
+        WireFormat::Text => {
+            match TextLineDecoder::new(kind, &setup.text.clone().unwrap_or_default()) {
+                Ok(d) => Decoder::Text(d),
+                Err(e) => {
+                    health.with(|h| {
+                        h.health.state = LinkState::Disconnected;
+                        h.health.last_error = Some(e.to_string());
+                    });
+                    return;
+                }
             }
-        },
+        }
     };
     let mut sync = ClockSync::new();
     let mut backoff_ms = BACKOFF_MIN_MS;
@@ -330,7 +391,8 @@ fn run_reader(mut setup: ReaderSetup, health: &HealthCell) {
         match setup.opener.open() {
             Ok(port) => {
                 decoder.reset_stream();
-                let got_data = read_until_disconnect(&mut setup, port, &mut decoder, &mut sync, health, kind);
+                let got_data =
+                    read_until_disconnect(&mut setup, port, &mut decoder, &mut sync, health, kind);
                 if got_data {
                     backoff_ms = BACKOFF_MIN_MS;
                 }
@@ -373,7 +435,16 @@ fn read_until_disconnect(
                 return got_data;
             }
             Ok(n) => n,
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted) => 0,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::TimedOut
+                        | std::io::ErrorKind::WouldBlock
+                        | std::io::ErrorKind::Interrupted
+                ) =>
+            {
+                0
+            }
             Err(e) => {
                 health.with(|h| {
                     h.health.state = LinkState::Disconnected;
@@ -388,7 +459,11 @@ fn read_until_disconnect(
             decoder.feed(kind, &buf[..n], &mut events);
             for ev in events.drain(..) {
                 match ev {
-                    Decoded::Sample { device_ms, data, wire } => {
+                    Decoded::Sample {
+                        device_ms,
+                        data,
+                        wire,
+                    } => {
                         got_data = true;
                         last_good = Some(Instant::now());
                         let t_host_ms = match device_ms {
@@ -396,14 +471,28 @@ fn read_until_disconnect(
                             None => arrival,
                         };
                         if let Some(raw) = &setup.raw {
-                            let _ = raw.try_send(RawFrame { host_time_us: (arrival * 1000.0) as u64, role: setup.role, bytes: wire });
+                            let _ = raw.try_send(RawFrame {
+                                host_time_us: (arrival * 1000.0) as u64,
+                                role: setup.role,
+                                bytes: wire,
+                            });
                         }
-                        let sample = DeviceSample { role: setup.role, t_host_ms, arrival_host_ms: arrival, data };
-                        let full = matches!(setup.samples.try_send(sample), Err(TrySendError::Full(_)));
+                        let sample = DeviceSample {
+                            role: setup.role,
+                            t_host_ms,
+                            arrival_host_ms: arrival,
+                            data,
+                        };
+                        let full =
+                            matches!(setup.samples.try_send(sample), Err(TrySendError::Full(_)));
                         health.with(|h| {
                             let now = Instant::now();
                             h.recent.push_back(now);
-                            while h.recent.front().is_some_and(|t| now.duration_since(*t) > Duration::from_secs(1)) {
+                            while h
+                                .recent
+                                .front()
+                                .is_some_and(|t| now.duration_since(*t) > Duration::from_secs(1))
+                            {
                                 h.recent.pop_front();
                             }
                             h.last_good = last_good;
@@ -412,7 +501,10 @@ fn read_until_disconnect(
                             }
                         });
                     }
-                    Decoded::Hello { firmware, layout_ok } => {
+                    Decoded::Hello {
+                        firmware,
+                        layout_ok,
+                    } => {
                         last_good = Some(Instant::now());
                         health.with(|h| {
                             if !layout_ok {
@@ -485,7 +577,9 @@ mod tests {
             role: DeviceRole::LeftImu,
             format: WireFormat::Binary,
             text: None,
-            opener: Box::new(ZeroOpener { opens: opens.clone() }),
+            opener: Box::new(ZeroOpener {
+                opens: opens.clone(),
+            }),
             samples: tx,
             raw: None,
             clock: HostClock::new(),
@@ -497,7 +591,12 @@ mod tests {
         stop.store(true, Ordering::Relaxed);
         handle.join().expect("join");
         assert_eq!(h.state, LinkState::Disconnected, "{h:?}");
-        assert!(h.last_error.as_deref().is_some_and(|e| e.contains("0 bytes")), "{h:?}");
+        assert!(
+            h.last_error
+                .as_deref()
+                .is_some_and(|e| e.contains("0 bytes")),
+            "{h:?}"
+        );
         // backoff 100, 200, 400, 800 ms: about 4-5 opens in 1.6 s, not millions
         let n = opens.load(Ordering::Relaxed);
         assert!((2..=6).contains(&n), "{n} opens in 1.6 s");

@@ -29,7 +29,10 @@ pub struct TextFormat {
 
 impl Default for TextFormat {
     fn default() -> Self {
-        TextFormat { columns: Vec::new(), delimiter: default_delimiter() }
+        TextFormat {
+            columns: Vec::new(),
+            delimiter: default_delimiter(),
+        }
     }
 }
 
@@ -45,11 +48,27 @@ pub enum TextError {
     #[error("line {line}: not UTF-8")]
     NotUtf8 { line: u64 },
     #[error("line {line}: {got} fields, the layout has {expected}")]
-    FieldCount { line: u64, got: usize, expected: usize },
+    FieldCount {
+        line: u64,
+        got: usize,
+        expected: usize,
+    },
     #[error("line {line}, column {column} ({name}): cannot read {text:?} as a number")]
-    Number { line: u64, column: usize, name: String, text: String },
+    Number {
+        line: u64,
+        column: usize,
+        name: String,
+        text: String,
+    },
     #[error("line {line}, column {column} ({name}): {value} outside {min}..={max}")]
-    Range { line: u64, column: usize, name: String, value: f64, min: f64, max: f64 },
+    Range {
+        line: u64,
+        column: usize,
+        name: String,
+        value: f64,
+        min: f64,
+        max: f64,
+    },
     #[error("line {line}: sample before any header line (no columns configured)")]
     NoLayout { line: u64 },
     #[error("layout is missing required column {name:?} for a {kind:?} device")]
@@ -87,7 +106,10 @@ impl Layout {
         };
         for i in required {
             if channels[i].is_none() {
-                return Err(TextError::MissingColumn { name: wanted[i].to_string(), kind });
+                return Err(TextError::MissingColumn {
+                    name: wanted[i].to_string(),
+                    kind,
+                });
             }
         }
         Ok(Layout {
@@ -103,7 +125,12 @@ impl Layout {
 /// A decoded text line.
 #[derive(Debug, Clone, PartialEq)]
 pub enum TextEvent {
-    Sample { seq: Option<u16>, device_ms: Option<u32>, data: SampleData, line: Vec<u8> },
+    Sample {
+        seq: Option<u16>,
+        device_ms: Option<u32>,
+        data: SampleData,
+        line: Vec<u8>,
+    },
     /// A header line set (or reset) the column layout.
     Header(Vec<String>),
     Error(TextError),
@@ -235,7 +262,12 @@ impl TextLineDecoder {
             return Some(TextEvent::Error(TextError::NoLayout { line: line_no }));
         };
         Some(match parse_fields(self.kind, layout, &fields, line_no) {
-            Ok((seq, device_ms, data)) => TextEvent::Sample { seq, device_ms, data, line },
+            Ok((seq, device_ms, data)) => TextEvent::Sample {
+                seq,
+                device_ms,
+                data,
+                line,
+            },
             Err(e) => TextEvent::Error(e),
         })
     }
@@ -248,14 +280,25 @@ fn is_header(fields: &[&str]) -> bool {
             || IMU_CHANNELS.contains(&f)
             || SHOE_CHANNELS.contains(&f)
     };
-    fields.first().is_some_and(|f| f.parse::<f64>().is_err() && known(f))
+    fields
+        .first()
+        .is_some_and(|f| f.parse::<f64>().is_err() && known(f))
 }
 
 type Parsed = (Option<u16>, Option<u32>, SampleData);
 
-fn parse_fields(kind: DeviceKind, layout: &Layout, fields: &[&str], line: u64) -> Result<Parsed, TextError> {
+fn parse_fields(
+    kind: DeviceKind,
+    layout: &Layout,
+    fields: &[&str],
+    line: u64,
+) -> Result<Parsed, TextError> {
     if fields.len() != layout.n_fields {
-        return Err(TextError::FieldCount { line, got: fields.len(), expected: layout.n_fields });
+        return Err(TextError::FieldCount {
+            line,
+            got: fields.len(),
+            expected: layout.n_fields,
+        });
     }
     let num = |col: usize| -> Result<f64, TextError> {
         let text = fields[col];
@@ -272,12 +315,27 @@ fn parse_fields(kind: DeviceKind, layout: &Layout, fields: &[&str], line: u64) -
     let ranged = |col: usize, min: f64, max: f64| -> Result<f64, TextError> {
         let v = num(col)?;
         if v < min || v > max {
-            return Err(TextError::Range { line, column: col + 1, name: layout.names[col].clone(), value: v, min, max });
+            return Err(TextError::Range {
+                line,
+                column: col + 1,
+                name: layout.names[col].clone(),
+                value: v,
+                min,
+                max,
+            });
         }
         Ok(v)
     };
-    let seq = layout.seq.map(|c| ranged(c, 0.0, f64::from(u16::MAX))).transpose()?.map(|v| v as u16);
-    let device_ms = layout.clock.map(|c| ranged(c, 0.0, f64::from(u32::MAX))).transpose()?.map(|v| v as u32);
+    let seq = layout
+        .seq
+        .map(|c| ranged(c, 0.0, f64::from(u16::MAX)))
+        .transpose()?
+        .map(|v| v as u16);
+    let device_ms = layout
+        .clock
+        .map(|c| ranged(c, 0.0, f64::from(u32::MAX)))
+        .transpose()?
+        .map(|v| v as u32);
     let get = |i: usize| -> Result<f64, TextError> {
         match layout.channels[i] {
             Some(c) => num(c),
@@ -325,11 +383,20 @@ mod tests {
 
     #[test]
     fn header_sets_the_column_order_and_samples_decode() {
-        let mut dec = TextLineDecoder::new(DeviceKind::Shoe, &TextFormat::default()).expect("format");
-        let ev = collect(&mut dec, b"toe,millis,heel,met_outer,met_inner,extra\r\n1,100,2,3,4,x\n");
+        let mut dec =
+            TextLineDecoder::new(DeviceKind::Shoe, &TextFormat::default()).expect("format");
+        let ev = collect(
+            &mut dec,
+            b"toe,millis,heel,met_outer,met_inner,extra\r\n1,100,2,3,4,x\n",
+        );
         assert!(matches!(ev[0], TextEvent::Header(_)), "{ev:?}");
         match &ev[1] {
-            TextEvent::Sample { device_ms, data: SampleData::Shoe(s), seq, .. } => {
+            TextEvent::Sample {
+                device_ms,
+                data: SampleData::Shoe(s),
+                seq,
+                ..
+            } => {
                 assert_eq!(*device_ms, Some(100));
                 assert_eq!(*seq, None);
                 assert_eq!(s.counts, [2.0, 1.0, 4.0, 3.0]);
@@ -340,7 +407,12 @@ mod tests {
 
     #[test]
     fn bad_lines_are_counted_and_the_next_good_line_decodes() {
-        let fmt = TextFormat { columns: ["seq", "heel", "toe", "met_inner", "met_outer"].map(String::from).to_vec(), delimiter: ',' };
+        let fmt = TextFormat {
+            columns: ["seq", "heel", "toe", "met_inner", "met_outer"]
+                .map(String::from)
+                .to_vec(),
+            delimiter: ',',
+        };
         let mut dec = TextLineDecoder::new(DeviceKind::Shoe, &fmt).expect("format");
         let mut input = Vec::new();
         input.extend_from_slice(b"1,10,20,30,40\n");
@@ -352,7 +424,10 @@ mod tests {
         input.push(b'\n'); // too long
         input.extend_from_slice(b"9,1,2,3,4\n"); // good, after a gap of 4..8
         let ev = collect(&mut dec, &input);
-        let samples = ev.iter().filter(|e| matches!(e, TextEvent::Sample { .. })).count();
+        let samples = ev
+            .iter()
+            .filter(|e| matches!(e, TextEvent::Sample { .. }))
+            .count();
         assert_eq!(samples, 2);
         let st = dec.stats();
         assert_eq!(st.errors, 5);
@@ -370,21 +445,42 @@ mod tests {
 
     #[test]
     fn configured_imu_layout_needs_euler_and_gyro() {
-        let fmt = TextFormat { columns: vec!["euler_pitch_deg".into()], delimiter: ',' };
+        let fmt = TextFormat {
+            columns: vec!["euler_pitch_deg".into()],
+            delimiter: ',',
+        };
         assert!(matches!(
             TextLineDecoder::new(DeviceKind::Imu, &fmt),
             Err(TextError::MissingColumn { .. })
         ));
-        let cols = ["t_ms", "euler_heading_deg", "euler_roll_deg", "euler_pitch_deg", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps"];
-        let fmt = TextFormat { columns: cols.map(String::from).to_vec(), delimiter: ';' };
+        let cols = [
+            "t_ms",
+            "euler_heading_deg",
+            "euler_roll_deg",
+            "euler_pitch_deg",
+            "gyro_x_dps",
+            "gyro_y_dps",
+            "gyro_z_dps",
+        ];
+        let fmt = TextFormat {
+            columns: cols.map(String::from).to_vec(),
+            delimiter: ';',
+        };
         let mut dec = TextLineDecoder::new(DeviceKind::Imu, &fmt).expect("format");
         let ev = collect(&mut dec, b"10;1.5;2;-3;4;5;6\n");
         match &ev[0] {
-            TextEvent::Sample { data: SampleData::Imu(s), device_ms, .. } => {
+            TextEvent::Sample {
+                data: SampleData::Imu(s),
+                device_ms,
+                ..
+            } => {
                 assert_eq!(*device_ms, Some(10));
                 assert_eq!(s.euler_deg, [1.5, 2.0, -3.0]);
                 assert_eq!(s.gyro_dps, [4.0, 5.0, 6.0]);
-                assert!(s.quat.iter().all(|q| q.is_nan()), "absent columns are NaN, not invented");
+                assert!(
+                    s.quat.iter().all(|q| q.is_nan()),
+                    "absent columns are NaN, not invented"
+                );
             }
             other => panic!("expected a sample, got {other:?}"),
         }
@@ -392,9 +488,16 @@ mod tests {
 
     #[test]
     fn sample_before_header_is_an_error_not_a_guess() {
-        let mut dec = TextLineDecoder::new(DeviceKind::Shoe, &TextFormat::default()).expect("format");
-        let ev = collect(&mut dec, b"1,2,3,4\nheel,toe,met_inner,met_outer\n1,2,3,4\n");
-        assert!(matches!(ev[0], TextEvent::Error(TextError::NoLayout { line: 1 })));
+        let mut dec =
+            TextLineDecoder::new(DeviceKind::Shoe, &TextFormat::default()).expect("format");
+        let ev = collect(
+            &mut dec,
+            b"1,2,3,4\nheel,toe,met_inner,met_outer\n1,2,3,4\n",
+        );
+        assert!(matches!(
+            ev[0],
+            TextEvent::Error(TextError::NoLayout { line: 1 })
+        ));
         assert!(matches!(ev[2], TextEvent::Sample { .. }));
     }
 }

@@ -36,7 +36,10 @@ fn wait_for(timeout: Duration, mut cond: impl FnMut() -> bool) -> bool {
 }
 
 fn health_of(h: &[DeviceHealth], role: DeviceRole) -> DeviceHealth {
-    h.iter().find(|d| d.role == role).cloned().expect("role present")
+    h.iter()
+        .find(|d| d.role == role)
+        .cloned()
+        .expect("role present")
 }
 
 /// CPU seconds used by this process so far (utime + stime from /proc/self/stat).
@@ -74,14 +77,27 @@ fn emulated_pty_devices_stream_frames_with_health() {
     }
     let late = &got[got.len() / 2..];
     let complete = late.iter().filter(|f| f.present() == 4).count();
-    assert!(complete as f64 > 0.85 * late.len() as f64, "{complete} of {} frames complete", late.len());
+    assert!(
+        complete as f64 > 0.85 * late.len() as f64,
+        "{complete} of {} frames complete",
+        late.len()
+    );
     let health = hub.health();
     for h in &health {
         assert_eq!(h.state, LinkState::Streaming, "{h:?}");
-        assert!(h.firmware.as_deref().is_some_and(|f| f.starts_with("gaitcast-emu")), "{h:?}");
+        assert!(
+            h.firmware
+                .as_deref()
+                .is_some_and(|f| f.starts_with("gaitcast-emu")),
+            "{h:?}"
+        );
         assert!((80.0..=120.0).contains(&h.rate_hz), "{h:?}");
         assert_eq!(h.crc_errors, 0);
-        assert!(h.port.ends_with(h.role.as_str()), "configured path, not /dev/pts: {}", h.port);
+        assert!(
+            h.port.ends_with(h.role.as_str()),
+            "configured path, not /dev/pts: {}",
+            h.port
+        );
     }
     // devices file of the emulated ports round-trips
     let cfg = hub.emulator_devices().expect("pty devices");
@@ -100,11 +116,21 @@ fn garbage_and_dropouts_resync_and_are_counted_then_unplug_and_replug() {
     }))
     .expect("hub");
     let frames = hub.take_frames().expect("frames");
-    let drain = std::thread::spawn(move || while frames.recv_timeout(Duration::from_secs(3)).is_ok() {});
+    let drain =
+        std::thread::spawn(move || while frames.recv_timeout(Duration::from_secs(3)).is_ok() {});
     let ctl = hub.emulator().expect("control");
-    assert!(wait_for(Duration::from_secs(2), || health_of(&hub.health(), DeviceRole::LeftShoe).state == LinkState::Streaming));
+    assert!(wait_for(Duration::from_secs(2), || health_of(
+        &hub.health(),
+        DeviceRole::LeftShoe
+    )
+    .state
+        == LinkState::Streaming));
     ctl.apply(&EmulatorRequest {
-        faults: Some(EmulatorFaults { garbage: true, dropout: true, ..Default::default() }),
+        faults: Some(EmulatorFaults {
+            garbage: true,
+            dropout: true,
+            ..Default::default()
+        }),
         device: Some(DeviceRole::LeftShoe),
         ..Default::default()
     })
@@ -119,13 +145,21 @@ fn garbage_and_dropouts_resync_and_are_counted_then_unplug_and_replug() {
 
     // Unplug: the pty closes, the reader sees it and backs off without spinning.
     ctl.apply(&EmulatorRequest {
-        faults: Some(EmulatorFaults { unplug: true, ..Default::default() }),
+        faults: Some(EmulatorFaults {
+            unplug: true,
+            ..Default::default()
+        }),
         device: Some(DeviceRole::LeftShoe),
         ..Default::default()
     })
     .expect("unplug");
     assert!(
-        wait_for(Duration::from_secs(2), || health_of(&hub.health(), DeviceRole::LeftShoe).state == LinkState::Disconnected),
+        wait_for(Duration::from_secs(2), || health_of(
+            &hub.health(),
+            DeviceRole::LeftShoe
+        )
+        .state
+            == LinkState::Disconnected),
         "{:?}",
         health_of(&hub.health(), DeviceRole::LeftShoe)
     );
@@ -133,15 +167,30 @@ fn garbage_and_dropouts_resync_and_are_counted_then_unplug_and_replug() {
     std::thread::sleep(Duration::from_millis(1500));
     if let (Some(a), Some(b)) = (cpu0, process_cpu_secs()) {
         // four readers, the emulator and the assembler together, at 100 Hz
-        assert!(b - a < 0.6, "no busy loop while unplugged: {} CPU s in 1.5 s", b - a);
+        assert!(
+            b - a < 0.6,
+            "no busy loop while unplugged: {} CPU s in 1.5 s",
+            b - a
+        );
     }
-    assert_ne!(health_of(&hub.health(), DeviceRole::LeftShoe).state, LinkState::Streaming);
-    assert_eq!(health_of(&hub.health(), DeviceRole::RightShoe).state, LinkState::Streaming, "one unplugged device never stops the others");
+    assert_ne!(
+        health_of(&hub.health(), DeviceRole::LeftShoe).state,
+        LinkState::Streaming
+    );
+    assert_eq!(
+        health_of(&hub.health(), DeviceRole::RightShoe).state,
+        LinkState::Streaming,
+        "one unplugged device never stops the others"
+    );
 
     // Replug: a new pty behind the same configured path; the reader reconnects.
     let frames_before = health_of(&hub.health(), DeviceRole::LeftShoe).frames;
-    ctl.apply(&EmulatorRequest { faults: Some(EmulatorFaults::default()), device: Some(DeviceRole::LeftShoe), ..Default::default() })
-        .expect("replug");
+    ctl.apply(&EmulatorRequest {
+        faults: Some(EmulatorFaults::default()),
+        device: Some(DeviceRole::LeftShoe),
+        ..Default::default()
+    })
+    .expect("replug");
     assert!(
         wait_for(Duration::from_secs(5), || {
             let h = health_of(&hub.health(), DeviceRole::LeftShoe);
@@ -160,19 +209,53 @@ fn watchdog_reports_stalled_after_500_ms_of_silence() {
     let path = slave.name().expect("slave name");
     let (tx, rx) = sync_channel(256);
     let stop = Arc::new(AtomicBool::new(false));
-    let cfg = DeviceConfig { role: DeviceRole::RightShoe, port: path, baud: 115_200, format: WireFormat::Binary, text: None };
-    let (health, handle) = spawn_reader(ReaderSetup::serial(&cfg, tx, None, HostClock::new(), stop.clone())).expect("reader");
+    let cfg = DeviceConfig {
+        role: DeviceRole::RightShoe,
+        port: path,
+        baud: 115_200,
+        format: WireFormat::Binary,
+        text: None,
+    };
+    let (health, handle) = spawn_reader(ReaderSetup::serial(
+        &cfg,
+        tx,
+        None,
+        HostClock::new(),
+        stop.clone(),
+    ))
+    .expect("reader");
     std::thread::sleep(Duration::from_millis(300)); // let the reader open the port
     for seq in 0..30u16 {
-        let f = Frame { kind: DeviceKind::Shoe, device_id: 1, seq, device_ms: 1000 + u32::from(seq) * 10, payload: Payload::Shoe(ShoeRaw { counts: [1, 2, 3, 4] }) };
+        let f = Frame {
+            kind: DeviceKind::Shoe,
+            device_id: 1,
+            seq,
+            device_ms: 1000 + u32::from(seq) * 10,
+            payload: Payload::Shoe(ShoeRaw {
+                counts: [1, 2, 3, 4],
+            }),
+        };
         master.write_all(&encode_frame(&f)).expect("write");
         std::thread::sleep(Duration::from_millis(10));
     }
-    assert!(wait_for(Duration::from_secs(1), || health.snapshot().state == LinkState::Streaming), "{:?}", health.snapshot());
+    assert!(
+        wait_for(Duration::from_secs(1), || health.snapshot().state
+            == LinkState::Streaming),
+        "{:?}",
+        health.snapshot()
+    );
     let silent_from = Instant::now();
-    assert!(wait_for(Duration::from_secs(2), || health.snapshot().state == LinkState::Stalled), "{:?}", health.snapshot());
+    assert!(
+        wait_for(Duration::from_secs(2), || health.snapshot().state
+            == LinkState::Stalled),
+        "{:?}",
+        health.snapshot()
+    );
     let after = silent_from.elapsed();
-    assert!(after >= Duration::from_millis(400), "not before the watchdog time: {after:?}");
+    assert!(
+        after >= Duration::from_millis(400),
+        "not before the watchdog time: {after:?}"
+    );
     assert!(rx.try_iter().count() >= 25, "samples were forwarded");
     let h = health.snapshot();
     assert!(h.last_seen_ms_ago.is_some_and(|ms| ms >= 500.0));
@@ -185,12 +268,34 @@ fn watchdog_reports_stalled_after_500_ms_of_silence() {
 fn a_dead_device_does_not_stop_a_live_one() {
     let _turn = serial();
     let dir = tempfile::tempdir().expect("tempdir");
-    let emu = start_pty(dir.path(), &[DeviceRole::LeftImu], EmulatorControl::new(EmulatorState::default()), 3).expect("emulator");
-    let live = emu.port_path(DeviceRole::LeftImu).expect("path").display().to_string();
+    let emu = start_pty(
+        dir.path(),
+        &[DeviceRole::LeftImu],
+        EmulatorControl::new(EmulatorState::default()),
+        3,
+    )
+    .expect("emulator");
+    let live = emu
+        .port_path(DeviceRole::LeftImu)
+        .expect("path")
+        .display()
+        .to_string();
     let cfg = DevicesConfig {
         device: vec![
-            DeviceConfig { role: DeviceRole::LeftImu, port: live, baud: 115_200, format: WireFormat::Binary, text: None },
-            DeviceConfig { role: DeviceRole::RightImu, port: dir.path().join("nothing-here").display().to_string(), baud: 115_200, format: WireFormat::Binary, text: None },
+            DeviceConfig {
+                role: DeviceRole::LeftImu,
+                port: live,
+                baud: 115_200,
+                format: WireFormat::Binary,
+                text: None,
+            },
+            DeviceConfig {
+                role: DeviceRole::RightImu,
+                port: dir.path().join("nothing-here").display().to_string(),
+                baud: 115_200,
+                format: WireFormat::Binary,
+                text: None,
+            },
         ],
     };
     let mut hub = spawn_devices(HubConfig::new(DeviceSource::Devices(cfg))).expect("hub");
@@ -208,7 +313,12 @@ fn a_dead_device_does_not_stop_a_live_one() {
     assert_eq!(with_right, 0, "the missing device is a gap, never invented");
     let dead = health_of(&hub.health(), DeviceRole::RightImu);
     assert_eq!(dead.state, LinkState::Disconnected);
-    assert!(dead.last_error.as_deref().is_some_and(|e| e.contains("nothing-here")), "{dead:?}");
+    assert!(
+        dead.last_error
+            .as_deref()
+            .is_some_and(|e| e.contains("nothing-here")),
+        "{dead:?}"
+    );
     hub.stop();
     drop(emu);
 }
@@ -232,10 +342,17 @@ fn in_process_emulator_feeds_the_hub_on_host_time() {
     // After the first second (clock sync settling on a loaded machine), frames are complete.
     let late = &got[got.len() / 2..];
     let complete = late.iter().filter(|f| f.present() == 4).count();
-    assert!(complete as f64 > 0.85 * late.len() as f64, "{complete} of {} complete", late.len());
+    assert!(
+        complete as f64 > 0.85 * late.len() as f64,
+        "{complete} of {} complete",
+        late.len()
+    );
     let now = hub.now_ms();
     let last = got.last().map_or(0.0, |f| f.t_host_ms);
-    assert!((now - last).abs() < 200.0, "frames are on host time: last {last}, now {now}");
+    assert!(
+        (now - last).abs() < 200.0,
+        "frames are on host time: last {last}, now {now}"
+    );
     for h in hub.health() {
         assert_eq!(h.state, LinkState::Streaming, "{h:?}");
         assert!(h.clock_offset_ms.is_some(), "{h:?}");
@@ -260,19 +377,47 @@ fn text_line_device_over_a_pty_decodes_and_counts_bad_lines() {
     let path = slave.name().expect("slave name");
     let (tx, rx) = sync_channel(256);
     let stop = Arc::new(AtomicBool::new(false));
-    let cfg = DeviceConfig { role: DeviceRole::LeftShoe, port: path, baud: 115_200, format: WireFormat::Text, text: Some(TextFormat::default()) };
-    let (health, handle) = spawn_reader(ReaderSetup::serial(&cfg, tx, None, HostClock::new(), stop.clone())).expect("reader");
+    let cfg = DeviceConfig {
+        role: DeviceRole::LeftShoe,
+        port: path,
+        baud: 115_200,
+        format: WireFormat::Text,
+        text: Some(TextFormat::default()),
+    };
+    let (health, handle) = spawn_reader(ReaderSetup::serial(
+        &cfg,
+        tx,
+        None,
+        HostClock::new(),
+        stop.clone(),
+    ))
+    .expect("reader");
     std::thread::sleep(Duration::from_millis(300));
-    master.write_all(b"millis,seq,heel,toe,met_inner,met_outer\r\n").expect("header");
+    master
+        .write_all(b"millis,seq,heel,toe,met_inner,met_outer\r\n")
+        .expect("header");
     for k in 0..40u32 {
-        let line = if k == 10 { "garbage line\r\n".to_string() } else if k == 20 { format!("{},{k},1,2,3\r\n", k * 10) } else { format!("{},{k},{},2,3,4\r\n", k * 10, 100 + k) };
+        let line = if k == 10 {
+            "garbage line\r\n".to_string()
+        } else if k == 20 {
+            format!("{},{k},1,2,3\r\n", k * 10)
+        } else {
+            format!("{},{k},{},2,3,4\r\n", k * 10, 100 + k)
+        };
         master.write_all(line.as_bytes()).expect("line");
         std::thread::sleep(Duration::from_millis(10));
     }
-    assert!(wait_for(Duration::from_secs(1), || health.snapshot().frames >= 38), "{:?}", health.snapshot());
+    assert!(
+        wait_for(Duration::from_secs(1), || health.snapshot().frames >= 38),
+        "{:?}",
+        health.snapshot()
+    );
     let h = health.snapshot();
     assert_eq!(h.crc_errors, 2, "two bad lines counted: {h:?}");
-    assert_eq!(h.seq_gaps, 2, "the two bad lines are missing samples: {h:?}");
+    assert_eq!(
+        h.seq_gaps, 2,
+        "the two bad lines are missing samples: {h:?}"
+    );
     let heel: Vec<f64> = rx
         .try_iter()
         .filter_map(|s| match s.data {

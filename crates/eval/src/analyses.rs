@@ -38,7 +38,12 @@ pub fn steps_of(trials: &[Trial], cfg: &TrainConfig) -> Result<Vec<StepSamples>,
             if (b - a) as f64 / t.sample_rate_hz > cfg.max_step_secs || b - a < 10 {
                 continue;
             }
-            let dofs = t.observed.iter().chain(&t.controlled).map(|c| c.values[a..b].to_vec()).collect();
+            let dofs = t
+                .observed
+                .iter()
+                .chain(&t.controlled)
+                .map(|c| c.values[a..b].to_vec())
+                .collect();
             out.push(StepSamples { dofs });
         }
     }
@@ -87,9 +92,16 @@ impl CompareBasis {
     }
     pub fn label(&self) -> String {
         match self {
-            CompareBasis::Method(Basis::VonMises { n_bases, kappa }) => format!("von Mises ({n_bases} bases, kappa {kappa:.2})"),
-            CompareBasis::Method(Basis::Fourier { n_harmonics }) => format!("Fourier ({n_harmonics} harmonics, {} weights)", 1 + 2 * n_harmonics),
-            CompareBasis::Gaussian { n } => format!("Gaussian, non-periodic ({n} bases, as intprim)"),
+            CompareBasis::Method(Basis::VonMises { n_bases, kappa }) => {
+                format!("von Mises ({n_bases} bases, kappa {kappa:.2})")
+            }
+            CompareBasis::Method(Basis::Fourier { n_harmonics }) => format!(
+                "Fourier ({n_harmonics} harmonics, {} weights)",
+                1 + 2 * n_harmonics
+            ),
+            CompareBasis::Gaussian { n } => {
+                format!("Gaussian, non-periodic ({n} bases, as intprim)")
+            }
         }
     }
     /// Basis row at `phase` (cycles) into `out`.
@@ -111,7 +123,12 @@ impl CompareBasis {
 /// phase `k / len`. `None` if fewer finite samples than weights or the solve fails.
 pub fn fit_weights(basis: &CompareBasis, y: &[f64], ridge: f64) -> Option<Vec<f64>> {
     let b = basis.len();
-    let rows: Vec<(f64, f64)> = y.iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(k, &v)| (k as f64 / y.len() as f64, v)).collect();
+    let rows: Vec<(f64, f64)> = y
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| v.is_finite())
+        .map(|(k, &v)| (k as f64 / y.len() as f64, v))
+        .collect();
     if rows.len() < b {
         return None;
     }
@@ -130,7 +147,8 @@ pub fn fit_weights(basis: &CompareBasis, y: &[f64], ridge: f64) -> Option<Vec<f6
         ata[(i, i)] += ridge.max(1e-12) * mean_diag;
     }
     let aty = a.transpose() * yv;
-    ata.cholesky().map(|c| c.solve(&aty).iter().copied().collect())
+    ata.cholesky()
+        .map(|c| c.solve(&aty).iter().copied().collect())
 }
 
 /// Evaluate a fitted basis at `phase`.
@@ -159,12 +177,19 @@ fn percentile(v: &[f64], pct: f64) -> f64 {
 
 /// Fit every trajectory (phase `k / len`) and score the fits.
 pub fn reproduction(basis: &CompareBasis, trajectories: &[Vec<f64>], ridge: f64) -> Reproduction {
-    let all: Vec<f64> = trajectories.iter().flatten().copied().filter(|v| v.is_finite()).collect();
+    let all: Vec<f64> = trajectories
+        .iter()
+        .flatten()
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
     let lo = percentile(&all, 1.0);
     let range = (percentile(&all, 99.0) - lo).max(1e-12);
     let (mut se, mut n, mut ape, mut na, mut gap, mut ng) = (0.0, 0usize, 0.0, 0usize, 0.0, 0usize);
     for y in trajectories {
-        let Some(w) = fit_weights(basis, y, ridge) else { continue };
+        let Some(w) = fit_weights(basis, y, ridge) else {
+            continue;
+        };
         for (k, &v) in y.iter().enumerate() {
             if !v.is_finite() {
                 continue;
@@ -181,7 +206,12 @@ pub fn reproduction(basis: &CompareBasis, trajectories: &[Vec<f64>], ridge: f64)
         ng += 1;
     }
     let div = |a: f64, b: usize| if b == 0 { f64::NAN } else { a / b as f64 };
-    Reproduction { mse: div(se, n), mape_pct: 100.0 * div(ape, na), gap_pct: div(gap, ng), n_trajectories: ng }
+    Reproduction {
+        mse: div(se, n),
+        mape_pct: 100.0 * div(ape, na),
+        gap_pct: div(gap, ng),
+        n_trajectories: ng,
+    }
 }
 
 /// One row of the basis comparison.
@@ -198,21 +228,42 @@ pub struct BasisRow {
 
 /// Basis comparison on `steps`: von Mises with `n_bases` (the model's kappa rule), Fourier
 /// with the harmonics that give about as many weights, and intprim's Gaussian basis.
-pub fn basis_comparison(steps: &[StepSamples], dof_names: &[String], n_bases: usize, ridge: f64) -> Vec<BasisRow> {
+pub fn basis_comparison(
+    steps: &[StepSamples],
+    dof_names: &[String],
+    n_bases: usize,
+    ridge: f64,
+) -> Vec<BasisRow> {
     let harmonics = (n_bases.saturating_sub(1) / 2).max(1);
     let bases = [
         CompareBasis::Method(Basis::von_mises_auto(n_bases, 1.0)),
-        CompareBasis::Method(Basis::Fourier { n_harmonics: harmonics }),
+        CompareBasis::Method(Basis::Fourier {
+            n_harmonics: harmonics,
+        }),
         CompareBasis::Gaussian { n: n_bases },
     ];
     let mut rows = Vec::new();
     for (d, name) in dof_names.iter().enumerate() {
-        let per_step: Vec<Vec<f64>> = steps.iter().filter_map(|s| s.dofs.get(d).cloned()).collect();
-        let resampled: Vec<Vec<f64>> = per_step.iter().map(|y| resample_step(y, PHASE_POINTS)).collect();
+        let per_step: Vec<Vec<f64>> = steps
+            .iter()
+            .filter_map(|s| s.dofs.get(d).cloned())
+            .collect();
+        let resampled: Vec<Vec<f64>> = per_step
+            .iter()
+            .map(|y| resample_step(y, PHASE_POINTS))
+            .collect();
         let mean: Vec<f64> = (0..PHASE_POINTS)
             .map(|k| {
-                let v: Vec<f64> = resampled.iter().map(|r| r[k]).filter(|x| x.is_finite()).collect();
-                if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
+                let v: Vec<f64> = resampled
+                    .iter()
+                    .map(|r| r[k])
+                    .filter(|x| x.is_finite())
+                    .collect();
+                if v.is_empty() {
+                    f64::NAN
+                } else {
+                    v.iter().sum::<f64>() / v.len() as f64
+                }
             })
             .collect();
         for b in &bases {
@@ -246,18 +297,43 @@ pub struct Pca {
 /// controlled and raw IMU channel (standardised); rows with a gap in any channel are skipped.
 pub fn pca(trials: &[Trial], cfg: &TrainConfig) -> Result<Pca, EvalError> {
     let Some(first) = trials.first() else {
-        return Err(EvalError::Input("PCA needs at least one training trial".into()));
+        return Err(EvalError::Input(
+            "PCA needs at least one training trial".into(),
+        ));
     };
-    let channels: Vec<String> = first.observed.iter().chain(&first.controlled).chain(&first.imu_raw).map(|c| c.name.clone()).collect();
+    let channels: Vec<String> = first
+        .observed
+        .iter()
+        .chain(&first.controlled)
+        .chain(&first.imu_raw)
+        .map(|c| c.name.clone())
+        .collect();
     let mut rows: Vec<Vec<f64>> = Vec::new();
     for t in trials {
-        let chans: Vec<&[f64]> = t.observed.iter().chain(&t.controlled).chain(&t.imu_raw).map(|c| c.values.as_slice()).collect();
-        let names: Vec<&str> = t.observed.iter().chain(&t.controlled).chain(&t.imu_raw).map(|c| c.name.as_str()).collect();
+        let chans: Vec<&[f64]> = t
+            .observed
+            .iter()
+            .chain(&t.controlled)
+            .chain(&t.imu_raw)
+            .map(|c| c.values.as_slice())
+            .collect();
+        let names: Vec<&str> = t
+            .observed
+            .iter()
+            .chain(&t.controlled)
+            .chain(&t.imu_raw)
+            .map(|c| c.name.as_str())
+            .collect();
         if names != channels.iter().map(String::as_str).collect::<Vec<_>>() {
-            return Err(EvalError::Input(format!("PCA: trial {} has channels {names:?}, the first trial {channels:?}", t.name)));
+            return Err(EvalError::Input(format!(
+                "PCA: trial {} has channels {names:?}, the first trial {channels:?}",
+                t.name
+            )));
         }
         let hs = trial_heel_strikes(t, &cfg.segmentation)?;
-        let (Some(&a), Some(&b)) = (hs.first(), hs.last()) else { continue };
+        let (Some(&a), Some(&b)) = (hs.first(), hs.last()) else {
+            continue;
+        };
         for k in a..=b {
             let r: Vec<f64> = chans.iter().map(|c| c[k]).collect();
             if r.iter().all(|v| v.is_finite()) {
@@ -268,13 +344,17 @@ pub fn pca(trials: &[Trial], cfg: &TrainConfig) -> Result<Pca, EvalError> {
     let p = channels.len();
     let n = rows.len();
     if n <= p {
-        return Err(EvalError::Input(format!("PCA: only {n} walking samples for {p} channels")));
+        return Err(EvalError::Input(format!(
+            "PCA: only {n} walking samples for {p} channels"
+        )));
     }
     let mut x = DMatrix::<f64>::from_fn(n, p, |i, j| rows[i][j]);
     for j in 0..p {
         let col = x.column(j);
         let mean = col.mean();
-        let sd = (col.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n as f64 - 1.0)).sqrt().max(1e-12);
+        let sd = (col.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n as f64 - 1.0))
+            .sqrt()
+            .max(1e-12);
         for i in 0..n {
             x[(i, j)] = (x[(i, j)] - mean) / sd;
         }
@@ -284,11 +364,27 @@ pub fn pca(trials: &[Trial], cfg: &TrainConfig) -> Result<Pca, EvalError> {
     let mut order: Vec<usize> = (0..p).collect();
     order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
     let total: f64 = eig.eigenvalues.iter().map(|v| v.max(0.0)).sum();
-    let explained: Vec<f64> = order.iter().map(|&i| eig.eigenvalues[i].max(0.0) / total).collect();
+    let explained: Vec<f64> = order
+        .iter()
+        .map(|&i| eig.eigenvalues[i].max(0.0) / total)
+        .collect();
     let k4 = order.iter().take(4).copied().collect::<Vec<_>>();
     let lam4: f64 = k4.iter().map(|&i| eig.eigenvalues[i].max(0.0)).sum();
-    let share = (0..p).map(|j| k4.iter().map(|&i| eig.eigenvalues[i].max(0.0) * eig.eigenvectors[(j, i)].powi(2)).sum::<f64>() / lam4).collect();
-    Ok(Pca { channels, n_samples: n, first_four: explained.iter().take(4).sum(), explained, channel_share_first_four: share })
+    let share = (0..p)
+        .map(|j| {
+            k4.iter()
+                .map(|&i| eig.eigenvalues[i].max(0.0) * eig.eigenvectors[(j, i)].powi(2))
+                .sum::<f64>()
+                / lam4
+        })
+        .collect();
+    Ok(Pca {
+        channels,
+        n_samples: n,
+        first_four: explained.iter().take(4).sum(),
+        explained,
+        channel_share_first_four: share,
+    })
 }
 
 /// Everything under `"analyses"` in the JSON and the report.
@@ -302,15 +398,33 @@ pub struct Analyses {
 }
 
 /// Run the analyses on the training trials.
-pub fn run_analyses(train: &[Trial], cfg: &TrainConfig, n_bases: usize) -> Result<Analyses, EvalError> {
+pub fn run_analyses(
+    train: &[Trial],
+    cfg: &TrainConfig,
+    n_bases: usize,
+) -> Result<Analyses, EvalError> {
     let steps = steps_of(train, cfg)?;
-    let names: Vec<String> = train.first().map(|t| t.observed.iter().chain(&t.controlled).map(|c| c.name.clone()).collect()).unwrap_or_default();
+    let names: Vec<String> = train
+        .first()
+        .map(|t| {
+            t.observed
+                .iter()
+                .chain(&t.controlled)
+                .map(|c| c.name.clone())
+                .collect()
+        })
+        .unwrap_or_default();
     let basis_comparison = basis_comparison(&steps, &names, n_bases, cfg.ridge);
     let (pca, pca_error) = match pca(train, cfg) {
         Ok(p) => (Some(p), None),
         Err(e) => (None, Some(e.to_string())),
     };
-    Ok(Analyses { n_training_steps: steps.len(), basis_comparison, pca, pca_error })
+    Ok(Analyses {
+        n_training_steps: steps.len(),
+        basis_comparison,
+        pca,
+        pca_error,
+    })
 }
 
 #[cfg(test)]
@@ -322,16 +436,22 @@ mod tests {
     #[test]
     fn periodic_bases_have_no_gap_and_the_gaussian_one_does() {
         // A smooth periodic function with a sharp local feature, sampled over one cycle.
-        let y: Vec<f64> = (0..100).map(|k| {
-            let p = k as f64 / 100.0;
-            10.0 + 5.0 * (TAU * p).sin() + 8.0 * (-((p - 0.6) / 0.05).powi(2)).exp()
-        }).collect();
+        let y: Vec<f64> = (0..100)
+            .map(|k| {
+                let p = k as f64 / 100.0;
+                10.0 + 5.0 * (TAU * p).sin() + 8.0 * (-((p - 0.6) / 0.05).powi(2)).exp()
+            })
+            .collect();
         let vm = CompareBasis::Method(Basis::von_mises_auto(16, 1.0));
         let g = CompareBasis::Gaussian { n: 16 };
         let rv = reproduction(&vm, std::slice::from_ref(&y), 1e-6);
         let rg = reproduction(&g, std::slice::from_ref(&y), 1e-6);
         assert!(rv.gap_pct < 1e-6, "von Mises gap {}", rv.gap_pct);
-        assert!(rg.gap_pct > 0.1, "non-periodic basis should show a gap, got {}", rg.gap_pct);
+        assert!(
+            rg.gap_pct > 0.1,
+            "non-periodic basis should show a gap, got {}",
+            rg.gap_pct
+        );
         assert!(rv.mape_pct < 2.0, "von Mises MAPE {}", rv.mape_pct);
         let f = CompareBasis::Method(Basis::Fourier { n_harmonics: 7 });
         assert!(reproduction(&f, std::slice::from_ref(&y), 1e-6).gap_pct < 1e-6);
@@ -340,14 +460,26 @@ mod tests {
     #[test]
     fn pca_of_a_circle_plus_noise_puts_two_components_first() {
         let n = 2000;
-        let mk = |name: &str, f: &dyn Fn(f64) -> f64| Channel { name: name.into(), values: (0..n).map(|k| f(k as f64)).collect() };
+        let mk = |name: &str, f: &dyn Fn(f64) -> f64| Channel {
+            name: name.into(),
+            values: (0..n).map(|k| f(k as f64)).collect(),
+        };
         // heel force: a pulse once per 100 samples so the segmentation finds steps.
-        let heel = mk("heel_counts", &|k| if (k as usize) % 100 < 20 { 1000.0 } else { 0.0 });
+        let heel = mk("heel_counts", &|k| {
+            if (k as usize) % 100 < 20 {
+                1000.0
+            } else {
+                0.0
+            }
+        });
         let t = Trial {
             name: "synthetic".into(),
             sample_rate_hz: 100.0,
             imu_raw: vec![],
-            observed: vec![mk("a", &|k| (TAU * k / 100.0).cos()), mk("b", &|k| (TAU * k / 100.0).sin())],
+            observed: vec![
+                mk("a", &|k| (TAU * k / 100.0).cos()),
+                mk("b", &|k| (TAU * k / 100.0).sin()),
+            ],
             controlled: vec![heel, mk("tiny", &|k| 1e-3 * ((k * 7.3).sin()))],
             heel_index: Some(0),
         };

@@ -9,7 +9,10 @@ pub enum EvalError {
     #[error("{0}")]
     Input(String),
     #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("plot {}: {message}", path.display())]
     Plot { path: PathBuf, message: String },
 }

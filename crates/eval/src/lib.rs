@@ -60,7 +60,9 @@ pub fn standing_behaviour(traces: &[Trace]) -> Vec<StandingBehaviour> {
         .map(|m| {
             let (mut bp, mut bs, mut bn, mut ap, mut as_) = (0.0, 0.0, 0usize, 0.0, 0.0);
             for tr in traces.iter().filter(|t| t.method == m) {
-                let (Some(&a), Some(&b)) = (tr.heel_strikes.first(), tr.heel_strikes.last()) else { continue };
+                let (Some(&a), Some(&b)) = (tr.heel_strikes.first(), tr.heel_strikes.last()) else {
+                    continue;
+                };
                 let (r, s, nan) = phase_rate(&tr.phase[..a], tr.sample_rate_hz);
                 if s > 0.0 {
                     bp += r * s;
@@ -81,7 +83,11 @@ pub fn standing_behaviour(traces: &[Trace]) -> Vec<StandingBehaviour> {
                 after_secs: as_,
                 before_phase_rate_hz: if bs > 0.0 { bp / bs } else { f64::NAN },
                 after_phase_rate_hz: if as_ > 0.0 { ap / as_ } else { f64::NAN },
-                before_no_phase_frac: if bs > 0.0 { bn as f64 / (bs * fs) } else { f64::NAN },
+                before_no_phase_frac: if bs > 0.0 {
+                    bn as f64 / (bs * fs)
+                } else {
+                    f64::NAN
+                },
             }
         })
         .collect()
@@ -100,10 +106,19 @@ impl EvalOutput {
     /// The `--json` object: the engine's `methods`, `phase` and context fields, plus
     /// `"analyses"` and `"standing_behaviour"`.
     pub fn to_json(&self) -> Result<serde_json::Value, EvalError> {
-        let mut v = serde_json::to_value(&self.result).map_err(|e| EvalError::Input(format!("serialising the result: {e}")))?;
+        let mut v = serde_json::to_value(&self.result)
+            .map_err(|e| EvalError::Input(format!("serialising the result: {e}")))?;
         if let Some(obj) = v.as_object_mut() {
-            obj.insert("analyses".into(), serde_json::to_value(&self.analyses).map_err(|e| EvalError::Input(e.to_string()))?);
-            obj.insert("standing_behaviour".into(), serde_json::to_value(&self.standing).map_err(|e| EvalError::Input(e.to_string()))?);
+            obj.insert(
+                "analyses".into(),
+                serde_json::to_value(&self.analyses)
+                    .map_err(|e| EvalError::Input(e.to_string()))?,
+            );
+            obj.insert(
+                "standing_behaviour".into(),
+                serde_json::to_value(&self.standing)
+                    .map_err(|e| EvalError::Input(e.to_string()))?,
+            );
         }
         Ok(v)
     }
@@ -119,7 +134,13 @@ fn model_n_bases(result: &EvalResult) -> usize {
 }
 
 /// Train on `train`, evaluate `methods` on `test`, run the analyses on `train`.
-pub fn run(train: &[Trial], test: &[Trial], methods: &[PhaseMethod], horizon_ms: f64, cfg: &TrainConfig) -> Result<EvalOutput, EvalError> {
+pub fn run(
+    train: &[Trial],
+    test: &[Trial],
+    methods: &[PhaseMethod],
+    horizon_ms: f64,
+    cfg: &TrainConfig,
+) -> Result<EvalOutput, EvalError> {
     if train.is_empty() {
         return Err(EvalError::Input("no training trials".into()));
     }
@@ -129,5 +150,9 @@ pub fn run(train: &[Trial], test: &[Trial], methods: &[PhaseMethod], horizon_ms:
     let result = gaitcast_method::evaluate(train, test, methods, horizon_ms, cfg)?;
     let analyses = analyses::run_analyses(train, cfg, model_n_bases(&result))?;
     let standing = standing_behaviour(&result.traces);
-    Ok(EvalOutput { result, analyses, standing })
+    Ok(EvalOutput {
+        result,
+        analyses,
+        standing,
+    })
 }

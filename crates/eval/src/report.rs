@@ -39,7 +39,12 @@ fn ids_line(ids: &[String]) -> String {
     if ids.len() <= 12 {
         ids.join(", ")
     } else {
-        format!("{}, ... {} (of {})", ids[..6].join(", "), ids[ids.len() - 3..].join(", "), ids.len())
+        format!(
+            "{}, ... {} (of {})",
+            ids[..6].join(", "),
+            ids[ids.len() - 3..].join(", "),
+            ids.len()
+        )
     }
 }
 
@@ -62,20 +67,47 @@ fn channel_row(out: &mut String, method: &str, ch: &str, now: &ChannelScore, ahe
 pub fn markdown(out: &EvalOutput, ctx: &ReportContext, figures: &[(String, String)]) -> String {
     let r = &out.result;
     let mut s = String::new();
-    let title = if ctx.title.is_empty() { "gaitcast evaluation report" } else { ctx.title.as_str() };
+    let title = if ctx.title.is_empty() {
+        "gaitcast evaluation report"
+    } else {
+        ctx.title.as_str()
+    };
     let _ = writeln!(s, "# {title}\n");
     if !ctx.command.is_empty() {
         let _ = writeln!(s, "Command:\n\n```\n{}\n```\n", ctx.command);
     }
-    let _ = writeln!(s, "- training recordings ({}): {}", ctx.train_ids.len(), ids_line(&ctx.train_ids));
-    let _ = writeln!(s, "- test recordings ({}): {}", ctx.test_ids.len(), ids_line(&ctx.test_ids));
-    let _ = writeln!(s, "- trials (legs): {} train, {} test; training steps: {}", r.train_trials, r.test_trials, r.train_steps);
-    let _ = writeln!(s, "- controlled channels: {}; model id `{}`", r.controlled_names.join(", "), r.model_id);
+    let _ = writeln!(
+        s,
+        "- training recordings ({}): {}",
+        ctx.train_ids.len(),
+        ids_line(&ctx.train_ids)
+    );
+    let _ = writeln!(
+        s,
+        "- test recordings ({}): {}",
+        ctx.test_ids.len(),
+        ids_line(&ctx.test_ids)
+    );
+    let _ = writeln!(
+        s,
+        "- trials (legs): {} train, {} test; training steps: {}",
+        r.train_trials, r.test_trials, r.train_steps
+    );
+    let _ = writeln!(
+        s,
+        "- controlled channels: {}; model id `{}`",
+        r.controlled_names.join(", "),
+        r.model_id
+    );
     let _ = writeln!(s, "- forecast horizon: {} ms", f(r.horizon_ms, 0));
     let _ = writeln!(
         s,
         "- per-trial standing calibration: **{}**{}\n",
-        if r.standing_calibration { "used" } else { "not used" },
+        if r.standing_calibration {
+            "used"
+        } else {
+            "not used"
+        },
         if r.standing_calibration {
             " (each trial's forces divided by their median over the standing period before the first movement; nothing after the first step sets the scale)"
         } else {
@@ -119,13 +151,19 @@ single thread, as measured during this run.\n"
     }
     let _ = writeln!(s, "\n## Per channel\n");
     let _ = writeln!(s, "| method | channel | RMSE now | NRMSE now | MAPE stance % | R2 | coverage | RMSE ahead | NRMSE ahead | coverage ahead |");
-    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    let _ = writeln!(
+        s,
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    );
     for (m, mr) in &r.methods {
         for (ch, cr) in &mr.channels {
             channel_row(&mut s, m, ch, &cr.now, &cr.ahead);
         }
     }
-    let _ = writeln!(s, "\n## Standing (before the first and after the last heel strike)\n");
+    let _ = writeln!(
+        s,
+        "\n## Standing (before the first and after the last heel strike)\n"
+    );
     let _ = writeln!(
         s,
         "NRMSE here uses the walking range of the channel. The phase rate says what the predictor does while the subject \
@@ -213,7 +251,10 @@ for both legs: 82.0 %).\n",
                 cum += e;
                 let _ = writeln!(s, "| {} | {} | {} |", i + 1, pct(*e), pct(cum));
             }
-            let _ = writeln!(s, "\nShare of the first four components' variance carried by each channel:\n");
+            let _ = writeln!(
+                s,
+                "\nShare of the first four components' variance carried by each channel:\n"
+            );
             let _ = writeln!(s, "| channel | share |");
             let _ = writeln!(s, "| --- | --- |");
             for (c, sh) in p.channels.iter().zip(&p.channel_share_first_four) {
@@ -237,11 +278,26 @@ for both legs: 82.0 %).\n",
 /// Write `report.md` and the PNGs into `dir` (created if needed). The figures use the `cip`
 /// traces (or the first method's) of the first test trial that has at least three heel
 /// strikes. Returns the files written.
-pub fn write_report(out: &EvalOutput, dir: &Path, ctx: &ReportContext) -> Result<Vec<PathBuf>, EvalError> {
-    std::fs::create_dir_all(dir).map_err(|source| EvalError::Io { path: dir.to_path_buf(), source })?;
+pub fn write_report(
+    out: &EvalOutput,
+    dir: &Path,
+    ctx: &ReportContext,
+) -> Result<Vec<PathBuf>, EvalError> {
+    std::fs::create_dir_all(dir).map_err(|source| EvalError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     let r = &out.result;
-    let method = if r.methods.contains_key("cip") { "cip".to_string() } else { r.methods.keys().next().cloned().unwrap_or_default() };
-    let trace = r.traces.iter().filter(|t| t.method == method).find(|t| t.heel_strikes.len() >= 3);
+    let method = if r.methods.contains_key("cip") {
+        "cip".to_string()
+    } else {
+        r.methods.keys().next().cloned().unwrap_or_default()
+    };
+    let trace = r
+        .traces
+        .iter()
+        .filter(|t| t.method == method)
+        .find(|t| t.heel_strikes.len() >= 3);
     let mut figures = Vec::new();
     let mut written = Vec::new();
     if let Some(tr) = trace {
@@ -262,7 +318,10 @@ pub fn write_report(out: &EvalOutput, dir: &Path, ctx: &ReportContext) -> Result
     }
     let md = markdown(out, ctx, &figures);
     let p = dir.join("report.md");
-    std::fs::write(&p, md).map_err(|source| EvalError::Io { path: p.clone(), source })?;
+    std::fs::write(&p, md).map_err(|source| EvalError::Io {
+        path: p.clone(),
+        source,
+    })?;
     written.push(p);
     Ok(written)
 }

@@ -13,22 +13,43 @@ fn walking_trial(name: &str, secs: f64, stand_secs: f64, f_hz: f64, seed: u64) -
     let (mut ang, mut vel, mut heel, mut toe) = (vec![], vec![], vec![], vec![]);
     let mut rng = seed;
     let mut noise = || {
-        rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((rng >> 33) as f64 / (1u64 << 31) as f64) - 0.5
     };
     for k in 0..n {
         let t = k as f64 / fs;
         let walking = t >= stand_secs && t < secs - stand_secs;
-        let ph = if walking { ((t - stand_secs) * f_hz).fract() } else { 0.0 };
+        let ph = if walking {
+            ((t - stand_secs) * f_hz).fract()
+        } else {
+            0.0
+        };
         let (a, v) = if walking {
-            (25.0 * (TAU * ph).sin(), 25.0 * TAU * f_hz * (TAU * ph).cos())
+            (
+                25.0 * (TAU * ph).sin(),
+                25.0 * TAU * f_hz * (TAU * ph).cos(),
+            )
         } else {
             (0.0, 0.0)
         };
         ang.push(a + 0.3 * noise());
         vel.push(v + 2.0 * noise());
-        let h = if !walking { 1500.0 } else if ph < 0.3 { 3000.0 * (std::f64::consts::PI * ph / 0.3).sin() } else { 0.0 };
-        let to = if !walking { 1500.0 } else if (0.35..0.6).contains(&ph) { 2500.0 * (std::f64::consts::PI * (ph - 0.35) / 0.25).sin() } else { 0.0 };
+        let h = if !walking {
+            1500.0
+        } else if ph < 0.3 {
+            3000.0 * (std::f64::consts::PI * ph / 0.3).sin()
+        } else {
+            0.0
+        };
+        let to = if !walking {
+            1500.0
+        } else if (0.35..0.6).contains(&ph) {
+            2500.0 * (std::f64::consts::PI * (ph - 0.35) / 0.25).sin()
+        } else {
+            0.0
+        };
         heel.push(h + 20.0 * noise());
         toe.push(to + 20.0 * noise());
     }
@@ -36,39 +57,75 @@ fn walking_trial(name: &str, secs: f64, stand_secs: f64, f_hz: f64, seed: u64) -
         name: name.into(),
         sample_rate_hz: fs,
         imu_raw: vec![],
-        observed: vec![Channel { name: "shank_angle_deg".into(), values: ang }, Channel { name: "shank_sag_gyro_dps".into(), values: vel }],
-        controlled: vec![Channel { name: "heel_counts".into(), values: heel }, Channel { name: "toe_counts".into(), values: toe }],
+        observed: vec![
+            Channel {
+                name: "shank_angle_deg".into(),
+                values: ang,
+            },
+            Channel {
+                name: "shank_sag_gyro_dps".into(),
+                values: vel,
+            },
+        ],
+        controlled: vec![
+            Channel {
+                name: "heel_counts".into(),
+                values: heel,
+            },
+            Channel {
+                name: "toe_counts".into(),
+                values: toe,
+            },
+        ],
         heel_index: Some(0),
     }
 }
 
 #[test]
 fn eval_report_and_json_on_synthetic_walking() {
-    let train: Vec<Trial> = (0..3).map(|i| walking_trial(&format!("train{i}"), 24.0, 2.0, 0.9 + 0.02 * i as f64, i)).collect();
+    let train: Vec<Trial> = (0..3)
+        .map(|i| walking_trial(&format!("train{i}"), 24.0, 2.0, 0.9 + 0.02 * i as f64, i))
+        .collect();
     let test = vec![walking_trial("test0", 20.0, 2.0, 0.92, 99)];
     let methods = [PhaseMethod::Cip, PhaseMethod::Mean];
-    let out = gaitcast_eval::run(&train, &test, &methods, 100.0, &TrainConfig::default()).expect("eval runs");
+    let out = gaitcast_eval::run(&train, &test, &methods, 100.0, &TrainConfig::default())
+        .expect("eval runs");
 
     // JSON: one object with the shape plus analyses.
     let v = out.to_json().expect("json");
     for m in ["cip", "mean"] {
         let mr = &v["methods"][m];
-        for key in ["nrmse_now", "nrmse_ahead", "coverage_2sigma", "us_per_sample"] {
+        for key in [
+            "nrmse_now",
+            "nrmse_ahead",
+            "coverage_2sigma",
+            "us_per_sample",
+        ] {
             assert!(mr[key].is_number(), "{m}.{key} missing: {mr}");
         }
         assert!(mr["channels"]["heel_counts"].is_object());
     }
     assert!(v["phase"]["heel_strike_sd_pct"].is_number());
-    let rows = v["analyses"]["basis_comparison"].as_array().expect("basis rows");
+    let rows = v["analyses"]["basis_comparison"]
+        .as_array()
+        .expect("basis rows");
     assert_eq!(rows.len(), 4 * 3, "4 DOFs x 3 bases");
     for r in rows {
         let gap = r["mean_trajectory"]["gap_pct"].as_f64().expect("gap");
-        if r["basis"].as_str().is_some_and(|b| !b.starts_with("Gaussian")) {
+        if r["basis"]
+            .as_str()
+            .is_some_and(|b| !b.starts_with("Gaussian"))
+        {
             assert!(gap < 1e-6, "periodic basis has a gap: {r}");
         }
     }
     let pca = &v["analyses"]["pca"];
-    let ex: Vec<f64> = pca["explained"].as_array().expect("explained").iter().filter_map(|x| x.as_f64()).collect();
+    let ex: Vec<f64> = pca["explained"]
+        .as_array()
+        .expect("explained")
+        .iter()
+        .filter_map(|x| x.as_f64())
+        .collect();
     assert_eq!(ex.len(), 4);
     assert!((ex.iter().sum::<f64>() - 1.0).abs() < 1e-9);
     // The synthetic limit cycle is a circle: angle and velocity alone span two components,
@@ -76,21 +133,61 @@ fn eval_report_and_json_on_synthetic_walking() {
     assert!(ex[0] + ex[1] > 0.7, "{ex:?}");
 
     // Standing: the test trial stands 2 s before and after walking.
-    let sb = out.standing.iter().find(|s| s.method == "cip").expect("cip standing");
+    let sb = out
+        .standing
+        .iter()
+        .find(|s| s.method == "cip")
+        .expect("cip standing");
     assert!(sb.before_secs > 1.0 && sb.after_secs > 1.0, "{sb:?}");
 
     let dir = tempfile::tempdir().expect("tmp");
-    let ctx = gaitcast_eval::ReportContext { command: "gaitcast eval ...".into(), train_ids: vec!["a".into()], test_ids: vec!["b".into()], title: String::new() };
+    let ctx = gaitcast_eval::ReportContext {
+        command: "gaitcast eval ...".into(),
+        train_ids: vec!["a".into()],
+        test_ids: vec!["b".into()],
+        title: String::new(),
+    };
     let files = gaitcast_eval::write_report(&out, dir.path(), &ctx).expect("report");
-    let names: Vec<String> = files.iter().filter_map(|f| f.file_name().map(|n| n.to_string_lossy().to_string())).collect();
-    assert_eq!(names, ["step.png", "limit_cycle.png", "phase_surface.png", "report.md"]);
+    let names: Vec<String> = files
+        .iter()
+        .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().to_string()))
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "step.png",
+            "limit_cycle.png",
+            "phase_surface.png",
+            "report.md"
+        ]
+    );
     for f in &files[..3] {
         let bytes = std::fs::read(f).expect("png");
-        assert!(bytes.len() > 2000, "{} is only {} bytes", f.display(), bytes.len());
-        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{} is not a PNG", f.display());
+        assert!(
+            bytes.len() > 2000,
+            "{} is only {} bytes",
+            f.display(),
+            bytes.len()
+        );
+        assert_eq!(
+            &bytes[..8],
+            b"\x89PNG\r\n\x1a\n",
+            "{} is not a PNG",
+            f.display()
+        );
     }
     let md = std::fs::read_to_string(dir.path().join("report.md")).expect("md");
-    for needle in ["| cip |", "| mean |", "Phase coherence", "Table 5.2", "PCA", "stance", "standing calibration: **not used**", "![", "step.png"] {
+    for needle in [
+        "| cip |",
+        "| mean |",
+        "Phase coherence",
+        "Table 5.2",
+        "PCA",
+        "stance",
+        "standing calibration: **not used**",
+        "![",
+        "step.png",
+    ] {
         assert!(md.contains(needle), "report.md lacks {needle:?}");
     }
 }

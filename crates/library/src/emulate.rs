@@ -21,27 +21,56 @@ pub const SAMPLE_RATE_HZ: f64 = 100.0;
 
 /// One leg of assembled frames as a trial; missing samples are NaN.
 pub fn trial_from_frames(name: &str, frames: &[AssembledFrame], leg: Leg) -> Trial {
-    let angle = frames.iter().map(|f| f.imu(leg).map(sagittal_angle_deg).unwrap_or(f64::NAN)).collect();
-    let gyro = frames.iter().map(|f| f.imu(leg).map(sagittal_gyro_dps).unwrap_or(f64::NAN)).collect();
+    let angle = frames
+        .iter()
+        .map(|f| f.imu(leg).map(sagittal_angle_deg).unwrap_or(f64::NAN))
+        .collect();
+    let gyro = frames
+        .iter()
+        .map(|f| f.imu(leg).map(sagittal_gyro_dps).unwrap_or(f64::NAN))
+        .collect();
     let controlled = SHOE_SENSORS
         .iter()
         .enumerate()
-        .map(|(k, s)| Channel { name: format!("{s}_counts"), values: frames.iter().map(|f| f.shoe(leg).map(|x| x.counts[k]).unwrap_or(f64::NAN)).collect() })
+        .map(|(k, s)| Channel {
+            name: format!("{s}_counts"),
+            values: frames
+                .iter()
+                .map(|f| f.shoe(leg).map(|x| x.counts[k]).unwrap_or(f64::NAN))
+                .collect(),
+        })
         .collect();
     Trial {
         name: name.to_string(),
         sample_rate_hz: SAMPLE_RATE_HZ,
         imu_raw: Vec::new(),
-        observed: vec![Channel { name: "shank_angle_deg".into(), values: angle }, Channel { name: "shank_sag_gyro_dps".into(), values: gyro }],
+        observed: vec![
+            Channel {
+                name: "shank_angle_deg".into(),
+                values: angle,
+            },
+            Channel {
+                name: "shank_sag_gyro_dps".into(),
+                values: gyro,
+            },
+        ],
         controlled,
         heel_index: Some(0),
     }
 }
 
 /// `minutes` of emulated walking in `condition` (left leg), deterministic for `seed`.
-pub fn emulated_trial(name: &str, condition: GaitCondition, minutes: f64, seed: u64) -> Result<Trial, LibraryError> {
-    condition.validate().map_err(|e| LibraryError::Emulator(e.to_string()))?;
-    let frames: Vec<AssembledFrame> = gaitcast_devices::generate_frames(condition, minutes, seed).collect();
+pub fn emulated_trial(
+    name: &str,
+    condition: GaitCondition,
+    minutes: f64,
+    seed: u64,
+) -> Result<Trial, LibraryError> {
+    condition
+        .validate()
+        .map_err(|e| LibraryError::Emulator(e.to_string()))?;
+    let frames: Vec<AssembledFrame> =
+        gaitcast_devices::generate_frames(condition, minutes, seed).collect();
     Ok(trial_from_frames(name, &frames, Leg::Left))
 }
 
@@ -60,11 +89,16 @@ pub struct Segment {
 /// emulator run (seed `seed + i`) and ends at the first left-leg stride boundary after
 /// `seconds`, so every change falls at a left foot contact (the emulator's stride phase 0).
 /// Returns the left leg's trial and the stretches.
-pub fn condition_change_trial(name: &str, plan: &[(GaitCondition, f64)], seed: u64) -> Result<(Trial, Vec<Segment>), LibraryError> {
+pub fn condition_change_trial(
+    name: &str,
+    plan: &[(GaitCondition, f64)],
+    seed: u64,
+) -> Result<(Trial, Vec<Segment>), LibraryError> {
     let mut frames: Vec<AssembledFrame> = Vec::new();
     let mut segments = Vec::new();
     for (i, &(cond, secs)) in plan.iter().enumerate() {
-        cond.validate().map_err(|e| LibraryError::Emulator(e.to_string()))?;
+        cond.validate()
+            .map_err(|e| LibraryError::Emulator(e.to_string()))?;
         let mut gen = FrameGenerator::new(cond, seed.wrapping_add(i as u64));
         let start = frames.len();
         let min_samples = (secs * SAMPLE_RATE_HZ).round() as usize;
@@ -83,14 +117,21 @@ pub fn condition_change_trial(name: &str, plan: &[(GaitCondition, f64)], seed: u
             frames.push(f);
             k += 1;
         }
-        segments.push(Segment { condition: cond.name().to_string(), start, end: frames.len() });
+        segments.push(Segment {
+            condition: cond.name().to_string(),
+            start,
+            end: frames.len(),
+        });
     }
     Ok((trial_from_frames(name, &frames, Leg::Left), segments))
 }
 
 /// Samples `a..b` of a trial (every channel), named `name`.
 pub fn slice_trial(trial: &Trial, a: usize, b: usize, name: &str) -> Trial {
-    let cut = |c: &Channel| Channel { name: c.name.clone(), values: c.values[a.min(c.values.len())..b.min(c.values.len())].to_vec() };
+    let cut = |c: &Channel| Channel {
+        name: c.name.clone(),
+        values: c.values[a.min(c.values.len())..b.min(c.values.len())].to_vec(),
+    };
     Trial {
         name: name.to_string(),
         sample_rate_hz: trial.sample_rate_hz,
@@ -104,13 +145,25 @@ pub fn slice_trial(trial: &Trial, a: usize, b: usize, name: &str) -> Trial {
 /// The thesis' split (5.5-5.7): the first `train_fraction` of the trial's steps train, the
 /// rest test; the cut is at a heel strike of the heel force channel. Returns (train, test,
 /// cut sample). Errors if the trial has fewer than 4 steps.
-pub fn split_at_heel_strike(trial: &Trial, train_fraction: f64, seg: &ForceSegmentation) -> Result<(Trial, Trial, usize), LibraryError> {
+pub fn split_at_heel_strike(
+    trial: &Trial,
+    train_fraction: f64,
+    seg: &ForceSegmentation,
+) -> Result<(Trial, Trial, usize), LibraryError> {
     let hs = trial_heel_strikes(trial, seg)?;
     if hs.len() < 5 {
-        return Err(LibraryError::BadInput(format!("trial `{}` has {} heel strikes, need at least 5 to split into train and test steps", trial.name, hs.len())));
+        return Err(LibraryError::BadInput(format!(
+            "trial `{}` has {} heel strikes, need at least 5 to split into train and test steps",
+            trial.name,
+            hs.len()
+        )));
     }
     let n_steps = hs.len() - 1;
     let k = ((train_fraction * n_steps as f64).round() as usize).clamp(2, n_steps - 1);
     let cut = hs[k];
-    Ok((slice_trial(trial, 0, cut, &format!("{}:train", trial.name)), slice_trial(trial, cut, trial.len(), &format!("{}:test", trial.name)), cut))
+    Ok((
+        slice_trial(trial, 0, cut, &format!("{}:train", trial.name)),
+        slice_trial(trial, cut, trial.len(), &format!("{}:test", trial.name)),
+        cut,
+    ))
 }

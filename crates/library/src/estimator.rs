@@ -47,21 +47,48 @@ pub struct LibraryEstimator {
 
 /// Mean stride (s) over the experts' training rates.
 fn mean_stride_secs(lib: &ModelLibrary) -> f64 {
-    let strides: Vec<f64> = lib.experts.iter().map(|e| e.model.rate_mean_hz).filter(|r| *r > 0.0 && r.is_finite()).map(|r| 1.0 / r).collect();
-    if strides.is_empty() { 1.1 } else { strides.iter().sum::<f64>() / strides.len() as f64 }
+    let strides: Vec<f64> = lib
+        .experts
+        .iter()
+        .map(|e| e.model.rate_mean_hz)
+        .filter(|r| *r > 0.0 && r.is_finite())
+        .map(|r| 1.0 / r)
+        .collect();
+    if strides.is_empty() {
+        1.1
+    } else {
+        strides.iter().sum::<f64>() / strides.len() as f64
+    }
 }
 
 impl LibraryEstimator {
     /// Builds an estimator of every expert with `method` and `horizon_ms`.
-    pub fn new(lib: &ModelLibrary, method: PhaseMethod, horizon_ms: f64) -> Result<LibraryEstimator, LibraryError> {
-        let first = lib.experts.first().ok_or_else(|| LibraryError::Inconsistent("no experts".into()))?;
+    pub fn new(
+        lib: &ModelLibrary,
+        method: PhaseMethod,
+        horizon_ms: f64,
+    ) -> Result<LibraryEstimator, LibraryError> {
+        let first = lib
+            .experts
+            .first()
+            .ok_or_else(|| LibraryError::Inconsistent("no experts".into()))?;
         let rate_hz = first.model.sample_rate_hz;
         let stride_samples = mean_stride_secs(lib) * rate_hz;
-        let window_samples = (lib.selector.window_strides * stride_samples).round().max(1.0) as usize;
-        let hold_samples = (lib.selector.hold_strides * stride_samples).round().max(1.0) as usize;
+        let window_samples = (lib.selector.window_strides * stride_samples)
+            .round()
+            .max(1.0) as usize;
+        let hold_samples = (lib.selector.hold_strides * stride_samples)
+            .round()
+            .max(1.0) as usize;
         let mut experts = Vec::with_capacity(lib.experts.len());
         for e in &lib.experts {
-            let est = e.model.estimator(method, horizon_ms).map_err(|source| LibraryError::Expert { condition: e.condition.clone(), source })?;
+            let est =
+                e.model
+                    .estimator(method, horizon_ms)
+                    .map_err(|source| LibraryError::Expert {
+                        condition: e.condition.clone(),
+                        source,
+                    })?;
             experts.push(ExpertRun {
                 condition: e.condition.clone(),
                 scratch: PredictiveScratch::new(&e.model),
@@ -80,14 +107,19 @@ impl LibraryEstimator {
             scores: vec![f64::NAN; n],
             weights: vec![1.0 / n as f64; n],
             window_samples,
-            rearm_samples: (lib.selector.rearm_strides * stride_samples).round().max(1.0) as usize,
+            rearm_samples: (lib.selector.rearm_strides * stride_samples)
+                .round()
+                .max(1.0) as usize,
             rearms: 0,
         })
     }
 
     /// The recognised condition (the active expert's label).
     pub fn active_condition(&self) -> &str {
-        self.experts.get(self.hysteresis.active).map(|e| e.condition.as_str()).unwrap_or("")
+        self.experts
+            .get(self.hysteresis.active)
+            .map(|e| e.condition.as_str())
+            .unwrap_or("")
     }
 
     /// Index of the active expert (library order).
@@ -97,12 +129,20 @@ impl LibraryEstimator {
 
     /// Each expert's softmax weight, in library order.
     pub fn weights(&self) -> Vec<(String, f64)> {
-        self.experts.iter().zip(&self.weights).map(|(e, w)| (e.condition.clone(), *w)).collect()
+        self.experts
+            .iter()
+            .zip(&self.weights)
+            .map(|(e, w)| (e.condition.clone(), *w))
+            .collect()
     }
 
     /// Each expert's current tempered window score (nats), in library order.
     pub fn scores(&self) -> Vec<(String, f64)> {
-        self.experts.iter().zip(&self.scores).map(|(e, s)| (e.condition.clone(), *s)).collect()
+        self.experts
+            .iter()
+            .zip(&self.scores)
+            .map(|(e, s)| (e.condition.clone(), *s))
+            .collect()
     }
 
     /// The last estimate of expert `i` (library order): what an oracle that knows the
@@ -124,7 +164,14 @@ impl LibraryEstimator {
         let tempering = self.cfg.independent_samples_per_stride * self.cfg.window_strides;
         let mut full = true;
         for (k, e) in self.experts.iter_mut().enumerate() {
-            let ll = log_predictive(&e.model, e.last.phase, observed, self.cfg.outlier_sd, &mut e.scratch).unwrap_or(f64::NAN);
+            let ll = log_predictive(
+                &e.model,
+                e.last.phase,
+                observed,
+                self.cfg.outlier_sd,
+                &mut e.scratch,
+            )
+            .unwrap_or(f64::NAN);
             e.window.push(ll);
             full &= e.window.is_full();
             self.scores[k] = tempering * e.window.mean();
@@ -169,7 +216,9 @@ impl LibraryEstimator {
                 .map(|c| {
                     let (mut m1, mut m2, mut wsum) = (0.0, 0.0, 0.0);
                     for (e, &w) in self.experts.iter().zip(&self.weights) {
-                        let Some(g) = pick(&e.last).get(c) else { continue };
+                        let Some(g) = pick(&e.last).get(c) else {
+                            continue;
+                        };
                         if w > 0.0 && g.mean.is_finite() && g.sd.is_finite() {
                             m1 += w * g.mean;
                             m2 += w * (g.sd * g.sd + g.mean * g.mean);
@@ -180,7 +229,10 @@ impl LibraryEstimator {
                         return pick(active)[c];
                     }
                     let mean = m1 / wsum;
-                    Gaussian { mean, sd: (m2 / wsum - mean * mean).max(0.0).sqrt() }
+                    Gaussian {
+                        mean,
+                        sd: (m2 / wsum - mean * mean).max(0.0).sqrt(),
+                    }
                 })
                 .collect()
         };

@@ -17,7 +17,10 @@ use std::collections::BTreeMap;
 use gaitcast_devices::GaitCondition;
 use gaitcast_method::metrics::{range_p1_p99, score};
 use gaitcast_method::model::trial_heel_strikes;
-use gaitcast_method::{evaluate, train, EvalResult, Estimator, Gaussian, Model, PhaseMethod, StepEstimate, TrainConfig, Trial};
+use gaitcast_method::{
+    evaluate, train, Estimator, EvalResult, Gaussian, Model, PhaseMethod, StepEstimate,
+    TrainConfig, Trial,
+};
 
 use crate::emulate::{condition_change_trial, emulated_trial, split_at_heel_strike, Segment};
 use crate::library::{LabelledTrial, ModelLibrary};
@@ -84,7 +87,10 @@ impl ExperimentConfig {
 /// The training configuration of `--quick` runs and tests: the default with 8 von Mises
 /// bases per DOF instead of the default's, so a debug build stays fast.
 pub fn quick_train_config() -> TrainConfig {
-    TrainConfig { basis: gaitcast_method::basis::Basis::von_mises_auto(8, 1.0), ..TrainConfig::default() }
+    TrainConfig {
+        basis: gaitcast_method::basis::Basis::von_mises_auto(8, 1.0),
+        ..TrainConfig::default()
+    }
 }
 
 /// One of the thesis' condition experiments.
@@ -178,14 +184,20 @@ pub struct ExperimentsReport {
 }
 
 fn n_steps(trial: &Trial, cfg: &TrainConfig) -> Result<usize, LibraryError> {
-    Ok(trial_heel_strikes(trial, &cfg.segmentation)?.len().saturating_sub(1))
+    Ok(trial_heel_strikes(trial, &cfg.segmentation)?
+        .len()
+        .saturating_sub(1))
 }
 
 /// The three conditions of thesis 5.5-5.7.
 pub fn thesis_conditions() -> Vec<(&'static str, &'static str, GaitCondition)> {
     vec![
         ("5.5", "level, 3.0 mph", GaitCondition::level(3.0)),
-        ("5.6", "incline, 3.0 mph at 6 % grade", GaitCondition::incline(3.0, 6.0)),
+        (
+            "5.6",
+            "incline, 3.0 mph at 6 % grade",
+            GaitCondition::incline(3.0, 6.0),
+        ),
         ("5.7", "stair ascent", GaitCondition::stairs()),
     ]
 }
@@ -194,10 +206,24 @@ pub fn thesis_conditions() -> Vec<(&'static str, &'static str, GaitCondition)> {
 pub fn condition_experiments(cfg: &ExperimentConfig) -> Result<Vec<ConditionResult>, LibraryError> {
     let mut out = Vec::new();
     for (i, (section, label, cond)) in thesis_conditions().into_iter().enumerate() {
-        let trial = emulated_trial(&format!("emu-{}", cond.name()), cond, cfg.minutes, cfg.seed.wrapping_add(i as u64))?;
+        let trial = emulated_trial(
+            &format!("emu-{}", cond.name()),
+            cond,
+            cfg.minutes,
+            cfg.seed.wrapping_add(i as u64),
+        )?;
         let (tr, te, _) = split_at_heel_strike(&trial, 0.7, &cfg.train.segmentation)?;
-        let result = evaluate(std::slice::from_ref(&tr), std::slice::from_ref(&te), &cfg.methods, cfg.horizon_ms, &cfg.train)
-            .map_err(|source| LibraryError::Expert { condition: cond.name().into(), source })?;
+        let result = evaluate(
+            std::slice::from_ref(&tr),
+            std::slice::from_ref(&te),
+            &cfg.methods,
+            cfg.horizon_ms,
+            &cfg.train,
+        )
+        .map_err(|source| LibraryError::Expert {
+            condition: cond.name().into(),
+            source,
+        })?;
         out.push(ConditionResult {
             section: section.into(),
             label: label.into(),
@@ -220,12 +246,21 @@ struct Run {
 
 impl Run {
     fn new(nc: usize, n: usize) -> Self {
-        Run { now: vec![Vec::with_capacity(n); nc], ahead: vec![Vec::with_capacity(n); nc] }
+        Run {
+            now: vec![Vec::with_capacity(n); nc],
+            ahead: vec![Vec::with_capacity(n); nc],
+        }
     }
     fn push(&mut self, e: &StepEstimate) {
         for (c, (now, ahead)) in self.now.iter_mut().zip(self.ahead.iter_mut()).enumerate() {
-            now.push(e.now.get(c).copied().unwrap_or(Gaussian { mean: f64::NAN, sd: f64::NAN }));
-            ahead.push(e.ahead.get(c).copied().unwrap_or(Gaussian { mean: f64::NAN, sd: f64::NAN }));
+            now.push(e.now.get(c).copied().unwrap_or(Gaussian {
+                mean: f64::NAN,
+                sd: f64::NAN,
+            }));
+            ahead.push(e.ahead.get(c).copied().unwrap_or(Gaussian {
+                mean: f64::NAN,
+                sd: f64::NAN,
+            }));
         }
     }
 }
@@ -233,7 +268,13 @@ impl Run {
 /// NRMSE (mean over channels) and coverage of `run` on the sample ranges `ranges`, each
 /// channel normalised by `norm[c]`; forecasts made at `k` are scored at `k + h` when that is
 /// inside the same range.
-fn score_ranges(trial: &Trial, run: &Run, ranges: &[(usize, usize)], h: usize, norm: &[f64]) -> (f64, f64, f64) {
+fn score_ranges(
+    trial: &Trial,
+    run: &Run,
+    ranges: &[(usize, usize)],
+    h: usize,
+    norm: &[f64],
+) -> (f64, f64, f64) {
     let nc = trial.controlled.len();
     let (mut now_sum, mut ahead_sum, mut cov_sum, mut cnt) = (0.0, 0.0, 0.0, 0usize);
     for c in 0..nc {
@@ -264,25 +305,51 @@ fn score_ranges(trial: &Trial, run: &Run, ranges: &[(usize, usize)], h: usize, n
         }
     }
     let n = cnt.max(1) as f64;
-    if cnt == 0 { (f64::NAN, f64::NAN, f64::NAN) } else { (now_sum / n, ahead_sum / n, cov_sum / n) }
+    if cnt == 0 {
+        (f64::NAN, f64::NAN, f64::NAN)
+    } else {
+        (now_sum / n, ahead_sum / n, cov_sum / n)
+    }
 }
 
 /// The switching experiment on a level -> incline -> stairs -> level trial. `experts` are the
 /// labelled training trials (one or more per condition).
-pub fn switching_experiment(cfg: &ExperimentConfig, experts: &[LabelledTrial]) -> Result<SwitchResult, LibraryError> {
+pub fn switching_experiment(
+    cfg: &ExperimentConfig,
+    experts: &[LabelledTrial],
+) -> Result<SwitchResult, LibraryError> {
     let library = ModelLibrary::train(experts, &cfg.train, cfg.selector.clone())?;
-    let blend_library = ModelLibrary { selector: SelectorConfig { mode: SelectionMode::Blend, ..cfg.selector.clone() }, ..library.clone() };
+    let blend_library = ModelLibrary {
+        selector: SelectorConfig {
+            mode: SelectionMode::Blend,
+            ..cfg.selector.clone()
+        },
+        ..library.clone()
+    };
     let all: Vec<Trial> = experts.iter().map(|t| t.trial.clone()).collect();
-    let single: Model = train(&all, &cfg.train).map_err(|source| LibraryError::Expert { condition: "all conditions".into(), source })?;
+    let single: Model = train(&all, &cfg.train).map_err(|source| LibraryError::Expert {
+        condition: "all conditions".into(),
+        source,
+    })?;
     let secs = cfg.switch_segment_secs;
-    let plan = [(GaitCondition::level(3.0), secs), (GaitCondition::incline(3.0, 6.0), secs), (GaitCondition::stairs(), secs), (GaitCondition::level(3.0), secs)];
-    let (trial, segments) = condition_change_trial("emu-switching", &plan, cfg.seed.wrapping_add(1000))?;
+    let plan = [
+        (GaitCondition::level(3.0), secs),
+        (GaitCondition::incline(3.0, 6.0), secs),
+        (GaitCondition::stairs(), secs),
+        (GaitCondition::level(3.0), secs),
+    ];
+    let (trial, segments) =
+        condition_change_trial("emu-switching", &plan, cfg.seed.wrapping_add(1000))?;
     let n = trial.len();
     let nc = trial.controlled.len();
     let mut lib_est = library.estimator(cfg.switch_method, cfg.horizon_ms)?;
     let mut blend_est = blend_library.estimator(cfg.switch_method, cfg.horizon_ms)?;
     let mut single_est = single.estimator(cfg.switch_method, cfg.horizon_ms)?;
-    let conds = library.conditions().iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let conds = library
+        .conditions()
+        .iter()
+        .map(|s| s.to_string())
+        .collect::<Vec<_>>();
     let expert_of = |label: &str| conds.iter().position(|c| c == label);
     let truth: Vec<Option<usize>> = {
         let mut v = vec![None; n];
@@ -294,7 +361,12 @@ pub fn switching_experiment(cfg: &ExperimentConfig, experts: &[LabelledTrial]) -
         }
         v
     };
-    let (mut r_lib, mut r_blend, mut r_single, mut r_oracle) = (Run::new(nc, n), Run::new(nc, n), Run::new(nc, n), Run::new(nc, n));
+    let (mut r_lib, mut r_blend, mut r_single, mut r_oracle) = (
+        Run::new(nc, n),
+        Run::new(nc, n),
+        Run::new(nc, n),
+        Run::new(nc, n),
+    );
     let mut active = Vec::with_capacity(n);
     let mut obs = vec![0.0; trial.observed.len()];
     for k in 0..n {
@@ -305,7 +377,10 @@ pub fn switching_experiment(cfg: &ExperimentConfig, experts: &[LabelledTrial]) -
         r_blend.push(&blend_est.step(&obs));
         r_single.push(&single_est.step(&obs));
         active.push(lib_est.active_index());
-        let oracle = truth[k].and_then(|i| lib_est.expert_estimate(i)).cloned().unwrap_or_default();
+        let oracle = truth[k]
+            .and_then(|i| lib_est.expert_estimate(i))
+            .cloned()
+            .unwrap_or_default();
         r_oracle.push(&oracle);
     }
     let hs = trial_heel_strikes(&trial, &cfg.train.segmentation)?;
@@ -316,9 +391,22 @@ pub fn switching_experiment(cfg: &ExperimentConfig, experts: &[LabelledTrial]) -
         let (prev, seg) = (&w[0], &w[1]);
         let target = expert_of(&seg.condition);
         let switch_at = (seg.start..seg.end).find(|&k| Some(active[k]) == target);
-        let flips = switch_at.map(|s| (s + 1..seg.end).filter(|&k| active[k] != active[k - 1]).count()).unwrap_or(0);
-        let correct = (seg.start..seg.end).filter(|&k| Some(active[k]) == target).count() as f64 / (seg.end - seg.start).max(1) as f64;
-        let in_seg: Vec<usize> = hs.iter().copied().filter(|&h| h >= seg.start && h < seg.end).collect();
+        let flips = switch_at
+            .map(|s| {
+                (s + 1..seg.end)
+                    .filter(|&k| active[k] != active[k - 1])
+                    .count()
+            })
+            .unwrap_or(0);
+        let correct = (seg.start..seg.end)
+            .filter(|&k| Some(active[k]) == target)
+            .count() as f64
+            / (seg.end - seg.start).max(1) as f64;
+        let in_seg: Vec<usize> = hs
+            .iter()
+            .copied()
+            .filter(|&h| h >= seg.start && h < seg.end)
+            .collect();
         changes.push(ChangeResult {
             from: prev.condition.clone(),
             to: seg.condition.clone(),
@@ -329,31 +417,72 @@ pub fn switching_experiment(cfg: &ExperimentConfig, experts: &[LabelledTrial]) -
             correct_fraction: correct,
         });
         // during: from the change to the heel strike that ends the `during_steps`-th step
-        let split = in_seg.get(cfg.during_steps).copied().unwrap_or(seg.end).min(seg.end);
+        let split = in_seg
+            .get(cfg.during_steps)
+            .copied()
+            .unwrap_or(seg.end)
+            .min(seg.end);
         during.push((seg.start, split));
         after.push((split, seg.end));
     }
     let h = (cfg.horizon_ms / 1000.0 * trial.sample_rate_hz).round() as usize;
-    let norm: Vec<f64> = trial.controlled.iter().map(|c| range_p1_p99(&c.values)).collect();
-    let systems = [("library (switch)", &r_lib), ("library (blend)", &r_blend), ("single model, all conditions", &r_single), ("oracle (true condition's expert)", &r_oracle)]
-        .into_iter()
-        .map(|(name, run)| {
-            let (dn, da, _) = score_ranges(&trial, run, &during, h, &norm);
-            let (an, aa, ac) = score_ranges(&trial, run, &after, h, &norm);
-            SystemErrors { system: name.into(), during_nrmse_now: dn, during_nrmse_ahead: da, after_nrmse_now: an, after_nrmse_ahead: aa, after_coverage_2sigma: ac }
-        })
+    let norm: Vec<f64> = trial
+        .controlled
+        .iter()
+        .map(|c| range_p1_p99(&c.values))
         .collect();
-    let initial_condition = segments.first().and_then(|s| active.get(s.end.saturating_sub(1))).and_then(|&i| conds.get(i)).cloned().unwrap_or_default();
-    Ok(SwitchResult { segments, changes, systems, initial_condition, window_samples: lib_est.window_samples(), total_samples: n, library, rearms: lib_est.rearms() })
+    let systems = [
+        ("library (switch)", &r_lib),
+        ("library (blend)", &r_blend),
+        ("single model, all conditions", &r_single),
+        ("oracle (true condition's expert)", &r_oracle),
+    ]
+    .into_iter()
+    .map(|(name, run)| {
+        let (dn, da, _) = score_ranges(&trial, run, &during, h, &norm);
+        let (an, aa, ac) = score_ranges(&trial, run, &after, h, &norm);
+        SystemErrors {
+            system: name.into(),
+            during_nrmse_now: dn,
+            during_nrmse_ahead: da,
+            after_nrmse_now: an,
+            after_nrmse_ahead: aa,
+            after_coverage_2sigma: ac,
+        }
+    })
+    .collect();
+    let initial_condition = segments
+        .first()
+        .and_then(|s| active.get(s.end.saturating_sub(1)))
+        .and_then(|&i| conds.get(i))
+        .cloned()
+        .unwrap_or_default();
+    Ok(SwitchResult {
+        segments,
+        changes,
+        systems,
+        initial_condition,
+        window_samples: lib_est.window_samples(),
+        total_samples: n,
+        library,
+        rearms: lib_est.rearms(),
+    })
 }
 
 /// Speed transfer on level walking.
-pub fn transfer_experiment(cfg: &ExperimentConfig) -> Result<(Vec<TransferCell>, Vec<PhaseMethod>), LibraryError> {
+pub fn transfer_experiment(
+    cfg: &ExperimentConfig,
+) -> Result<(Vec<TransferCell>, Vec<PhaseMethod>), LibraryError> {
     let methods = vec![PhaseMethod::Cip, PhaseMethod::Mean];
     let speeds = &cfg.transfer_speeds_mph;
     let mut splits = Vec::new();
     for (i, &v) in speeds.iter().enumerate() {
-        let t = emulated_trial(&format!("emu-level-{v:.1}mph"), GaitCondition::level(v), cfg.transfer_minutes, cfg.seed.wrapping_add(100 + i as u64))?;
+        let t = emulated_trial(
+            &format!("emu-level-{v:.1}mph"),
+            GaitCondition::level(v),
+            cfg.transfer_minutes,
+            cfg.seed.wrapping_add(100 + i as u64),
+        )?;
         let (tr, te, _) = split_at_heel_strike(&t, 0.7, &cfg.train.segmentation)?;
         splits.push((v, tr, te));
     }
@@ -366,14 +495,31 @@ pub fn transfer_experiment(cfg: &ExperimentConfig) -> Result<(Vec<TransferCell>,
         let train_trials: Vec<Trial> = set.iter().map(|&i| splits[i].1.clone()).collect();
         let train_speeds: Vec<f64> = set.iter().map(|&i| splits[i].0).collect();
         for (v, _, te) in &splits {
-            let r = evaluate(&train_trials, std::slice::from_ref(te), &methods, cfg.horizon_ms, &cfg.train)?;
-            let distance = train_speeds.iter().map(|s| (s - v).abs()).fold(f64::INFINITY, f64::min);
+            let r = evaluate(
+                &train_trials,
+                std::slice::from_ref(te),
+                &methods,
+                cfg.horizon_ms,
+                &cfg.train,
+            )?;
+            let distance = train_speeds
+                .iter()
+                .map(|s| (s - v).abs())
+                .fold(f64::INFINITY, f64::min);
             cells.push(TransferCell {
                 train_speeds_mph: train_speeds.clone(),
                 test_speed_mph: *v,
                 distance_mph: (distance * 10.0).round() / 10.0,
-                nrmse_now: r.methods.iter().map(|(k, m)| (k.clone(), m.nrmse_now)).collect(),
-                nrmse_ahead: r.methods.iter().map(|(k, m)| (k.clone(), m.nrmse_ahead)).collect(),
+                nrmse_now: r
+                    .methods
+                    .iter()
+                    .map(|(k, m)| (k.clone(), m.nrmse_now))
+                    .collect(),
+                nrmse_ahead: r
+                    .methods
+                    .iter()
+                    .map(|(k, m)| (k.clone(), m.nrmse_ahead))
+                    .collect(),
             });
         }
     }
@@ -383,9 +529,19 @@ pub fn transfer_experiment(cfg: &ExperimentConfig) -> Result<(Vec<TransferCell>,
 /// Runs the three experiments.
 pub fn run_all(cfg: &ExperimentConfig) -> Result<ExperimentsReport, LibraryError> {
     let conditions = condition_experiments(cfg)?;
-    let experts: Vec<LabelledTrial> = conditions.iter().map(|c| LabelledTrial { condition: c.condition.name().to_string(), trial: c.train_trial.clone() }).collect();
+    let experts: Vec<LabelledTrial> = conditions
+        .iter()
+        .map(|c| LabelledTrial {
+            condition: c.condition.name().to_string(),
+            trial: c.train_trial.clone(),
+        })
+        .collect();
     let switching = switching_experiment(cfg, &experts)?;
-    let (transfer, transfer_methods) = if cfg.skip_transfer { (Vec::new(), Vec::new()) } else { transfer_experiment(cfg)? };
+    let (transfer, transfer_methods) = if cfg.skip_transfer {
+        (Vec::new(), Vec::new())
+    } else {
+        transfer_experiment(cfg)?
+    };
     Ok(ExperimentsReport {
         minutes: cfg.minutes,
         seed: cfg.seed,
@@ -406,22 +562,38 @@ pub fn transfer_by_distance(cells: &[TransferCell], method: &str) -> Vec<(f64, f
     let mut by: BTreeMap<i64, (f64, usize)> = BTreeMap::new();
     for c in cells {
         if let Some(v) = c.nrmse_now.get(method).filter(|v| v.is_finite()) {
-            let e = by.entry((c.distance_mph * 10.0).round() as i64).or_insert((0.0, 0));
+            let e = by
+                .entry((c.distance_mph * 10.0).round() as i64)
+                .or_insert((0.0, 0));
             e.0 += v;
             e.1 += 1;
         }
     }
-    by.into_iter().map(|(d, (s, n))| (d as f64 / 10.0, s / n as f64, n)).collect()
+    by.into_iter()
+        .map(|(d, (s, n))| (d as f64 / 10.0, s / n as f64, n))
+        .collect()
 }
 
 fn f3(v: f64) -> String {
-    if v.is_finite() { format!("{v:.3}") } else { "n/a".into() }
+    if v.is_finite() {
+        format!("{v:.3}")
+    } else {
+        "n/a".into()
+    }
 }
 fn f1(v: f64) -> String {
-    if v.is_finite() { format!("{v:.1}") } else { "n/a".into() }
+    if v.is_finite() {
+        format!("{v:.1}")
+    } else {
+        "n/a".into()
+    }
 }
 fn pct(v: f64) -> String {
-    if v.is_finite() { format!("{:.1} %", 100.0 * v) } else { "n/a".into() }
+    if v.is_finite() {
+        format!("{:.1} %", 100.0 * v)
+    } else {
+        "n/a".into()
+    }
 }
 
 /// The Markdown report. `command` is the exact command line; `figures` are (caption, relative
@@ -429,7 +601,10 @@ fn pct(v: f64) -> String {
 pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String)]) -> String {
     use std::fmt::Write as _;
     let mut o = String::new();
-    let _ = writeln!(o, "# Experiments: walking conditions, the model library, speed transfer\n");
+    let _ = writeln!(
+        o,
+        "# Experiments: walking conditions, the model library, speed transfer\n"
+    );
     let _ = writeln!(o, "Generated by:\n\n```\n{command}\n```\n");
     let _ = writeln!(
         o,
@@ -437,7 +612,11 @@ pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String
         r.seed,
         r.minutes,
         r.horizon_ms,
-        if cfg!(debug_assertions) { "debug (us/sample figures are not representative)" } else { "release; us/sample is the wall-clock compute per sample of one leg on whatever else the machine was running, so compare it within a table" }
+        if cfg!(debug_assertions) {
+            "debug (us/sample figures are not representative)"
+        } else {
+            "release; us/sample is the wall-clock compute per sample of one leg on whatever else the machine was running, so compare it within a table"
+        }
     );
     let _ = writeln!(
         o,
@@ -452,7 +631,11 @@ pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String
     let _ = writeln!(o, "## Thesis 5.5-5.7: level, incline, stairs\n");
     let _ = writeln!(o, "One emulated trial per condition; the first 70 % of its steps (heel strikes of the heel channel) train the model, the last 30 % test it, as in the thesis. (The thesis' stair experiment trained on several ascents and tested on another; here the stair trial is one continuous emulated ascent split the same way.)\n");
     for c in &r.conditions {
-        let _ = writeln!(o, "### {} {} ({} training steps, {} test steps)\n", c.section, c.label, c.train_steps, c.test_steps);
+        let _ = writeln!(
+            o,
+            "### {} {} ({} training steps, {} test steps)\n",
+            c.section, c.label, c.train_steps, c.test_steps
+        );
         let _ = writeln!(o, "| method | NRMSE now | NRMSE ahead | MAPE stance now | R2 now | coverage now | coverage ahead | us/sample |");
         let _ = writeln!(o, "|---|---|---|---|---|---|---|---|");
         for (name, m) in &c.result.methods {
@@ -490,8 +673,12 @@ pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String
             "| {} -> {} | {} | {} | {} | {} |",
             c.from,
             c.to,
-            c.secs_to_switch.map(|v| format!("{v:.2}")).unwrap_or_else(|| "never".into()),
-            c.steps_to_switch.map(|v| v.to_string()).unwrap_or_else(|| "never".into()),
+            c.secs_to_switch
+                .map(|v| format!("{v:.2}"))
+                .unwrap_or_else(|| "never".into()),
+            c.steps_to_switch
+                .map(|v| v.to_string())
+                .unwrap_or_else(|| "never".into()),
             c.flips_after_switch,
             pct(c.correct_fraction)
         );
@@ -503,10 +690,21 @@ pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String
     let _ = writeln!(o, "| system | NRMSE now, during | NRMSE ahead, during | NRMSE now, after | NRMSE ahead, after | coverage now, after |");
     let _ = writeln!(o, "|---|---|---|---|---|---|");
     for e in &s.systems {
-        let _ = writeln!(o, "| {} | {} | {} | {} | {} | {} |", e.system, f3(e.during_nrmse_now), f3(e.during_nrmse_ahead), f3(e.after_nrmse_now), f3(e.after_nrmse_ahead), pct(e.after_coverage_2sigma));
+        let _ = writeln!(
+            o,
+            "| {} | {} | {} | {} | {} | {} |",
+            e.system,
+            f3(e.during_nrmse_now),
+            f3(e.during_nrmse_ahead),
+            f3(e.after_nrmse_now),
+            f3(e.after_nrmse_ahead),
+            pct(e.after_coverage_2sigma)
+        );
     }
     let find = |p: &str| s.systems.iter().find(|e| e.system.starts_with(p));
-    if let (Some(lib), Some(single), Some(oracle)) = (find("library (switch)"), find("single"), find("oracle")) {
+    if let (Some(lib), Some(single), Some(oracle)) =
+        (find("library (switch)"), find("single"), find("oracle"))
+    {
         let _ = writeln!(
             o,
             "\nReading it: after the changes the library's NRMSE now is {} against {} for the single model trained on all conditions (oracle {}); during the first {} steps of a change it is {} against {} (oracle {}).{}",
@@ -547,13 +745,25 @@ pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String
             }
         }
         for set in &sets {
-            let label = set.iter().map(|v| format!("{v:.1}")).collect::<Vec<_>>().join(" + ");
+            let label = set
+                .iter()
+                .map(|v| format!("{v:.1}"))
+                .collect::<Vec<_>>()
+                .join(" + ");
             let _ = write!(o, "| {label} mph |");
             for v in &speeds {
-                let cell = r.transfer.iter().find(|c| &c.train_speeds_mph == set && c.test_speed_mph == *v);
+                let cell = r
+                    .transfer
+                    .iter()
+                    .find(|c| &c.train_speeds_mph == set && c.test_speed_mph == *v);
                 match cell {
                     Some(c) => {
-                        let _ = write!(o, " {} ({}) |", f3(c.nrmse_now.get("cip").copied().unwrap_or(f64::NAN)), f3(c.nrmse_now.get("mean").copied().unwrap_or(f64::NAN)));
+                        let _ = write!(
+                            o,
+                            " {} ({}) |",
+                            f3(c.nrmse_now.get("cip").copied().unwrap_or(f64::NAN)),
+                            f3(c.nrmse_now.get("mean").copied().unwrap_or(f64::NAN))
+                        );
                     }
                     None => {
                         let _ = write!(o, " |");
@@ -562,13 +772,23 @@ pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String
             }
             let _ = writeln!(o);
         }
-        let _ = writeln!(o, "\nBy distance to the nearest training speed (mean over the cells above):\n");
-        let _ = writeln!(o, "| distance (mph) | cip NRMSE now | mean NRMSE now | cells |");
+        let _ = writeln!(
+            o,
+            "\nBy distance to the nearest training speed (mean over the cells above):\n"
+        );
+        let _ = writeln!(
+            o,
+            "| distance (mph) | cip NRMSE now | mean NRMSE now | cells |"
+        );
         let _ = writeln!(o, "|---|---|---|---|");
         let cip = transfer_by_distance(&r.transfer, "cip");
         let mean = transfer_by_distance(&r.transfer, "mean");
         for (d, v, n) in &cip {
-            let m = mean.iter().find(|x| x.0 == *d).map(|x| x.1).unwrap_or(f64::NAN);
+            let m = mean
+                .iter()
+                .find(|x| x.0 == *d)
+                .map(|x| x.1)
+                .unwrap_or(f64::NAN);
             let _ = writeln!(o, "| {d:.1} | {} | {} | {n} |", f3(*v), f3(m));
         }
     }

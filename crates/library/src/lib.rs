@@ -13,8 +13,8 @@
 //! [`emulate`] and [`experiments`] reproduce the thesis' condition experiments (5.5-5.7), the
 //! switching experiment and the speed-transfer experiment on the emulator.
 
-mod error;
 pub mod emulate;
+mod error;
 pub mod estimator;
 pub mod experiments;
 pub mod library;
@@ -23,5 +23,8 @@ pub mod selector;
 
 pub use error::LibraryError;
 pub use estimator::LibraryEstimator;
-pub use library::{is_library_json, normalise_label, AnyModel, Expert, LabelledTrial, ModelLibrary, LIBRARY_FORMAT, LIBRARY_FORMAT_VERSION};
+pub use library::{
+    is_library_json, normalise_label, AnyModel, Expert, LabelledTrial, ModelLibrary,
+    LIBRARY_FORMAT, LIBRARY_FORMAT_VERSION,
+};
 pub use selector::{SelectionMode, SelectorConfig};

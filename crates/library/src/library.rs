@@ -63,22 +63,39 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 impl ModelLibrary {
     /// A library from already trained experts (labels normalised; must be unique and agree on
     /// channels and sample rate).
-    pub fn from_experts(mut experts: Vec<Expert>, selector: SelectorConfig) -> Result<ModelLibrary, LibraryError> {
+    pub fn from_experts(
+        mut experts: Vec<Expert>,
+        selector: SelectorConfig,
+    ) -> Result<ModelLibrary, LibraryError> {
         for e in &mut experts {
             e.condition = normalise_label(&e.condition);
         }
         experts.sort_by(|a, b| a.condition.cmp(&b.condition));
-        let mut lib = ModelLibrary { format: LIBRARY_FORMAT.into(), format_version: LIBRARY_FORMAT_VERSION, id: String::new(), selector, experts };
+        let mut lib = ModelLibrary {
+            format: LIBRARY_FORMAT.into(),
+            format_version: LIBRARY_FORMAT_VERSION,
+            id: String::new(),
+            selector,
+            experts,
+        };
         lib.check()?;
         let ids: Vec<&str> = lib.experts.iter().map(|e| e.model.id.as_str()).collect();
-        let key = format!("{}|{}", ids.join(","), serde_json::to_string(&lib.selector).map_err(|e| LibraryError::Parse(e.to_string()))?);
+        let key = format!(
+            "{}|{}",
+            ids.join(","),
+            serde_json::to_string(&lib.selector).map_err(|e| LibraryError::Parse(e.to_string()))?
+        );
         lib.id = format!("lib-{:016x}", fnv1a(key.as_bytes()));
         Ok(lib)
     }
 
     /// Trains one expert per condition label from labelled trials (thesis 4.1 training for
     /// each group; every group needs enough steps on its own).
-    pub fn train(trials: &[LabelledTrial], cfg: &TrainConfig, selector: SelectorConfig) -> Result<ModelLibrary, LibraryError> {
+    pub fn train(
+        trials: &[LabelledTrial],
+        cfg: &TrainConfig,
+        selector: SelectorConfig,
+    ) -> Result<ModelLibrary, LibraryError> {
         if trials.is_empty() {
             return Err(LibraryError::BadInput("no labelled trials".into()));
         }
@@ -86,13 +103,19 @@ impl ModelLibrary {
         for t in trials {
             let label = normalise_label(&t.condition);
             if label.is_empty() {
-                return Err(LibraryError::BadInput(format!("trial `{}` has no condition label (set the session's labels.condition)", t.trial.name)));
+                return Err(LibraryError::BadInput(format!(
+                    "trial `{}` has no condition label (set the session's labels.condition)",
+                    t.trial.name
+                )));
             }
             groups.entry(label).or_default().push(t.trial.clone());
         }
         let mut experts = Vec::with_capacity(groups.len());
         for (condition, ts) in groups {
-            let model = train(&ts, cfg).map_err(|source| LibraryError::Expert { condition: condition.clone(), source })?;
+            let model = train(&ts, cfg).map_err(|source| LibraryError::Expert {
+                condition: condition.clone(),
+                source,
+            })?;
             experts.push(Expert { condition, model });
         }
         ModelLibrary::from_experts(experts, selector)
@@ -100,15 +123,28 @@ impl ModelLibrary {
 
     /// Trains from recorded sessions, grouping every leg's trial by the session's
     /// `labels.condition`.
-    pub fn train_from_recordings(recordings: &[gaitcast_recording::Recording], cfg: &TrainConfig, selector: SelectorConfig) -> Result<ModelLibrary, LibraryError> {
+    pub fn train_from_recordings(
+        recordings: &[gaitcast_recording::Recording],
+        cfg: &TrainConfig,
+        selector: SelectorConfig,
+    ) -> Result<ModelLibrary, LibraryError> {
         let mut labelled = Vec::new();
         for rec in recordings {
             let condition = normalise_label(&rec.meta.labels.condition);
             if condition.is_empty() {
-                return Err(LibraryError::BadInput(format!("session `{}` has no condition label (labels.condition in session.json)", rec.meta.id)));
+                return Err(LibraryError::BadInput(format!(
+                    "session `{}` has no condition label (labels.condition in session.json)",
+                    rec.meta.id
+                )));
             }
-            let trials = rec.trials().map_err(|e| LibraryError::Recording { id: rec.meta.id.clone(), message: e.to_string() })?;
-            labelled.extend(trials.into_iter().map(|trial| LabelledTrial { condition: condition.clone(), trial }));
+            let trials = rec.trials().map_err(|e| LibraryError::Recording {
+                id: rec.meta.id.clone(),
+                message: e.to_string(),
+            })?;
+            labelled.extend(trials.into_iter().map(|trial| LabelledTrial {
+                condition: condition.clone(),
+                trial,
+            }));
         }
         ModelLibrary::train(&labelled, cfg, selector)
     }
@@ -121,11 +157,18 @@ impl ModelLibrary {
     /// The expert of a condition.
     pub fn expert(&self, condition: &str) -> Option<&Model> {
         let c = normalise_label(condition);
-        self.experts.iter().find(|e| e.condition == c).map(|e| &e.model)
+        self.experts
+            .iter()
+            .find(|e| e.condition == c)
+            .map(|e| &e.model)
     }
 
     /// A live estimator running every expert with `method` and a forecast `horizon_ms` ahead.
-    pub fn estimator(&self, method: PhaseMethod, horizon_ms: f64) -> Result<LibraryEstimator, LibraryError> {
+    pub fn estimator(
+        &self,
+        method: PhaseMethod,
+        horizon_ms: f64,
+    ) -> Result<LibraryEstimator, LibraryError> {
         LibraryEstimator::new(self, method, horizon_ms)
     }
 
@@ -138,51 +181,109 @@ impl ModelLibrary {
     /// model file, then the consistency of the experts. Malformed JSON reports line and
     /// column; a bad expert reports its index and condition.
     pub fn from_json(s: &str) -> Result<ModelLibrary, LibraryError> {
-        let v: serde_json::Value = serde_json::from_str(s).map_err(|e| LibraryError::Parse(format!("{e} (line {}, column {})", e.line(), e.column())))?;
-        let format = v.get("format").and_then(|f| f.as_str()).unwrap_or("<missing>");
+        let v: serde_json::Value = serde_json::from_str(s).map_err(|e| {
+            LibraryError::Parse(format!("{e} (line {}, column {})", e.line(), e.column()))
+        })?;
+        let format = v
+            .get("format")
+            .and_then(|f| f.as_str())
+            .unwrap_or("<missing>");
         if format != LIBRARY_FORMAT {
             return Err(LibraryError::WrongFormat(format.to_string()));
         }
-        let ver = v.get("format_version").and_then(|f| f.as_u64()).ok_or_else(|| LibraryError::Parse("missing or non-integer `format_version`".into()))?;
+        let ver = v
+            .get("format_version")
+            .and_then(|f| f.as_u64())
+            .ok_or_else(|| LibraryError::Parse("missing or non-integer `format_version`".into()))?;
         if ver > LIBRARY_FORMAT_VERSION {
-            return Err(LibraryError::FutureVersion { found: ver, supported: LIBRARY_FORMAT_VERSION });
+            return Err(LibraryError::FutureVersion {
+                found: ver,
+                supported: LIBRARY_FORMAT_VERSION,
+            });
         }
-        let id = v.get("id").and_then(|f| f.as_str()).ok_or_else(|| LibraryError::Parse("missing string `id`".into()))?.to_string();
+        let id = v
+            .get("id")
+            .and_then(|f| f.as_str())
+            .ok_or_else(|| LibraryError::Parse("missing string `id`".into()))?
+            .to_string();
         let selector: SelectorConfig = match v.get("selector") {
-            Some(sel) => serde_json::from_value(sel.clone()).map_err(|e| LibraryError::Parse(format!("`selector`: {e}")))?,
+            Some(sel) => serde_json::from_value(sel.clone())
+                .map_err(|e| LibraryError::Parse(format!("`selector`: {e}")))?,
             None => SelectorConfig::default(),
         };
-        let arr = v.get("experts").and_then(|e| e.as_array()).ok_or_else(|| LibraryError::Parse("missing array `experts`".into()))?;
+        let arr = v
+            .get("experts")
+            .and_then(|e| e.as_array())
+            .ok_or_else(|| LibraryError::Parse("missing array `experts`".into()))?;
         let mut experts = Vec::with_capacity(arr.len());
         for (i, e) in arr.iter().enumerate() {
-            let condition = e.get("condition").and_then(|c| c.as_str()).ok_or_else(|| LibraryError::Parse(format!("experts[{i}]: missing string `condition`")))?.to_string();
-            let mv = e.get("model").ok_or_else(|| LibraryError::Parse(format!("experts[{i}] (`{condition}`): missing `model`")))?;
-            let model = Model::from_json(&mv.to_string()).map_err(|source| LibraryError::Expert { condition: format!("experts[{i}] {condition}"), source })?;
+            let condition = e
+                .get("condition")
+                .and_then(|c| c.as_str())
+                .ok_or_else(|| {
+                    LibraryError::Parse(format!("experts[{i}]: missing string `condition`"))
+                })?
+                .to_string();
+            let mv = e.get("model").ok_or_else(|| {
+                LibraryError::Parse(format!("experts[{i}] (`{condition}`): missing `model`"))
+            })?;
+            let model =
+                Model::from_json(&mv.to_string()).map_err(|source| LibraryError::Expert {
+                    condition: format!("experts[{i}] {condition}"),
+                    source,
+                })?;
             experts.push(Expert { condition, model });
         }
-        let lib = ModelLibrary { format: LIBRARY_FORMAT.into(), format_version: ver, id, selector, experts };
+        let lib = ModelLibrary {
+            format: LIBRARY_FORMAT.into(),
+            format_version: ver,
+            id,
+            selector,
+            experts,
+        };
         lib.check()?;
         Ok(lib)
     }
 
     fn check(&self) -> Result<(), LibraryError> {
-        let first = self.experts.first().ok_or_else(|| LibraryError::Inconsistent("no experts".into()))?;
+        let first = self
+            .experts
+            .first()
+            .ok_or_else(|| LibraryError::Inconsistent("no experts".into()))?;
         for (i, e) in self.experts.iter().enumerate() {
             if e.condition.is_empty() || e.condition != normalise_label(&e.condition) {
-                return Err(LibraryError::Inconsistent(format!("experts[{i}]: condition label {:?} must be non-empty, trimmed and lower case", e.condition)));
-            }
-            if self.experts[..i].iter().any(|o| o.condition == e.condition) {
-                return Err(LibraryError::Inconsistent(format!("experts[{i}]: condition `{}` appears twice", e.condition)));
-            }
-            let m = &e.model;
-            if m.observed_names != first.model.observed_names || m.controlled_names != first.model.controlled_names {
                 return Err(LibraryError::Inconsistent(format!(
-                    "expert `{}` has channels {:?} / {:?}, expert `{}` has {:?} / {:?}",
-                    e.condition, m.observed_names, m.controlled_names, first.condition, first.model.observed_names, first.model.controlled_names
+                    "experts[{i}]: condition label {:?} must be non-empty, trimmed and lower case",
+                    e.condition
                 )));
             }
-            if (m.sample_rate_hz - first.model.sample_rate_hz).abs() > 1e-9 * first.model.sample_rate_hz {
-                return Err(LibraryError::Inconsistent(format!("expert `{}` is sampled at {} Hz, expert `{}` at {} Hz", e.condition, m.sample_rate_hz, first.condition, first.model.sample_rate_hz)));
+            if self.experts[..i].iter().any(|o| o.condition == e.condition) {
+                return Err(LibraryError::Inconsistent(format!(
+                    "experts[{i}]: condition `{}` appears twice",
+                    e.condition
+                )));
+            }
+            let m = &e.model;
+            if m.observed_names != first.model.observed_names
+                || m.controlled_names != first.model.controlled_names
+            {
+                return Err(LibraryError::Inconsistent(format!(
+                    "expert `{}` has channels {:?} / {:?}, expert `{}` has {:?} / {:?}",
+                    e.condition,
+                    m.observed_names,
+                    m.controlled_names,
+                    first.condition,
+                    first.model.observed_names,
+                    first.model.controlled_names
+                )));
+            }
+            if (m.sample_rate_hz - first.model.sample_rate_hz).abs()
+                > 1e-9 * first.model.sample_rate_hz
+            {
+                return Err(LibraryError::Inconsistent(format!(
+                    "expert `{}` is sampled at {} Hz, expert `{}` at {} Hz",
+                    e.condition, m.sample_rate_hz, first.condition, first.model.sample_rate_hz
+                )));
             }
         }
         self.selector.check().map_err(LibraryError::Inconsistent)
@@ -209,5 +310,12 @@ impl AnyModel {
 
 /// Whether a file's `format` marker says it is a library (cheap check on the JSON text).
 pub fn is_library_json(s: &str) -> bool {
-    serde_json::from_str::<serde_json::Value>(s).ok().and_then(|v| v.get("format").and_then(|f| f.as_str()).map(|f| f == LIBRARY_FORMAT)).unwrap_or(false)
+    serde_json::from_str::<serde_json::Value>(s)
+        .ok()
+        .and_then(|v| {
+            v.get("format")
+                .and_then(|f| f.as_str())
+                .map(|f| f == LIBRARY_FORMAT)
+        })
+        .unwrap_or(false)
 }

@@ -22,7 +22,15 @@ pub const MAX_OBSERVED: usize = 8;
 
 /// `x^T A[off_a.., off_b..] y` for the `n x n` row-major `a` (blocks of `x.len()` x `y.len()`).
 fn bilinear_block(a: &[f64], n: usize, off_a: usize, off_b: usize, x: &[f64], y: &[f64]) -> f64 {
-    x.iter().enumerate().map(|(i, xi)| xi * dot(&a[(off_a + i) * n + off_b..(off_a + i) * n + off_b + y.len()], y)).sum()
+    x.iter()
+        .enumerate()
+        .map(|(i, xi)| {
+            xi * dot(
+                &a[(off_a + i) * n + off_b..(off_a + i) * n + off_b + y.len()],
+                y,
+            )
+        })
+        .sum()
 }
 
 /// Scratch for [`log_predictive`] (no allocation per sample).
@@ -36,7 +44,11 @@ pub struct PredictiveScratch {
 impl PredictiveScratch {
     pub fn new(model: &Model) -> Self {
         let m = model.observed_names.len().min(MAX_OBSERVED);
-        PredictiveScratch { row: vec![0.0; model.basis.len()], cov: vec![0.0; m * m], err: vec![0.0; m] }
+        PredictiveScratch {
+            row: vec![0.0; model.basis.len()],
+            cov: vec![0.0; m * m],
+            err: vec![0.0; m],
+        }
     }
 }
 
@@ -57,8 +69,18 @@ pub fn predictive_moments(model: &Model, phase: f64, d: usize) -> (f64, f64) {
 /// further out than that counts as an outlier whose density is held at the cap, so one badly
 /// placed phase cannot outweigh a stride of well explained samples. `None` when the phase or
 /// any observed value is not finite, or the covariance is not positive definite.
-pub fn log_predictive(model: &Model, phase: f64, observed: &[f64], outlier_sd: f64, s: &mut PredictiveScratch) -> Option<f64> {
-    let m = model.observed_names.len().min(MAX_OBSERVED).min(observed.len());
+pub fn log_predictive(
+    model: &Model,
+    phase: f64,
+    observed: &[f64],
+    outlier_sd: f64,
+    s: &mut PredictiveScratch,
+) -> Option<f64> {
+    let m = model
+        .observed_names
+        .len()
+        .min(MAX_OBSERVED)
+        .min(observed.len());
     if m == 0 || !phase.is_finite() || observed[..m].iter().any(|v| !v.is_finite()) {
         return None;
     }
@@ -87,6 +109,10 @@ pub fn log_predictive(model: &Model, phase: f64, observed: &[f64], outlier_sd: f
     let log_det: f64 = (0..m).map(|i| 2.0 * cov[i * m + i].ln()).sum();
     let err = &mut s.err[..m];
     forward_subst(cov, m, err);
-    let maha: f64 = err.iter().map(|e| e * e).sum::<f64>().min(m as f64 * outlier_sd * outlier_sd);
+    let maha: f64 = err
+        .iter()
+        .map(|e| e * e)
+        .sum::<f64>()
+        .min(m as f64 * outlier_sd * outlier_sd);
     Some(-0.5 * (m as f64 * (2.0 * std::f64::consts::PI).ln() + log_det + maha))
 }

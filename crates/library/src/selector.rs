@@ -60,23 +60,46 @@ pub struct SelectorConfig {
 
 impl Default for SelectorConfig {
     fn default() -> Self {
-        SelectorConfig { mode: SelectionMode::Switch, window_strides: 1.5, independent_samples_per_stride: 10.0, switch_margin_nats: 3.0, hold_strides: 0.3, outlier_sd: 3.0, rearm_strides: 2.0 }
+        SelectorConfig {
+            mode: SelectionMode::Switch,
+            window_strides: 1.5,
+            independent_samples_per_stride: 10.0,
+            switch_margin_nats: 3.0,
+            hold_strides: 0.3,
+            outlier_sd: 3.0,
+            rearm_strides: 2.0,
+        }
     }
 }
 
 impl SelectorConfig {
     /// Checks the ranges; the error says which field is wrong.
     pub fn check(&self) -> Result<(), String> {
-        let pos = |name: &str, v: f64| if v > 0.0 && v.is_finite() { Ok(()) } else { Err(format!("selector.{name} must be > 0, got {v}")) };
+        let pos = |name: &str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("selector.{name} must be > 0, got {v}"))
+            }
+        };
         pos("window_strides", self.window_strides)?;
-        pos("independent_samples_per_stride", self.independent_samples_per_stride)?;
+        pos(
+            "independent_samples_per_stride",
+            self.independent_samples_per_stride,
+        )?;
         pos("outlier_sd", self.outlier_sd)?;
         pos("rearm_strides", self.rearm_strides)?;
         if !(self.switch_margin_nats >= 0.0 && self.switch_margin_nats.is_finite()) {
-            return Err(format!("selector.switch_margin_nats must be >= 0, got {}", self.switch_margin_nats));
+            return Err(format!(
+                "selector.switch_margin_nats must be >= 0, got {}",
+                self.switch_margin_nats
+            ));
         }
         if !(self.hold_strides >= 0.0 && self.hold_strides.is_finite()) {
-            return Err(format!("selector.hold_strides must be >= 0, got {}", self.hold_strides));
+            return Err(format!(
+                "selector.hold_strides must be >= 0, got {}",
+                self.hold_strides
+            ));
         }
         Ok(())
     }
@@ -95,7 +118,14 @@ pub struct Window {
 
 impl Window {
     pub fn new(len: usize) -> Self {
-        Window { buf: vec![f64::NAN; len.max(1)], next: 0, filled: 0, sum: 0.0, finite: 0, pushes: 0 }
+        Window {
+            buf: vec![f64::NAN; len.max(1)],
+            next: 0,
+            filled: 0,
+            sum: 0.0,
+            finite: 0,
+            pushes: 0,
+        }
     }
 
     pub fn push(&mut self, v: f64) {
@@ -120,7 +150,11 @@ impl Window {
 
     /// Mean of the finite values in the window; NaN if none.
     pub fn mean(&self) -> f64 {
-        if self.finite == 0 { f64::NAN } else { self.sum / self.finite as f64 }
+        if self.finite == 0 {
+            f64::NAN
+        } else {
+            self.sum / self.finite as f64
+        }
     }
 
     pub fn is_full(&self) -> bool {
@@ -134,12 +168,19 @@ impl Window {
 
 /// Softmax of scores (NaN or -inf = weight 0); uniform if no score is finite.
 pub fn softmax(scores: &[f64]) -> Vec<f64> {
-    let max = scores.iter().copied().filter(|s| s.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    let max = scores
+        .iter()
+        .copied()
+        .filter(|s| s.is_finite())
+        .fold(f64::NEG_INFINITY, f64::max);
     if !max.is_finite() {
         let n = scores.len().max(1) as f64;
         return scores.iter().map(|_| 1.0 / n).collect();
     }
-    let e: Vec<f64> = scores.iter().map(|&s| if s.is_finite() { (s - max).exp() } else { 0.0 }).collect();
+    let e: Vec<f64> = scores
+        .iter()
+        .map(|&s| if s.is_finite() { (s - max).exp() } else { 0.0 })
+        .collect();
     let z: f64 = e.iter().sum();
     e.into_iter().map(|x| x / z).collect()
 }
@@ -156,12 +197,23 @@ pub struct Hysteresis {
 
 impl Hysteresis {
     pub fn new(margin_nats: f64, hold_samples: usize) -> Self {
-        Hysteresis { active: 0, acquired: false, challenger: None, margin_nats, hold_samples }
+        Hysteresis {
+            active: 0,
+            acquired: false,
+            challenger: None,
+            margin_nats,
+            hold_samples,
+        }
     }
 
     /// One sample of scores; `window_full` ends the acquisition. Returns the active index.
     pub fn step(&mut self, scores: &[f64], window_full: bool) -> usize {
-        let best = scores.iter().enumerate().filter(|(_, s)| s.is_finite()).max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i);
+        let best = scores
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.is_finite())
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(i, _)| i);
         let Some(best) = best else { return self.active };
         if !self.acquired {
             self.active = best;
@@ -169,7 +221,8 @@ impl Hysteresis {
             return self.active;
         }
         let cur = scores.get(self.active).copied().unwrap_or(f64::NAN);
-        let leads = best != self.active && (!cur.is_finite() || scores[best] - cur > self.margin_nats);
+        let leads =
+            best != self.active && (!cur.is_finite() || scores[best] - cur > self.margin_nats);
         if !leads {
             self.challenger = None;
             return self.active;

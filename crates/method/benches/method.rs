@@ -3,7 +3,11 @@
 //! inner and outer metatarsal), and a training fit of 300 steps.
 //!
 //! `cargo bench -p gaitcast-method --bench method`
-#![allow(clippy::needless_range_loop, clippy::type_complexity, clippy::cloned_ref_to_slice_refs)]
+#![allow(
+    clippy::needless_range_loop,
+    clippy::type_complexity,
+    clippy::cloned_ref_to_slice_refs
+)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gaitcast_method::basis::Basis;
@@ -22,7 +26,9 @@ fn trial(name: &str, n_steps: usize, seed: u64) -> Trial {
     let mut p_total = 0.0_f64;
     let mut s = seed;
     let mut noise = || {
-        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
     };
     let mut dur = 1.0;
@@ -41,19 +47,53 @@ fn trial(name: &str, n_steps: usize, seed: u64) -> Trial {
         ch[1].push(vel + 5.0 * noise());
         ch[2].push(3.0 * (TAU * p).sin() + noise());
         ch[3].push(2.0 * (2.0 * TAU * p).cos() + noise());
-        ch[4].push(1000.0 * smooth_step(p - 0.002, 0.004) * smooth_step(0.45 - p, 0.03) + 20.0 + 10.0 * noise());
-        ch[5].push(800.0 * smooth_step(p - 0.2, 0.03) * smooth_step(0.62 - p, 0.02) + 30.0 + 10.0 * noise());
-        ch[6].push(500.0 * smooth_step(p - 0.1, 0.03) * smooth_step(0.55 - p, 0.03) + 10.0 * noise());
-        ch[7].push(400.0 * smooth_step(p - 0.15, 0.03) * smooth_step(0.5 - p, 0.03) + 10.0 * noise());
+        ch[4].push(
+            1000.0 * smooth_step(p - 0.002, 0.004) * smooth_step(0.45 - p, 0.03)
+                + 20.0
+                + 10.0 * noise(),
+        );
+        ch[5].push(
+            800.0 * smooth_step(p - 0.2, 0.03) * smooth_step(0.62 - p, 0.02)
+                + 30.0
+                + 10.0 * noise(),
+        );
+        ch[6].push(
+            500.0 * smooth_step(p - 0.1, 0.03) * smooth_step(0.55 - p, 0.03) + 10.0 * noise(),
+        );
+        ch[7].push(
+            400.0 * smooth_step(p - 0.15, 0.03) * smooth_step(0.5 - p, 0.03) + 10.0 * noise(),
+        );
         p_total += r / rate_hz;
     }
-    let names = ["shank_angle_deg", "shank_sag_gyro_dps", "shank_frontal_deg", "shank_transverse_deg", "heel_counts", "toe_counts", "met_inner_counts", "met_outer_counts"];
-    let mk = |i: usize| Channel { name: names[i].into(), values: ch[i].clone() };
-    Trial { name: name.into(), sample_rate_hz: rate_hz, imu_raw: vec![], observed: (0..4).map(mk).collect(), controlled: (4..8).map(mk).collect(), heel_index: Some(0) }
+    let names = [
+        "shank_angle_deg",
+        "shank_sag_gyro_dps",
+        "shank_frontal_deg",
+        "shank_transverse_deg",
+        "heel_counts",
+        "toe_counts",
+        "met_inner_counts",
+        "met_outer_counts",
+    ];
+    let mk = |i: usize| Channel {
+        name: names[i].into(),
+        values: ch[i].clone(),
+    };
+    Trial {
+        name: name.into(),
+        sample_rate_hz: rate_hz,
+        imu_raw: vec![],
+        observed: (0..4).map(mk).collect(),
+        controlled: (4..8).map(mk).collect(),
+        heel_index: Some(0),
+    }
 }
 
 fn cfg() -> TrainConfig {
-    TrainConfig { basis: Basis::von_mises_auto(16, 1.0), ..TrainConfig::default() }
+    TrainConfig {
+        basis: Basis::von_mises_auto(16, 1.0),
+        ..TrainConfig::default()
+    }
 }
 
 fn bench_step(c: &mut Criterion) {
@@ -63,7 +103,9 @@ fn bench_step(c: &mut Criterion) {
         Err(e) => panic!("bench model: {e}"),
     };
     let test = trial("test", 20, 99);
-    let samples: Vec<Vec<f64>> = (0..test.len()).map(|k| test.observed.iter().map(|c| c.values[k]).collect()).collect();
+    let samples: Vec<Vec<f64>> = (0..test.len())
+        .map(|k| test.observed.iter().map(|c| c.values[k]).collect())
+        .collect();
     for method in PhaseMethod::ALL {
         let mut est = match model.estimator(method, 100.0) {
             Ok(e) => e,
@@ -87,7 +129,9 @@ fn bench_fit(c: &mut Criterion) {
     let trials: Vec<Trial> = (0..10).map(|i| trial(&format!("t{i}"), 31, i)).collect();
     let mut g = c.benchmark_group("fit");
     g.sample_size(10);
-    g.bench_function("train_300_steps_16x8", |b| b.iter(|| black_box(train(black_box(&trials), &cfg()).map(|m| m.training.n_steps))));
+    g.bench_function("train_300_steps_16x8", |b| {
+        b.iter(|| black_box(train(black_box(&trials), &cfg()).map(|m| m.training.n_steps)))
+    });
     g.finish();
 }
 

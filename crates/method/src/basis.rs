@@ -150,9 +150,18 @@ pub struct ReproductionError {
 /// Fits each trajectory (sampled uniformly in phase over one cycle, `k / len`) with `basis`
 /// and reports MSE, stance MAPE and the 0/360 gap. The fit of a Fourier or von Mises basis is
 /// periodic, so its gap is zero by construction; a non-periodic model would show one.
-pub fn reproduction_error(basis: &Basis, trajectories: &[Vec<f64>], ridge: f64) -> ReproductionError {
+pub fn reproduction_error(
+    basis: &Basis,
+    trajectories: &[Vec<f64>],
+    ridge: f64,
+) -> ReproductionError {
     let (mut se, mut n, mut ape, mut na, mut gap, mut ng) = (0.0, 0usize, 0.0, 0usize, 0.0, 0usize);
-    let all: Vec<f64> = trajectories.iter().flatten().copied().filter(|v| v.is_finite()).collect();
+    let all: Vec<f64> = trajectories
+        .iter()
+        .flatten()
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
     let lo = all.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let range = (hi - lo).max(1e-12);
@@ -161,7 +170,9 @@ pub fn reproduction_error(basis: &Basis, trajectories: &[Vec<f64>], ridge: f64) 
             continue;
         }
         let phase: Vec<f64> = (0..y.len()).map(|k| k as f64 / y.len() as f64).collect();
-        let Some(w) = basis.fit(&phase, y, ridge) else { continue };
+        let Some(w) = basis.fit(&phase, y, ridge) else {
+            continue;
+        };
         for (p, &v) in phase.iter().zip(y) {
             if !v.is_finite() {
                 continue;

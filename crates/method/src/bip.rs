@@ -61,7 +61,9 @@ impl BipEstimator {
     /// detector at its training phase). Aided filters start at once from the aid's phase.
     pub fn with_aid(model: Model, horizon_secs: f64, aid: PhaseAid) -> Result<Self, MethodError> {
         let b = model.basis.len();
-        let noise = (0..model.observed_names.len()).map(|d| model.config.obs_noise_scale * model.residual_var[d]).collect();
+        let noise = (0..model.observed_names.len())
+            .map(|d| model.config.obs_noise_scale * model.residual_var[d])
+            .collect();
         Ok(BipEstimator {
             aid,
             pending_dphase: 0.0,
@@ -88,7 +90,8 @@ impl BipEstimator {
         cov[0] = 0.02 * 0.02;
         cov[nn + 1] = self.model.rate_sd_hz.max(0.02).powi(2);
         for i in 0..n {
-            cov[(i + 2) * nn + 2..(i + 2) * nn + 2 + n].copy_from_slice(&self.model.prior.cov[i * n..(i + 1) * n]);
+            cov[(i + 2) * nn + 2..(i + 2) * nn + 2 + n]
+                .copy_from_slice(&self.model.prior.cov[i * n..(i + 1) * n]);
         }
         let mut b = Belief::new(mean, cov);
         b.phase_index = Some(0);
@@ -154,12 +157,20 @@ impl Estimator for BipEstimator {
             _ if !(a.is_finite() && v.is_finite()) => None,
             PhaseAid::Projection => {
                 let (z, conf) = self.model.surface.project(a, v);
-                (conf >= self.model.config.tracker.min_confidence).then(|| (z, (self.model.surface.phase_sd_at(z) * self.model.config.tracker.meas_sd_scale).max(self.model.config.tracker.min_meas_sd)))
+                (conf >= self.model.config.tracker.min_confidence).then(|| {
+                    (
+                        z,
+                        (self.model.surface.phase_sd_at(z)
+                            * self.model.config.tracker.meas_sd_scale)
+                            .max(self.model.config.tracker.min_meas_sd),
+                    )
+                })
             }
             PhaseAid::Polar => Some((self.model.polar.phase(a, v), 0.05)),
         };
         if self.state.is_none() {
-            if heel_strike && (self.aid == PhaseAid::None || self.model.config.start_at_heel_strike) {
+            if heel_strike && (self.aid == PhaseAid::None || self.model.config.start_at_heel_strike)
+            {
                 self.state = Some(self.initial());
             } else if let (Some((z, sd)), false) = (aid, self.model.config.start_at_heel_strike) {
                 let mut s = self.initial();
@@ -170,14 +181,28 @@ impl Estimator for BipEstimator {
         }
         self.predict();
         let b = self.model.basis.len();
-        let hs_aid = (heel_strike && self.aid != PhaseAid::None && self.model.config.fuse_heel_strike)
-            .then(|| (self.model.clock.detector_phase, self.model.clock.detector_phase_sd.max(0.01)));
+        let hs_aid = (heel_strike
+            && self.aid != PhaseAid::None
+            && self.model.config.fuse_heel_strike)
+            .then(|| {
+                (
+                    self.model.clock.detector_phase,
+                    self.model.clock.detector_phase_sd.max(0.01),
+                )
+            });
         if let Some(s) = self.state.as_mut() {
             let phase = s.mean[0];
             self.model.basis.row_into(phase, &mut self.row);
             self.model.basis.d_row_into(phase, &mut self.drow);
             let n_obs = self.model.observed_names.len().min(14);
-            let mut obs: [ObsRow<'_>; 16] = [ObsRow { offset: 0, row: &[], value: f64::NAN, noise_var: 1.0, phase_coef: 0.0, predicted: None }; 16];
+            let mut obs: [ObsRow<'_>; 16] = [ObsRow {
+                offset: 0,
+                row: &[],
+                value: f64::NAN,
+                noise_var: 1.0,
+                phase_coef: 0.0,
+                predicted: None,
+            }; 16];
             for (d, o) in obs.iter_mut().enumerate().take(n_obs) {
                 let off = 2 + d * b;
                 let w = &s.mean[off..off + b];
@@ -195,7 +220,14 @@ impl Estimator for BipEstimator {
             for (z, sd) in aid.into_iter().chain(hs_aid) {
                 let innov = wrap_diff(z, phase);
                 if innov.abs() <= self.model.config.tracker.gate_sd * (s.cov[0] + sd * sd).sqrt() {
-                    obs[k] = ObsRow { offset: 0, row: &[], value: phase + innov, noise_var: sd * sd, phase_coef: 1.0, predicted: Some(phase) };
+                    obs[k] = ObsRow {
+                        offset: 0,
+                        row: &[],
+                        value: phase + innov,
+                        noise_var: sd * sd,
+                        phase_coef: 1.0,
+                        predicted: Some(phase),
+                    };
                     k += 1;
                 }
             }
@@ -211,17 +243,27 @@ impl Estimator for BipEstimator {
             Some(s) => (s.mean[0], s.mean[1]),
             None => (self.model.clock.detector_phase, 0.0),
         };
-        let mut out = StepEstimate { phase, phase_rate_hz: rate, heel_strike, now: Vec::new(), ahead: Vec::new() };
+        let mut out = StepEstimate {
+            phase,
+            phase_rate_hz: rate,
+            heel_strike,
+            now: Vec::new(),
+            ahead: Vec::new(),
+        };
         let ahead = wrap01(phase + rate * self.horizon_secs);
         match &self.state {
             Some(s) => {
-                self.model.read_controlled(s, phase, &mut self.scratch, 2, &mut out.now);
-                self.model.read_controlled(s, ahead, &mut self.scratch, 2, &mut out.ahead);
+                self.model
+                    .read_controlled(s, phase, &mut self.scratch, 2, &mut out.now);
+                self.model
+                    .read_controlled(s, ahead, &mut self.scratch, 2, &mut out.ahead);
             }
             None => {
                 let p = Belief::from_prior(&self.model.prior);
-                self.model.read_controlled(&p, phase, &mut self.scratch, 0, &mut out.now);
-                self.model.read_controlled(&p, ahead, &mut self.scratch, 0, &mut out.ahead);
+                self.model
+                    .read_controlled(&p, phase, &mut self.scratch, 0, &mut out.now);
+                self.model
+                    .read_controlled(&p, ahead, &mut self.scratch, 0, &mut out.ahead);
             }
         }
         out
@@ -277,8 +319,12 @@ pub struct EnkfEstimator {
 impl EnkfEstimator {
     pub fn new(model: Model, horizon_secs: f64) -> Result<Self, MethodError> {
         let n = model.prior.dim();
-        let (chol, _) = linalg::cholesky_jittered(&model.prior.cov, n).ok_or_else(|| MethodError::Numerical("prior covariance has no Cholesky factor".into()))?;
-        let noise = (0..model.observed_names.len()).map(|d| model.config.obs_noise_scale * model.residual_var[d]).collect();
+        let (chol, _) = linalg::cholesky_jittered(&model.prior.cov, n).ok_or_else(|| {
+            MethodError::Numerical("prior covariance has no Cholesky factor".into())
+        })?;
+        let noise = (0..model.observed_names.len())
+            .map(|d| model.config.obs_noise_scale * model.residual_var[d])
+            .collect();
         Ok(EnkfEstimator {
             hs: ImuHeelStrike::new(model.imu_heel_strike, model.sample_rate_hz),
             dt_secs: 1.0 / model.sample_rate_hz,
@@ -296,7 +342,8 @@ impl EnkfEstimator {
         let n = self.model.prior.dim();
         let z: Vec<f64> = (0..n).map(|_| self.rng.normal()).collect();
         for i in 0..n {
-            out[i] = self.model.prior.mean[i] + linalg::dot(&self.chol[i * n..i * n + i + 1], &z[..i + 1]);
+            out[i] = self.model.prior.mean[i]
+                + linalg::dot(&self.chol[i * n..i * n + i + 1], &z[..i + 1]);
         }
     }
 
@@ -307,7 +354,8 @@ impl EnkfEstimator {
         for _ in 0..e {
             let mut x = vec![0.0; n + 2];
             x[0] = wrap01(self.model.clock.detector_phase + 0.02 * self.rng.normal());
-            x[1] = (self.model.rate_mean_hz + self.model.rate_sd_hz * self.rng.normal()).clamp(MIN_RATE_HZ, MAX_RATE_HZ);
+            x[1] = (self.model.rate_mean_hz + self.model.rate_sd_hz * self.rng.normal())
+                .clamp(MIN_RATE_HZ, MAX_RATE_HZ);
             self.prior_draw(&mut x[2..]);
             self.members.push(x);
         }
@@ -322,7 +370,8 @@ impl EnkfEstimator {
         for i in 0..self.members.len() {
             let (p, r) = (self.members[i][0], self.members[i][1]);
             let np = p + r * dt + (q * dt * dt * dt / 3.0).sqrt() * self.rng.normal();
-            self.members[i][1] = (r + (q * dt).sqrt() * self.rng.normal()).clamp(MIN_RATE_HZ, MAX_RATE_HZ);
+            self.members[i][1] =
+                (r + (q * dt).sqrt() * self.rng.normal()).clamp(MIN_RATE_HZ, MAX_RATE_HZ);
             self.members[i][0] = wrap01(np);
             if np >= 1.0 {
                 // carry-over at this member's heel strike: w <- mu0 + rho (w - mu0) + sqrt(1-rho^2) L z
@@ -340,7 +389,9 @@ impl EnkfEstimator {
     fn update(&mut self, observed: &[f64]) {
         let bsz = self.model.basis.len();
         let n_obs = self.model.observed_names.len();
-        let obs_idx: Vec<usize> = (0..n_obs).filter(|&d| observed.get(d).is_some_and(|v| v.is_finite())).collect();
+        let obs_idx: Vec<usize> = (0..n_obs)
+            .filter(|&d| observed.get(d).is_some_and(|v| v.is_finite()))
+            .collect();
         let m = obs_idx.len();
         let e = self.members.len();
         if m == 0 || e < 2 {
@@ -370,7 +421,13 @@ impl EnkfEstimator {
                 hbar[j] += h[i * m + j] / e as f64;
             }
         }
-        let anom = |x: &Vec<f64>, k: usize| if k == 0 { wrap_diff(x[0], pbar) } else { x[k] - xbar[k] };
+        let anom = |x: &Vec<f64>, k: usize| {
+            if k == 0 {
+                wrap_diff(x[0], pbar)
+            } else {
+                x[k] - xbar[k]
+            }
+        };
         // S = HA HA^T/(E-1) + R ; C = A HA^T/(E-1)
         let mut s = vec![0.0; m * m];
         let mut c = vec![0.0; nn * m];
@@ -392,7 +449,13 @@ impl EnkfEstimator {
             return;
         }
         for i in 0..e {
-            let mut innov: Vec<f64> = obs_idx.iter().enumerate().map(|(j, &d)| observed[d] + self.noise[d].sqrt() * self.rng.normal() - h[i * m + j]).collect();
+            let mut innov: Vec<f64> = obs_idx
+                .iter()
+                .enumerate()
+                .map(|(j, &d)| {
+                    observed[d] + self.noise[d].sqrt() * self.rng.normal() - h[i * m + j]
+                })
+                .collect();
             linalg::forward_subst(&s, m, &mut innov);
             linalg::backward_subst_t(&s, m, &mut innov);
             let x = &mut self.members[i];
@@ -414,14 +477,19 @@ impl EnkfEstimator {
             let off = 2 + d * bsz;
             let (mut s1, mut s2) = (0.0, 0.0);
             for x in &self.members {
-                self.model.basis.row_into(x[0] + x[1] * horizon_secs, &mut self.row);
+                self.model
+                    .basis
+                    .row_into(x[0] + x[1] * horizon_secs, &mut self.row);
                 let v = linalg::dot(&self.row, &x[off..off + bsz]);
                 s1 += v;
                 s2 += v * v;
             }
             let mean = s1 / e;
             let var = (s2 / e - mean * mean).max(0.0) * e / (e - 1.0).max(1.0);
-            out.push(Gaussian { mean, sd: (var + self.model.residual_var[d]).sqrt() });
+            out.push(Gaussian {
+                mean,
+                sd: (var + self.model.residual_var[d]).sqrt(),
+            });
         }
     }
 }
@@ -436,10 +504,17 @@ impl Estimator for EnkfEstimator {
         }
         if self.members.is_empty() {
             let phase = self.model.clock.detector_phase;
-            let mut out = StepEstimate { phase, phase_rate_hz: 0.0, heel_strike, now: Vec::new(), ahead: Vec::new() };
+            let mut out = StepEstimate {
+                phase,
+                phase_rate_hz: 0.0,
+                heel_strike,
+                now: Vec::new(),
+                ahead: Vec::new(),
+            };
             let p = Belief::from_prior(&self.model.prior);
             let mut scratch = vec![0.0; self.model.basis.len()];
-            self.model.read_controlled(&p, phase, &mut scratch, 0, &mut out.now);
+            self.model
+                .read_controlled(&p, phase, &mut scratch, 0, &mut out.now);
             out.ahead = out.now.clone();
             return out;
         }
@@ -448,7 +523,13 @@ impl Estimator for EnkfEstimator {
         let phases: Vec<f64> = self.members.iter().map(|x| x[0]).collect();
         let (phase, _) = circular_mean_sd(&phases);
         let rate = self.members.iter().map(|x| x[1]).sum::<f64>() / self.members.len() as f64;
-        let mut out = StepEstimate { phase, phase_rate_hz: rate, heel_strike, now: Vec::new(), ahead: Vec::new() };
+        let mut out = StepEstimate {
+            phase,
+            phase_rate_hz: rate,
+            heel_strike,
+            now: Vec::new(),
+            ahead: Vec::new(),
+        };
         let mut now = Vec::new();
         self.read(0.0, &mut now);
         let mut ahead = Vec::new();

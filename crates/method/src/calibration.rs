@@ -27,7 +27,12 @@ pub struct StandingCalibration {
 
 impl Default for StandingCalibration {
     fn default() -> Self {
-        StandingCalibration { motion_threshold_dps: 60.0, margin_secs: 0.3, min_window_secs: 0.3, per_channel: false }
+        StandingCalibration {
+            motion_threshold_dps: 60.0,
+            margin_secs: 0.3,
+            min_window_secs: 0.3,
+            per_channel: false,
+        }
     }
 }
 
@@ -40,10 +45,24 @@ pub struct CalibrationResult {
 
 /// Computes the per-channel scales from the standing window. `velocity_index` names the
 /// sagittal angular velocity among the observed channels.
-pub fn standing_scales(trial: &Trial, velocity_index: usize, cal: &StandingCalibration) -> Result<CalibrationResult, MethodError> {
-    let bad = |w: String| MethodError::BadTrial { trial: trial.name.clone(), what: w };
-    let vel = &trial.observed.get(velocity_index).ok_or_else(|| bad(format!("no observed channel {velocity_index} (velocity)")))?.values;
-    let first_motion = vel.iter().position(|v| v.abs() > cal.motion_threshold_dps).unwrap_or(vel.len());
+pub fn standing_scales(
+    trial: &Trial,
+    velocity_index: usize,
+    cal: &StandingCalibration,
+) -> Result<CalibrationResult, MethodError> {
+    let bad = |w: String| MethodError::BadTrial {
+        trial: trial.name.clone(),
+        what: w,
+    };
+    let vel = &trial
+        .observed
+        .get(velocity_index)
+        .ok_or_else(|| bad(format!("no observed channel {velocity_index} (velocity)")))?
+        .values;
+    let first_motion = vel
+        .iter()
+        .position(|v| v.abs() > cal.motion_threshold_dps)
+        .unwrap_or(vel.len());
     let end = first_motion.saturating_sub((cal.margin_secs * trial.sample_rate_hz) as usize);
     if (end as f64) < cal.min_window_secs * trial.sample_rate_hz {
         return Err(bad(format!(
@@ -51,23 +70,42 @@ pub fn standing_scales(trial: &Trial, velocity_index: usize, cal: &StandingCalib
             cal.min_window_secs
         )));
     }
-    let meds: Vec<f64> = trial.controlled.iter().map(|c| percentile(&c.values[..end], 50.0)).collect();
-    let top = meds.iter().copied().filter(|m| m.is_finite()).fold(0.0, f64::max);
+    let meds: Vec<f64> = trial
+        .controlled
+        .iter()
+        .map(|c| percentile(&c.values[..end], 50.0))
+        .collect();
+    let top = meds
+        .iter()
+        .copied()
+        .filter(|m| m.is_finite())
+        .fold(0.0, f64::max);
     if !(top > 0.0) {
-        return Err(bad("standing calibration: no force channel is loaded while standing".into()));
+        return Err(bad(
+            "standing calibration: no force channel is loaded while standing".into(),
+        ));
     }
     let scale = if cal.per_channel {
-        meds.iter().map(|m| if m.is_finite() { m.max(0.1 * top) } else { top }).collect()
+        meds.iter()
+            .map(|m| if m.is_finite() { m.max(0.1 * top) } else { top })
+            .collect()
     } else {
         let finite: Vec<f64> = meds.iter().copied().filter(|m| m.is_finite()).collect();
         let mean = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
         vec![mean; meds.len()]
     };
-    Ok(CalibrationResult { scale, window_end_sample: end })
+    Ok(CalibrationResult {
+        scale,
+        window_end_sample: end,
+    })
 }
 
 /// Returns the trial with every controlled channel divided by its standing scale.
-pub fn calibrate_standing(trial: &Trial, velocity_index: usize, cal: &StandingCalibration) -> Result<Trial, MethodError> {
+pub fn calibrate_standing(
+    trial: &Trial,
+    velocity_index: usize,
+    cal: &StandingCalibration,
+) -> Result<Trial, MethodError> {
     let r = standing_scales(trial, velocity_index, cal)?;
     let mut out = trial.clone();
     for (c, s) in out.controlled.iter_mut().zip(&r.scale) {

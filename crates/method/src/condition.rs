@@ -54,7 +54,16 @@ impl Belief {
     /// The prior as a belief.
     pub fn from_prior(prior: &Prior) -> Belief {
         let n = prior.dim();
-        Belief { mean: prior.mean.clone(), cov: prior.cov.clone(), n, phase_index: None, p: Vec::new(), s: Vec::new(), e: Vec::new(), u: Vec::new() }
+        Belief {
+            mean: prior.mean.clone(),
+            cov: prior.cov.clone(),
+            n,
+            phase_index: None,
+            p: Vec::new(),
+            s: Vec::new(),
+            e: Vec::new(),
+            u: Vec::new(),
+        }
     }
 
     /// Kalman update on the given observations. Observations with a non-finite value are
@@ -90,7 +99,9 @@ impl Belief {
                     self.p[j * n + i] += self.cov[i * n + pi] * o.phase_coef;
                 }
             }
-            let h = o.predicted.unwrap_or_else(|| linalg::dot(&self.mean[o.offset..o.offset + b], o.row));
+            let h = o
+                .predicted
+                .unwrap_or_else(|| linalg::dot(&self.mean[o.offset..o.offset + b], o.row));
             self.e[j] = o.value - h;
         }
         for j in 0..m {
@@ -157,7 +168,16 @@ impl Belief {
     /// A belief over an arbitrary state (mean, `n x n` covariance).
     pub fn new(mean: Vec<f64>, cov: Vec<f64>) -> Belief {
         let n = mean.len();
-        Belief { mean, cov, n, phase_index: None, p: Vec::new(), s: Vec::new(), e: Vec::new(), u: Vec::new() }
+        Belief {
+            mean,
+            cov,
+            n,
+            phase_index: None,
+            p: Vec::new(),
+            s: Vec::new(),
+            e: Vec::new(),
+            u: Vec::new(),
+        }
     }
 
     /// Relaxes toward the prior: `a = rho^dphase` (see module doc). `dphase` in cycles >= 0.

@@ -9,8 +9,14 @@ pub enum MethodError {
     #[error("trial `{trial}`: {what}")]
     BadTrial { trial: String, what: String },
     /// Not enough usable steps to learn a prior.
-    #[error("not enough steps to train: found {found} usable steps, need at least {needed} ({detail})")]
-    NotEnoughSteps { found: usize, needed: usize, detail: String },
+    #[error(
+        "not enough steps to train: found {found} usable steps, need at least {needed} ({detail})"
+    )]
+    NotEnoughSteps {
+        found: usize,
+        needed: usize,
+        detail: String,
+    },
     /// A configuration value is out of range.
     #[error("bad configuration: {0}")]
     BadConfig(String),

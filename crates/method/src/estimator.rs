@@ -42,7 +42,13 @@ pub enum PhaseMethod {
 }
 
 impl PhaseMethod {
-    pub const ALL: [PhaseMethod; 5] = [PhaseMethod::Cip, PhaseMethod::CipPolar, PhaseMethod::Bip, PhaseMethod::Enkf, PhaseMethod::Mean];
+    pub const ALL: [PhaseMethod; 5] = [
+        PhaseMethod::Cip,
+        PhaseMethod::CipPolar,
+        PhaseMethod::Bip,
+        PhaseMethod::Enkf,
+        PhaseMethod::Mean,
+    ];
     pub fn as_str(self) -> &'static str {
         match self {
             PhaseMethod::Cip => "cip",
@@ -63,7 +69,10 @@ impl fmt::Display for PhaseMethod {
 impl FromStr for PhaseMethod {
     type Err = MethodError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        PhaseMethod::ALL.into_iter().find(|m| m.as_str() == s.trim()).ok_or_else(|| MethodError::UnknownMethod(s.to_string()))
+        PhaseMethod::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s.trim())
+            .ok_or_else(|| MethodError::UnknownMethod(s.to_string()))
     }
 }
 
@@ -99,14 +108,28 @@ pub trait Estimator: Send {
 
 impl Model {
     /// Builds a live estimator with a forecast `horizon_ms` ahead (>= 0).
-    pub fn estimator(&self, method: PhaseMethod, horizon_ms: f64) -> Result<Box<dyn Estimator>, MethodError> {
+    pub fn estimator(
+        &self,
+        method: PhaseMethod,
+        horizon_ms: f64,
+    ) -> Result<Box<dyn Estimator>, MethodError> {
         if !(horizon_ms >= 0.0 && horizon_ms.is_finite()) {
-            return Err(MethodError::BadConfig(format!("horizon_ms must be >= 0, got {horizon_ms}")));
+            return Err(MethodError::BadConfig(format!(
+                "horizon_ms must be >= 0, got {horizon_ms}"
+            )));
         }
         let h = horizon_ms / 1000.0;
         Ok(match method {
-            PhaseMethod::Cip if self.config.cip_joint => Box::new(crate::bip::BipEstimator::with_aid(self.clone(), h, crate::bip::PhaseAid::Projection)?),
-            PhaseMethod::CipPolar if self.config.cip_joint => Box::new(crate::bip::BipEstimator::with_aid(self.clone(), h, crate::bip::PhaseAid::Polar)?),
+            PhaseMethod::Cip if self.config.cip_joint => {
+                Box::new(crate::bip::BipEstimator::with_aid(
+                    self.clone(),
+                    h,
+                    crate::bip::PhaseAid::Projection,
+                )?)
+            }
+            PhaseMethod::CipPolar if self.config.cip_joint => Box::new(
+                crate::bip::BipEstimator::with_aid(self.clone(), h, crate::bip::PhaseAid::Polar)?,
+            ),
             PhaseMethod::Cip => Box::new(CipEstimator::new(self.clone(), true, h)),
             PhaseMethod::CipPolar => Box::new(CipEstimator::new(self.clone(), false, h)),
             PhaseMethod::Mean => Box::new(MeanEstimator::new(self.clone(), h)),
@@ -121,10 +144,20 @@ impl Model {
     }
 
     /// Reads the controlled DOFs at `phase` from a weight belief (sd includes residual noise).
-    pub(crate) fn read_controlled(&self, bel: &Belief, phase: f64, row: &mut [f64], state_offset: usize, out: &mut Vec<Gaussian>) {
+    pub(crate) fn read_controlled(
+        &self,
+        bel: &Belief,
+        phase: f64,
+        row: &mut [f64],
+        state_offset: usize,
+        out: &mut Vec<Gaussian>,
+    ) {
         out.clear();
         if !phase.is_finite() {
-            out.extend(self.controlled_names.iter().map(|_| Gaussian { mean: f64::NAN, sd: f64::NAN }));
+            out.extend(self.controlled_names.iter().map(|_| Gaussian {
+                mean: f64::NAN,
+                sd: f64::NAN,
+            }));
             return;
         }
         self.basis.row_into(phase, row);
@@ -132,7 +165,10 @@ impl Model {
         for c in 0..self.controlled_names.len() {
             let d = n_obs + c;
             let (m, v) = bel.read(state_offset + self.dof_offset(d), row);
-            out.push(Gaussian { mean: m, sd: (v + self.residual_var[d]).sqrt() });
+            out.push(Gaussian {
+                mean: m,
+                sd: (v + self.residual_var[d]).sqrt(),
+            });
         }
     }
 }
@@ -155,7 +191,9 @@ impl CipEstimator {
     pub fn new(model: Model, projection: bool, horizon_secs: f64) -> Self {
         let b = model.basis.len();
         let n_obs = model.observed_names.len();
-        let noise = (0..n_obs).map(|d| model.config.obs_noise_scale * model.residual_var[d]).collect();
+        let noise = (0..n_obs)
+            .map(|d| model.config.obs_noise_scale * model.residual_var[d])
+            .collect();
         CipEstimator {
             tracker: PhaseTracker::new(model.config.tracker, model.rate_mean_hz, model.rate_sd_hz),
             belief: Belief::from_prior(&model.prior),
@@ -187,27 +225,64 @@ impl Estimator for CipEstimator {
             (m.polar.phase(a, v), 0.02, 1.0)
         };
         let hs_meas = if heel_strike && m.config.fuse_heel_strike {
-            (m.clock.detector_phase, m.clock.detector_phase_sd.max(0.01) / m.config.tracker.meas_sd_scale, 1.0)
+            (
+                m.clock.detector_phase,
+                m.clock.detector_phase_sd.max(0.01) / m.config.tracker.meas_sd_scale,
+                1.0,
+            )
         } else {
             (f64::NAN, 1.0, 0.0)
         };
-        let (phase, adv) = self.tracker.step_multi(&[(z, sd, conf), hs_meas], self.dt_secs);
-        let mut out = StepEstimate { phase, phase_rate_hz: self.tracker.rate_hz, heel_strike, now: Vec::new(), ahead: Vec::new() };
+        let (phase, adv) = self
+            .tracker
+            .step_multi(&[(z, sd, conf), hs_meas], self.dt_secs);
+        let mut out = StepEstimate {
+            phase,
+            phase_rate_hz: self.tracker.rate_hz,
+            heel_strike,
+            now: Vec::new(),
+            ahead: Vec::new(),
+        };
         if phase.is_finite() {
-            self.belief.relax_toward(&m.prior, m.config.carryover_per_cycle, adv);
+            self.belief
+                .relax_toward(&m.prior, m.config.carryover_per_cycle, adv);
             m.basis.row_into(phase, &mut self.rows[0]);
             let row = &self.rows[0];
             let n_obs = m.observed_names.len();
-            let mut obs: [ObsRow<'_>; 16] = [ObsRow { offset: 0, row, value: f64::NAN, noise_var: 1.0, phase_coef: 0.0, predicted: None }; 16];
+            let mut obs: [ObsRow<'_>; 16] = [ObsRow {
+                offset: 0,
+                row,
+                value: f64::NAN,
+                noise_var: 1.0,
+                phase_coef: 0.0,
+                predicted: None,
+            }; 16];
             let k = n_obs.min(16);
             for (d, o) in obs.iter_mut().enumerate().take(k) {
-                *o = ObsRow { offset: m.dof_offset(d), row, value: observed.get(d).copied().unwrap_or(f64::NAN), noise_var: self.noise[d], phase_coef: 0.0, predicted: None };
+                *o = ObsRow {
+                    offset: m.dof_offset(d),
+                    row,
+                    value: observed.get(d).copied().unwrap_or(f64::NAN),
+                    noise_var: self.noise[d],
+                    phase_coef: 0.0,
+                    predicted: None,
+                };
             }
             self.belief.update(&obs[..k]);
         }
         m.read_controlled(&self.belief, phase, &mut self.scratch, 0, &mut out.now);
         let ahead_phase = crate::phase::wrap01(phase + out.phase_rate_hz * self.horizon_secs);
-        m.read_controlled(&self.belief, if phase.is_finite() { ahead_phase } else { f64::NAN }, &mut self.scratch, 0, &mut out.ahead);
+        m.read_controlled(
+            &self.belief,
+            if phase.is_finite() {
+                ahead_phase
+            } else {
+                f64::NAN
+            },
+            &mut self.scratch,
+            0,
+            &mut out.ahead,
+        );
         out
     }
 
@@ -245,15 +320,30 @@ impl MeanEstimator {
 
 impl Estimator for MeanEstimator {
     fn step(&mut self, observed: &[f64]) -> StepEstimate {
-        let v = observed.get(self.model.config.velocity_index).copied().unwrap_or(f64::NAN);
+        let v = observed
+            .get(self.model.config.velocity_index)
+            .copied()
+            .unwrap_or(f64::NAN);
         let heel_strike = self.hs.step(v);
         let (clock_phase, rate) = self.clock.step(heel_strike, self.dt_secs);
         // Before the first detection (standing), hold the heel-strike phase.
-        let phase = if clock_phase.is_finite() { clock_phase } else { 0.0 };
-        let mut out = StepEstimate { phase, phase_rate_hz: rate, heel_strike, now: Vec::new(), ahead: Vec::new() };
-        self.model.read_controlled(&self.belief, phase, &mut self.scratch, 0, &mut out.now);
+        let phase = if clock_phase.is_finite() {
+            clock_phase
+        } else {
+            0.0
+        };
+        let mut out = StepEstimate {
+            phase,
+            phase_rate_hz: rate,
+            heel_strike,
+            now: Vec::new(),
+            ahead: Vec::new(),
+        };
+        self.model
+            .read_controlled(&self.belief, phase, &mut self.scratch, 0, &mut out.now);
         let ahead = crate::phase::wrap01(phase + rate * self.horizon_secs);
-        self.model.read_controlled(&self.belief, ahead, &mut self.scratch, 0, &mut out.ahead);
+        self.model
+            .read_controlled(&self.belief, ahead, &mut self.scratch, 0, &mut out.ahead);
         out
     }
 

@@ -124,7 +124,12 @@ fn now_us() -> f64 {
 }
 
 /// Runs one estimator over a trial.
-pub fn run_trial(model: &Model, method: PhaseMethod, horizon_ms: f64, trial: &Trial) -> Result<(Trace, f64), MethodError> {
+pub fn run_trial(
+    model: &Model,
+    method: PhaseMethod,
+    horizon_ms: f64,
+    trial: &Trial,
+) -> Result<(Trace, f64), MethodError> {
     let mut est = model.estimator(method, horizon_ms)?;
     let n = trial.len();
     let nc = model.controlled_names.len();
@@ -165,7 +170,11 @@ struct Pool {
 }
 impl Pool {
     fn new() -> Self {
-        Pool { m: Vec::new(), mu: Vec::new(), sd: Vec::new() }
+        Pool {
+            m: Vec::new(),
+            mu: Vec::new(),
+            sd: Vec::new(),
+        }
     }
     fn push(&mut self, m: f64, g: Gaussian) {
         self.m.push(m);
@@ -176,20 +185,44 @@ impl Pool {
 
 fn mean_of(xs: impl Iterator<Item = f64>) -> f64 {
     let v: Vec<f64> = xs.filter(|x| x.is_finite()).collect();
-    if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
 }
 
 /// Trains on `train`, evaluates `methods` on `test` (see the module doc).
-pub fn evaluate(train_trials: &[Trial], test: &[Trial], methods: &[PhaseMethod], horizon_ms: f64, cfg: &TrainConfig) -> Result<EvalResult, MethodError> {
-    let cal = StandingCalibration { per_channel: cfg.standing_calibration_per_channel, ..StandingCalibration::default() };
+pub fn evaluate(
+    train_trials: &[Trial],
+    test: &[Trial],
+    methods: &[PhaseMethod],
+    horizon_ms: f64,
+    cfg: &TrainConfig,
+) -> Result<EvalResult, MethodError> {
+    let cal = StandingCalibration {
+        per_channel: cfg.standing_calibration_per_channel,
+        ..StandingCalibration::default()
+    };
     let prep = |ts: &[Trial]| -> Result<Vec<Trial>, MethodError> {
-        ts.iter().map(|t| if cfg.standing_calibration { calibrate_standing(t, cfg.velocity_index, &cal) } else { Ok(t.clone()) }).collect()
+        ts.iter()
+            .map(|t| {
+                if cfg.standing_calibration {
+                    calibrate_standing(t, cfg.velocity_index, &cal)
+                } else {
+                    Ok(t.clone())
+                }
+            })
+            .collect()
     };
     let train_t = prep(train_trials)?;
     let test_t = prep(test)?;
     let model = train(&train_t, cfg)?;
     let nc = model.controlled_names.len();
-    let toe = model.controlled_names.iter().position(|n| n.contains("toe"));
+    let toe = model
+        .controlled_names
+        .iter()
+        .position(|n| n.contains("toe"));
     let mut methods_out = BTreeMap::new();
     let mut by_method = BTreeMap::new();
     let mut traces = Vec::new();
@@ -243,7 +276,12 @@ pub fn evaluate(train_trials: &[Trial], test: &[Trial], methods: &[PhaseMethod],
                     hs_ph.push(tr.phase[w[0]]);
                     if let Some(ti) = toe {
                         let seg = &t.controlled[ti].values[w[0]..w[1]];
-                        if let Some((i, _)) = seg.iter().enumerate().filter(|(_, v)| v.is_finite()).max_by(|a, b| a.1.total_cmp(b.1)) {
+                        if let Some((i, _)) = seg
+                            .iter()
+                            .enumerate()
+                            .filter(|(_, v)| v.is_finite())
+                            .max_by(|a, b| a.1.total_cmp(b.1))
+                        {
                             po_ph.push(tr.phase[w[0] + i]);
                         }
                     }
@@ -263,14 +301,28 @@ pub fn evaluate(train_trials: &[Trial], test: &[Trial], methods: &[PhaseMethod],
             cov_n.1 += s_now.coverage_2sigma * s_now.n as f64;
             cov_n.2 += s_ahead.n;
             cov_n.3 += s_ahead.coverage_2sigma * s_ahead.n as f64;
-            channels.insert(model.controlled_names[c].clone(), ChannelResult { now: s_now, ahead: s_ahead, standing_before: s_b, standing_after: s_a });
+            channels.insert(
+                model.controlled_names[c].clone(),
+                ChannelResult {
+                    now: s_now,
+                    ahead: s_ahead,
+                    standing_before: s_b,
+                    standing_after: s_a,
+                },
+            );
         }
         let avg = |f: &dyn Fn(&ChannelResult) -> f64| mean_of(channels.values().map(f));
         let (hm, hsd) = circular_mean_sd(&hs_ph);
         let (pm, psd) = circular_mean_sd(&po_ph);
         by_method.insert(
             method.to_string(),
-            PhaseCoherence { heel_strike_mean_pct: 100.0 * hm, heel_strike_sd_pct: 100.0 * hsd, push_off_mean_pct: 100.0 * pm, push_off_sd_pct: 100.0 * psd, n_steps: hs_ph.len() },
+            PhaseCoherence {
+                heel_strike_mean_pct: 100.0 * hm,
+                heel_strike_sd_pct: 100.0 * hsd,
+                push_off_mean_pct: 100.0 * pm,
+                push_off_sd_pct: 100.0 * psd,
+                n_steps: hs_ph.len(),
+            },
         );
         methods_out.insert(
             method.to_string(),
@@ -290,8 +342,18 @@ pub fn evaluate(train_trials: &[Trial], test: &[Trial], methods: &[PhaseMethod],
             },
         );
     }
-    let nan = PhaseCoherence { heel_strike_mean_pct: f64::NAN, heel_strike_sd_pct: f64::NAN, push_off_mean_pct: f64::NAN, push_off_sd_pct: f64::NAN, n_steps: 0 };
-    let top = by_method.get("cip").or_else(|| by_method.values().next()).cloned().unwrap_or(nan);
+    let nan = PhaseCoherence {
+        heel_strike_mean_pct: f64::NAN,
+        heel_strike_sd_pct: f64::NAN,
+        push_off_mean_pct: f64::NAN,
+        push_off_sd_pct: f64::NAN,
+        n_steps: 0,
+    };
+    let top = by_method
+        .get("cip")
+        .or_else(|| by_method.values().next())
+        .cloned()
+        .unwrap_or(nan);
     Ok(EvalResult {
         methods: methods_out,
         phase: PhaseResult {

@@ -81,18 +81,29 @@ impl Trial {
             if c.values.len() != n {
                 return Err(MethodError::BadTrial {
                     trial: self.name.clone(),
-                    what: format!("channel `{}` has {} samples, expected {}", c.name, c.values.len(), n),
+                    what: format!(
+                        "channel `{}` has {} samples, expected {}",
+                        c.name,
+                        c.values.len(),
+                        n
+                    ),
                 });
             }
         }
         if !(self.sample_rate_hz > 0.0 && self.sample_rate_hz.is_finite()) {
-            return Err(MethodError::BadTrial { trial: self.name.clone(), what: format!("sample rate {} Hz", self.sample_rate_hz) });
+            return Err(MethodError::BadTrial {
+                trial: self.name.clone(),
+                what: format!("sample rate {} Hz", self.sample_rate_hz),
+            });
         }
         if let Some(h) = self.heel_index {
             if h >= self.controlled.len() {
                 return Err(MethodError::BadTrial {
                     trial: self.name.clone(),
-                    what: format!("heel_index {h} but only {} controlled channels", self.controlled.len()),
+                    what: format!(
+                        "heel_index {h} but only {} controlled channels",
+                        self.controlled.len()
+                    ),
                 });
             }
         }

@@ -78,7 +78,11 @@ pub fn cholesky_jittered(a: &[f64], m: usize) -> Option<(Vec<f64>, f64)> {
             }
             return Some((l, jitter));
         }
-        jitter = if jitter == 0.0 { 1e-10 * mean_diag.max(1e-300) } else { jitter * 10.0 };
+        jitter = if jitter == 0.0 {
+            1e-10 * mean_diag.max(1e-300)
+        } else {
+            jitter * 10.0
+        };
     }
     None
 }

@@ -34,7 +34,11 @@ pub fn rmse(measured: &[f64], predicted: &[f64]) -> f64 {
             n += 1;
         }
     }
-    if n == 0 { f64::NAN } else { (s / n as f64).sqrt() }
+    if n == 0 {
+        f64::NAN
+    } else {
+        (s / n as f64).sqrt()
+    }
 }
 
 /// p99 - p1 of the finite values.
@@ -46,7 +50,8 @@ pub fn range_p1_p99(values: &[f64]) -> f64 {
 /// [`range_p1_p99`] of the measured samples, or a pooled one).
 pub fn score(measured: &[f64], mean: &[f64], sd: &[f64], range: f64) -> ChannelScore {
     let lo = percentile(measured, 1.0);
-    let (mut se, mut n, mut ape, mut na, mut cov, mut sum) = (0.0, 0usize, 0.0, 0usize, 0usize, 0.0);
+    let (mut se, mut n, mut ape, mut na, mut cov, mut sum) =
+        (0.0, 0usize, 0.0, 0usize, 0usize, 0.0);
     for ((&m, &p), &s) in measured.iter().zip(mean).zip(sd) {
         if !(m.is_finite() && p.is_finite()) {
             continue;
@@ -63,15 +68,32 @@ pub fn score(measured: &[f64], mean: &[f64], sd: &[f64], range: f64) -> ChannelS
         }
     }
     if n == 0 {
-        return ChannelScore { rmse: f64::NAN, nrmse: f64::NAN, mape_stance_pct: f64::NAN, r2: f64::NAN, coverage_2sigma: f64::NAN, range, n: 0 };
+        return ChannelScore {
+            rmse: f64::NAN,
+            nrmse: f64::NAN,
+            mape_stance_pct: f64::NAN,
+            r2: f64::NAN,
+            coverage_2sigma: f64::NAN,
+            range,
+            n: 0,
+        };
     }
     let mean_m = sum / n as f64;
-    let sst: f64 = measured.iter().zip(mean).filter(|(m, p)| m.is_finite() && p.is_finite()).map(|(m, _)| (m - mean_m) * (m - mean_m)).sum();
+    let sst: f64 = measured
+        .iter()
+        .zip(mean)
+        .filter(|(m, p)| m.is_finite() && p.is_finite())
+        .map(|(m, _)| (m - mean_m) * (m - mean_m))
+        .sum();
     let r = (se / n as f64).sqrt();
     ChannelScore {
         rmse: r,
         nrmse: r / range,
-        mape_stance_pct: if na > 0 { 100.0 * ape / na as f64 } else { f64::NAN },
+        mape_stance_pct: if na > 0 {
+            100.0 * ape / na as f64
+        } else {
+            f64::NAN
+        },
         r2: if sst > 0.0 { 1.0 - se / sst } else { f64::NAN },
         coverage_2sigma: cov as f64 / n as f64,
         range,

@@ -10,7 +10,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::basis::Basis;
 use crate::condition::{Belief, ObsRow};
-use crate::phase::{self, ClockPhase, FeatureAnchors, PhaseSurface, PolarPhase, PortraitNorm, SurfaceConfig, TemplatePoint, TrackerConfig};
+use crate::phase::{
+    self, ClockPhase, FeatureAnchors, PhaseSurface, PolarPhase, PortraitNorm, SurfaceConfig,
+    TemplatePoint, TrackerConfig,
+};
 use crate::prior::{fit_prior, Prior, Shrinkage};
 use crate::segment::{self, ForceSegmentation, ImuHeelStrikeConfig};
 use crate::{MethodError, Trial};
@@ -100,7 +103,10 @@ impl Default for TrainConfig {
             cip_joint: true,
             start_at_heel_strike: true,
             surface: SurfaceConfig::default(),
-            tracker: TrackerConfig { meas_sd_scale: 10.0, ..TrackerConfig::default() },
+            tracker: TrackerConfig {
+                meas_sd_scale: 10.0,
+                ..TrackerConfig::default()
+            },
             obs_noise_scale: 10.0,
             carryover_per_cycle: 0.3,
             standing_calibration: false,
@@ -154,7 +160,10 @@ pub(crate) struct Step {
 }
 
 fn names_of(trial: &Trial) -> (Vec<String>, Vec<String>) {
-    (trial.observed.iter().map(|c| c.name.clone()).collect(), trial.controlled.iter().map(|c| c.name.clone()).collect())
+    (
+        trial.observed.iter().map(|c| c.name.clone()).collect(),
+        trial.controlled.iter().map(|c| c.name.clone()).collect(),
+    )
 }
 
 fn check_names(trial: &Trial, obs: &[String], ctl: &[String]) -> Result<(), MethodError> {
@@ -169,10 +178,27 @@ fn check_names(trial: &Trial, obs: &[String], ctl: &[String]) -> Result<(), Meth
 }
 
 /// Heel strikes of a trial from its heel force channel (training and scoring only).
-pub fn trial_heel_strikes(trial: &Trial, seg: &ForceSegmentation) -> Result<Vec<usize>, MethodError> {
-    let h = trial.heel_index.ok_or_else(|| MethodError::BadTrial { trial: trial.name.clone(), what: "no heel_index: cannot cut steps".into() })?;
-    let heel = &trial.controlled.get(h).ok_or_else(|| MethodError::BadTrial { trial: trial.name.clone(), what: "heel_index out of range".into() })?.values;
-    Ok(segment::heel_strikes_from_force(heel, trial.sample_rate_hz, seg))
+pub fn trial_heel_strikes(
+    trial: &Trial,
+    seg: &ForceSegmentation,
+) -> Result<Vec<usize>, MethodError> {
+    let h = trial.heel_index.ok_or_else(|| MethodError::BadTrial {
+        trial: trial.name.clone(),
+        what: "no heel_index: cannot cut steps".into(),
+    })?;
+    let heel = &trial
+        .controlled
+        .get(h)
+        .ok_or_else(|| MethodError::BadTrial {
+            trial: trial.name.clone(),
+            what: "heel_index out of range".into(),
+        })?
+        .values;
+    Ok(segment::heel_strikes_from_force(
+        heel,
+        trial.sample_rate_hz,
+        seg,
+    ))
 }
 
 /// Cuts a trial into steps between consecutive heel strikes (raw samples; phase filled later).
@@ -186,8 +212,17 @@ fn cut_steps(trial: &Trial, cfg: &TrainConfig) -> Result<Vec<Step>, MethodError>
         if dur < cfg.segmentation.min_step_secs || dur > cfg.max_step_secs {
             continue;
         }
-        let dofs: Vec<Vec<f64>> = trial.observed.iter().chain(&trial.controlled).map(|c| c.values[a..b].to_vec()).collect();
-        out.push(Step { dofs, phase: Vec::new(), duration_secs: dur });
+        let dofs: Vec<Vec<f64>> = trial
+            .observed
+            .iter()
+            .chain(&trial.controlled)
+            .map(|c| c.values[a..b].to_vec())
+            .collect();
+        out.push(Step {
+            dofs,
+            phase: Vec::new(),
+            duration_secs: dur,
+        });
     }
     Ok(out)
 }
@@ -200,7 +235,11 @@ fn vm_label(b: &Basis) -> String {
 }
 
 /// Weights of every step on `basis` (concatenated per DOF) and per-DOF residual variance.
-pub(crate) fn fit_weights(steps: &[Step], basis: &Basis, ridge: f64) -> Result<(Vec<Vec<f64>>, Vec<f64>), MethodError> {
+pub(crate) fn fit_weights(
+    steps: &[Step],
+    basis: &Basis,
+    ridge: f64,
+) -> Result<(Vec<Vec<f64>>, Vec<f64>), MethodError> {
     let n_dof = steps.first().map(|s| s.dofs.len()).unwrap_or(0);
     let mut rss = vec![0.0; n_dof];
     let mut cnt = vec![0usize; n_dof];
@@ -208,7 +247,9 @@ pub(crate) fn fit_weights(steps: &[Step], basis: &Basis, ridge: f64) -> Result<(
     for s in steps {
         let mut w = Vec::with_capacity(n_dof * basis.len());
         for (d, y) in s.dofs.iter().enumerate() {
-            let wd = basis.fit(&s.phase, y, ridge).ok_or_else(|| MethodError::Numerical(format!("basis fit failed on DOF {d}")))?;
+            let wd = basis
+                .fit(&s.phase, y, ridge)
+                .ok_or_else(|| MethodError::Numerical(format!("basis fit failed on DOF {d}")))?;
             for (p, v) in s.phase.iter().zip(y).filter(|(_, v)| v.is_finite()) {
                 let e = basis.eval(*p, &wd) - v;
                 rss[d] += e * e;
@@ -218,14 +259,23 @@ pub(crate) fn fit_weights(steps: &[Step], basis: &Basis, ridge: f64) -> Result<(
         }
         all.push(w);
     }
-    let var = rss.iter().zip(&cnt).map(|(r, &c)| (r / c.max(1) as f64).max(1e-12)).collect();
+    let var = rss
+        .iter()
+        .zip(&cnt)
+        .map(|(r, &c)| (r / c.max(1) as f64).max(1e-12))
+        .collect();
     Ok((all, var))
 }
 
 /// Held-out score of a basis: prior from even steps; each odd step is conditioned on its
 /// observed DOFs at every 4th sample and its controlled DOFs are compared over all samples.
 /// Returns the mean over controlled DOFs of MSE / variance.
-fn heldout_score(steps: &[Step], basis: &Basis, cfg: &TrainConfig, n_obs: usize) -> Result<f64, MethodError> {
+fn heldout_score(
+    steps: &[Step],
+    basis: &Basis,
+    cfg: &TrainConfig,
+    n_obs: usize,
+) -> Result<f64, MethodError> {
     let train: Vec<Step> = steps.iter().step_by(2).cloned().collect();
     let test: Vec<&Step> = steps.iter().skip(1).step_by(2).collect();
     let (w, var) = fit_weights(&train, basis, cfg.ridge)?;
@@ -244,7 +294,14 @@ fn heldout_score(steps: &[Step], basis: &Basis, cfg: &TrainConfig, n_obs: usize)
                 rows.push(basis.row(s.phase[k]));
             }
             let obs: Vec<ObsRow<'_>> = (0..n_obs)
-                .map(|d| ObsRow { offset: d * b, row: &rows[d], value: s.dofs[d][k], noise_var: cfg.obs_noise_scale * var[d], phase_coef: 0.0, predicted: None })
+                .map(|d| ObsRow {
+                    offset: d * b,
+                    row: &rows[d],
+                    value: s.dofs[d][k],
+                    noise_var: cfg.obs_noise_scale * var[d],
+                    phase_coef: 0.0,
+                    predicted: None,
+                })
                 .collect();
             bel.update(&obs);
         }
@@ -265,7 +322,8 @@ fn heldout_score(steps: &[Step], basis: &Basis, cfg: &TrainConfig, n_obs: usize)
     for d in n_obs..n_dof {
         let vals = &all_vals[d];
         let mean = vals.iter().sum::<f64>() / vals.len().max(1) as f64;
-        let v = vals.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / vals.len().max(1) as f64;
+        let v =
+            vals.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / vals.len().max(1) as f64;
         score += se[d] / vals.len().max(1) as f64 / v.max(1e-12);
     }
     let _ = cnt;
@@ -279,13 +337,26 @@ pub(crate) struct BasisPrior<'a> {
     pub residual_var: &'a [f64],
 }
 
-fn model_basis_prior<'a>(basis: &'a Basis, prior: &'a Prior, residual_var: &'a [f64]) -> BasisPrior<'a> {
-    BasisPrior { basis, prior, residual_var }
+fn model_basis_prior<'a>(
+    basis: &'a Basis,
+    prior: &'a Prior,
+    residual_var: &'a [f64],
+) -> BasisPrior<'a> {
+    BasisPrior {
+        basis,
+        prior,
+        residual_var,
+    }
 }
 
 /// The template limit cycle: at `n` phases, the prior's mean and sd (including the basis-fit
 /// residual) of the angle DOF `ai` and velocity DOF `vi`.
-pub(crate) fn template_cycle(bp: &BasisPrior<'_>, ai: usize, vi: usize, n: usize) -> Vec<TemplatePoint> {
+pub(crate) fn template_cycle(
+    bp: &BasisPrior<'_>,
+    ai: usize,
+    vi: usize,
+    n: usize,
+) -> Vec<TemplatePoint> {
     let b = bp.basis.len();
     let nn = bp.prior.dim();
     (0..n)
@@ -294,12 +365,19 @@ pub(crate) fn template_cycle(bp: &BasisPrior<'_>, ai: usize, vi: usize, n: usize
             let row = bp.basis.row(p);
             let read = |d: usize| {
                 let m = crate::linalg::dot(&bp.prior.mean[d * b..(d + 1) * b], &row);
-                let v = crate::linalg::quad_form_block(&bp.prior.cov, nn, d * b, &row) + bp.residual_var[d];
+                let v = crate::linalg::quad_form_block(&bp.prior.cov, nn, d * b, &row)
+                    + bp.residual_var[d];
                 (m, v.max(0.0).sqrt())
             };
             let (am, asd) = read(ai);
             let (vm, vsd) = read(vi);
-            TemplatePoint { phase: p, angle_mean: am, angle_sd: asd, vel_mean: vm, vel_sd: vsd }
+            TemplatePoint {
+                phase: p,
+                angle_mean: am,
+                angle_sd: asd,
+                vel_mean: vm,
+                vel_sd: vsd,
+            }
         })
         .collect()
 }
@@ -316,7 +394,11 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 /// Trains a model from trials (each must have the same observed and controlled channels and a
 /// `heel_index`). Errors name the trial and what is wrong.
 pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> {
-    let first = trials.first().ok_or_else(|| MethodError::NotEnoughSteps { found: 0, needed: 2, detail: "no trials given".into() })?;
+    let first = trials.first().ok_or_else(|| MethodError::NotEnoughSteps {
+        found: 0,
+        needed: 2,
+        detail: "no trials given".into(),
+    })?;
     let (mut obs_names, mut ctl_names) = names_of(first);
     if !cfg.observed_names.is_empty() {
         obs_names = cfg.observed_names.clone();
@@ -341,7 +423,13 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
         t.validate()?;
         check_names(t, &obs_names, &ctl_names)?;
         if (t.sample_rate_hz - rate).abs() > 1e-6 * rate {
-            return Err(MethodError::BadTrial { trial: t.name.clone(), what: format!("sample rate {} Hz differs from {} Hz", t.sample_rate_hz, rate) });
+            return Err(MethodError::BadTrial {
+                trial: t.name.clone(),
+                what: format!(
+                    "sample rate {} Hz differs from {} Hz",
+                    t.sample_rate_hz, rate
+                ),
+            });
         }
         steps.extend(cut_steps(t, cfg)?);
         trial_names.push(t.name.clone());
@@ -358,12 +446,20 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
         return Err(MethodError::NotEnoughSteps {
             found: steps.len(),
             needed: 4,
-            detail: format!("heel strikes from the heel channel of {} trials, steps {}..{} s", trials.len(), cfg.segmentation.min_step_secs, cfg.max_step_secs),
+            detail: format!(
+                "heel strikes from the heel channel of {} trials, steps {}..{} s",
+                trials.len(),
+                cfg.segmentation.min_step_secs,
+                cfg.max_step_secs
+            ),
         });
     }
     let (ai, vi) = (cfg.angle_index, cfg.velocity_index);
     // Feature anchors: mean relative position of the features over the steps.
-    let feats: Vec<Option<(usize, usize)>> = steps.iter().map(|s| phase::step_features(&s.dofs[ai], &s.dofs[vi])).collect();
+    let feats: Vec<Option<(usize, usize)>> = steps
+        .iter()
+        .map(|s| phase::step_features(&s.dofs[ai], &s.dofs[vi]))
+        .collect();
     let (mut f1, mut f2, mut nf) = (0.0, 0.0, 0usize);
     for (s, f) in steps.iter().zip(&feats) {
         if let Some((a, b)) = f {
@@ -373,9 +469,23 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
             nf += 1;
         }
     }
-    let anchors = if nf > 0 { FeatureAnchors { min_angle: f1 / nf as f64, peak_swing_vel: f2 / nf as f64 } } else { FeatureAnchors { min_angle: 0.6, peak_swing_vel: 0.8 } };
+    let anchors = if nf > 0 {
+        FeatureAnchors {
+            min_angle: f1 / nf as f64,
+            peak_swing_vel: f2 / nf as f64,
+        }
+    } else {
+        FeatureAnchors {
+            min_angle: 0.6,
+            peak_swing_vel: 0.8,
+        }
+    };
     for (s, f) in steps.iter_mut().zip(&feats) {
-        s.phase = phase::register_step(s.dofs[0].len(), if cfg.register_features { *f } else { None }, &anchors);
+        s.phase = phase::register_step(
+            s.dofs[0].len(),
+            if cfg.register_features { *f } else { None },
+            &anchors,
+        );
     }
     // Basis.
     let mut basis = cfg.basis;
@@ -408,13 +518,36 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
         }
     }
     let norm = PortraitNorm::fit(&angles, &vels);
-    let hs_u: Vec<f64> = steps.iter().map(|s| norm.polar(s.dofs[ai][0], s.dofs[vi][0]).0).collect();
-    let polar = PolarPhase { norm, offset: phase::circular_mean_sd(&hs_u).0 };
-    let template = template_cycle(&model_basis_prior(&basis, &prior, &residual_var), ai, vi, 200);
+    let hs_u: Vec<f64> = steps
+        .iter()
+        .map(|s| norm.polar(s.dofs[ai][0], s.dofs[vi][0]).0)
+        .collect();
+    let polar = PolarPhase {
+        norm,
+        offset: phase::circular_mean_sd(&hs_u).0,
+    };
+    let template = template_cycle(
+        &model_basis_prior(&basis, &prior, &residual_var),
+        ai,
+        vi,
+        200,
+    );
     let surface = PhaseSurface::from_template(norm, &template, anchors, &cfg.surface);
     // IMU heel-strike detector: arm at 40 % of the median swing peak; learn where it fires.
-    let peaks: Vec<f64> = steps.iter().map(|s| s.dofs[vi].iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max)).collect();
-    let imu_hs = ImuHeelStrikeConfig { swing_threshold_dps: 0.4 * segment::percentile(&peaks, 50.0), min_step_secs: cfg.segmentation.min_step_secs };
+    let peaks: Vec<f64> = steps
+        .iter()
+        .map(|s| {
+            s.dofs[vi]
+                .iter()
+                .copied()
+                .filter(|v| v.is_finite())
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .collect();
+    let imu_hs = ImuHeelStrikeConfig {
+        swing_threshold_dps: 0.4 * segment::percentile(&peaks, 50.0),
+        min_step_secs: cfg.segmentation.min_step_secs,
+    };
     let mut det_phases = Vec::new();
     for t in trials {
         let hs = trial_heel_strikes(t, &cfg.segmentation)?;
@@ -442,7 +575,12 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
     let durs: Vec<f64> = steps.iter().map(|s| s.duration_secs).collect();
     let rates: Vec<f64> = durs.iter().map(|d| 1.0 / d).collect();
     let rate_mean = rates.iter().sum::<f64>() / rates.len() as f64;
-    let rate_sd = (rates.iter().map(|r| (r - rate_mean) * (r - rate_mean)).sum::<f64>() / (rates.len() - 1).max(1) as f64).sqrt();
+    let rate_sd = (rates
+        .iter()
+        .map(|r| (r - rate_mean) * (r - rate_mean))
+        .sum::<f64>()
+        / (rates.len() - 1).max(1) as f64)
+        .sqrt();
     let clock = ClockPhase {
         detector_phase,
         detector_phase_sd,
@@ -467,7 +605,11 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
         imu_heel_strike: imu_hs,
         rate_mean_hz: rate_mean,
         rate_sd_hz: rate_sd,
-        training: TrainingSummary { trials: trial_names, n_steps: steps.len(), basis_selection: selection },
+        training: TrainingSummary {
+            trials: trial_names,
+            n_steps: steps.len(),
+            basis_selection: selection,
+        },
     };
     let body = serde_json::to_vec(&model).map_err(|e| MethodError::ModelParse(e.to_string()))?;
     model.id = format!("cip-{:016x}", fnv1a(&body));
@@ -483,16 +625,30 @@ impl Model {
     /// Loads a model file: checks the `format` marker and version first, then the schema and
     /// the internal sizes. Truncated or malformed JSON reports its line and column.
     pub fn from_json(s: &str) -> Result<Model, MethodError> {
-        let v: serde_json::Value = serde_json::from_str(s).map_err(|e| MethodError::ModelParse(format!("{e} (line {}, column {})", e.line(), e.column())))?;
-        let format = v.get("format").and_then(|f| f.as_str()).unwrap_or("<missing>");
+        let v: serde_json::Value = serde_json::from_str(s).map_err(|e| {
+            MethodError::ModelParse(format!("{e} (line {}, column {})", e.line(), e.column()))
+        })?;
+        let format = v
+            .get("format")
+            .and_then(|f| f.as_str())
+            .unwrap_or("<missing>");
         if format != MODEL_FORMAT {
             return Err(MethodError::WrongFormat(format.to_string()));
         }
-        let ver = v.get("format_version").and_then(|f| f.as_u64()).ok_or_else(|| MethodError::ModelParse("missing or non-integer `format_version`".into()))?;
+        let ver = v
+            .get("format_version")
+            .and_then(|f| f.as_u64())
+            .ok_or_else(|| {
+                MethodError::ModelParse("missing or non-integer `format_version`".into())
+            })?;
         if ver > MODEL_FORMAT_VERSION {
-            return Err(MethodError::FutureVersion { found: ver, supported: MODEL_FORMAT_VERSION });
+            return Err(MethodError::FutureVersion {
+                found: ver,
+                supported: MODEL_FORMAT_VERSION,
+            });
         }
-        let m: Model = serde_json::from_value(v).map_err(|e| MethodError::ModelParse(e.to_string()))?;
+        let m: Model =
+            serde_json::from_value(v).map_err(|e| MethodError::ModelParse(e.to_string()))?;
         m.check()?;
         Ok(m)
     }
@@ -506,15 +662,27 @@ impl Model {
             return bad("empty basis".into());
         }
         if self.prior.mean.len() != n || self.prior.cov.len() != n * n {
-            return bad(format!("prior has {} means / {} covariance entries, expected {n} / {}", self.prior.mean.len(), self.prior.cov.len(), n * n));
+            return bad(format!(
+                "prior has {} means / {} covariance entries, expected {n} / {}",
+                self.prior.mean.len(),
+                self.prior.cov.len(),
+                n * n
+            ));
         }
         if self.residual_var.len() != d {
-            return bad(format!("residual_var has {} entries, expected {d}", self.residual_var.len()));
+            return bad(format!(
+                "residual_var has {} entries, expected {d}",
+                self.residual_var.len()
+            ));
         }
-        if self.surface.cos.len() != self.surface.n_nodes * self.surface.n_nodes || self.surface.sin.len() != self.surface.cos.len() {
+        if self.surface.cos.len() != self.surface.n_nodes * self.surface.n_nodes
+            || self.surface.sin.len() != self.surface.cos.len()
+        {
             return bad("phase surface grid size does not match n_nodes^2".into());
         }
-        if self.config.angle_index >= self.observed_names.len() || self.config.velocity_index >= self.observed_names.len() {
+        if self.config.angle_index >= self.observed_names.len()
+            || self.config.velocity_index >= self.observed_names.len()
+        {
             return bad("angle/velocity index outside the observed DOFs".into());
         }
         if !(self.sample_rate_hz > 0.0) {

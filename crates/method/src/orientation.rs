@@ -28,7 +28,10 @@ pub struct ComplementaryState {
 
 impl ComplementaryState {
     pub fn new(cfg: ComplementaryFilter) -> Self {
-        ComplementaryState { cfg, angle_deg: None }
+        ComplementaryState {
+            cfg,
+            angle_deg: None,
+        }
     }
 
     /// One sample: sagittal rate (deg/s) and accelerometer tilt (deg). Returns the angle (deg).
@@ -39,7 +42,9 @@ impl ComplementaryState {
         let alpha = self.cfg.tau_secs / (self.cfg.tau_secs + self.cfg.dt_secs);
         let next = match self.angle_deg {
             None => tilt_acc_deg,
-            Some(prev) => alpha * (prev + gyro_sag_dps * self.cfg.dt_secs) + (1.0 - alpha) * tilt_acc_deg,
+            Some(prev) => {
+                alpha * (prev + gyro_sag_dps * self.cfg.dt_secs) + (1.0 - alpha) * tilt_acc_deg
+            }
         };
         self.angle_deg = Some(next);
         next
@@ -71,7 +76,8 @@ pub fn sagittal_angle_deg(
 pub const ANGLE_CHANNEL: &str = "shank_angle_deg";
 
 fn find<'a>(chs: &'a [Channel], suffixes: &[&str]) -> Option<&'a Channel> {
-    chs.iter().find(|c| suffixes.iter().any(|s| c.name.contains(s)))
+    chs.iter()
+        .find(|c| suffixes.iter().any(|s| c.name.contains(s)))
 }
 
 /// Returns a copy of `trial` whose observed channels start with an estimated sagittal shank
@@ -86,26 +92,61 @@ pub fn with_estimated_angle(trial: &Trial) -> Result<Trial, MethodError> {
     if trial.observed.iter().any(|c| c.name.contains("angle")) {
         return Ok(trial.clone());
     }
-    let bad = |what: &str| MethodError::BadTrial { trial: trial.name.clone(), what: what.to_string() };
-    let sag = trial.observed.first().ok_or_else(|| bad("no observed channel (need the sagittal gyro, deg/s)"))?;
-    let acc_long = find(&trial.imu_raw, &["acc_x"]).ok_or_else(|| bad("imu_raw has no `acc_x` channel"))?;
-    let acc_ap = find(&trial.imu_raw, &["acc_y"]).ok_or_else(|| bad("imu_raw has no `acc_y` channel"))?;
+    let bad = |what: &str| MethodError::BadTrial {
+        trial: trial.name.clone(),
+        what: what.to_string(),
+    };
+    let sag = trial
+        .observed
+        .first()
+        .ok_or_else(|| bad("no observed channel (need the sagittal gyro, deg/s)"))?;
+    let acc_long =
+        find(&trial.imu_raw, &["acc_x"]).ok_or_else(|| bad("imu_raw has no `acc_x` channel"))?;
+    let acc_ap =
+        find(&trial.imu_raw, &["acc_y"]).ok_or_else(|| bad("imu_raw has no `acc_y` channel"))?;
     let n = sag.values.len();
     if acc_long.values.len() != n || acc_ap.values.len() != n {
-        return Err(bad("imu_raw channels and the sagittal gyro have different lengths"));
+        return Err(bad(
+            "imu_raw channels and the sagittal gyro have different lengths",
+        ));
     }
     // Sign: the sagittal rate is +-gyro_z; gravity in the sensor frame turns the other way.
     let zsign = match find(&trial.imu_raw, &["gyro_z"]) {
         Some(gz) if gz.values.len() == n => {
-            let s: f64 = gz.values.iter().zip(&sag.values).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| a * b).sum();
-            if s >= 0.0 { 1.0 } else { -1.0 }
+            let s: f64 = gz
+                .values
+                .iter()
+                .zip(&sag.values)
+                .filter(|(a, b)| a.is_finite() && b.is_finite())
+                .map(|(a, b)| a * b)
+                .sum();
+            if s >= 0.0 {
+                1.0
+            } else {
+                -1.0
+            }
         }
         _ => 1.0,
     };
     let ap_sign = -zsign;
     let dt = 1.0 / trial.sample_rate_hz;
-    let angle = sagittal_angle_deg(&sag.values, &acc_long.values, &acc_ap.values, ap_sign, ComplementaryFilter { tau_secs: 1.0, dt_secs: dt });
+    let angle = sagittal_angle_deg(
+        &sag.values,
+        &acc_long.values,
+        &acc_ap.values,
+        ap_sign,
+        ComplementaryFilter {
+            tau_secs: 1.0,
+            dt_secs: dt,
+        },
+    );
     let mut out = trial.clone();
-    out.observed.insert(0, Channel { name: ANGLE_CHANNEL.to_string(), values: angle });
+    out.observed.insert(
+        0,
+        Channel {
+            name: ANGLE_CHANNEL.to_string(),
+            values: angle,
+        },
+    );
     Ok(out)
 }

@@ -24,14 +24,22 @@ use std::f64::consts::TAU;
 #[inline]
 pub fn wrap_diff(a: f64, b: f64) -> f64 {
     let d = (a - b).rem_euclid(1.0);
-    if d > 0.5 { d - 1.0 } else { d }
+    if d > 0.5 {
+        d - 1.0
+    } else {
+        d
+    }
 }
 
 /// `x mod 1` in [0, 1).
 #[inline]
 pub fn wrap01(x: f64) -> f64 {
     let w = x.rem_euclid(1.0);
-    if w >= 1.0 { 0.0 } else { w }
+    if w >= 1.0 {
+        0.0
+    } else {
+        w
+    }
 }
 
 /// Circular mean (cycles) and circular standard deviation (cycles) of phases.
@@ -128,7 +136,9 @@ pub fn step_features(angle: &[f64], vel: &[f64]) -> Option<(usize, usize)> {
         return None;
     }
     let argmax = |xs: &[f64], lo: usize, hi: usize, sign: f64| {
-        (lo..hi).filter(|&k| xs[k].is_finite()).max_by(|&a, &b| (sign * xs[a]).total_cmp(&(sign * xs[b])))
+        (lo..hi)
+            .filter(|&k| xs[k].is_finite())
+            .max_by(|&a, &b| (sign * xs[a]).total_cmp(&(sign * xs[b])))
     };
     let f2 = argmax(vel, len / 4, len, 1.0)?;
     let f1 = argmax(angle, 1, f2, -1.0)?;
@@ -137,15 +147,30 @@ pub fn step_features(angle: &[f64], vel: &[f64]) -> Option<(usize, usize)> {
 
 /// Registered phase of each sample of one step (length `len`), piecewise linear through the
 /// step's own features mapped to the anchors; linear `k / len` if the features are missing.
-pub fn register_step(len: usize, features: Option<(usize, usize)>, anchors: &FeatureAnchors) -> Vec<f64> {
+pub fn register_step(
+    len: usize,
+    features: Option<(usize, usize)>,
+    anchors: &FeatureAnchors,
+) -> Vec<f64> {
     let Some((f1, f2)) = features else {
         return (0..len).map(|k| k as f64 / len as f64).collect();
     };
-    let knots = [(0.0, 0.0), (f1 as f64, anchors.min_angle), (f2 as f64, anchors.peak_swing_vel), (len as f64, 1.0)];
+    let knots = [
+        (0.0, 0.0),
+        (f1 as f64, anchors.min_angle),
+        (f2 as f64, anchors.peak_swing_vel),
+        (len as f64, 1.0),
+    ];
     (0..len)
         .map(|k| {
             let x = k as f64;
-            let i = if x < knots[1].0 { 0 } else if x < knots[2].0 { 1 } else { 2 };
+            let i = if x < knots[1].0 {
+                0
+            } else if x < knots[2].0 {
+                1
+            } else {
+                2
+            };
             let (x0, y0) = knots[i];
             let (x1, y1) = knots[i + 1];
             y0 + (y1 - y0) * (x - x0) / (x1 - x0).max(1e-9)
@@ -203,13 +228,22 @@ pub struct SurfaceConfig {
 
 impl Default for SurfaceConfig {
     fn default() -> Self {
-        SurfaceConfig { n_nodes: 61, half_extent: 1.6, min_sd: 0.04 }
+        SurfaceConfig {
+            n_nodes: 61,
+            half_extent: 1.6,
+            min_sd: 0.04,
+        }
     }
 }
 
 impl PhaseSurface {
     /// Builds the surface from the template limit cycle.
-    pub fn from_template(norm: PortraitNorm, template: &[TemplatePoint], anchors: FeatureAnchors, cfg: &SurfaceConfig) -> PhaseSurface {
+    pub fn from_template(
+        norm: PortraitNorm,
+        template: &[TemplatePoint],
+        anchors: FeatureAnchors,
+        cfg: &SurfaceConfig,
+    ) -> PhaseSurface {
         let n = cfg.n_nodes.max(4);
         let h = cfg.half_extent;
         let tpl: Vec<(f64, f64, f64, f64, f64, f64)> = template
@@ -257,7 +291,15 @@ impl PhaseSurface {
                 (1.0 / info.max(1e-12)).sqrt().min(0.5)
             })
             .collect();
-        PhaseSurface { norm, n_nodes: n, half_extent: h, cos: cs, sin: sn, anchors, phase_sd }
+        PhaseSurface {
+            norm,
+            n_nodes: n,
+            half_extent: h,
+            cos: cs,
+            sin: sn,
+            anchors,
+            phase_sd,
+        }
     }
 
     /// sd of the projection (cycles) at `phase`.
@@ -278,10 +320,17 @@ impl PhaseSurface {
         }
         let n = self.n_nodes;
         let last = (n - 1) as f64;
-        let to_grid = |v: f64| ((v + self.half_extent) / (2.0 * self.half_extent) * last).clamp(0.0, last);
+        let to_grid =
+            |v: f64| ((v + self.half_extent) / (2.0 * self.half_extent) * last).clamp(0.0, last);
         let (gx, gy) = (to_grid(x), to_grid(y));
-        let (xi, yi) = ((gx.floor() as isize).min(n as isize - 2), (gy.floor() as isize).min(n as isize - 2));
-        let (wx, wy) = (catmull_rom_weights(gx - xi as f64), catmull_rom_weights(gy - yi as f64));
+        let (xi, yi) = (
+            (gx.floor() as isize).min(n as isize - 2),
+            (gy.floor() as isize).min(n as isize - 2),
+        );
+        let (wx, wy) = (
+            catmull_rom_weights(gx - xi as f64),
+            catmull_rom_weights(gy - yi as f64),
+        );
         let (mut c, mut s) = (0.0, 0.0);
         for (i, wxi) in wx.iter().enumerate() {
             let a = (xi - 1 + i as isize).clamp(0, n as isize - 1) as usize;
@@ -331,7 +380,16 @@ pub struct TrackerConfig {
 
 impl Default for TrackerConfig {
     fn default() -> Self {
-        TrackerConfig { rate_accel_var: 0.5, meas_sd_scale: 3.0, min_meas_sd: 0.01, min_rate_hz: 0.0, max_rate_hz: 2.5, min_confidence: 0.2, gate_sd: 4.0, relock_after: 25 }
+        TrackerConfig {
+            rate_accel_var: 0.5,
+            meas_sd_scale: 3.0,
+            min_meas_sd: 0.01,
+            min_rate_hz: 0.0,
+            max_rate_hz: 2.5,
+            min_confidence: 0.2,
+            gate_sd: 4.0,
+            relock_after: 25,
+        }
     }
 }
 
@@ -351,7 +409,15 @@ pub struct PhaseTracker {
 impl PhaseTracker {
     pub fn new(cfg: TrackerConfig, initial_rate_hz: f64, initial_rate_sd_hz: f64) -> Self {
         let sd = initial_rate_sd_hz.max(0.05);
-        PhaseTracker { cfg, phase: None, rate_hz: initial_rate_hz, initial_rate_hz, initial_rate_sd_hz: sd, p: [0.01, 0.0, sd * sd], rejected: 0 }
+        PhaseTracker {
+            cfg,
+            phase: None,
+            rate_hz: initial_rate_hz,
+            initial_rate_hz,
+            initial_rate_sd_hz: sd,
+            p: [0.01, 0.0, sd * sd],
+            rejected: 0,
+        }
     }
 
     pub fn reset(&mut self) {
@@ -360,7 +426,13 @@ impl PhaseTracker {
 
     /// One sample: measured phase (NaN = none), its sd (cycles) and confidence; `dt_secs` the
     /// sample period. Returns (phase, advance this sample in cycles >= 0).
-    pub fn step(&mut self, measured: f64, meas_sd: f64, confidence: f64, dt_secs: f64) -> (f64, f64) {
+    pub fn step(
+        &mut self,
+        measured: f64,
+        meas_sd: f64,
+        confidence: f64,
+        dt_secs: f64,
+    ) -> (f64, f64) {
         self.step_multi(&[(measured, meas_sd, confidence)], dt_secs)
     }
 
@@ -371,7 +443,9 @@ impl PhaseTracker {
         let Some(prev) = self.phase else {
             if let Some(&(z, sd, _)) = measurements.iter().find(|m| m.0.is_finite()) {
                 self.phase = Some(wrap01(z));
-                self.p[0] = (sd * self.cfg.meas_sd_scale).max(self.cfg.min_meas_sd).powi(2);
+                self.p[0] = (sd * self.cfg.meas_sd_scale)
+                    .max(self.cfg.min_meas_sd)
+                    .powi(2);
                 return (wrap01(z), 0.0);
             }
             return (f64::NAN, 0.0);
@@ -390,7 +464,9 @@ impl PhaseTracker {
             if !(measured.is_finite() && confidence >= self.cfg.min_confidence) {
                 continue;
             }
-            let r = (meas_sd * self.cfg.meas_sd_scale).max(self.cfg.min_meas_sd).powi(2);
+            let r = (meas_sd * self.cfg.meas_sd_scale)
+                .max(self.cfg.min_meas_sd)
+                .powi(2);
             let innov = wrap_diff(measured, x0);
             let s = np[0] + r;
             if self.rejected >= self.cfg.relock_after {
@@ -441,7 +517,11 @@ pub struct ClockState {
 
 impl ClockState {
     pub fn new(cfg: ClockPhase) -> Self {
-        ClockState { cfg, period_secs: cfg.mean_step_secs, since_secs: None }
+        ClockState {
+            cfg,
+            period_secs: cfg.mean_step_secs,
+            since_secs: None,
+        }
     }
 
     pub fn reset(&mut self) {
@@ -467,7 +547,10 @@ impl ClockState {
             None => (f64::NAN, 0.0),
             Some(s) => {
                 let frac = (s / self.period_secs).min(0.999);
-                (wrap01(self.cfg.detector_phase + frac), 1.0 / self.period_secs)
+                (
+                    wrap01(self.cfg.detector_phase + frac),
+                    1.0 / self.period_secs,
+                )
             }
         }
     }

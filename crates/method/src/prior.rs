@@ -52,7 +52,9 @@ pub fn fit_prior(weights: &[Vec<f64>], shrinkage: Shrinkage) -> Result<Prior, Me
     }
     let n = weights[0].len();
     if weights.iter().any(|w| w.len() != n) {
-        return Err(MethodError::BadConfig("weight vectors of different lengths".into()));
+        return Err(MethodError::BadConfig(
+            "weight vectors of different lengths".into(),
+        ));
     }
     let mut mean = vec![0.0; n];
     for w in weights {
@@ -60,8 +62,10 @@ pub fn fit_prior(weights: &[Vec<f64>], shrinkage: Shrinkage) -> Result<Prior, Me
             *m += v / d as f64;
         }
     }
-    let centred: Vec<Vec<f64>> =
-        weights.iter().map(|w| w.iter().zip(&mean).map(|(v, m)| v - m).collect()).collect();
+    let centred: Vec<Vec<f64>> = weights
+        .iter()
+        .map(|w| w.iter().zip(&mean).map(|(v, m)| v - m).collect())
+        .collect();
     let mut s = vec![0.0; n * n];
     for x in &centred {
         for i in 0..n {
@@ -96,7 +100,11 @@ pub fn fit_prior(weights: &[Vec<f64>], shrinkage: Shrinkage) -> Result<Prior, Me
                     den += 2.0 * s[i * n + j] * s[i * n + j];
                 }
             }
-            if den > 0.0 { (num / den).clamp(0.0, 1.0) } else { 1.0 }
+            if den > 0.0 {
+                (num / den).clamp(0.0, 1.0)
+            } else {
+                1.0
+            }
         }
     };
     let mut cov = s;
@@ -112,5 +120,10 @@ pub fn fit_prior(weights: &[Vec<f64>], shrinkage: Shrinkage) -> Result<Prior, Me
     for i in 0..n {
         cov[i * n + i] = cov[i * n + i].max(1e-9 * mean_var.max(1e-300));
     }
-    Ok(Prior { mean, cov, shrinkage: lambda, n_steps: d })
+    Ok(Prior {
+        mean,
+        cov,
+        shrinkage: lambda,
+        n_steps: d,
+    })
 }

@@ -24,7 +24,11 @@ pub struct ForceSegmentation {
 
 impl Default for ForceSegmentation {
     fn default() -> Self {
-        ForceSegmentation { high_frac: 0.25, low_frac: 0.1, min_step_secs: 0.6 }
+        ForceSegmentation {
+            high_frac: 0.25,
+            low_frac: 0.1,
+            min_step_secs: 0.6,
+        }
     }
 }
 
@@ -38,7 +42,11 @@ pub fn percentile(values: &[f64], pct: f64) -> f64 {
     let pos = (pct / 100.0).clamp(0.0, 1.0) * (v.len() - 1) as f64;
     let i = pos.floor() as usize;
     let f = pos - i as f64;
-    if i + 1 < v.len() { v[i] * (1.0 - f) + v[i + 1] * f } else { v[i] }
+    if i + 1 < v.len() {
+        v[i] * (1.0 - f) + v[i + 1] * f
+    } else {
+        v[i]
+    }
 }
 
 /// Sample indices of heel strikes in `heel` (force, any unit), sampled at `rate_hz`.
@@ -80,7 +88,10 @@ pub struct ImuHeelStrikeConfig {
 
 impl Default for ImuHeelStrikeConfig {
     fn default() -> Self {
-        ImuHeelStrikeConfig { swing_threshold_dps: 120.0, min_step_secs: 0.6 }
+        ImuHeelStrikeConfig {
+            swing_threshold_dps: 120.0,
+            min_step_secs: 0.6,
+        }
     }
 }
 
@@ -95,7 +106,12 @@ pub struct ImuHeelStrike {
 
 impl ImuHeelStrike {
     pub fn new(cfg: ImuHeelStrikeConfig, rate_hz: f64) -> Self {
-        ImuHeelStrike { cfg, armed: false, since_last: usize::MAX / 2, rate_hz }
+        ImuHeelStrike {
+            cfg,
+            armed: false,
+            since_last: usize::MAX / 2,
+            rate_hz,
+        }
     }
 
     pub fn reset(&mut self) {
@@ -131,5 +147,9 @@ impl ImuHeelStrike {
 /// Runs [`ImuHeelStrike`] over a whole channel.
 pub fn imu_heel_strikes(vel_dps: &[f64], rate_hz: f64, cfg: ImuHeelStrikeConfig) -> Vec<usize> {
     let mut d = ImuHeelStrike::new(cfg, rate_hz);
-    vel_dps.iter().enumerate().filter_map(|(k, &v)| d.step(v).then_some(k)).collect()
+    vel_dps
+        .iter()
+        .enumerate()
+        .filter_map(|(k, &v)| d.step(v).then_some(k))
+        .collect()
 }

@@ -1,6 +1,10 @@
 //! Property tests of the mathematics (proptest). Each property can fail: the expected values
 //! come from closed forms or from the synthetic generator, never from the code under test.
-#![allow(clippy::needless_range_loop, clippy::type_complexity, clippy::cloned_ref_to_slice_refs)]
+#![allow(
+    clippy::needless_range_loop,
+    clippy::type_complexity,
+    clippy::cloned_ref_to_slice_refs
+)]
 
 mod common;
 
@@ -122,8 +126,13 @@ proptest! {
 
 fn synthetic_model() -> (Model, Vec<gaitcast_method::Trial>) {
     let durs = [1.0, 1.08, 0.95, 1.12, 1.03, 0.97];
-    let trials: Vec<_> = (0..3).map(|i| common::synthetic_trial(&format!("syn{i}"), &durs[i..], 12, 100.0).0).collect();
-    let cfg = TrainConfig { basis: Basis::von_mises_auto(16, 1.0), ..TrainConfig::default() };
+    let trials: Vec<_> = (0..3)
+        .map(|i| common::synthetic_trial(&format!("syn{i}"), &durs[i..], 12, 100.0).0)
+        .collect();
+    let cfg = TrainConfig {
+        basis: Basis::von_mises_auto(16, 1.0),
+        ..TrainConfig::default()
+    };
     (train(&trials, &cfg).expect("train"), trials)
 }
 
@@ -171,7 +180,11 @@ fn estimators_wrap_without_jump_and_track_forces() {
             assert_eq!(e.now.len(), 2);
             if let (Some(q), true) = (prev, e.phase.is_finite()) {
                 let d = phase::wrap_diff(e.phase, q);
-                assert!(d > -0.06 && d < 0.1, "{method}: jump {q} -> {} at {k}", e.phase);
+                assert!(
+                    d > -0.06 && d < 0.1,
+                    "{method}: jump {q} -> {} at {k}",
+                    e.phase
+                );
             }
             if e.phase.is_finite() {
                 prev = Some(e.phase);
@@ -181,16 +194,27 @@ fn estimators_wrap_without_jump_and_track_forces() {
                 se += (m - test.controlled[1].values[k]).powi(2);
                 n += 1;
                 if method == PhaseMethod::Cip {
-                    assert!(common::cyc(e.phase, truth[k]) < 0.08, "cip phase {} vs {} at {k}", e.phase, truth[k]);
+                    assert!(
+                        common::cyc(e.phase, truth[k]) < 0.08,
+                        "cip phase {} vs {} at {k}",
+                        e.phase,
+                        truth[k]
+                    );
                 }
             }
         }
         let rmse = (se / n as f64).sqrt();
-        assert!(rmse < 300.0, "{method}: heel RMSE {rmse} counts on a 1000-count signal");
+        assert!(
+            rmse < 300.0,
+            "{method}: heel RMSE {rmse} counts on a 1000-count signal"
+        );
         rmse_of.insert(method.to_string(), rmse);
     }
     assert!(rmse_of["cip"] < 120.0, "{rmse_of:?}");
-    assert!(rmse_of["cip"] < rmse_of["mean"], "cip must beat the clock-phase mean: {rmse_of:?}");
+    assert!(
+        rmse_of["cip"] < rmse_of["mean"],
+        "cip must beat the clock-phase mean: {rmse_of:?}"
+    );
 }
 
 /// Gaps (NaN) predict only: the output stays finite and the phase keeps advancing.
@@ -201,10 +225,20 @@ fn gaps_predict_only() {
     let mut est = model.estimator(PhaseMethod::Cip, 100.0).expect("estimator");
     for k in 0..test.len() {
         let gap = (150..170).contains(&k);
-        let obs = if gap { [f64::NAN, f64::NAN] } else { [test.observed[0].values[k], test.observed[1].values[k]] };
+        let obs = if gap {
+            [f64::NAN, f64::NAN]
+        } else {
+            [test.observed[0].values[k], test.observed[1].values[k]]
+        };
         let e = est.step(&obs);
         if k > 120 {
-            assert!(e.now.iter().all(|g| g.mean.is_finite() && g.sd.is_finite() && g.sd > 0.0), "sample {k}: {:?}", e.now);
+            assert!(
+                e.now
+                    .iter()
+                    .all(|g| g.mean.is_finite() && g.sd.is_finite() && g.sd > 0.0),
+                "sample {k}: {:?}",
+                e.now
+            );
         }
     }
 }
@@ -217,17 +251,29 @@ fn model_json_round_trip_and_rejections() {
     let back = Model::from_json(&json).expect("load");
     assert_eq!(back, model);
     assert_eq!(back.id(), model.id());
-    assert_eq!(back.observed_names(), ["shank_angle_deg", "shank_sag_gyro_dps"]);
+    assert_eq!(
+        back.observed_names(),
+        ["shank_angle_deg", "shank_sag_gyro_dps"]
+    );
     let truncated = &json[..json.len() / 2];
     let e = Model::from_json(truncated).expect_err("truncated must fail");
     assert!(e.to_string().contains("line"), "{e}");
     let future = json.replacen("\"format_version\": 1", "\"format_version\": 99", 1);
-    assert!(matches!(Model::from_json(&future), Err(gaitcast_method::MethodError::FutureVersion { found: 99, .. })));
+    assert!(matches!(
+        Model::from_json(&future),
+        Err(gaitcast_method::MethodError::FutureVersion { found: 99, .. })
+    ));
     let wrong = json.replacen("\"gaitcast-model\"", "\"something-else\"", 1);
-    assert!(matches!(Model::from_json(&wrong), Err(gaitcast_method::MethodError::WrongFormat(_))));
+    assert!(matches!(
+        Model::from_json(&wrong),
+        Err(gaitcast_method::MethodError::WrongFormat(_))
+    ));
     let mut v: serde_json::Value = serde_json::from_str(&json).expect("value");
     v["prior"]["mean"].as_array_mut().expect("array").pop();
-    assert!(matches!(Model::from_json(&v.to_string()), Err(gaitcast_method::MethodError::ModelInconsistent(_))));
+    assert!(matches!(
+        Model::from_json(&v.to_string()),
+        Err(gaitcast_method::MethodError::ModelInconsistent(_))
+    ));
 }
 
 /// Metrics: closed-form checks.

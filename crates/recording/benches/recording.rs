@@ -13,13 +13,27 @@ use gaitcast_wire::Leg;
 const ROWS: usize = 6000; // one minute at 100 Hz
 
 fn row(k: usize, n: usize) -> Vec<Option<f64>> {
-    (0..n).map(|c| if c == 0 { Some(k as f64 / 100.0) } else { Some(((k * 31 + c * 7) % 4096) as f64 * 0.37) }).collect()
+    (0..n)
+        .map(|c| {
+            if c == 0 {
+                Some(k as f64 / 100.0)
+            } else {
+                Some(((k * 31 + c * 7) % 4096) as f64 * 0.37)
+            }
+        })
+        .collect()
 }
 
 fn write_session(root: &std::path::Path, id: &str) {
     let cols = columns::live_both_legs();
     let n = cols.len();
-    let mut w = SessionWriter::create(root, SessionMeta::new(id, 100.0, vec![Leg::Left, Leg::Right], "bench"), cols, None).expect("create");
+    let mut w = SessionWriter::create(
+        root,
+        SessionMeta::new(id, 100.0, vec![Leg::Left, Leg::Right], "bench"),
+        cols,
+        None,
+    )
+    .expect("create");
     for k in 0..ROWS {
         w.append_values(&row(k, n)).expect("append");
     }
@@ -37,7 +51,9 @@ fn bench(c: &mut Criterion) {
     });
     write_session(tmp.path(), "read");
     let dir = tmp.path().join("read");
-    c.bench_function("reader: open + validate 6000 rows x 84 columns", |b| b.iter(|| black_box(Recording::open(&dir).expect("open").len())));
+    c.bench_function("reader: open + validate 6000 rows x 84 columns", |b| {
+        b.iter(|| black_box(Recording::open(&dir).expect("open").len()))
+    });
     let rec = Recording::open(&dir).expect("open");
     c.bench_function("mcap export: 6000 rows, 7 JSON channels", |b| {
         b.iter(|| {

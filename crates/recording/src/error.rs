@@ -10,17 +10,32 @@ pub enum RecordingError {
     InvalidId { id: String, reason: &'static str },
 
     #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 
     #[error("{}: invalid session metadata: {source}", path.display())]
-    Meta { path: PathBuf, source: serde_json::Error },
+    Meta {
+        path: PathBuf,
+        source: serde_json::Error,
+    },
 
     #[error("{}: format_version {found} is newer than this build reads ({supported}); upgrade gaitcast", path.display())]
-    FutureVersion { path: PathBuf, found: u32, supported: u32 },
+    FutureVersion {
+        path: PathBuf,
+        found: u32,
+        supported: u32,
+    },
 
     /// Malformed samples.csv: `line` is 1-based; `column` is `"<index> (<name>)"` when known.
     #[error("{}: line {line}{}: {message}", path.display(), column.as_ref().map(|c| format!(", column {c}")).unwrap_or_default())]
-    Csv { path: PathBuf, line: u64, column: Option<String>, message: String },
+    Csv {
+        path: PathBuf,
+        line: u64,
+        column: Option<String>,
+        message: String,
+    },
 
     #[error("session folder {} already exists; refusing to overwrite a recording", .0.display())]
     Exists(PathBuf),

@@ -48,7 +48,10 @@ struct Topic {
 /// JSON Schema of one topic's messages: `t_s` plus one nullable field per column.
 fn topic_schema(rec: &Recording, fields: &[(usize, String)]) -> Value {
     let mut props = Map::new();
-    props.insert("t_s".into(), json!({"type": "number", "description": "time since session start (s)"}));
+    props.insert(
+        "t_s".into(),
+        json!({"type": "number", "description": "time since session start (s)"}),
+    );
     for (i, f) in fields {
         let ty = match rec.columns[*i].data {
             ColumnData::Numeric(_) => json!(["number", "null"]),
@@ -64,7 +67,9 @@ fn topic_schema(rec: &Recording, fields: &[(usize, String)]) -> Value {
 /// (ns since the Unix epoch), gaps as `null`, and session.json as a metadata record named
 /// `gaitcast.session`.
 pub fn export_mcap<W: Write + Seek>(rec: &Recording, out: &mut W) -> Result<()> {
-    let mut writer = mcap::WriteOptions::new().library(concat!("gaitcast ", env!("CARGO_PKG_VERSION"))).create(out)?;
+    let mut writer = mcap::WriteOptions::new()
+        .library(concat!("gaitcast ", env!("CARGO_PKG_VERSION")))
+        .create(out)?;
     let mut topics: Vec<Topic> = Vec::new();
     for (i, c) in rec.columns.iter().enumerate() {
         if c.name == "t_s" {
@@ -73,13 +78,19 @@ pub fn export_mcap<W: Write + Seek>(rec: &Recording, out: &mut W) -> Result<()> 
         let (topic, field) = mcap_topic_of(&c.name);
         match topics.iter_mut().find(|t| t.name == topic) {
             Some(t) => t.fields.push((i, field)),
-            None => topics.push(Topic { name: topic, fields: vec![(i, field)], channel_id: 0 }),
+            None => topics.push(Topic {
+                name: topic,
+                fields: vec![(i, field)],
+                channel_id: 0,
+            }),
         }
     }
     for t in &mut topics {
-        let schema = serde_json::to_vec(&topic_schema(rec, &t.fields)).map_err(|e| RecordingError::Channel {
-            id: rec.id().to_string(),
-            message: format!("schema for {}: {e}", t.name),
+        let schema = serde_json::to_vec(&topic_schema(rec, &t.fields)).map_err(|e| {
+            RecordingError::Channel {
+                id: rec.id().to_string(),
+                message: format!("schema for {}: {e}", t.name),
+            }
         })?;
         let schema_name = format!("gaitcast{}", t.name.replace('/', "."));
         let schema_id = writer.add_schema(&schema_name, "jsonschema", &schema)?;
@@ -87,24 +98,39 @@ pub fn export_mcap<W: Write + Seek>(rec: &Recording, out: &mut W) -> Result<()> 
     }
     let t_s = rec.numeric("t_s");
     let start_ns = rec.meta.started_ms.max(0.0) * 1e6;
-    let fs = if rec.meta.sample_rate_hz > 0.0 { rec.meta.sample_rate_hz } else { 100.0 };
+    let fs = if rec.meta.sample_rate_hz > 0.0 {
+        rec.meta.sample_rate_hz
+    } else {
+        100.0
+    };
     for row in 0..rec.len() {
-        let t = t_s.and_then(|v| v.get(row).copied()).filter(|v| v.is_finite()).unwrap_or(row as f64 / fs);
+        let t = t_s
+            .and_then(|v| v.get(row).copied())
+            .filter(|v| v.is_finite())
+            .unwrap_or(row as f64 / fs);
         let log_time = (start_ns + t * 1e9).max(0.0) as u64;
         for topic in &topics {
             let mut msg = Map::new();
             msg.insert("t_s".into(), json!(t));
             for (i, field) in &topic.fields {
                 let v = match &rec.columns[*i].data {
-                    ColumnData::Numeric(v) => v.get(row).copied().filter(|x| x.is_finite()).map_or(Value::Null, |x| json!(x)),
-                    ColumnData::Text(v) => v.get(row).filter(|s| !s.is_empty()).map_or(Value::Null, |s| json!(s)),
+                    ColumnData::Numeric(v) => v
+                        .get(row)
+                        .copied()
+                        .filter(|x| x.is_finite())
+                        .map_or(Value::Null, |x| json!(x)),
+                    ColumnData::Text(v) => v
+                        .get(row)
+                        .filter(|s| !s.is_empty())
+                        .map_or(Value::Null, |s| json!(s)),
                 };
                 msg.insert(field.clone(), v);
             }
-            let data = serde_json::to_vec(&Value::Object(msg)).map_err(|e| RecordingError::Channel {
-                id: rec.id().to_string(),
-                message: format!("row {row}: {e}"),
-            })?;
+            let data =
+                serde_json::to_vec(&Value::Object(msg)).map_err(|e| RecordingError::Channel {
+                    id: rec.id().to_string(),
+                    message: format!("row {row}: {e}"),
+                })?;
             let header = mcap::records::MessageHeader {
                 channel_id: topic.channel_id,
                 sequence: u32::try_from(row).unwrap_or(u32::MAX),
@@ -120,7 +146,10 @@ pub fn export_mcap<W: Write + Seek>(rec: &Recording, out: &mut W) -> Result<()> 
     })?;
     let mut md = BTreeMap::new();
     md.insert("session.json".to_string(), meta_json);
-    writer.write_metadata(&mcap::records::Metadata { name: "gaitcast.session".into(), metadata: md })?;
+    writer.write_metadata(&mcap::records::Metadata {
+        name: "gaitcast.session".into(),
+        metadata: md,
+    })?;
     writer.finish()?;
     Ok(())
 }
@@ -129,7 +158,8 @@ pub fn export_mcap<W: Write + Seek>(rec: &Recording, out: &mut W) -> Result<()> 
 /// `<id>.mcap`, all under a folder named after the id.
 pub fn export_zip<W: Write + Seek>(rec: &Recording, out: &mut W) -> Result<()> {
     let mut zip = zip::ZipWriter::new(out);
-    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    let opts = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated);
     let id = rec.id().to_string();
     for name in [META_FILE, SAMPLES_FILE, FRAMES_FILE] {
         let path = rec.dir.join(name);
@@ -143,7 +173,8 @@ pub fn export_zip<W: Write + Seek>(rec: &Recording, out: &mut W) -> Result<()> {
     let mut mcap_buf = Cursor::new(Vec::new());
     export_mcap(rec, &mut mcap_buf)?;
     zip.start_file(format!("{id}/{id}.mcap"), opts)?;
-    zip.write_all(mcap_buf.get_ref()).map_err(io_at(format!("{id}.mcap (in zip)")))?;
+    zip.write_all(mcap_buf.get_ref())
+        .map_err(io_at(format!("{id}.mcap (in zip)")))?;
     zip.finish()?;
     Ok(())
 }

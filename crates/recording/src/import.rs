@@ -116,7 +116,10 @@ impl ImportMap {
 
     /// Parse and check map text; `path` is only used in error messages.
     pub fn from_toml(text: &str, path: &Path) -> Result<ImportMap> {
-        let err = |message: String| RecordingError::Map { path: path.to_path_buf(), message };
+        let err = |message: String| RecordingError::Map {
+            path: path.to_path_buf(),
+            message,
+        };
         let map: ImportMap = toml::from_str(text).map_err(|e| err(e.to_string()))?;
         for (what, axis) in [
             ("sagittal.gyro_axis", &map.sagittal.gyro_axis),
@@ -124,11 +127,15 @@ impl ImportMap {
             ("sagittal.acc_ap_axis", &map.sagittal.acc_ap_axis),
         ] {
             if !matches!(axis.as_str(), "x" | "y" | "z") {
-                return Err(err(format!("{what} = {axis:?}: must be \"x\", \"y\" or \"z\"")));
+                return Err(err(format!(
+                    "{what} = {axis:?}: must be \"x\", \"y\" or \"z\""
+                )));
             }
         }
         if map.sagittal.acc_long_axis == map.sagittal.acc_ap_axis {
-            return Err(err("sagittal.acc_long_axis and acc_ap_axis must differ".into()));
+            return Err(err(
+                "sagittal.acc_long_axis and acc_ap_axis must differ".into()
+            ));
         }
         for s in [map.sagittal.gyro_sign, map.sagittal.acc_ap_sign] {
             for v in [s.left, s.right] {
@@ -142,11 +149,17 @@ impl ImportMap {
         }
         for k in map.forces.keys() {
             if !SHOE_SENSORS.contains(&k.as_str()) {
-                return Err(err(format!("[forces] key {k:?} is not one of {}", SHOE_SENSORS.join(", "))));
+                return Err(err(format!(
+                    "[forces] key {k:?} is not one of {}",
+                    SHOE_SENSORS.join(", ")
+                )));
             }
         }
         if !(map.sample_rate_hz > 0.0 && map.sample_rate_hz.is_finite()) {
-            return Err(err(format!("sample_rate_hz = {} must be positive", map.sample_rate_hz)));
+            return Err(err(format!(
+                "sample_rate_hz = {} must be positive",
+                map.sample_rate_hz
+            )));
         }
         if map.leg.from_suffix.is_empty() && map.leg.fixed.is_none() {
             return Err(err("[leg] must give from_suffix or fixed".into()));
@@ -166,7 +179,11 @@ impl ImportMap {
     }
 
     fn strip_leg_suffix<'a>(&self, stem: &'a str) -> &'a str {
-        self.leg.from_suffix.keys().find_map(|s| stem.strip_suffix(s.as_str())).unwrap_or(stem)
+        self.leg
+            .from_suffix
+            .keys()
+            .find_map(|s| stem.strip_suffix(s.as_str()))
+            .unwrap_or(stem)
     }
 }
 
@@ -178,28 +195,51 @@ struct Table {
 
 impl Table {
     fn col(&self, name: &str, role: &str, path: &Path) -> Result<&[f64]> {
-        self.header.iter().position(|h| h == name).map(|i| self.cols[i].as_slice()).ok_or_else(|| RecordingError::Import {
-            path: path.to_path_buf(),
-            message: format!("the map's {role} column {name:?} is not in the header (header: {})", self.header.join(",")),
-        })
+        self.header
+            .iter()
+            .position(|h| h == name)
+            .map(|i| self.cols[i].as_slice())
+            .ok_or_else(|| RecordingError::Import {
+                path: path.to_path_buf(),
+                message: format!(
+                    "the map's {role} column {name:?} is not in the header (header: {})",
+                    self.header.join(",")
+                ),
+            })
     }
 }
 
 fn read_table(path: &Path, needed: &[&str]) -> Result<Table> {
     let bytes = fs::read(path).map_err(io_at(path))?;
-    let mut rdr = csv::ReaderBuilder::new().has_headers(false).flexible(true).from_reader(bytes.as_slice());
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(bytes.as_slice());
     let mut recs = rdr.records();
     let header: Vec<String> = match recs.next() {
         None => {
-            return Err(RecordingError::Csv { path: path.to_path_buf(), line: 1, column: None, message: "empty file".into() })
+            return Err(RecordingError::Csv {
+                path: path.to_path_buf(),
+                line: 1,
+                column: None,
+                message: "empty file".into(),
+            })
         }
         Some(r) => r
-            .map_err(|e| RecordingError::Csv { path: path.to_path_buf(), line: 1, column: None, message: e.to_string() })?
+            .map_err(|e| RecordingError::Csv {
+                path: path.to_path_buf(),
+                line: 1,
+                column: None,
+                message: e.to_string(),
+            })?
             .iter()
             .map(|s| s.trim().to_string())
             .collect(),
     };
-    let used: Vec<bool> = header.iter().map(|h| needed.contains(&h.as_str())).collect();
+    let used: Vec<bool> = header
+        .iter()
+        .map(|h| needed.contains(&h.as_str()))
+        .collect();
     let mut cols = vec![Vec::new(); header.len()];
     for rec in recs {
         let rec = rec.map_err(|e| RecordingError::Csv {
@@ -217,7 +257,11 @@ fn read_table(path: &Path, needed: &[&str]) -> Result<Table> {
                 path: path.to_path_buf(),
                 line,
                 column: None,
-                message: format!("{} cells, but the header has {} columns (truncated file?)", rec.len(), header.len()),
+                message: format!(
+                    "{} cells, but the header has {} columns (truncated file?)",
+                    rec.len(),
+                    header.len()
+                ),
             });
         }
         for (i, cell) in rec.iter().enumerate() {
@@ -248,8 +292,14 @@ fn read_table(path: &Path, needed: &[&str]) -> Result<Table> {
 /// `{leg}_shank_sag_gyro_dps`, raw `{leg}_gyro_*_dps`, `{leg}_acc_*_ms2` and
 /// `{leg}_{sensor}_counts`.
 pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathBuf> {
-    let ierr = |message: String| RecordingError::Import { path: csv_path.to_path_buf(), message };
-    let stem = csv_path.file_stem().and_then(|s| s.to_str()).ok_or_else(|| ierr("file name is not valid UTF-8".into()))?;
+    let ierr = |message: String| RecordingError::Import {
+        path: csv_path.to_path_buf(),
+        message,
+    };
+    let stem = csv_path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .ok_or_else(|| ierr("file name is not valid UTF-8".into()))?;
     let id = sanitize_id(stem)?;
     let leg = map.leg_of(stem).ok_or_else(|| {
         ierr(format!(
@@ -261,7 +311,15 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
     if dir.exists() {
         return Err(RecordingError::Exists(dir));
     }
-    let mut needed: Vec<&str> = vec![&map.time_column, &map.gyro.x, &map.gyro.y, &map.gyro.z, &map.acc.x, &map.acc.y, &map.acc.z];
+    let mut needed: Vec<&str> = vec![
+        &map.time_column,
+        &map.gyro.x,
+        &map.gyro.y,
+        &map.gyro.z,
+        &map.acc.x,
+        &map.acc.y,
+        &map.acc.z,
+    ];
     needed.extend(map.forces.values().map(String::as_str));
     let table = read_table(csv_path, &needed)?;
 
@@ -276,18 +334,29 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
 
     let gyro: Vec<Vec<f64>> = [&map.gyro.x, &map.gyro.y, &map.gyro.z]
         .iter()
-        .map(|c| table.col(c, "gyro", csv_path).map(|v| v.iter().map(|x| x * map.gyro.scale).collect()))
+        .map(|c| {
+            table
+                .col(c, "gyro", csv_path)
+                .map(|v| v.iter().map(|x| x * map.gyro.scale).collect())
+        })
         .collect::<Result<_>>()?;
     let acc: Vec<Vec<f64>> = [&map.acc.x, &map.acc.y, &map.acc.z]
         .iter()
-        .map(|c| table.col(c, "accelerometer", csv_path).map(|v| v.iter().map(|x| x * map.acc.scale).collect()))
+        .map(|c| {
+            table
+                .col(c, "accelerometer", csv_path)
+                .map(|v| v.iter().map(|x| x * map.acc.scale).collect())
+        })
         .collect::<Result<_>>()?;
     let axis_index = |a: &str| match a {
         "x" => 0,
         "y" => 1,
         _ => 2,
     };
-    let sag: Vec<f64> = gyro[axis_index(&map.sagittal.gyro_axis)].iter().map(|w| w * map.sagittal.gyro_sign.get(leg)).collect();
+    let sag: Vec<f64> = gyro[axis_index(&map.sagittal.gyro_axis)]
+        .iter()
+        .map(|w| w * map.sagittal.gyro_sign.get(leg))
+        .collect();
     let long = &acc[axis_index(&map.sagittal.acc_long_axis)];
     let ap = &acc[axis_index(&map.sagittal.acc_ap_axis)];
     let ap_sign = map.sagittal.acc_ap_sign.get(leg);
@@ -296,12 +365,20 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
     let mut forces: Vec<(&str, &[f64])> = Vec::new();
     for sensor in SHOE_SENSORS {
         if let Some(col) = map.forces.get(sensor) {
-            forces.push((sensor, table.col(col, &format!("force `{sensor}`"), csv_path)?));
+            forces.push((
+                sensor,
+                table.col(col, &format!("force `{sensor}`"), csv_path)?,
+            ));
         }
     }
 
     let l = leg.as_str();
-    let mut columns = vec!["t_s".to_string(), "seq".to_string(), format!("{l}_shank_angle_deg"), format!("{l}_shank_sag_gyro_dps")];
+    let mut columns = vec![
+        "t_s".to_string(),
+        "seq".to_string(),
+        format!("{l}_shank_angle_deg"),
+        format!("{l}_shank_sag_gyro_dps"),
+    ];
     for a in ["x", "y", "z"] {
         columns.push(format!("{l}_gyro_{a}_dps"));
     }
@@ -312,7 +389,12 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
         columns.push(format!("{l}_{s}_counts"));
     }
 
-    let mut meta = SessionMeta::new(id, map.sample_rate_hz, vec![leg], format!("import:{}", csv_path.display()));
+    let mut meta = SessionMeta::new(
+        id,
+        map.sample_rate_hz,
+        vec![leg],
+        format!("import:{}", csv_path.display()),
+    );
     meta.labels = SessionLabels {
         subject: map.strip_leg_suffix(stem).to_string(),
         condition: map.condition.clone(),
@@ -321,7 +403,11 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
         notes: format!(
             "imported from {}{}; shank angle estimated (complementary filter, tau {TAU_SECS} s)",
             csv_path.display(),
-            if map.description.is_empty() { String::new() } else { format!(" ({})", map.description) }
+            if map.description.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", map.description)
+            }
         ),
     };
     let mut w = SessionWriter::create(out_root, meta, columns, None)?;
@@ -346,7 +432,13 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
 fn check_rate(t_s: &[f64], rate_hz: f64) -> std::result::Result<(), String> {
     let mut dts: Vec<f64> = t_s.windows(2).map(|w| w[1] - w[0]).collect();
     if let Some(i) = dts.iter().position(|d| !(d.is_finite() && *d > 0.0)) {
-        return Err(format!("time does not increase between data rows {} and {} ({} -> {} s)", i + 1, i + 2, t_s[i], t_s[i + 1]));
+        return Err(format!(
+            "time does not increase between data rows {} and {} ({} -> {} s)",
+            i + 1,
+            i + 2,
+            t_s[i],
+            t_s[i + 1]
+        ));
     }
     dts.sort_by(f64::total_cmp);
     let median = dts[dts.len() / 2];

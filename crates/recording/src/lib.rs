@@ -15,8 +15,8 @@ pub use error::{RecordingError, Result};
 pub use export::{export_csv, export_mcap, export_zip};
 pub use import::{import, ImportMap};
 pub use meta::{
-    sanitize_id, session_dir, validate_id, DeviceInfo, LiveSessions, SessionMeta, SessionStatus, FORMAT_VERSION,
-    FRAMES_FILE, META_FILE, SAMPLES_FILE,
+    sanitize_id, session_dir, validate_id, DeviceInfo, LiveSessions, SessionMeta, SessionStatus,
+    FORMAT_VERSION, FRAMES_FILE, META_FILE, SAMPLES_FILE,
 };
 pub use reader::{list_sessions, Column, ColumnData, RawFrame, Recording, SessionListing};
 pub use writer::{Cell, SessionWriter, FLUSH_INTERVAL};
@@ -29,7 +29,11 @@ pub mod columns {
     /// and accelerometer, then the four tared forces.
     pub fn measured(leg: Leg) -> Vec<String> {
         let l = leg.as_str();
-        let mut v = vec![format!("{l}_shank_angle_deg"), format!("{l}_shank_sag_gyro_dps"), format!("{l}_tilt_frontal_deg")];
+        let mut v = vec![
+            format!("{l}_shank_angle_deg"),
+            format!("{l}_shank_sag_gyro_dps"),
+            format!("{l}_tilt_frontal_deg"),
+        ];
         for a in ["x", "y", "z"] {
             v.push(format!("{l}_gyro_{a}_dps"));
         }
@@ -43,7 +47,10 @@ pub mod columns {
     /// Live-only columns: raw forces, phase, prediction now and ahead with their sd.
     pub fn live_extra(leg: Leg) -> Vec<String> {
         let l = leg.as_str();
-        let mut v: Vec<String> = SHOE_SENSORS.iter().map(|s| format!("{l}_{s}_raw_counts")).collect();
+        let mut v: Vec<String> = SHOE_SENSORS
+            .iter()
+            .map(|s| format!("{l}_{s}_raw_counts"))
+            .collect();
         v.push(format!("{l}_phase"));
         for s in SHOE_SENSORS {
             for kind in ["pred", "pred_sd", "ahead", "ahead_sd"] {

@@ -86,7 +86,12 @@ pub struct SessionMeta {
 
 impl SessionMeta {
     /// Metadata for a new session starting now, status `recording`.
-    pub fn new(id: impl Into<String>, sample_rate_hz: f64, legs: Vec<Leg>, source: impl Into<String>) -> Self {
+    pub fn new(
+        id: impl Into<String>,
+        sample_rate_hz: f64,
+        legs: Vec<Leg>,
+        source: impl Into<String>,
+    ) -> Self {
         SessionMeta {
             format_version: FORMAT_VERSION,
             id: id.into(),
@@ -109,7 +114,12 @@ impl SessionMeta {
 /// `[A-Za-z0-9_.-]`, starting with a letter or digit (so no `..`, no separators, no absolute
 /// paths, no hidden files).
 pub fn validate_id(id: &str) -> Result<()> {
-    let bad = |reason| Err(RecordingError::InvalidId { id: id.to_string(), reason });
+    let bad = |reason| {
+        Err(RecordingError::InvalidId {
+            id: id.to_string(),
+            reason,
+        })
+    };
     if id.is_empty() {
         return bad("it is empty");
     }
@@ -126,7 +136,10 @@ pub fn validate_id(id: &str) -> Result<()> {
     if !first.is_ascii_alphanumeric() {
         return bad("it must start with a letter or digit");
     }
-    if !id.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '.' | '-')) {
+    if !id
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '.' | '-'))
+    {
         return bad("only letters, digits, `_`, `.` and `-` are allowed");
     }
     Ok(())
@@ -143,7 +156,13 @@ pub fn session_dir(root: &Path, id: &str) -> Result<PathBuf> {
 pub fn sanitize_id(name: &str) -> Result<String> {
     let mut out: String = name
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || matches!(c, '_' | '-') { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '_' | '-') {
+                c
+            } else {
+                '_'
+            }
+        })
         .take(MAX_ID_LEN)
         .collect();
     while out.starts_with(['_', '-']) {
@@ -158,7 +177,10 @@ pub fn read_meta(dir: &Path) -> Result<SessionMeta> {
     let text = fs::read_to_string(&path).map_err(io_at(&path))?;
     // Check the version before the full schema so a future file says so.
     let raw: serde_json::Value =
-        serde_json::from_str(&text).map_err(|source| RecordingError::Meta { path: path.clone(), source })?;
+        serde_json::from_str(&text).map_err(|source| RecordingError::Meta {
+            path: path.clone(),
+            source,
+        })?;
     if let Some(found) = raw.get("format_version").and_then(|v| v.as_u64()) {
         if found > u64::from(FORMAT_VERSION) {
             return Err(RecordingError::FutureVersion {
@@ -176,7 +198,10 @@ pub fn read_meta(dir: &Path) -> Result<SessionMeta> {
 pub fn write_meta_atomic(dir: &Path, meta: &SessionMeta) -> Result<()> {
     let path = dir.join(META_FILE);
     let tmp = dir.join(".session.json.tmp");
-    let text = serde_json::to_vec_pretty(meta).map_err(|source| RecordingError::Meta { path: path.clone(), source })?;
+    let text = serde_json::to_vec_pretty(meta).map_err(|source| RecordingError::Meta {
+        path: path.clone(),
+        source,
+    })?;
     let mut f = fs::File::create(&tmp).map_err(io_at(&tmp))?;
     f.write_all(&text).map_err(io_at(&tmp))?;
     f.write_all(b"\n").map_err(io_at(&tmp))?;
@@ -198,7 +223,9 @@ impl LiveSessions {
     }
     fn lock(&self) -> std::sync::MutexGuard<'_, HashSet<String>> {
         // A panic while holding this lock cannot leave the set inconsistent (single ops).
-        self.0.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+        self.0
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
     }
     pub fn contains(&self, id: &str) -> bool {
         self.lock().contains(id)
@@ -220,7 +247,9 @@ impl LiveSessions {
 /// The status a reader reports: `recording` on disk without a live writer is `interrupted`.
 pub fn resolve_status(meta: &SessionMeta, live: Option<&LiveSessions>) -> SessionStatus {
     match meta.status {
-        SessionStatus::Recording if !live.is_some_and(|l| l.contains(&meta.id)) => SessionStatus::Interrupted,
+        SessionStatus::Recording if !live.is_some_and(|l| l.contains(&meta.id)) => {
+            SessionStatus::Interrupted
+        }
         s => s,
     }
 }
@@ -231,12 +260,20 @@ mod tests {
 
     #[test]
     fn ids_that_could_escape_the_root_are_rejected() {
-        for bad in ["", "..", "../x", "a/b", "a\\b", "/etc", ".hidden", "a..b", "-x", "a b", "x\0", "é"] {
+        for bad in [
+            "", "..", "../x", "a/b", "a\\b", "/etc", ".hidden", "a..b", "-x", "a b", "x\0", "é",
+        ] {
             assert!(validate_id(bad).is_err(), "{bad:?} accepted");
         }
         let long = "a".repeat(129);
         assert!(validate_id(&long).is_err());
-        for good in ["a", "2026-12-14T18-30-00_s01", "Marzia__1_R", "x.y-z", &"b".repeat(128)] {
+        for good in [
+            "a",
+            "2026-12-14T18-30-00_s01",
+            "Marzia__1_R",
+            "x.y-z",
+            &"b".repeat(128),
+        ] {
             assert!(validate_id(good).is_ok(), "{good:?} rejected");
         }
     }
@@ -250,7 +287,10 @@ mod tests {
 
     #[test]
     fn sanitize_makes_valid_ids() {
-        assert_eq!(sanitize_id("Young 2018/05.18").ok().as_deref(), Some("Young_2018_05_18"));
+        assert_eq!(
+            sanitize_id("Young 2018/05.18").ok().as_deref(),
+            Some("Young_2018_05_18")
+        );
         assert!(sanitize_id("///").is_err());
     }
 
@@ -261,7 +301,10 @@ mod tests {
         meta.format_version = FORMAT_VERSION + 1;
         write_meta_atomic(dir.path(), &meta).expect("write");
         let err = read_meta(dir.path()).expect_err("must refuse");
-        assert!(matches!(err, RecordingError::FutureVersion { found, .. } if found == FORMAT_VERSION + 1), "{err}");
+        assert!(
+            matches!(err, RecordingError::FutureVersion { found, .. } if found == FORMAT_VERSION + 1),
+            "{err}"
+        );
         assert!(err.to_string().contains("session.json"), "{err}");
     }
 
@@ -269,7 +312,10 @@ mod tests {
     fn status_without_live_writer_is_interrupted() {
         let meta = SessionMeta::new("s", 100.0, vec![Leg::Left], "test");
         let live = LiveSessions::new();
-        assert_eq!(resolve_status(&meta, Some(&live)), SessionStatus::Interrupted);
+        assert_eq!(
+            resolve_status(&meta, Some(&live)),
+            SessionStatus::Interrupted
+        );
         assert_eq!(resolve_status(&meta, None), SessionStatus::Interrupted);
         live.insert("s");
         assert_eq!(resolve_status(&meta, Some(&live)), SessionStatus::Recording);

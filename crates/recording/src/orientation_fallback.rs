@@ -19,14 +19,38 @@ pub const TAU_SECS: f64 = 1.0;
 /// Shank angle (deg) from the sagittal gyro (deg/s), the accelerometer axis along the shank
 /// and the antero-posterior axis (m/s^2); `ap_sign` orients the inclination like the gyro.
 /// Output has the input length; NaN where an input is a gap.
-pub fn shank_angle_deg(gyro_sag_dps: &[f64], acc_long_ms2: &[f64], acc_ap_ms2: &[f64], ap_sign: f64, sample_rate_hz: f64) -> Vec<f64> {
-    sagittal_angle_deg(gyro_sag_dps, acc_long_ms2, acc_ap_ms2, ap_sign, ComplementaryFilter { tau_secs: TAU_SECS, dt_secs: 1.0 / sample_rate_hz })
+pub fn shank_angle_deg(
+    gyro_sag_dps: &[f64],
+    acc_long_ms2: &[f64],
+    acc_ap_ms2: &[f64],
+    ap_sign: f64,
+    sample_rate_hz: f64,
+) -> Vec<f64> {
+    sagittal_angle_deg(
+        gyro_sag_dps,
+        acc_long_ms2,
+        acc_ap_ms2,
+        ap_sign,
+        ComplementaryFilter {
+            tau_secs: TAU_SECS,
+            dt_secs: 1.0 / sample_rate_hz,
+        },
+    )
 }
 
 /// The sign of the antero-posterior accelerometer axis that makes the inclination turn the
 /// same way as the sagittal gyro (Pearson correlation of its derivative with the gyro).
-pub fn infer_ap_sign(gyro_sag_dps: &[f64], acc_long_ms2: &[f64], acc_ap_ms2: &[f64], sample_rate_hz: f64) -> f64 {
-    let incl: Vec<f64> = acc_long_ms2.iter().zip(acc_ap_ms2).map(|(&l, &p)| accel_tilt_deg(l, p, 1.0)).collect();
+pub fn infer_ap_sign(
+    gyro_sag_dps: &[f64],
+    acc_long_ms2: &[f64],
+    acc_ap_ms2: &[f64],
+    sample_rate_hz: f64,
+) -> f64 {
+    let incl: Vec<f64> = acc_long_ms2
+        .iter()
+        .zip(acc_ap_ms2)
+        .map(|(&l, &p)| accel_tilt_deg(l, p, 1.0))
+        .collect();
     let half = 5usize;
     let (mut sxy, mut sx, mut sy, mut n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     for i in half..incl.len().saturating_sub(half) {
@@ -50,7 +74,11 @@ pub fn infer_ap_sign(gyro_sag_dps: &[f64], acc_long_ms2: &[f64], acc_ap_ms2: &[f
 /// Estimate a leg's shank angle from its `{leg}_acc_x_ms2` (along the shank) and
 /// `{leg}_acc_y_ms2` (antero-posterior) columns and the sagittal gyro, inferring the sign of
 /// the antero-posterior axis from the data. `None` if those columns are absent.
-pub fn estimate_from_recording(rec: &Recording, leg: Leg, gyro_sag_dps: &[f64]) -> Option<Vec<f64>> {
+pub fn estimate_from_recording(
+    rec: &Recording,
+    leg: Leg,
+    gyro_sag_dps: &[f64],
+) -> Option<Vec<f64>> {
     let l = leg.as_str();
     let long = rec.numeric(&format!("{l}_acc_x_ms2"))?;
     let ap = rec.numeric(&format!("{l}_acc_y_ms2"))?;
@@ -81,7 +109,11 @@ mod tests {
         }
         let est = shank_angle_deg(&gyro, &long, &ap, 1.0, fs);
         // Pure integration would drift by bias * t = 3 deg/s * 30 s = 90 deg.
-        let max_err = est[1000..].iter().zip(&truth[1000..]).map(|(e, t)| (e - t).abs()).fold(0.0, f64::max);
+        let max_err = est[1000..]
+            .iter()
+            .zip(&truth[1000..])
+            .map(|(e, t)| (e - t).abs())
+            .fold(0.0, f64::max);
         assert!(max_err < 10.0, "max error {max_err} deg");
         assert_eq!(infer_ap_sign(&gyro, &long, &ap, fs), 1.0);
         let flipped: Vec<f64> = ap.iter().map(|v| -v).collect();

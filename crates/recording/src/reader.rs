@@ -9,13 +9,15 @@ use gaitcast_wire::{Leg, SessionSummary, SHOE_SENSORS};
 
 use crate::error::{io_at, RecordingError, Result};
 use crate::meta::{
-    read_meta, resolve_status, validate_id, LiveSessions, SessionMeta, SessionStatus, FRAMES_FILE, META_FILE,
-    SAMPLES_FILE,
+    read_meta, resolve_status, validate_id, LiveSessions, SessionMeta, SessionStatus, FRAMES_FILE,
+    META_FILE, SAMPLES_FILE,
 };
 
 /// Unit suffixes of numeric columns (docs/recording-format.md). Columns with other names are
 /// kept as text and never rejected.
-const NUMERIC_SUFFIXES: [&str; 10] = ["_deg", "_dps", "_ms2", "_counts", "_s", "_hz", "_ms", "_us", "_mph", "_pct"];
+const NUMERIC_SUFFIXES: [&str; 10] = [
+    "_deg", "_dps", "_ms2", "_counts", "_s", "_hz", "_ms", "_us", "_mph", "_pct",
+];
 
 /// Whether a samples column holds numbers (by its name).
 pub fn is_numeric_column(name: &str) -> bool {
@@ -76,14 +78,24 @@ impl Recording {
         })?;
         let mut warnings = Vec::new();
         if dir.file_name().and_then(|n| n.to_str()) != Some(meta.id.as_str()) {
-            warnings.push(format!("folder name {:?} differs from the id {:?} in session.json", dir.file_name().unwrap_or_default(), meta.id));
+            warnings.push(format!(
+                "folder name {:?} differs from the id {:?} in session.json",
+                dir.file_name().unwrap_or_default(),
+                meta.id
+            ));
         }
         meta.status = resolve_status(&meta, live);
         let may_be_cut = meta.status != SessionStatus::Complete;
         let path = dir.join(SAMPLES_FILE);
         let bytes = fs::read(&path).map_err(io_at(&path))?;
         let (columns, rows) = parse_samples(&path, &bytes, may_be_cut, &mut warnings)?;
-        Ok(Recording { dir: dir.to_path_buf(), meta, columns, rows, warnings })
+        Ok(Recording {
+            dir: dir.to_path_buf(),
+            meta,
+            columns,
+            rows,
+            warnings,
+        })
     }
 
     pub fn id(&self) -> &str {
@@ -101,21 +113,33 @@ impl Recording {
     }
     /// A numeric column by name (`NaN` = gap).
     pub fn numeric(&self, name: &str) -> Option<&[f64]> {
-        self.columns.iter().find(|c| c.name == name).and_then(|c| match &c.data {
-            ColumnData::Numeric(v) => Some(v.as_slice()),
-            ColumnData::Text(_) => None,
-        })
+        self.columns
+            .iter()
+            .find(|c| c.name == name)
+            .and_then(|c| match &c.data {
+                ColumnData::Numeric(v) => Some(v.as_slice()),
+                ColumnData::Text(_) => None,
+            })
     }
     /// A text column by name.
     pub fn text(&self, name: &str) -> Option<&[String]> {
-        self.columns.iter().find(|c| c.name == name).and_then(|c| match &c.data {
-            ColumnData::Text(v) => Some(v.as_slice()),
-            ColumnData::Numeric(_) => None,
-        })
+        self.columns
+            .iter()
+            .find(|c| c.name == name)
+            .and_then(|c| match &c.data {
+                ColumnData::Text(v) => Some(v.as_slice()),
+                ColumnData::Numeric(_) => None,
+            })
     }
     /// Legs that have at least a sagittal gyro column.
     pub fn legs_present(&self) -> Vec<Leg> {
-        Leg::BOTH.into_iter().filter(|l| self.numeric(&format!("{}_shank_sag_gyro_dps", l.as_str())).is_some()).collect()
+        Leg::BOTH
+            .into_iter()
+            .filter(|l| {
+                self.numeric(&format!("{}_shank_sag_gyro_dps", l.as_str()))
+                    .is_some()
+            })
+            .collect()
     }
 
     /// The summary row of `GET /api/sessions`.
@@ -140,11 +164,18 @@ impl Recording {
     /// All channels have `len()` samples; gaps are `NaN`.
     pub fn trial(&self, leg: Leg) -> Result<Trial> {
         let l = leg.as_str();
-        let missing = |what: String| RecordingError::Channel { id: self.meta.id.clone(), message: what };
+        let missing = |what: String| RecordingError::Channel {
+            id: self.meta.id.clone(),
+            message: what,
+        };
         let gyro_name = format!("{l}_shank_sag_gyro_dps");
         let gyro = self
             .numeric(&gyro_name)
-            .ok_or_else(|| missing(format!("no `{gyro_name}` column: this recording has no {l} shank IMU")))?
+            .ok_or_else(|| {
+                missing(format!(
+                    "no `{gyro_name}` column: this recording has no {l} shank IMU"
+                ))
+            })?
             .to_vec();
         let angle = match self.numeric(&format!("{l}_shank_angle_deg")) {
             Some(a) => a.to_vec(),
@@ -156,7 +187,10 @@ impl Recording {
             for (kind, unit) in [("gyro", "dps"), ("acc", "ms2")] {
                 let name = format!("{kind}_{axis}_{unit}");
                 if let Some(v) = self.numeric(&format!("{l}_{name}")) {
-                    imu_raw.push(Channel { name, values: v.to_vec() });
+                    imu_raw.push(Channel {
+                        name,
+                        values: v.to_vec(),
+                    });
                 }
             }
         }
@@ -167,7 +201,10 @@ impl Recording {
                 if sensor == "heel" {
                     heel_index = Some(controlled.len());
                 }
-                controlled.push(Channel { name: format!("{sensor}_counts"), values: v.to_vec() });
+                controlled.push(Channel {
+                    name: format!("{sensor}_counts"),
+                    values: v.to_vec(),
+                });
             }
         }
         if controlled.is_empty() {
@@ -178,8 +215,14 @@ impl Recording {
             sample_rate_hz: self.meta.sample_rate_hz,
             imu_raw,
             observed: vec![
-                Channel { name: "shank_angle_deg".into(), values: angle },
-                Channel { name: "shank_sag_gyro_dps".into(), values: gyro },
+                Channel {
+                    name: "shank_angle_deg".into(),
+                    values: angle,
+                },
+                Channel {
+                    name: "shank_sag_gyro_dps".into(),
+                    values: gyro,
+                },
             ],
             controlled,
             heel_index,
@@ -188,14 +231,19 @@ impl Recording {
 
     /// Every leg present as a trial.
     pub fn trials(&self) -> Result<Vec<Trial>> {
-        self.legs_present().into_iter().map(|l| self.trial(l)).collect()
+        self.legs_present()
+            .into_iter()
+            .map(|l| self.trial(l))
+            .collect()
     }
 }
 
 /// The summary of a session from its metadata and row count.
 pub fn summary_of(meta: &SessionMeta, rows: u64) -> SessionSummary {
     let duration_secs = match meta.stopped_ms {
-        Some(stop) if meta.status == SessionStatus::Complete && rows == 0 => ((stop - meta.started_ms) / 1000.0).max(0.0),
+        Some(stop) if meta.status == SessionStatus::Complete && rows == 0 => {
+            ((stop - meta.started_ms) / 1000.0).max(0.0)
+        }
         _ if meta.sample_rate_hz > 0.0 => rows as f64 / meta.sample_rate_hz,
         _ => 0.0,
     };
@@ -224,7 +272,12 @@ pub fn list_sessions(root: &Path, live: Option<&LiveSessions>) -> Result<Session
     let entries = match fs::read_dir(root) {
         Ok(e) => e,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(out),
-        Err(e) => return Err(RecordingError::Io { path: root.to_path_buf(), source: e }),
+        Err(e) => {
+            return Err(RecordingError::Io {
+                path: root.to_path_buf(),
+                source: e,
+            })
+        }
     };
     for entry in entries {
         let entry = entry.map_err(io_at(root))?;
@@ -237,7 +290,11 @@ pub fn list_sessions(root: &Path, live: Option<&LiveSessions>) -> Result<Session
             Err(e) => out.unreadable.push((dir, e)),
         }
     }
-    out.sessions.sort_by(|a, b| b.started_ms.total_cmp(&a.started_ms).then_with(|| a.id.cmp(&b.id)));
+    out.sessions.sort_by(|a, b| {
+        b.started_ms
+            .total_cmp(&a.started_ms)
+            .then_with(|| a.id.cmp(&b.id))
+    });
     Ok(out)
 }
 
@@ -252,7 +309,12 @@ fn summarise_dir(dir: &Path, live: Option<&LiveSessions>) -> Result<SessionSumma
 
 /// Parse samples.csv. `may_be_cut`: the session did not finish, so a last line without its
 /// newline is a row cut by the crash and is dropped (with a warning) instead of rejected.
-fn parse_samples(path: &Path, bytes: &[u8], may_be_cut: bool, warnings: &mut Vec<String>) -> Result<(Vec<Column>, usize)> {
+fn parse_samples(
+    path: &Path,
+    bytes: &[u8],
+    may_be_cut: bool,
+    warnings: &mut Vec<String>,
+) -> Result<(Vec<Column>, usize)> {
     let csv_err = |line: u64, column: Option<String>, message: String| RecordingError::Csv {
         path: path.to_path_buf(),
         line,
@@ -272,23 +334,47 @@ fn parse_samples(path: &Path, bytes: &[u8], may_be_cut: bool, warnings: &mut Vec
             body = &bytes[..cut];
         }
     }
-    let mut rdr = csv::ReaderBuilder::new().has_headers(false).flexible(true).from_reader(body);
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(body);
     let mut records = rdr.records();
     let header = match records.next() {
-        None => return Err(csv_err(1, None, "the file is empty: expected a header line of column names".into())),
+        None => {
+            return Err(csv_err(
+                1,
+                None,
+                "the file is empty: expected a header line of column names".into(),
+            ))
+        }
         Some(r) => r.map_err(|e| csv_err(1, None, e.to_string()))?,
     };
     let names: Vec<String> = header.iter().map(|s| s.trim().to_string()).collect();
     for (i, n) in names.iter().enumerate() {
         if n.is_empty() {
-            return Err(csv_err(1, Some(format!("{}", i + 1)), "empty column name in the header".into()));
+            return Err(csv_err(
+                1,
+                Some(format!("{}", i + 1)),
+                "empty column name in the header".into(),
+            ));
         }
         if names[..i].contains(n) {
-            return Err(csv_err(1, Some(format!("{} ({n})", i + 1)), "duplicate column name".into()));
+            return Err(csv_err(
+                1,
+                Some(format!("{} ({n})", i + 1)),
+                "duplicate column name".into(),
+            ));
         }
     }
     if !names.iter().any(|n| n == "t_s") {
-        return Err(csv_err(1, None, format!("the header has no `t_s` column (found: {})", names.join(","))));
+        return Err(csv_err(
+            1,
+            None,
+            format!(
+                "the header has no `t_s` column (found: {})",
+                names.join(",")
+            ),
+        ));
     }
     let numeric: Vec<bool> = names.iter().map(|n| is_numeric_column(n)).collect();
     let mut num_data: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
@@ -307,7 +393,11 @@ fn parse_samples(path: &Path, bytes: &[u8], may_be_cut: bool, warnings: &mut Vec
             return Err(csv_err(
                 line,
                 None,
-                format!("{} cells, but the header has {} columns (truncated or corrupted row)", rec.len(), names.len()),
+                format!(
+                    "{} cells, but the header has {} columns (truncated or corrupted row)",
+                    rec.len(),
+                    names.len()
+                ),
             ));
         }
         for (i, cell) in rec.iter().enumerate() {
@@ -317,7 +407,11 @@ fn parse_samples(path: &Path, bytes: &[u8], may_be_cut: bool, warnings: &mut Vec
                     f64::NAN
                 } else {
                     t.parse::<f64>().map_err(|_| {
-                        csv_err(line, Some(format!("{} ({})", i + 1, names[i])), format!("{t:?} is not a number"))
+                        csv_err(
+                            line,
+                            Some(format!("{} ({})", i + 1, names[i])),
+                            format!("{t:?} is not a number"),
+                        )
                     })?
                 };
                 num_data[i].push(v);
@@ -347,7 +441,12 @@ pub fn read_raw_frames(path: &Path) -> Result<Vec<RawFrame>> {
     let bytes = match fs::read(path) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(RecordingError::Io { path: path.to_path_buf(), source: e }),
+        Err(e) => {
+            return Err(RecordingError::Io {
+                path: path.to_path_buf(),
+                source: e,
+            })
+        }
     };
     let mut out = Vec::new();
     let mut at = 0usize;
@@ -360,7 +459,11 @@ pub fn read_raw_frames(path: &Path) -> Result<Vec<RawFrame>> {
         if start + len > bytes.len() {
             break;
         }
-        out.push(RawFrame { host_time_us: u64::from_le_bytes(t), role, bytes: bytes[start..start + len].to_vec() });
+        out.push(RawFrame {
+            host_time_us: u64::from_le_bytes(t),
+            role,
+            bytes: bytes[start..start + len].to_vec(),
+        });
         at = start + len;
     }
     Ok(out)

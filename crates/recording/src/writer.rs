@@ -15,8 +15,8 @@ use gaitcast_wire::DeviceRole;
 
 use crate::error::{io_at, RecordingError, Result};
 use crate::meta::{
-    session_dir, validate_id, write_meta_atomic, LiveSessions, SessionMeta, SessionStatus, FRAMES_FILE,
-    SAMPLES_FILE,
+    session_dir, validate_id, write_meta_atomic, LiveSessions, SessionMeta, SessionStatus,
+    FRAMES_FILE, SAMPLES_FILE,
 };
 
 /// Longest time rows wait in memory before they reach the file.
@@ -52,7 +52,9 @@ pub fn role_code(role: DeviceRole) -> u8 {
 /// Check a column list: non-empty, unique names of `[A-Za-z0-9_]`, including `t_s`.
 pub fn validate_columns(columns: &[String]) -> Result<()> {
     if !columns.iter().any(|c| c == "t_s") {
-        return Err(RecordingError::Columns("the `t_s` column (time since start, s) is required".into()));
+        return Err(RecordingError::Columns(
+            "the `t_s` column (time since start, s) is required".into(),
+        ));
     }
     for (i, c) in columns.iter().enumerate() {
         if c.is_empty() || !c.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '_') {
@@ -62,7 +64,9 @@ pub fn validate_columns(columns: &[String]) -> Result<()> {
             )));
         }
         if columns[..i].contains(c) {
-            return Err(RecordingError::Columns(format!("column {c:?} appears twice")));
+            return Err(RecordingError::Columns(format!(
+                "column {c:?} appears twice"
+            )));
         }
     }
     Ok(())
@@ -92,23 +96,41 @@ impl SessionWriter {
     /// `samples.csv`. Fails if the folder exists. `columns` fixes the row layout for the whole
     /// session (see docs/recording-format.md for the names). If `live` is given, the id is
     /// registered there until `finish` or drop.
-    pub fn create(root: &Path, mut meta: SessionMeta, columns: Vec<String>, live: Option<&LiveSessions>) -> Result<Self> {
+    pub fn create(
+        root: &Path,
+        mut meta: SessionMeta,
+        columns: Vec<String>,
+        live: Option<&LiveSessions>,
+    ) -> Result<Self> {
         validate_id(&meta.id)?;
         validate_columns(&columns)?;
         let dir = session_dir(root, &meta.id)?;
         fs::create_dir_all(root).map_err(io_at(root))?;
         match fs::create_dir(&dir) {
             Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => return Err(RecordingError::Exists(dir)),
-            Err(e) => return Err(RecordingError::Io { path: dir, source: e }),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                return Err(RecordingError::Exists(dir))
+            }
+            Err(e) => {
+                return Err(RecordingError::Io {
+                    path: dir,
+                    source: e,
+                })
+            }
         }
         meta.status = SessionStatus::Recording;
         meta.stopped_ms = None;
         write_meta_atomic(&dir, &meta)?;
         let samples_path = dir.join(SAMPLES_FILE);
-        let mut samples = OpenOptions::new().create_new(true).append(true).open(&samples_path).map_err(io_at(&samples_path))?;
+        let mut samples = OpenOptions::new()
+            .create_new(true)
+            .append(true)
+            .open(&samples_path)
+            .map_err(io_at(&samples_path))?;
         let header = format!("{}\n", columns.join(","));
-        samples.write_all(header.as_bytes()).map_err(io_at(&samples_path))?;
+        samples
+            .write_all(header.as_bytes())
+            .map_err(io_at(&samples_path))?;
         if let Some(l) = live {
             l.insert(&meta.id);
         }
@@ -152,7 +174,10 @@ impl SessionWriter {
     /// Append one row; `cells` in the order of the column list given at creation.
     pub fn append_row(&mut self, cells: &[Cell<'_>]) -> Result<()> {
         if cells.len() != self.columns.len() {
-            return Err(RecordingError::RowLength { expected: self.columns.len(), got: cells.len() });
+            return Err(RecordingError::RowLength {
+                expected: self.columns.len(),
+                got: cells.len(),
+            });
         }
         for (i, cell) in cells.iter().enumerate() {
             if i > 0 {
@@ -173,9 +198,16 @@ impl SessionWriter {
 
     /// Append one raw device frame to `frames.bin` (created on first use): host time (us since
     /// the Unix epoch), role and the frame bytes as received (COBS, without the delimiter).
-    pub fn append_raw_frame(&mut self, host_time_us: u64, role: DeviceRole, bytes: &[u8]) -> Result<()> {
-        let len = u16::try_from(bytes.len()).map_err(|_| RecordingError::FrameTooLong { len: bytes.len() })?;
-        self.pending_frames.extend_from_slice(&host_time_us.to_le_bytes());
+    pub fn append_raw_frame(
+        &mut self,
+        host_time_us: u64,
+        role: DeviceRole,
+        bytes: &[u8],
+    ) -> Result<()> {
+        let len = u16::try_from(bytes.len())
+            .map_err(|_| RecordingError::FrameTooLong { len: bytes.len() })?;
+        self.pending_frames
+            .extend_from_slice(&host_time_us.to_le_bytes());
         self.pending_frames.push(role_code(role));
         self.pending_frames.extend_from_slice(&len.to_le_bytes());
         self.pending_frames.extend_from_slice(bytes);
@@ -196,13 +228,19 @@ impl SessionWriter {
         self.last_flush = Instant::now();
         if !self.pending_rows.is_empty() {
             let path = self.dir.join(SAMPLES_FILE);
-            self.samples.write_all(&self.pending_rows).map_err(io_at(&path))?;
+            self.samples
+                .write_all(&self.pending_rows)
+                .map_err(io_at(&path))?;
             self.pending_rows.clear();
         }
         if !self.pending_frames.is_empty() {
             let path = self.dir.join(FRAMES_FILE);
             if self.frames.is_none() {
-                let f = OpenOptions::new().create(true).append(true).open(&path).map_err(io_at(&path))?;
+                let f = OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(&path)
+                    .map_err(io_at(&path))?;
                 self.frames = Some(f);
             }
             if let Some(f) = self.frames.as_mut() {

@@ -4,8 +4,8 @@ use std::io::{Cursor, Read};
 use std::path::{Path, PathBuf};
 
 use gaitcast_recording::{
-    columns, export_csv, export_mcap, export_zip, import, list_sessions, Cell, ImportMap, LiveSessions, Recording,
-    RecordingError, SessionMeta, SessionStatus, SessionWriter,
+    columns, export_csv, export_mcap, export_zip, import, list_sessions, Cell, ImportMap,
+    LiveSessions, Recording, RecordingError, SessionMeta, SessionStatus, SessionWriter,
 };
 use gaitcast_wire::{DeviceRole, Leg};
 
@@ -17,10 +17,18 @@ fn meta(id: &str) -> SessionMeta {
 }
 
 fn cols() -> Vec<String> {
-    ["t_s", "seq", "left_shank_angle_deg", "left_shank_sag_gyro_dps", "left_heel_counts", "left_toe_counts", "condition"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect()
+    [
+        "t_s",
+        "seq",
+        "left_shank_angle_deg",
+        "left_shank_sag_gyro_dps",
+        "left_heel_counts",
+        "left_toe_counts",
+        "condition",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
 }
 
 /// Values of row k of the test layout; heel has a gap every 7th row.
@@ -28,7 +36,11 @@ fn row_values(k: usize) -> (f64, f64, f64, Option<f64>, f64) {
     let t = k as f64 / 100.0;
     let angle = 20.0 * (t * 6.0).sin() + 1e-3 / 3.0;
     let gyro = 120.0 * (t * 6.0).cos();
-    let heel = if k % 7 == 3 { None } else { Some(((k * 37) % 4096) as f64) };
+    let heel = if k % 7 == 3 {
+        None
+    } else {
+        Some(((k * 37) % 4096) as f64)
+    };
     let toe = 0.1 * k as f64;
     (t, angle, gyro, heel, toe)
 }
@@ -36,9 +48,21 @@ fn row_values(k: usize) -> (f64, f64, f64, Option<f64>, f64) {
 fn write_rows(w: &mut SessionWriter, n: usize) {
     for k in 0..n {
         let (t, a, g, h, toe) = row_values(k);
-        let cond = if k % 2 == 0 { "level" } else { "say \"hi\", twice" };
-        w.append_row(&[Cell::Num(t), Cell::Num(k as f64), Cell::Num(a), Cell::Num(g), Cell::from(h), Cell::Num(toe), Cell::Text(cond)])
-            .expect("append");
+        let cond = if k % 2 == 0 {
+            "level"
+        } else {
+            "say \"hi\", twice"
+        };
+        w.append_row(&[
+            Cell::Num(t),
+            Cell::Num(k as f64),
+            Cell::Num(a),
+            Cell::Num(g),
+            Cell::from(h),
+            Cell::Num(toe),
+            Cell::Text(cond),
+        ])
+        .expect("append");
     }
 }
 
@@ -46,14 +70,18 @@ fn write_rows(w: &mut SessionWriter, n: usize) {
 fn write_then_read_round_trips_every_value_and_gap() {
     let root = tempfile::tempdir().expect("tmp");
     let live = LiveSessions::new();
-    let mut w = SessionWriter::create(root.path(), meta("rt1"), cols(), Some(&live)).expect("create");
+    let mut w =
+        SessionWriter::create(root.path(), meta("rt1"), cols(), Some(&live)).expect("create");
     assert!(live.contains("rt1"));
     write_rows(&mut w, 250);
-    w.append_raw_frame(1_765_737_000_000_123, DeviceRole::LeftShoe, &[1, 2, 3, 250]).expect("frame");
-    w.append_raw_frame(7, DeviceRole::RightImu, &[]).expect("empty frame");
+    w.append_raw_frame(1_765_737_000_000_123, DeviceRole::LeftShoe, &[1, 2, 3, 250])
+        .expect("frame");
+    w.append_raw_frame(7, DeviceRole::RightImu, &[])
+        .expect("empty frame");
     // While live, a reader that knows the live set sees it recording.
     w.flush().expect("flush");
-    let during = Recording::open_with_live(&root.path().join("rt1"), Some(&live)).expect("open live");
+    let during =
+        Recording::open_with_live(&root.path().join("rt1"), Some(&live)).expect("open live");
     assert_eq!(during.meta.status, SessionStatus::Recording);
     let done = w.finish().expect("finish");
     assert!(!live.contains("rt1"));
@@ -98,9 +126,15 @@ fn creating_over_an_existing_session_is_refused_and_keeps_it() {
     let mut w = SessionWriter::create(root.path(), meta("dup"), cols(), None).expect("create");
     write_rows(&mut w, 10);
     w.finish().expect("finish");
-    let err = SessionWriter::create(root.path(), meta("dup"), cols(), None).expect_err("must refuse");
+    let err =
+        SessionWriter::create(root.path(), meta("dup"), cols(), None).expect_err("must refuse");
     assert!(matches!(err, RecordingError::Exists(_)), "{err}");
-    assert_eq!(Recording::open(&root.path().join("dup")).expect("still readable").len(), 10);
+    assert_eq!(
+        Recording::open(&root.path().join("dup"))
+            .expect("still readable")
+            .len(),
+        10
+    );
 }
 
 #[test]
@@ -108,18 +142,44 @@ fn bad_ids_and_bad_rows_are_rejected_by_the_writer() {
     let root = tempfile::tempdir().expect("tmp");
     for bad in ["../escape", "/abs", "a/b", ".."] {
         let err = SessionWriter::create(root.path(), meta(bad), cols(), None).expect_err("bad id");
-        assert!(matches!(err, RecordingError::InvalidId { .. }), "{bad}: {err}");
+        assert!(
+            matches!(err, RecordingError::InvalidId { .. }),
+            "{bad}: {err}"
+        );
     }
-    assert!(!root.path().parent().expect("parent").join("escape").exists());
+    assert!(!root
+        .path()
+        .parent()
+        .expect("parent")
+        .join("escape")
+        .exists());
     let no_time = vec!["seq".to_string()];
-    assert!(matches!(SessionWriter::create(root.path(), meta("c1"), no_time, None), Err(RecordingError::Columns(_))));
+    assert!(matches!(
+        SessionWriter::create(root.path(), meta("c1"), no_time, None),
+        Err(RecordingError::Columns(_))
+    ));
     let dup = vec!["t_s".to_string(), "t_s".to_string()];
-    assert!(matches!(SessionWriter::create(root.path(), meta("c2"), dup, None), Err(RecordingError::Columns(_))));
+    assert!(matches!(
+        SessionWriter::create(root.path(), meta("c2"), dup, None),
+        Err(RecordingError::Columns(_))
+    ));
     let mut w = SessionWriter::create(root.path(), meta("rows"), cols(), None).expect("create");
     let err = w.append_values(&[Some(1.0)]).expect_err("short row");
-    assert!(matches!(err, RecordingError::RowLength { expected: 7, got: 1 }), "{err}");
+    assert!(
+        matches!(
+            err,
+            RecordingError::RowLength {
+                expected: 7,
+                got: 1
+            }
+        ),
+        "{err}"
+    );
     let big = vec![0u8; 70_000];
-    assert!(matches!(w.append_raw_frame(0, DeviceRole::LeftImu, &big), Err(RecordingError::FrameTooLong { .. })));
+    assert!(matches!(
+        w.append_raw_frame(0, DeviceRole::LeftImu, &big),
+        Err(RecordingError::FrameTooLong { .. })
+    ));
 }
 
 #[test]
@@ -127,7 +187,8 @@ fn a_writer_dropped_without_finish_leaves_a_readable_interrupted_session() {
     let root = tempfile::tempdir().expect("tmp");
     let live = LiveSessions::new();
     {
-        let mut w = SessionWriter::create(root.path(), meta("crash"), cols(), Some(&live)).expect("create");
+        let mut w =
+            SessionWriter::create(root.path(), meta("crash"), cols(), Some(&live)).expect("create");
         write_rows(&mut w, 120);
         // no finish: the process "dies" here
     }
@@ -175,33 +236,63 @@ fn session_with_samples(root: &Path, id: &str, samples: &str, complete: bool) ->
 #[test]
 fn malformed_samples_name_the_file_line_and_column() {
     let root = tempfile::tempdir().expect("tmp");
-    let dir = session_with_samples(root.path(), "m1", "t_s,left_heel_counts\n0,1\n0.01,abc\n", true);
+    let dir = session_with_samples(
+        root.path(),
+        "m1",
+        "t_s,left_heel_counts\n0,1\n0.01,abc\n",
+        true,
+    );
     let err = Recording::open(&dir).expect_err("non-numeric");
     let msg = err.to_string();
-    assert!(msg.contains("samples.csv") && msg.contains("line 3") && msg.contains("column 2 (left_heel_counts)") && msg.contains("abc"), "{msg}");
+    assert!(
+        msg.contains("samples.csv")
+            && msg.contains("line 3")
+            && msg.contains("column 2 (left_heel_counts)")
+            && msg.contains("abc"),
+        "{msg}"
+    );
 
     let dir = session_with_samples(root.path(), "m2", "seq,left_heel_counts\n0,1\n", true);
     let msg = Recording::open(&dir).expect_err("no t_s").to_string();
     assert!(msg.contains("line 1") && msg.contains("t_s"), "{msg}");
 
     let dir = session_with_samples(root.path(), "m3", "t_s,a_counts,a_counts\n", true);
-    assert!(Recording::open(&dir).expect_err("dup header").to_string().contains("duplicate"));
+    assert!(Recording::open(&dir)
+        .expect_err("dup header")
+        .to_string()
+        .contains("duplicate"));
 
     // A complete session cut mid-row is corrupted, not interrupted: refuse, naming the line.
-    let dir = session_with_samples(root.path(), "m4", "t_s,left_heel_counts\n0,1\n0.01,2\n0.02", true);
+    let dir = session_with_samples(
+        root.path(),
+        "m4",
+        "t_s,left_heel_counts\n0,1\n0.01,2\n0.02",
+        true,
+    );
     let msg = Recording::open(&dir).expect_err("truncated").to_string();
     assert!(msg.contains("line 4") && msg.contains("1 cells"), "{msg}");
 
     let dir = session_with_samples(root.path(), "m5", "", true);
-    assert!(Recording::open(&dir).expect_err("empty").to_string().contains("empty"));
+    assert!(Recording::open(&dir)
+        .expect_err("empty")
+        .to_string()
+        .contains("empty"));
 
     // Unknown text columns are kept and never rejected.
     let dir = session_with_samples(root.path(), "m6", "t_s,comment\n0,anything goes\n", true);
-    assert_eq!(Recording::open(&dir).expect("ok").text("comment").expect("kept")[0], "anything goes");
+    assert_eq!(
+        Recording::open(&dir)
+            .expect("ok")
+            .text("comment")
+            .expect("kept")[0],
+        "anything goes"
+    );
 
     // Broken session.json is an error naming it, and list_sessions reports it without failing.
     std::fs::write(root.path().join("m6/session.json"), "{ not json").expect("write");
-    let msg = Recording::open(&root.path().join("m6")).expect_err("bad json").to_string();
+    let msg = Recording::open(&root.path().join("m6"))
+        .expect_err("bad json")
+        .to_string();
     assert!(msg.contains("session.json"), "{msg}");
     let listing = list_sessions(root.path(), None).expect("list");
     assert_eq!(listing.unreadable.len(), 1);
@@ -220,7 +311,8 @@ fn two_leg_recording(root: &Path) -> Recording {
         v[5] = None;
         w.append_values(&v).expect("append");
     }
-    w.append_raw_frame(5, DeviceRole::LeftImu, b"abc").expect("frame");
+    w.append_raw_frame(5, DeviceRole::LeftImu, b"abc")
+        .expect("frame");
     w.finish().expect("finish");
     Recording::open(&root.join("exp")).expect("open")
 }
@@ -241,21 +333,41 @@ fn mcap_export_reads_back_with_the_mcap_reader() {
         assert_eq!(schema.encoding, "jsonschema");
         *per_topic.entry(msg.channel.topic.clone()).or_default() += 1;
         if msg.channel.topic == "/left/force" && first_left_force.is_none() {
-            first_left_force = Some((msg.log_time, serde_json::from_slice::<serde_json::Value>(&msg.data).expect("json")));
+            first_left_force = Some((
+                msg.log_time,
+                serde_json::from_slice::<serde_json::Value>(&msg.data).expect("json"),
+            ));
         }
     }
     let topics: Vec<&str> = per_topic.keys().map(String::as_str).collect();
-    assert_eq!(topics, ["/frame", "/left/estimate", "/left/force", "/left/imu", "/right/estimate", "/right/force", "/right/imu"]);
+    assert_eq!(
+        topics,
+        [
+            "/frame",
+            "/left/estimate",
+            "/left/force",
+            "/left/imu",
+            "/right/estimate",
+            "/right/force",
+            "/right/imu"
+        ]
+    );
     assert!(per_topic.values().all(|&n| n == 30), "{per_topic:?}");
     let (log_time, v) = first_left_force.expect("a left force message");
-    let heel_col = rec.column_names().iter().position(|c| *c == "left_heel_counts").expect("heel col");
+    let heel_col = rec
+        .column_names()
+        .iter()
+        .position(|c| *c == "left_heel_counts")
+        .expect("heel col");
     assert_eq!(v["heel_counts"], serde_json::json!(heel_col as f64));
     assert_eq!(v["t_s"], serde_json::json!(0.0));
     assert_eq!(log_time, (rec.meta.started_ms * 1e6) as u64);
     // column 5 was a gap in every row
     let gap_name = rec.column_names()[5].to_string();
     let (topic, field) = gaitcast_recording::export::mcap_topic_of(&gap_name);
-    let summary = mcap::Summary::read(&bytes).expect("summary").expect("has summary");
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary")
+        .expect("has summary");
     assert!(summary.channels.values().any(|c| c.topic == topic));
     let mut saw_null = false;
     for msg in mcap::MessageStream::new(&bytes).expect("stream") {
@@ -275,20 +387,44 @@ fn csv_and_zip_exports_hold_the_session() {
     let rec = two_leg_recording(root.path());
     let mut csv_out = Vec::new();
     export_csv(&rec, &mut csv_out).expect("csv");
-    assert_eq!(csv_out, std::fs::read(root.path().join("exp/samples.csv")).expect("read"));
+    assert_eq!(
+        csv_out,
+        std::fs::read(root.path().join("exp/samples.csv")).expect("read")
+    );
 
     let mut buf = Cursor::new(Vec::new());
     export_zip(&rec, &mut buf).expect("zip");
     let mut zip = zip::ZipArchive::new(Cursor::new(buf.into_inner())).expect("archive");
-    let mut names: Vec<String> = (0..zip.len()).map(|i| zip.by_index(i).expect("entry").name().to_string()).collect();
+    let mut names: Vec<String> = (0..zip.len())
+        .map(|i| zip.by_index(i).expect("entry").name().to_string())
+        .collect();
     names.sort();
-    assert_eq!(names, ["exp/exp.mcap", "exp/frames.bin", "exp/samples.csv", "exp/session.json"]);
+    assert_eq!(
+        names,
+        [
+            "exp/exp.mcap",
+            "exp/frames.bin",
+            "exp/samples.csv",
+            "exp/session.json"
+        ]
+    );
     let mut samples = Vec::new();
-    zip.by_name("exp/samples.csv").expect("samples").read_to_end(&mut samples).expect("read");
+    zip.by_name("exp/samples.csv")
+        .expect("samples")
+        .read_to_end(&mut samples)
+        .expect("read");
     assert_eq!(samples, csv_out);
     let mut mcap_bytes = Vec::new();
-    zip.by_name("exp/exp.mcap").expect("mcap").read_to_end(&mut mcap_bytes).expect("read");
-    assert_eq!(mcap::MessageStream::new(&mcap_bytes).expect("stream").count(), 30 * 7);
+    zip.by_name("exp/exp.mcap")
+        .expect("mcap")
+        .read_to_end(&mut mcap_bytes)
+        .expect("read");
+    assert_eq!(
+        mcap::MessageStream::new(&mcap_bytes)
+            .expect("stream")
+            .count(),
+        30 * 7
+    );
 }
 
 #[test]
@@ -308,7 +444,10 @@ fn trial_conversion_gives_observed_and_controlled_channels() {
     assert_eq!(trial.len(), 40);
     assert!(trial.controlled.iter().all(|c| c.values.len() == 40));
     let err = rec.trial(Leg::Right).expect_err("no right leg");
-    assert!(err.to_string().contains("right_shank_sag_gyro_dps"), "{err}");
+    assert!(
+        err.to_string().contains("right_shank_sag_gyro_dps"),
+        "{err}"
+    );
     assert_eq!(rec.legs_present(), vec![Leg::Left]);
 }
 
@@ -340,7 +479,15 @@ fn synthetic_input(dir: &Path, name: &str, rows: usize) -> PathBuf {
     let mut s = String::from("time,gx,gy,gz,ax,ay,az,toe_raw,heel_raw,extra\n");
     for k in 0..rows {
         let t = k as f64 * 0.01;
-        s.push_str(&format!("{t},{},{},{},9.8,{},0.1,{},{},x\n", 0.5, -0.2, 100.0 * (t * 5.0).sin(), 0.5 * (t * 5.0).cos(), k % 50, 3000 - k % 50));
+        s.push_str(&format!(
+            "{t},{},{},{},9.8,{},0.1,{},{},x\n",
+            0.5,
+            -0.2,
+            100.0 * (t * 5.0).sin(),
+            0.5 * (t * 5.0).cos(),
+            k % 50,
+            3000 - k % 50
+        ));
     }
     let p = dir.join(name);
     std::fs::write(&p, s).expect("write input");
@@ -365,11 +512,20 @@ fn import_with_a_map_makes_one_leg_recording_per_file() {
     for k in 0..300 {
         assert_eq!(sag[k], -gz[k], "left leg: sagittal = -gyro_z");
     }
-    assert_eq!(rec.numeric("left_heel_counts").expect("heel")[7], 3000.0 - 7.0);
+    assert_eq!(
+        rec.numeric("left_heel_counts").expect("heel")[7],
+        3000.0 - 7.0
+    );
     let trial = rec.trial(Leg::Left).expect("trial");
-    assert_eq!(trial.controlled[trial.heel_index.expect("heel")].name, "heel_counts");
+    assert_eq!(
+        trial.controlled[trial.heel_index.expect("heel")].name,
+        "heel_counts"
+    );
     // Second import of the same file refuses to overwrite.
-    assert!(matches!(import(&map, &input, &out), Err(RecordingError::Exists(_))));
+    assert!(matches!(
+        import(&map, &input, &out),
+        Err(RecordingError::Exists(_))
+    ));
 }
 
 #[test]
@@ -381,35 +537,68 @@ fn import_errors_are_clear_and_write_nothing() {
     let wrong = MAP.replace("heel = \"heel_raw\"", "heel = \"fsr_heel\"");
     let wrong_map = ImportMap::from_toml(&wrong, Path::new("w.toml")).expect("parses");
     let input = synthetic_input(tmp.path(), "a_R.csv", 50);
-    let msg = import(&wrong_map, &input, &out).expect_err("missing column").to_string();
-    assert!(msg.contains("a_R.csv") && msg.contains("fsr_heel") && msg.contains("header"), "{msg}");
+    let msg = import(&wrong_map, &input, &out)
+        .expect_err("missing column")
+        .to_string();
+    assert!(
+        msg.contains("a_R.csv") && msg.contains("fsr_heel") && msg.contains("header"),
+        "{msg}"
+    );
     assert!(!out.join("a_R").exists(), "nothing written on error");
 
     let typo = MAP.replace("time_column", "time_colum");
-    let msg = ImportMap::from_toml(&typo, Path::new("typo.toml")).expect_err("typo").to_string();
-    assert!(msg.contains("typo.toml") && msg.contains("time_colum"), "{msg}");
+    let msg = ImportMap::from_toml(&typo, Path::new("typo.toml"))
+        .expect_err("typo")
+        .to_string();
+    assert!(
+        msg.contains("typo.toml") && msg.contains("time_colum"),
+        "{msg}"
+    );
     let bad_axis = MAP.replace("gyro_axis = \"z\"", "gyro_axis = \"w\"");
-    assert!(ImportMap::from_toml(&bad_axis, Path::new("m.toml")).expect_err("axis").to_string().contains("gyro_axis"));
+    assert!(ImportMap::from_toml(&bad_axis, Path::new("m.toml"))
+        .expect_err("axis")
+        .to_string()
+        .contains("gyro_axis"));
     let bad_sensor = MAP.replace("toe = \"toe_raw\"", "ball = \"toe_raw\"");
-    assert!(ImportMap::from_toml(&bad_sensor, Path::new("m.toml")).expect_err("sensor").to_string().contains("ball"));
+    assert!(ImportMap::from_toml(&bad_sensor, Path::new("m.toml"))
+        .expect_err("sensor")
+        .to_string()
+        .contains("ball"));
 
     let p = tmp.path().join("b_R.csv");
-    std::fs::write(&p, "time,gx,gy,gz,ax,ay,az,toe_raw,heel_raw\n0,1,1,1,9,0,0,1,1\n0.01,1,1,oops,9,0,0,1,1\n").expect("w");
+    std::fs::write(
+        &p,
+        "time,gx,gy,gz,ax,ay,az,toe_raw,heel_raw\n0,1,1,1,9,0,0,1,1\n0.01,1,1,oops,9,0,0,1,1\n",
+    )
+    .expect("w");
     let msg = import(&map, &p, &out).expect_err("non-numeric").to_string();
-    assert!(msg.contains("b_R.csv") && msg.contains("line 3") && msg.contains("column 4 (gz)"), "{msg}");
+    assert!(
+        msg.contains("b_R.csv") && msg.contains("line 3") && msg.contains("column 4 (gz)"),
+        "{msg}"
+    );
 
     let p = tmp.path().join("c_R.csv");
-    std::fs::write(&p, "time,gx,gy,gz,ax,ay,az,toe_raw,heel_raw\n0,1,1,1,9,0,0,1,1\n0.01,1,1").expect("w");
+    std::fs::write(
+        &p,
+        "time,gx,gy,gz,ax,ay,az,toe_raw,heel_raw\n0,1,1,1,9,0,0,1,1\n0.01,1,1",
+    )
+    .expect("w");
     let msg = import(&map, &p, &out).expect_err("truncated").to_string();
     assert!(msg.contains("line 3") && msg.contains("truncated"), "{msg}");
 
     let p = tmp.path().join("no_leg.csv");
     std::fs::write(&p, "time\n0\n").expect("w");
-    assert!(import(&map, &p, &out).expect_err("leg").to_string().contains("leg"));
+    assert!(import(&map, &p, &out)
+        .expect_err("leg")
+        .to_string()
+        .contains("leg"));
 
     let p = tmp.path().join("slow_R.csv");
     std::fs::write(&p, "time,gx,gy,gz,ax,ay,az,toe_raw,heel_raw\n0,1,1,1,9,0,0,1,1\n0.02,1,1,1,9,0,0,1,1\n0.04,1,1,1,9,0,0,1,1\n").expect("w");
-    assert!(import(&map, &p, &out).expect_err("rate").to_string().contains("sample_rate_hz"));
+    assert!(import(&map, &p, &out)
+        .expect_err("rate")
+        .to_string()
+        .contains("sample_rate_hz"));
     assert!(!out.exists() || std::fs::read_dir(&out).expect("dir").count() == 0);
 }
 
@@ -419,12 +608,17 @@ fn import_of_a_real_walking_pipino_file() {
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let data = repo.join("../shared/datasets/walking-pipino/trials");
     let file = data.join("Marzia__20_R.csv");
-    let file = if file.exists() { file } else { data.join("Young__20180518_1_R.csv") };
+    let file = if file.exists() {
+        file
+    } else {
+        data.join("Young__20180518_1_R.csv")
+    };
     if !file.exists() {
         eprintln!("SKIP import_of_a_real_walking_pipino_file: {} not found (the shared dataset is absent)", data.display());
         return;
     }
-    let map = ImportMap::from_file(&repo.join("docs/import/walking-pipino.toml")).expect("shipped map parses");
+    let map = ImportMap::from_file(&repo.join("docs/import/walking-pipino.toml"))
+        .expect("shipped map parses");
     let tmp = tempfile::tempdir().expect("tmp");
     let dir = import(&map, &file, tmp.path()).expect("import");
     let rec = Recording::open(&dir).expect("open");
@@ -433,8 +627,19 @@ fn import_of_a_real_walking_pipino_file() {
     let text = std::fs::read_to_string(&file).expect("read");
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let sag_col = header.iter().position(|h| *h == "shank_sag_gyro_dps").expect("sag column");
-    let theirs: Vec<f64> = lines.map(|l| l.split(',').nth(sag_col).expect("cell").parse().expect("num")).collect();
+    let sag_col = header
+        .iter()
+        .position(|h| *h == "shank_sag_gyro_dps")
+        .expect("sag column");
+    let theirs: Vec<f64> = lines
+        .map(|l| {
+            l.split(',')
+                .nth(sag_col)
+                .expect("cell")
+                .parse()
+                .expect("num")
+        })
+        .collect();
     assert_eq!(theirs.len(), rec.len());
     let ours = &trial.observed[1].values;
     for (k, (a, b)) in ours.iter().zip(&theirs).enumerate() {
@@ -443,9 +648,13 @@ fn import_of_a_real_walking_pipino_file() {
     // The estimated angle swings through a walking range (tens of degrees), and turns the
     // same way as the gyro.
     let angle = &trial.observed[0].values;
-    let (lo, hi) = angle.iter().fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+    let (lo, hi) = angle
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
     assert!(hi - lo > 30.0 && hi - lo < 150.0, "angle range {lo}..{hi}");
-    let corr: f64 = (1..angle.len()).map(|k| (angle[k] - angle[k - 1]) * ours[k]).sum();
+    let corr: f64 = (1..angle.len())
+        .map(|k| (angle[k] - angle[k - 1]) * ours[k])
+        .sum();
     assert!(corr > 0.0);
     assert_eq!(trial.controlled.len(), 2);
 }
@@ -455,7 +664,16 @@ fn trial_estimates_the_angle_when_the_recording_has_none() {
     // A left leg with gyro and accelerometer but no angle column: the trial must carry an
     // estimated angle that follows the swing (its derivative agrees with the gyro).
     let root = tempfile::tempdir().expect("tmp");
-    let cols: Vec<String> = ["t_s", "left_shank_sag_gyro_dps", "left_acc_x_ms2", "left_acc_y_ms2", "left_heel_counts"].iter().map(|s| s.to_string()).collect();
+    let cols: Vec<String> = [
+        "t_s",
+        "left_shank_sag_gyro_dps",
+        "left_acc_x_ms2",
+        "left_acc_y_ms2",
+        "left_heel_counts",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     let mut w = SessionWriter::create(root.path(), meta("noangle"), cols, None).expect("create");
     for k in 0..2000 {
         let t = k as f64 / 100.0;
@@ -464,14 +682,21 @@ fn trial_estimates_the_angle_when_the_recording_has_none() {
         let gyro = 30.0 * wr * (wr * t).cos();
         // mirrored mount: antero-posterior axis reads the other way
         let (long, ap) = (9.81 * th.to_radians().cos(), -9.81 * th.to_radians().sin());
-        w.append_values(&[Some(t), Some(gyro), Some(long), Some(ap), Some(0.0)]).expect("append");
+        w.append_values(&[Some(t), Some(gyro), Some(long), Some(ap), Some(0.0)])
+            .expect("append");
     }
     w.finish().expect("finish");
     let rec = Recording::open(&root.path().join("noangle")).expect("open");
     let trial = rec.trial(Leg::Left).expect("trial");
     assert_eq!(trial.observed[0].name, "shank_angle_deg");
     let angle = &trial.observed[0].values;
-    let truth: Vec<f64> = (0..2000).map(|k| 30f64 * (std::f64::consts::TAU * 0.9 * k as f64 / 100.0).sin()).collect();
-    let max_err = angle[500..].iter().zip(&truth[500..]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let truth: Vec<f64> = (0..2000)
+        .map(|k| 30f64 * (std::f64::consts::TAU * 0.9 * k as f64 / 100.0).sin())
+        .collect();
+    let max_err = angle[500..]
+        .iter()
+        .zip(&truth[500..])
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
     assert!(max_err < 3.0, "estimated angle off by {max_err} deg");
 }

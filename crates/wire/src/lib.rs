@@ -173,15 +173,27 @@ pub enum ServerMsg {
     /// A batch of consecutive frames (the server sends small batches, not one message per
     /// frame, to stay cheap on a busy machine). `dropped` counts frames this client lost to
     /// backpressure since the previous batch.
-    Frames { v: u32, frames: Vec<Frame>, dropped: u64 },
+    Frames {
+        v: u32,
+        frames: Vec<Frame>,
+        dropped: u64,
+    },
     /// Device health, about once a second.
     Health { v: u32, devices: Vec<DeviceHealth> },
     /// Model training progress.
     Train { v: u32, progress: TrainProgress },
     /// Recording state changed.
-    Recording { v: u32, session_id: Option<String>, frames_written: u64 },
+    Recording {
+        v: u32,
+        session_id: Option<String>,
+        frames_written: u64,
+    },
     /// Model library: recognised walking condition and expert weights (issue 5).
-    Condition { v: u32, condition: Option<String>, weights: Vec<(String, f64)> },
+    Condition {
+        v: u32,
+        condition: Option<String>,
+        weights: Vec<(String, f64)>,
+    },
     /// Something went wrong that the user should see.
     Error { v: u32, message: String },
 }
@@ -402,7 +414,10 @@ mod tests {
     fn server_msg_round_trips_with_type_tag() {
         let msg = ServerMsg::Frames {
             v: WIRE_VERSION,
-            frames: vec![Frame { seq: 7, ..Default::default() }],
+            frames: vec![Frame {
+                seq: 7,
+                ..Default::default()
+            }],
             dropped: 2,
         };
         let text = serde_json::to_string(&msg).expect("serialise");

@@ -63,20 +63,42 @@ impl Default for GaitCondition {
 
 impl GaitCondition {
     pub fn level(speed_mph: f64) -> Self {
-        GaitCondition { kind: ConditionKind::Level, speed_mph, grade_pct: 0.0 }
+        GaitCondition {
+            kind: ConditionKind::Level,
+            speed_mph,
+            grade_pct: 0.0,
+        }
     }
     pub fn incline(speed_mph: f64, grade_pct: f64) -> Self {
-        GaitCondition { kind: ConditionKind::Incline, speed_mph, grade_pct }
+        GaitCondition {
+            kind: ConditionKind::Incline,
+            speed_mph,
+            grade_pct,
+        }
     }
     pub fn stairs() -> Self {
-        GaitCondition { kind: ConditionKind::Stairs, speed_mph: 0.0, grade_pct: 0.0 }
+        GaitCondition {
+            kind: ConditionKind::Stairs,
+            speed_mph: 0.0,
+            grade_pct: 0.0,
+        }
     }
 
     /// Build from a name and optional speed/grade (defaults: 3.0 mph; incline 6 %).
-    pub fn from_parts(name: &str, speed_mph: Option<f64>, grade_pct: Option<f64>) -> Result<Self, ConditionError> {
+    pub fn from_parts(
+        name: &str,
+        speed_mph: Option<f64>,
+        grade_pct: Option<f64>,
+    ) -> Result<Self, ConditionError> {
         let c = match name.trim().to_ascii_lowercase().as_str() {
-            "level" => GaitCondition { kind: ConditionKind::Level, speed_mph: speed_mph.unwrap_or(3.0), grade_pct: grade_pct.unwrap_or(0.0) },
-            "incline" | "slope" => GaitCondition::incline(speed_mph.unwrap_or(3.0), grade_pct.unwrap_or(6.0)),
+            "level" => GaitCondition {
+                kind: ConditionKind::Level,
+                speed_mph: speed_mph.unwrap_or(3.0),
+                grade_pct: grade_pct.unwrap_or(0.0),
+            },
+            "incline" | "slope" => {
+                GaitCondition::incline(speed_mph.unwrap_or(3.0), grade_pct.unwrap_or(6.0))
+            }
             "stairs" | "stair" => GaitCondition::stairs(),
             other => return Err(ConditionError::Unknown(other.to_string())),
         };
@@ -120,7 +142,11 @@ struct Bump {
 }
 
 fn bump(centre: f64, half_width: f64, counts: f64) -> Bump {
-    Bump { centre, half_width, counts }
+    Bump {
+        centre,
+        half_width,
+        counts,
+    }
 }
 
 impl Bump {
@@ -189,12 +215,29 @@ impl GaitShape {
         let fore = (0.85 + 0.15 * v_ms / REF_SPEED_MS) * (1.0 + 0.04 * grade);
         let late = 0.01 * grade; // forefoot peak later uphill
         let force = [
-            vec![bump(0.12, 0.12, 2300.0 * impact), bump(0.32, 0.20, 700.0 * impact)],
-            vec![bump(0.55 + late, 0.25, 350.0 * fore), bump(0.82 + late, 0.16, 1400.0 * fore)],
-            vec![bump(0.40, 0.30, 700.0), bump(0.76 + late, 0.20, 1400.0 * fore)],
-            vec![bump(0.35, 0.30, 900.0), bump(0.72 + late, 0.22, 1100.0 * fore)],
+            vec![
+                bump(0.12, 0.12, 2300.0 * impact),
+                bump(0.32, 0.20, 700.0 * impact),
+            ],
+            vec![
+                bump(0.55 + late, 0.25, 350.0 * fore),
+                bump(0.82 + late, 0.16, 1400.0 * fore),
+            ],
+            vec![
+                bump(0.40, 0.30, 700.0),
+                bump(0.76 + late, 0.20, 1400.0 * fore),
+            ],
+            vec![
+                bump(0.35, 0.30, 900.0),
+                bump(0.72 + late, 0.22, 1100.0 * fore),
+            ],
         ];
-        GaitShape { stride_s, duty, angle_keys, force }
+        GaitShape {
+            stride_s,
+            duty,
+            angle_keys,
+            force,
+        }
     }
 
     fn stairs() -> Self {
@@ -216,7 +259,12 @@ impl GaitShape {
             vec![bump(0.22, 0.20, 1400.0), bump(0.75, 0.20, 1800.0)],
             vec![bump(0.20, 0.20, 1500.0), bump(0.72, 0.20, 1500.0)],
         ];
-        GaitShape { stride_s: 1.35, duty: 0.64, angle_keys, force }
+        GaitShape {
+            stride_s: 1.35,
+            duty: 0.64,
+            angle_keys,
+            force,
+        }
     }
 
     /// Sagittal tibia angle at stride phase `p` (deg): periodic cubic Hermite through the
@@ -296,7 +344,13 @@ pub struct NoiseModel {
 
 impl Default for NoiseModel {
     fn default() -> Self {
-        NoiseModel { euler_deg: 0.15, gyro_dps: 0.8, acc_ms2: 0.08, force_counts: 6.0, force_floor_counts: 18.0 }
+        NoiseModel {
+            euler_deg: 0.15,
+            gyro_dps: 0.8,
+            acc_ms2: 0.08,
+            force_counts: 6.0,
+            force_floor_counts: 18.0,
+        }
     }
 }
 
@@ -374,8 +428,10 @@ impl GaitSynth {
         };
         // AR(1) walk with a ~30-stride memory and 1.5 % stationary spread.
         let a = 0.97f64;
-        self.cadence_walk = a * self.cadence_walk + (1.0 - a * a).sqrt() * 0.015 * n01(&mut self.rng);
-        let period_s = self.shape.stride_s * (1.0 + self.cadence_walk + Self::STRIDE_CV * n01(&mut self.rng));
+        self.cadence_walk =
+            a * self.cadence_walk + (1.0 - a * a).sqrt() * 0.015 * n01(&mut self.rng);
+        let period_s =
+            self.shape.stride_s * (1.0 + self.cadence_walk + Self::STRIDE_CV * n01(&mut self.rng));
         let mut duty = [0.0; 2];
         let mut angle_scale = [0.0; 2];
         let mut angle_offset_deg = [0.0; 2];
@@ -413,7 +469,12 @@ impl GaitSynth {
             self.strides.push_back(next);
         }
         // keep a few seconds behind for legs lagging and devices sampling slightly late
-        while self.strides.len() > 4 && self.strides.get(2).is_some_and(|s| s.start_s + s.period_s < t_s - 3.0) {
+        while self.strides.len() > 4
+            && self
+                .strides
+                .get(2)
+                .is_some_and(|s| s.start_s + s.period_s < t_s - 3.0)
+        {
             self.strides.pop_front();
             self.first_index += 1;
         }
@@ -456,18 +517,26 @@ impl GaitSynth {
             return 2.0 * (std::f64::consts::TAU * 0.4 * t_s).sin() + f.slip_deg;
         }
         let (j, p) = self.leg_phase(leg, t_s);
-        let (Some(a), Some(b)) = (self.stride(j), self.stride(j + 1)) else { return f.slip_deg };
+        let (Some(a), Some(b)) = (self.stride(j), self.stride(j + 1)) else {
+            return f.slip_deg;
+        };
         let lerp = |x: f64, y: f64| x + (y - x) * p;
         let va = a.shape.angle_deg(p);
         let vb = b.shape.angle_deg(p);
         let base = lerp(va, vb);
-        base * lerp(a.angle_scale[l], b.angle_scale[l]) + lerp(a.angle_offset_deg[l], b.angle_offset_deg[l]) + f.slip_deg
+        base * lerp(a.angle_scale[l], b.angle_scale[l])
+            + lerp(a.angle_offset_deg[l], b.angle_offset_deg[l])
+            + f.slip_deg
     }
 
     fn tilt_clean_deg(&mut self, leg: Leg, t_s: f64) -> f64 {
         let l = leg_index(leg);
         let (_, p) = self.leg_phase(leg, t_s);
-        let sway = if self.faults[l].foot_off_ground { 0.0 } else { 2.5 * (std::f64::consts::TAU * p).sin() };
+        let sway = if self.faults[l].foot_off_ground {
+            0.0
+        } else {
+            2.5 * (std::f64::consts::TAU * p).sin()
+        };
         self.mount_tilt_deg[l] + sway + 0.25 * self.faults[l].slip_deg
     }
 
@@ -508,9 +577,12 @@ impl GaitSynth {
         let pitch_prev = self.angle_clean_deg(leg, t_s - h);
         let pitch_next = self.angle_clean_deg(leg, t_s + h);
         let roll = self.tilt_clean_deg(leg, t_s);
-        let roll_rate = (self.tilt_clean_deg(leg, t_s + h) - self.tilt_clean_deg(leg, t_s - h)) / (2.0 * h);
+        let roll_rate =
+            (self.tilt_clean_deg(leg, t_s + h) - self.tilt_clean_deg(leg, t_s - h)) / (2.0 * h);
         let heading = self.heading_clean_deg(leg, t_s);
-        let heading_rate = (self.heading_clean_deg(leg, t_s + h) - self.heading_clean_deg(leg, t_s - h)) / (2.0 * h);
+        let heading_rate = (self.heading_clean_deg(leg, t_s + h)
+            - self.heading_clean_deg(leg, t_s - h))
+            / (2.0 * h);
         let omega_dps = (pitch_next - pitch_prev) / (2.0 * h);
         let alpha_dps2 = (pitch_next - 2.0 * pitch + pitch_prev) / (h * h);
         let nz = self.noise;
@@ -525,13 +597,25 @@ impl GaitSynth {
         // alpha*r along +y and centripetal omega^2*r along +z (sensor axes).
         let w = omega_dps.to_radians();
         let a = alpha_dps2.to_radians();
-        let lin = [gauss(nz.acc_ms2), a * IMU_BELOW_KNEE_M + gauss(nz.acc_ms2), w * w * IMU_BELOW_KNEE_M + gauss(nz.acc_ms2)];
+        let lin = [
+            gauss(nz.acc_ms2),
+            a * IMU_BELOW_KNEE_M + gauss(nz.acc_ms2),
+            w * w * IMU_BELOW_KNEE_M + gauss(nz.acc_ms2),
+        ];
         let g_sensor = rotate_inverse(q, [0.0, 0.0, GRAVITY_MS2]);
-        let acc = [lin[0] + g_sensor[0], lin[1] + g_sensor[1], lin[2] + g_sensor[2]];
+        let acc = [
+            lin[0] + g_sensor[0],
+            lin[1] + g_sensor[1],
+            lin[2] + g_sensor[2],
+        ];
         ImuSample {
             euler_deg,
             quat: q,
-            gyro_dps: [omega_dps + gauss(nz.gyro_dps), roll_rate + gauss(nz.gyro_dps), heading_rate + gauss(nz.gyro_dps)],
+            gyro_dps: [
+                omega_dps + gauss(nz.gyro_dps),
+                roll_rate + gauss(nz.gyro_dps),
+                heading_rate + gauss(nz.gyro_dps),
+            ],
             acc_ms2: acc,
             lin_acc_ms2: lin,
         }
@@ -555,7 +639,10 @@ pub fn quat_world_from_sensor(heading_deg: f64, roll_deg: f64, pitch_deg: f64) -
         q[i + 1] = half.sin();
         q
     };
-    quat_mul(quat_mul(axis(heading_deg, 2), axis(roll_deg, 1)), axis(pitch_deg, 0))
+    quat_mul(
+        quat_mul(axis(heading_deg, 2), axis(roll_deg, 1)),
+        axis(pitch_deg, 0),
+    )
 }
 
 fn quat_mul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
@@ -590,7 +677,11 @@ mod tests {
 
     #[test]
     fn forces_are_zero_at_contact_and_in_swing() {
-        for cond in [GaitCondition::level(3.0), GaitCondition::incline(3.0, 6.0), GaitCondition::stairs()] {
+        for cond in [
+            GaitCondition::level(3.0),
+            GaitCondition::incline(3.0, 6.0),
+            GaitCondition::stairs(),
+        ] {
             let shape = GaitShape::of(&cond);
             for k in 0..4 {
                 assert_eq!(shape.force_counts(k, 0.0), 0.0);

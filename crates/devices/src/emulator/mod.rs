@@ -16,7 +16,9 @@ use std::sync::{Arc, Mutex};
 use gaitcast_wire::{DeviceRole, EmulatorFaults, EmulatorRequest, Leg};
 use rand::{Rng, SeedableRng};
 
-use crate::protocol::{encode_frame, standard_layout, DeviceKind, Frame, Hello, ImuRaw, Payload, ShoeRaw};
+use crate::protocol::{
+    encode_frame, standard_layout, DeviceKind, Frame, Hello, ImuRaw, Payload, ShoeRaw,
+};
 use crate::sample::{role_index, role_leg, AssembledFrame};
 pub use gait::{ConditionError, ConditionKind, GaitCondition, GaitSynth, LegFaults};
 
@@ -57,7 +59,11 @@ impl EmulatorState {
         let fs = self.faults(shoe);
         LegFaults {
             slip_deg: if fi.slip { gait::SLIP_DEG } else { 0.0 },
-            preload_counts: if fs.preload { gait::PRELOAD_COUNTS } else { [0.0; 4] },
+            preload_counts: if fs.preload {
+                gait::PRELOAD_COUNTS
+            } else {
+                [0.0; 4]
+            },
             foot_off_ground: fi.foot_off_ground || fs.foot_off_ground,
         }
     }
@@ -66,13 +72,18 @@ impl EmulatorState {
     /// of `device` (or of every device when `device` is absent).
     pub fn apply(&mut self, req: &EmulatorRequest) -> Result<(), ConditionError> {
         if req.condition.is_some() || req.speed_mph.is_some() || req.grade_pct.is_some() {
-            let name = req.condition.clone().unwrap_or_else(|| self.condition.name().to_string());
+            let name = req
+                .condition
+                .clone()
+                .unwrap_or_else(|| self.condition.name().to_string());
             let cur = self.condition;
             let treadmill = cur.kind != ConditionKind::Stairs;
             // Keep the treadmill speed across level/incline; keep the grade within a condition.
             let speed = req.speed_mph.or(treadmill.then_some(cur.speed_mph));
             let same = name.trim().eq_ignore_ascii_case(cur.name());
-            let grade = req.grade_pct.or((treadmill && same).then_some(cur.grade_pct));
+            let grade = req
+                .grade_pct
+                .or((treadmill && same).then_some(cur.grade_pct));
             self.condition = GaitCondition::from_parts(&name, speed, grade)?;
         }
         if let Some(f) = &req.faults {
@@ -93,7 +104,9 @@ pub struct EmulatorControl {
 
 impl EmulatorControl {
     pub fn new(state: EmulatorState) -> Self {
-        EmulatorControl { inner: Arc::new(Mutex::new((0, state))) }
+        EmulatorControl {
+            inner: Arc::new(Mutex::new((0, state))),
+        }
     }
 
     /// Current settings.
@@ -156,7 +169,9 @@ struct EmulatedDevice {
 
 impl EmulatedDevice {
     fn new(role: DeviceRole, seed: u64) -> Self {
-        let mut rng = rand::rngs::SmallRng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (role_index(role) as u64 + 1));
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(
+            seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (role_index(role) as u64 + 1),
+        );
         let boot_ms = rng.random_range(2_000..600_000);
         let drift_ppm = rng.random_range(-60.0..60.0);
         EmulatedDevice {
@@ -173,7 +188,8 @@ impl EmulatedDevice {
     }
 
     fn device_ms(&self) -> u32 {
-        self.boot_ms.wrapping_add((self.k * u64::from(SAMPLE_PERIOD_MS)) as u32)
+        self.boot_ms
+            .wrapping_add((self.k * u64::from(SAMPLE_PERIOD_MS)) as u32)
     }
 
     /// True time (s since engine start) of the next sample: the device's 10 ms ticks last
@@ -210,8 +226,17 @@ impl EmulatorEngine {
     pub fn new(roles: &[DeviceRole], control: EmulatorControl, seed: u64) -> Self {
         let state = control.state();
         let synth = GaitSynth::new(state.condition, seed);
-        let devices = roles.iter().map(|&r| EmulatedDevice::new(r, seed)).collect();
-        let mut engine = EmulatorEngine { synth, devices, control, seen_version: None, state };
+        let devices = roles
+            .iter()
+            .map(|&r| EmulatedDevice::new(r, seed))
+            .collect();
+        let mut engine = EmulatorEngine {
+            synth,
+            devices,
+            control,
+            seen_version: None,
+            state,
+        };
         engine.sync_control();
         engine
     }
@@ -222,7 +247,10 @@ impl EmulatorEngine {
 
     /// Device clock offset (device ms at time 0) and drift (ppm) of a role, for tests.
     pub fn device_clock(&self, role: DeviceRole) -> Option<(u32, f64)> {
-        self.devices.iter().find(|d| d.role == role).map(|d| (d.boot_ms, d.drift_ppm))
+        self.devices
+            .iter()
+            .find(|d| d.role == role)
+            .map(|d| (d.boot_ms, d.drift_ppm))
     }
 
     fn sync_control(&mut self) {
@@ -240,13 +268,20 @@ impl EmulatorEngine {
 
     /// True time (s) of the next sample of any device.
     pub fn next_time_s(&self) -> Option<f64> {
-        self.devices.iter().map(EmulatedDevice::next_time_s).min_by(f64::total_cmp)
+        self.devices
+            .iter()
+            .map(EmulatedDevice::next_time_s)
+            .min_by(f64::total_cmp)
     }
 
     /// Produce the next device's bytes (the device whose sample is due first).
     pub fn step(&mut self) -> Option<DeviceBytes> {
         self.sync_control();
-        let i = (0..self.devices.len()).min_by(|&a, &b| self.devices[a].next_time_s().total_cmp(&self.devices[b].next_time_s()))?;
+        let i = (0..self.devices.len()).min_by(|&a, &b| {
+            self.devices[a]
+                .next_time_s()
+                .total_cmp(&self.devices[b].next_time_s())
+        })?;
         let t_s = self.devices[i].next_time_s();
         let role = self.devices[i].role;
         let faults = self.state.faults(role).clone();
@@ -254,8 +289,14 @@ impl EmulatorEngine {
         let data = {
             let dev = &mut self.devices[i];
             match dev.kind {
-                DeviceKind::Imu => Payload::Imu(ImuRaw::from_sample(&self.synth.imu(leg, t_s, &mut dev.rng))),
-                DeviceKind::Shoe => Payload::Shoe(ShoeRaw::from_sample(&self.synth.shoe(leg, t_s, &mut dev.rng))),
+                DeviceKind::Imu => {
+                    Payload::Imu(ImuRaw::from_sample(&self.synth.imu(leg, t_s, &mut dev.rng)))
+                }
+                DeviceKind::Shoe => Payload::Shoe(ShoeRaw::from_sample(&self.synth.shoe(
+                    leg,
+                    t_s,
+                    &mut dev.rng,
+                ))),
             }
         };
         let dev = &mut self.devices[i];
@@ -264,7 +305,12 @@ impl EmulatorEngine {
         if faults.unplug {
             dev.k += 1;
             dev.seq = dev.seq.wrapping_add(1);
-            return Some(DeviceBytes { role, t_s, bytes, unplugged: true });
+            return Some(DeviceBytes {
+                role,
+                t_s,
+                bytes,
+                unplugged: true,
+            });
         }
         if device_ms.wrapping_sub(dev.next_hello_ms) < 0x8000_0000 {
             let firmware = match dev.kind {
@@ -276,12 +322,21 @@ impl EmulatorEngine {
                 device_id: dev.device_id,
                 seq: dev.seq,
                 device_ms,
-                payload: Payload::Hello(Hello { firmware: firmware.to_string(), channels: standard_layout(dev.kind) }),
+                payload: Payload::Hello(Hello {
+                    firmware: firmware.to_string(),
+                    channels: standard_layout(dev.kind),
+                }),
             };
             bytes.extend(encode_frame(&hello));
             dev.next_hello_ms = device_ms.wrapping_add(HELLO_PERIOD_MS);
         }
-        let frame = Frame { kind: dev.kind, device_id: dev.device_id, seq: dev.seq, device_ms, payload: data };
+        let frame = Frame {
+            kind: dev.kind,
+            device_id: dev.device_id,
+            seq: dev.seq,
+            device_ms,
+            payload: data,
+        };
         let dropped = faults.dropout && dev.rng.random_bool(DROPOUT_FRACTION);
         if faults.garbage && dev.rng.random_bool(GARBAGE_PROBABILITY) {
             let n = dev.rng.random_range(1..=GARBAGE_MAX_BYTES);
@@ -292,7 +347,12 @@ impl EmulatorEngine {
         }
         dev.k += 1;
         dev.seq = dev.seq.wrapping_add(1);
-        Some(DeviceBytes { role, t_s, bytes, unplugged: false })
+        Some(DeviceBytes {
+            role,
+            t_s,
+            bytes,
+            unplugged: false,
+        })
     }
 }
 
@@ -300,7 +360,11 @@ impl EmulatorEngine {
 /// each frame's samples are taken at the tick time and quantised exactly as the devices would
 /// (16-bit BNO055 registers, 12-bit shoe counts). `t_host_ms` starts at 0. The same
 /// `(condition, seed)` always gives the same frames.
-pub fn generate_frames(condition: GaitCondition, minutes: f64, seed: u64) -> impl Iterator<Item = AssembledFrame> {
+pub fn generate_frames(
+    condition: GaitCondition,
+    minutes: f64,
+    seed: u64,
+) -> impl Iterator<Item = AssembledFrame> {
     FrameGenerator::new(condition, seed).take((minutes.max(0.0) * 60.0 * 100.0).round() as usize)
 }
 
@@ -317,7 +381,9 @@ impl FrameGenerator {
     pub fn new(condition: GaitCondition, seed: u64) -> Self {
         FrameGenerator {
             synth: GaitSynth::new(condition, seed),
-            rngs: std::array::from_fn(|i| rand::rngs::SmallRng::seed_from_u64(seed ^ (0x5EED_0000 + i as u64))),
+            rngs: std::array::from_fn(|i| {
+                rand::rngs::SmallRng::seed_from_u64(seed ^ (0x5EED_0000 + i as u64))
+            }),
             seq: 0,
         }
     }

@@ -25,11 +25,18 @@ use crate::sample::role_index;
 #[derive(Debug, thiserror::Error)]
 pub enum EmulatorError {
     #[error("cannot create emulator directory {path}: {source}")]
-    Dir { path: String, source: std::io::Error },
+    Dir {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("cannot open a pty pair for {role}: {message}")]
     Pty { role: &'static str, message: String },
     #[error("cannot link {link} to {target}: {source}")]
-    Link { link: String, target: String, source: std::io::Error },
+    Link {
+        link: String,
+        target: String,
+        source: std::io::Error,
+    },
     #[error("cannot start the emulator thread: {0}")]
     Thread(std::io::Error),
 }
@@ -115,9 +122,20 @@ impl Drop for RunningEmulator {
 }
 
 /// Start emulated devices for `roles` on pty pairs with symlinks in `dir`.
-pub fn start_pty(dir: &Path, roles: &[DeviceRole], control: EmulatorControl, seed: u64) -> Result<RunningEmulator, EmulatorError> {
-    std::fs::create_dir_all(dir).map_err(|source| EmulatorError::Dir { path: dir.display().to_string(), source })?;
-    let mut factory = PtyFactory { dir: dir.to_path_buf(), open: Default::default() };
+pub fn start_pty(
+    dir: &Path,
+    roles: &[DeviceRole],
+    control: EmulatorControl,
+    seed: u64,
+) -> Result<RunningEmulator, EmulatorError> {
+    std::fs::create_dir_all(dir).map_err(|source| EmulatorError::Dir {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let mut factory = PtyFactory {
+        dir: dir.to_path_buf(),
+        open: Default::default(),
+    };
     // Plug every device now so the paths exist when this returns (unless unplugged).
     let mut initial = Vec::new();
     let state = control.state();
@@ -128,7 +146,14 @@ pub fn start_pty(dir: &Path, roles: &[DeviceRole], control: EmulatorControl, see
             initial.push(Some(factory.plug(role)?));
         }
     }
-    spawn_runner(Box::new(factory), initial, roles, control, seed, Some(dir.to_path_buf()))
+    spawn_runner(
+        Box::new(factory),
+        initial,
+        roles,
+        control,
+        seed,
+        Some(dir.to_path_buf()),
+    )
 }
 
 /// The reading end of one in-process port: chunks of bytes as the device wrote them.
@@ -152,13 +177,23 @@ impl InProcessPorts {
 }
 
 /// Start emulated devices for `roles` feeding in-process channels (no ptys).
-pub fn start_in_process(roles: &[DeviceRole], control: EmulatorControl, seed: u64) -> Result<(RunningEmulator, InProcessPorts), EmulatorError> {
+pub fn start_in_process(
+    roles: &[DeviceRole],
+    control: EmulatorControl,
+    seed: u64,
+) -> Result<(RunningEmulator, InProcessPorts), EmulatorError> {
     let ports = InProcessPorts::default();
-    let mut factory = ChannelFactory { ports: ports.clone() };
+    let mut factory = ChannelFactory {
+        ports: ports.clone(),
+    };
     let state = control.state();
     let mut initial = Vec::new();
     for &role in roles {
-        initial.push(if state.faults(role).unplug { None } else { Some(factory.plug(role)?) });
+        initial.push(if state.faults(role).unplug {
+            None
+        } else {
+            Some(factory.plug(role)?)
+        });
     }
     let emu = spawn_runner(Box::new(factory), initial, roles, control, seed, None)?;
     Ok((emu, ports))
@@ -175,12 +210,26 @@ fn spawn_runner(
     let stop = Arc::new(AtomicBool::new(false));
     let counters = Arc::new(EmulatorCounters::default());
     let engine = EmulatorEngine::new(roles, control.clone(), seed);
-    let mut runner = Runner { engine, factory, sinks: initial, roles: roles.to_vec(), counters: counters.clone(), stop: stop.clone() };
+    let mut runner = Runner {
+        engine,
+        factory,
+        sinks: initial,
+        roles: roles.to_vec(),
+        counters: counters.clone(),
+        stop: stop.clone(),
+    };
     let thread = std::thread::Builder::new()
         .name("gaitcast-emulator".into())
         .spawn(move || runner.run())
         .map_err(EmulatorError::Thread)?;
-    Ok(RunningEmulator { control, stop, thread: Some(thread), counters, dir, roles: roles.to_vec() })
+    Ok(RunningEmulator {
+        control,
+        stop,
+        thread: Some(thread),
+        counters,
+        dir,
+        roles: roles.to_vec(),
+    })
 }
 
 struct Runner {
@@ -197,7 +246,9 @@ impl Runner {
         let start = Instant::now();
         let mut last_replug_try = [None::<Instant>; 4];
         while !self.stop.load(Ordering::Relaxed) {
-            let Some(next_s) = self.engine.next_time_s() else { return };
+            let Some(next_s) = self.engine.next_time_s() else {
+                return;
+            };
             let due = start + Duration::from_secs_f64(next_s.max(0.0));
             let now = Instant::now();
             if due > now {
@@ -205,8 +256,12 @@ impl Runner {
                 std::thread::sleep((due - now).min(Duration::from_millis(20)));
                 continue;
             }
-            let Some(out) = self.engine.step() else { return };
-            let Some(i) = self.roles.iter().position(|&r| r == out.role) else { continue };
+            let Some(out) = self.engine.step() else {
+                return;
+            };
+            let Some(i) = self.roles.iter().position(|&r| r == out.role) else {
+                continue;
+            };
             if out.unplugged {
                 if self.sinks[i].take().is_some() {
                     self.factory.unplug(out.role);
@@ -215,7 +270,8 @@ impl Runner {
             }
             if self.sinks[i].is_none() {
                 let ri = role_index(out.role);
-                let recently = last_replug_try[ri].is_some_and(|t: Instant| t.elapsed() < Duration::from_millis(200));
+                let recently = last_replug_try[ri]
+                    .is_some_and(|t: Instant| t.elapsed() < Duration::from_millis(200));
                 if recently {
                     continue;
                 }
@@ -234,8 +290,12 @@ impl Runner {
             }
             if let Some(sink) = self.sinks[i].as_mut() {
                 let n = sink.send(&out.bytes);
-                self.counters.bytes_written.fetch_add(n as u64, Ordering::Relaxed);
-                self.counters.bytes_overflowed.fetch_add((out.bytes.len() - n) as u64, Ordering::Relaxed);
+                self.counters
+                    .bytes_written
+                    .fetch_add(n as u64, Ordering::Relaxed);
+                self.counters
+                    .bytes_overflowed
+                    .fetch_add((out.bytes.len() - n) as u64, Ordering::Relaxed);
             }
         }
         for (i, s) in self.sinks.iter_mut().enumerate() {
@@ -274,17 +334,34 @@ struct PtyFactory {
 
 impl PortFactory for PtyFactory {
     fn plug(&mut self, role: DeviceRole) -> Result<Box<dyn ByteSink>, EmulatorError> {
-        let (mut master, slave) = TTYPort::pair().map_err(|e| EmulatorError::Pty { role: role.as_str(), message: e.to_string() })?;
+        let (mut master, slave) = TTYPort::pair().map_err(|e| EmulatorError::Pty {
+            role: role.as_str(),
+            message: e.to_string(),
+        })?;
         let _ = master.set_timeout(Duration::from_millis(0));
-        let target = slave.name().ok_or_else(|| EmulatorError::Pty { role: role.as_str(), message: "pty slave has no name".into() })?;
+        let target = slave.name().ok_or_else(|| EmulatorError::Pty {
+            role: role.as_str(),
+            message: "pty slave has no name".into(),
+        })?;
         let link = self.dir.join(role.as_str());
         let tmp = self.dir.join(format!(".{}.tmp", role.as_str()));
         let _ = std::fs::remove_file(&tmp);
-        let link_err = |source| EmulatorError::Link { link: link.display().to_string(), target: target.clone(), source };
+        let link_err = |source| EmulatorError::Link {
+            link: link.display().to_string(),
+            target: target.clone(),
+            source,
+        };
         std::os::unix::fs::symlink(&target, &tmp).map_err(link_err)?;
-        std::fs::rename(&tmp, &link).map_err(|source| EmulatorError::Link { link: link.display().to_string(), target: target.clone(), source })?;
+        std::fs::rename(&tmp, &link).map_err(|source| EmulatorError::Link {
+            link: link.display().to_string(),
+            target: target.clone(),
+            source,
+        })?;
         self.open[role_index(role)] = true;
-        Ok(Box::new(PtySink { master, _slave: slave }))
+        Ok(Box::new(PtySink {
+            master,
+            _slave: slave,
+        }))
     }
 
     fn unplug(&mut self, role: DeviceRole) {

@@ -54,10 +54,20 @@ fn engine_bytes_decode_with_device_clocks_and_faults_counted() {
     assert!(samples[1] >= 2990 && samples[2] >= 2990, "{samples:?}");
     let rs = decoders[3].stats();
     let lost = rs.seq_gaps as f64 / (rs.seq_gaps as f64 + f64::from(samples[3]));
-    assert!((lost - DROPOUT_FRACTION).abs() < 0.05, "dropout fraction {lost}");
+    assert!(
+        (lost - DROPOUT_FRACTION).abs() < 0.05,
+        "dropout fraction {lost}"
+    );
     let li = decoders[0].stats();
-    assert!(li.crc_errors + li.framing_errors > 50, "garbage shows as bad frames: {li:?}");
-    assert!(samples[0] > 2500, "garbage costs few frames: {}", samples[0]);
+    assert!(
+        li.crc_errors + li.framing_errors > 50,
+        "garbage shows as bad frames: {li:?}"
+    );
+    assert!(
+        samples[0] > 2500,
+        "garbage costs few frames: {}",
+        samples[0]
+    );
 }
 
 /// Gait measures of one leg from assembled frames, measured the way a lab would.
@@ -75,7 +85,10 @@ struct Measures {
 }
 
 fn measure(frames: &[AssembledFrame]) -> Measures {
-    let total: Vec<f64> = frames.iter().map(|f| f.left_shoe.map_or(0.0, |s| s.counts.iter().sum())).collect();
+    let total: Vec<f64> = frames
+        .iter()
+        .map(|f| f.left_shoe.map_or(0.0, |s| s.counts.iter().sum()))
+        .collect();
     let max = total.iter().cloned().fold(f64::MIN, f64::max);
     let min = total.iter().cloned().fold(f64::MAX, f64::min);
     // Tekscan-style stance threshold: min + 10 % of the range.
@@ -95,14 +108,26 @@ fn measure(frames: &[AssembledFrame]) -> Measures {
         let heel = stance.iter().map(|&i| get(i, 0)).fold(0.0, f64::max);
         let toe = stance.iter().map(|&i| get(i, 1)).fold(0.0, f64::max);
         ratios.push(heel / toe.max(1.0));
-        let fore: Vec<f64> = stance.iter().map(|&i| get(i, 1) + get(i, 2) + get(i, 3)).collect();
-        let (imax, _) = fore.iter().enumerate().fold((0, f64::MIN), |b, (i, &v)| if v > b.1 { (i, v) } else { b });
+        let fore: Vec<f64> = stance
+            .iter()
+            .map(|&i| get(i, 1) + get(i, 2) + get(i, 3))
+            .collect();
+        let (imax, _) =
+            fore.iter()
+                .enumerate()
+                .fold((0, f64::MIN), |b, (i, &v)| if v > b.1 { (i, v) } else { b });
         fore_t.push(imax as f64 / n);
         let tot: Vec<f64> = stance.iter().map(|&i| total[i]).collect();
-        let (jmax, _) = tot[..tot.len() / 2].iter().enumerate().fold((0, f64::MIN), |b, (i, &v)| if v > b.1 { (i, v) } else { b });
+        let (jmax, _) = tot[..tot.len() / 2]
+            .iter()
+            .enumerate()
+            .fold((0, f64::MIN), |b, (i, &v)| if v > b.1 { (i, v) } else { b });
         first_t.push(jmax as f64 / n);
     }
-    let angle: Vec<f64> = frames.iter().filter_map(|f| f.left_imu.map(|s| crate::sample::sagittal_angle_deg(&s))).collect();
+    let angle: Vec<f64> = frames
+        .iter()
+        .filter_map(|f| f.left_imu.map(|s| crate::sample::sagittal_angle_deg(&s)))
+        .collect();
     let amax = angle.iter().cloned().fold(f64::MIN, f64::max);
     let amin = angle.iter().cloned().fold(f64::MAX, f64::min);
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
@@ -121,7 +146,8 @@ fn measure(frames: &[AssembledFrame]) -> Measures {
 fn conditions_differ_as_documented() {
     let level = measure(&generate_frames(GaitCondition::level(3.0), 1.0, 1).collect::<Vec<_>>());
     let slow = measure(&generate_frames(GaitCondition::level(1.8), 1.0, 1).collect::<Vec<_>>());
-    let incline = measure(&generate_frames(GaitCondition::incline(3.0, 6.0), 1.0, 1).collect::<Vec<_>>());
+    let incline =
+        measure(&generate_frames(GaitCondition::incline(3.0, 6.0), 1.0, 1).collect::<Vec<_>>());
     let stairs = measure(&generate_frames(GaitCondition::stairs(), 1.0, 1).collect::<Vec<_>>());
     println!("level {level:?}\nslow {slow:?}\nincline {incline:?}\nstairs {stairs:?}");
     // Cadence: ~105-110 steps/min at 3.0 mph, lower at 1.8 mph, lowest on stairs.
@@ -135,12 +161,18 @@ fn conditions_differ_as_documented() {
     assert!(level.heel_toe_ratio > 1.2, "{level:?}");
     assert!(level.first_peak_time < 0.3);
     // Incline: less heel, forefoot peak later.
-    assert!(incline.heel_toe_ratio < 0.8 * level.heel_toe_ratio, "{incline:?}");
+    assert!(
+        incline.heel_toe_ratio < 0.8 * level.heel_toe_ratio,
+        "{incline:?}"
+    );
     assert!(incline.forefoot_peak_time > level.forefoot_peak_time + 0.015);
     // Stairs: forefoot dominant, little heel.
     assert!(stairs.heel_toe_ratio < 0.3, "{stairs:?}");
     // Tibia: smaller range on stairs, mostly proximal-forward (negative) there.
-    assert!(level.tibia_range_deg > 60.0 && level.tibia_range_deg < 80.0, "{level:?}");
+    assert!(
+        level.tibia_range_deg > 60.0 && level.tibia_range_deg < 80.0,
+        "{level:?}"
+    );
     assert!(stairs.tibia_range_deg < level.tibia_range_deg - 10.0);
     assert!(stairs.tibia_mean_deg < level.tibia_mean_deg - 8.0);
 }
@@ -161,42 +193,96 @@ fn physical_faults_show_in_the_signals() {
     preload.faults[role_index(DeviceRole::LeftShoe)].preload = true;
     let mut off = EmulatorState::default();
     off.faults[role_index(DeviceRole::LeftShoe)].foot_off_ground = true;
-    let mean = |fr: &[AssembledFrame], f: &dyn Fn(&AssembledFrame) -> f64| fr.iter().map(f).sum::<f64>() / fr.len() as f64;
+    let mean = |fr: &[AssembledFrame], f: &dyn Fn(&AssembledFrame) -> f64| {
+        fr.iter().map(f).sum::<f64>() / fr.len() as f64
+    };
     let angle = |f: &AssembledFrame| f.left_imu.map_or(0.0, |s| s.euler_deg[2]);
     let shift = mean(&run(slip), &angle) - mean(&base, &angle);
-    assert!((shift - gait::SLIP_DEG).abs() < 1.0, "slip shifts the mean angle by {shift}");
-    let min_met = |fr: &[AssembledFrame]| fr.iter().map(|f| f.left_shoe.map_or(0.0, |s| s.counts[2])).fold(f64::MAX, f64::min);
+    assert!(
+        (shift - gait::SLIP_DEG).abs() < 1.0,
+        "slip shifts the mean angle by {shift}"
+    );
+    let min_met = |fr: &[AssembledFrame]| {
+        fr.iter()
+            .map(|f| f.left_shoe.map_or(0.0, |s| s.counts[2]))
+            .fold(f64::MAX, f64::min)
+    };
     let pre = run(preload);
-    assert!(min_met(&pre) > min_met(&base) + 250.0, "preload raises the swing floor");
+    assert!(
+        min_met(&pre) > min_met(&base) + 250.0,
+        "preload raises the swing floor"
+    );
     let hanging = run(off);
-    let max_total = hanging.iter().map(|f| f.left_shoe.map_or(0.0, |s| s.counts.iter().sum::<f64>())).fold(0.0, f64::max);
-    assert!(max_total < 200.0, "foot off the ground reads near zero: {max_total}");
-    let right_total = hanging.iter().map(|f| f.right_shoe.map_or(0.0, |s| s.counts.iter().sum::<f64>())).fold(0.0, f64::max);
+    let max_total = hanging
+        .iter()
+        .map(|f| f.left_shoe.map_or(0.0, |s| s.counts.iter().sum::<f64>()))
+        .fold(0.0, f64::max);
+    assert!(
+        max_total < 200.0,
+        "foot off the ground reads near zero: {max_total}"
+    );
+    let right_total = hanging
+        .iter()
+        .map(|f| f.right_shoe.map_or(0.0, |s| s.counts.iter().sum::<f64>()))
+        .fold(0.0, f64::max);
     assert!(right_total > 2000.0, "the other leg keeps walking");
 }
 
 #[test]
 fn control_validates_requests_and_keeps_the_old_state_on_error() {
     let ctl = EmulatorControl::default();
-    let bad = EmulatorRequest { speed_mph: Some(9.0), ..Default::default() };
+    let bad = EmulatorRequest {
+        speed_mph: Some(9.0),
+        ..Default::default()
+    };
     assert!(ctl.apply(&bad).is_err());
     assert_eq!(ctl.state(), EmulatorState::default());
-    let req = EmulatorRequest { condition: Some("incline".into()), grade_pct: Some(3.0), ..Default::default() };
+    let req = EmulatorRequest {
+        condition: Some("incline".into()),
+        grade_pct: Some(3.0),
+        ..Default::default()
+    };
     let s = ctl.apply(&req).expect("valid");
     assert_eq!(s.condition, GaitCondition::incline(3.0, 3.0));
     let req = EmulatorRequest {
-        faults: Some(EmulatorFaults { unplug: true, ..Default::default() }),
+        faults: Some(EmulatorFaults {
+            unplug: true,
+            ..Default::default()
+        }),
         device: Some(DeviceRole::RightImu),
         ..Default::default()
     };
     let s = ctl.apply(&req).expect("valid");
     assert!(s.faults(DeviceRole::RightImu).unplug);
     assert!(!s.faults(DeviceRole::LeftImu).unplug);
-    let s = ctl.apply(&EmulatorRequest { speed_mph: Some(2.0), ..Default::default() }).expect("speed only");
-    assert_eq!(s.condition, GaitCondition::incline(2.0, 3.0), "speed change keeps the grade");
-    let s = ctl.apply(&EmulatorRequest { condition: Some("level".into()), ..Default::default() }).expect("level");
-    assert_eq!(s.condition, GaitCondition::level(2.0), "back to level keeps the speed, grade 0");
-    let s = ctl.apply(&EmulatorRequest { condition: Some("stairs".into()), ..Default::default() }).expect("stairs");
+    let s = ctl
+        .apply(&EmulatorRequest {
+            speed_mph: Some(2.0),
+            ..Default::default()
+        })
+        .expect("speed only");
+    assert_eq!(
+        s.condition,
+        GaitCondition::incline(2.0, 3.0),
+        "speed change keeps the grade"
+    );
+    let s = ctl
+        .apply(&EmulatorRequest {
+            condition: Some("level".into()),
+            ..Default::default()
+        })
+        .expect("level");
+    assert_eq!(
+        s.condition,
+        GaitCondition::level(2.0),
+        "back to level keeps the speed, grade 0"
+    );
+    let s = ctl
+        .apply(&EmulatorRequest {
+            condition: Some("stairs".into()),
+            ..Default::default()
+        })
+        .expect("stairs");
     assert_eq!(s.condition, GaitCondition::stairs());
 }
 
@@ -205,10 +291,17 @@ fn control_validates_requests_and_keeps_the_old_state_on_error() {
 #[test]
 fn clock_sync_recovers_the_emulated_device_clocks() {
     use rand_distr::{Distribution, Exp};
-    let mut e = EmulatorEngine::new(&[DeviceRole::LeftImu, DeviceRole::RightShoe], EmulatorControl::default(), 21);
+    let mut e = EmulatorEngine::new(
+        &[DeviceRole::LeftImu, DeviceRole::RightShoe],
+        EmulatorControl::default(),
+        21,
+    );
     let mut rng = rand::rngs::SmallRng::seed_from_u64(99);
     let lat = Exp::new(1.0 / 6.0).expect("rate");
-    let mut syncs = [crate::clock::ClockSync::new(), crate::clock::ClockSync::new()];
+    let mut syncs = [
+        crate::clock::ClockSync::new(),
+        crate::clock::ClockSync::new(),
+    ];
     let mut decs = [StreamDecoder::new(), StreamDecoder::new()];
     let host0 = 1.7e12;
     let mut worst = [0.0f64; 2];
@@ -216,7 +309,8 @@ fn clock_sync_recovers_the_emulated_device_clocks() {
         let Some(b) = e.step() else { break };
         let i = usize::from(b.role == DeviceRole::RightShoe);
         let true_ms = host0 + b.t_s * 1000.0;
-        let arrival = true_ms + 2.0 + lat.sample(&mut rng) + if rng.random_bool(0.01) { 40.0 } else { 0.0 };
+        let arrival =
+            true_ms + 2.0 + lat.sample(&mut rng) + if rng.random_bool(0.01) { 40.0 } else { 0.0 };
         let mut stamps = Vec::new();
         decs[i].feed(&b.bytes, |ev| {
             if let DecodeEvent::Frame { frame, .. } = ev {
@@ -232,11 +326,21 @@ fn clock_sync_recovers_the_emulated_device_clocks() {
             }
         }
     }
-    for (i, role) in [DeviceRole::LeftImu, DeviceRole::RightShoe].into_iter().enumerate() {
+    for (i, role) in [DeviceRole::LeftImu, DeviceRole::RightShoe]
+        .into_iter()
+        .enumerate()
+    {
         let (_, drift) = e.device_clock(role).expect("device");
         // device clock slow by `drift` ppm: host minus device grows by drift ppm
         let est = syncs[i].drift_ppm().expect("drift");
-        assert!((est - drift).abs() < 5.0, "{role:?}: estimated {est} ppm, true {drift} ppm");
-        assert!(worst[i] < 1.5, "{role:?}: samples placed within {} ms of true time + min latency", worst[i]);
+        assert!(
+            (est - drift).abs() < 5.0,
+            "{role:?}: estimated {est} ppm, true {drift} ppm"
+        );
+        assert!(
+            worst[i] < 1.5,
+            "{role:?}: samples placed within {} ms of true time + min latency",
+            worst[i]
+        );
     }
 }

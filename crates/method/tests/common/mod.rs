@@ -32,7 +32,12 @@ pub fn toe_at(p: f64) -> f64 {
 
 /// A trial of `n_steps` steps with per-step durations from `durations_secs` (cycled), plus the
 /// true phase of every sample. Observed: angle (deg), velocity (deg/s); controlled: toe, heel.
-pub fn synthetic_trial(name: &str, durations_secs: &[f64], n_steps: usize, rate_hz: f64) -> (Trial, Vec<f64>) {
+pub fn synthetic_trial(
+    name: &str,
+    durations_secs: &[f64],
+    n_steps: usize,
+    rate_hz: f64,
+) -> (Trial, Vec<f64>) {
     let dt = 1.0 / rate_hz;
     let (mut ang, mut vel, mut toe, mut heel, mut phase) = (vec![], vec![], vec![], vec![], vec![]);
     let mut p_total = 0.0_f64;
@@ -52,8 +57,26 @@ pub fn synthetic_trial(name: &str, durations_secs: &[f64], n_steps: usize, rate_
         name: name.to_string(),
         sample_rate_hz: rate_hz,
         imu_raw: vec![],
-        observed: vec![Channel { name: "shank_angle_deg".into(), values: ang }, Channel { name: "shank_sag_gyro_dps".into(), values: vel }],
-        controlled: vec![Channel { name: "toe_counts".into(), values: toe }, Channel { name: "heel_counts".into(), values: heel }],
+        observed: vec![
+            Channel {
+                name: "shank_angle_deg".into(),
+                values: ang,
+            },
+            Channel {
+                name: "shank_sag_gyro_dps".into(),
+                values: vel,
+            },
+        ],
+        controlled: vec![
+            Channel {
+                name: "toe_counts".into(),
+                values: toe,
+            },
+            Channel {
+                name: "heel_counts".into(),
+                values: heel,
+            },
+        ],
         heel_index: Some(1),
     };
     (t, phase)
