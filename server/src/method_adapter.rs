@@ -36,17 +36,24 @@ fn to_estimate(g: &gaitcast_method::Gaussian) -> Estimate {
     }
 }
 
+/// The method's per-sample estimate in the server's terms.
+fn leg_estimate(
+    est: &gaitcast_method::StepEstimate,
+    condition: Option<ConditionEstimate>,
+) -> LegEstimate {
+    LegEstimate {
+        phase: est.phase,
+        phase_rate_hz: est.phase_rate_hz,
+        heel_strike: est.heel_strike,
+        now: est.now.iter().map(to_estimate).collect(),
+        ahead: est.ahead.iter().map(to_estimate).collect(),
+        condition,
+    }
+}
+
 impl LegEstimator for MethodEstimator {
     fn step(&mut self, observed: &[f64]) -> LegEstimate {
-        let est = self.0.step(observed);
-        LegEstimate {
-            phase: est.phase,
-            phase_rate_hz: est.phase_rate_hz,
-            heel_strike: est.heel_strike,
-            now: est.now.iter().map(to_estimate).collect(),
-            ahead: est.ahead.iter().map(to_estimate).collect(),
-            condition: None,
-        }
+        leg_estimate(&self.0.step(observed), None)
     }
 }
 
@@ -59,17 +66,11 @@ struct LibraryLegEstimator(LibraryEstimator);
 impl LegEstimator for LibraryLegEstimator {
     fn step(&mut self, observed: &[f64]) -> LegEstimate {
         let est = self.0.step(observed);
-        LegEstimate {
-            phase: est.phase,
-            phase_rate_hz: est.phase_rate_hz,
-            heel_strike: est.heel_strike,
-            now: est.now.iter().map(to_estimate).collect(),
-            ahead: est.ahead.iter().map(to_estimate).collect(),
-            condition: Some(ConditionEstimate {
-                condition: self.0.active_condition().to_string(),
-                weights: self.0.weights(),
-            }),
-        }
+        let condition = ConditionEstimate {
+            condition: self.0.active_condition().to_string(),
+            weights: self.0.weights(),
+        };
+        leg_estimate(&est, Some(condition))
     }
 }
 
