@@ -9,14 +9,33 @@
 //! How: a nested `cargo rustc -p gaitcast-web --lib --crate-type cdylib` (crate-type given
 //! explicitly so LTO is kept for the cdylib) with profile `wasm-release` into its own target
 //! dir `target/web` (the outer cargo holds the lock on `target/`), then
-//! `wasm-bindgen-cli-support` as a library (no CLI version to match). wasm-opt is not run:
-//! Debian's binaryen produces bundles that fail to load (see /work/shared/notes/web-stack.md).
+//! `wasm-bindgen-cli-support` as a library (no CLI version to match), then `wasm-opt -Oz` when
+//! the registry crate's binary is installed (`cargo install wasm-opt --version 0.116.1`, which
+//! scripts/setup.sh does). Debian's binaryen (version 108) produces bundles that fail to load,
+//! so a `wasm-opt` older than 116 is refused and the bundle is left unoptimised, with a warning.
+//!
+//! A fresh machine: rust-toolchain.toml names the wasm32 target, but rustup adds targets only
+//! when it installs a toolchain, not to one already installed. So before the nested build this
+//! script checks the sysroot of the compiler cargo uses; when the target's standard library is
+//! missing it runs `rustup target add wasm32-unknown-unknown` for that toolchain, and when that
+//! is impossible it stops with one line saying what to run.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 const WEB_PROFILE: &str = "wasm-release";
 const WASM_TARGET: &str = "wasm32-unknown-unknown";
+/// wasm-opt flags: size-first, with the WebAssembly features rustc enables by default for
+/// wasm32-unknown-unknown (binaryen refuses a module using a feature it was not told about).
+const WASM_OPT_ARGS: &[&str] = &[
+    "-Oz",
+    "--enable-bulk-memory",
+    "--enable-mutable-globals",
+    "--enable-sign-ext",
+    "--enable-nontrapping-float-to-int",
+    "--enable-reference-types",
+    "--enable-multivalue",
+];
 
 /// Environment of the outer cargo that must not leak into the nested build (it would point
 /// the nested build at the outer target, flags, jobserver or profile).
@@ -72,8 +91,119 @@ fn run() -> Result<(), String> {
     }
 
     println!("cargo:warning=building the web frontend (gaitcast-web, wasm32, profile {WEB_PROFILE}) into static/pkg; set GAITCAST_SKIP_WEB=1 to skip");
+    ensure_wasm_target()?;
     let wasm = build_wasm(&root)?;
-    bind(&wasm, &pkg_dir)
+    bind(&wasm, &pkg_dir)?;
+    optimise(&pkg_dir.join("gaitcast_web_bg.wasm"));
+    Ok(())
+}
+
+/// Makes sure the compiler cargo uses has the wasm32 standard library, adding it with rustup
+/// when it is missing (a toolchain installed before rust-toolchain.toml named the target).
+fn ensure_wasm_target() -> Result<(), String> {
+    let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".to_string());
+    let has_target = || -> Result<bool, String> {
+        let output = Command::new(&rustc)
+            .args(["--print", "sysroot"])
+            .output()
+            .map_err(|e| format!("could not run `{rustc} --print sysroot`: {e}"))?;
+        let sysroot = PathBuf::from(String::from_utf8_lossy(&output.stdout).trim());
+        Ok(sysroot
+            .join("lib/rustlib")
+            .join(WASM_TARGET)
+            .join("lib")
+            .is_dir())
+    };
+    if has_target()? {
+        return Ok(());
+    }
+    let missing = format!(
+        "the Rust target {WASM_TARGET} is not installed: run `rustup target add {WASM_TARGET}` \
+         (or build without the dashboard: GAITCAST_SKIP_WEB=1)"
+    );
+    let rustup = rustup_path().ok_or_else(|| missing.clone())?;
+    println!("cargo:warning=adding the Rust target {WASM_TARGET} with rustup (needed once for the dashboard)");
+    let mut command = Command::new(&rustup);
+    command.args(["target", "add", WASM_TARGET]);
+    if let Ok(toolchain) = std::env::var("RUSTUP_TOOLCHAIN") {
+        command.args(["--toolchain", &toolchain]);
+    }
+    let output = command
+        .output()
+        .map_err(|e| format!("{missing}\n(running {}: {e})", rustup.display()))?;
+    if !output.status.success() || !has_target()? {
+        return Err(format!(
+            "{missing}\n(`rustup target add` failed: {})",
+            String::from_utf8_lossy(&output.stderr).trim()
+        ));
+    }
+    Ok(())
+}
+
+/// rustup on PATH, or in `$CARGO_HOME/bin` / `~/.cargo/bin` where rustup-init puts it.
+fn rustup_path() -> Option<PathBuf> {
+    let mut candidates: Vec<PathBuf> = Vec::new();
+    if let Some(path) = std::env::var_os("PATH") {
+        candidates.extend(std::env::split_paths(&path).map(|dir| dir.join("rustup")));
+    }
+    if let Some(home) = std::env::var_os("CARGO_HOME") {
+        candidates.push(PathBuf::from(home).join("bin").join("rustup"));
+    }
+    if let Some(home) = std::env::var_os("HOME") {
+        candidates.push(
+            PathBuf::from(home)
+                .join(".cargo")
+                .join("bin")
+                .join("rustup"),
+        );
+    }
+    candidates.into_iter().find(|path| path.is_file())
+}
+
+/// Runs `wasm-opt -Oz` in place when a binaryen of version 116 or later is on PATH; otherwise
+/// leaves the bundle as bindgen wrote it and says why (the bundle works either way).
+fn optimise(wasm: &Path) {
+    let version = Command::new("wasm-opt")
+        .arg("--version")
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).to_string());
+    let Some(version) = version else {
+        println!("cargo:warning=wasm-opt not found: the bundle is not size-optimised (install it with `cargo install wasm-opt --version 0.116.1`)");
+        return;
+    };
+    let major = version
+        .split_whitespace()
+        .find_map(|word| word.parse::<u32>().ok())
+        .unwrap_or(0);
+    if major < 116 {
+        println!("cargo:warning=wasm-opt `{}` is older than 116 (Debian's breaks the bundle): not used; install `cargo install wasm-opt --version 0.116.1`", version.trim());
+        return;
+    }
+    let before = std::fs::metadata(wasm).map(|m| m.len()).unwrap_or(0);
+    let tmp = wasm.with_extension("opt.wasm");
+    let status = Command::new("wasm-opt")
+        .args(WASM_OPT_ARGS)
+        .arg(wasm)
+        .arg("-o")
+        .arg(&tmp)
+        .status();
+    match status {
+        Ok(s) if s.success() => match std::fs::rename(&tmp, wasm) {
+            Ok(()) => {
+                let after = std::fs::metadata(wasm).map(|m| m.len()).unwrap_or(0);
+                println!("cargo:warning=wasm-opt -Oz: {before} -> {after} bytes");
+            }
+            Err(e) => println!("cargo:warning=wasm-opt output could not replace the bundle: {e}"),
+        },
+        other => {
+            println!("cargo:warning=wasm-opt failed ({other:?}): the bundle is left unoptimised");
+            if let Err(e) = std::fs::remove_file(&tmp) {
+                println!("cargo:warning=could not remove {}: {e}", tmp.display());
+            }
+        }
+    }
 }
 
 fn env(name: &str) -> Result<String, String> {

@@ -1,6 +1,11 @@
 //! Shared helpers for the end-to-end tests: a server on an ephemeral port, a minimal HTTP/1.1
 //! client over a real TCP socket, a websocket client, and a synthetic gait source and trainer
 //! (test doubles used where the devices crate's emulator is not needed).
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};

@@ -1,4 +1,9 @@
 //! The server in-process on an ephemeral port, driven by real HTTP and websocket clients.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::io::{Cursor, Read};
 use std::time::Duration;
@@ -474,6 +479,10 @@ fn index_page_explains_how_to_build_the_frontend() {
 /// The default `serve` setup: in-process emulated devices (real protocol, real readers) and a
 /// first model trained from emulated walking with the real method.
 #[test]
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
 fn emulated_devices_stream_predictions_and_obey_emulator_controls() {
     let dir = tempfile::tempdir().expect("tempdir");
     let config = test_config(&dir, gaitcast::SourceSpec::Emulated { seed: 5 });

@@ -106,7 +106,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         print_table(&results);
         Ok(())
     })();
-    let _ = std::fs::remove_dir_all(&work);
+    if let Err(e) = std::fs::remove_dir_all(&work) {
+        tracing::warn!(dir = %work.display(), error = %e, "bench: could not remove the work dir");
+    }
     result
 }
 

@@ -362,7 +362,9 @@ fn run_ptys(args: &Args) -> anyhow::Result<()> {
                 }
             }
             _ => {
-                let _ = tokio::signal::ctrl_c().await;
+                if let Err(e) = tokio::signal::ctrl_c().await {
+                    tracing::warn!(error = %e, "could not wait for Ctrl-C: stopping now");
+                }
             }
         }
     });

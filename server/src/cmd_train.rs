@@ -140,7 +140,7 @@ mod tests {
         fake_session(&root.join("b"));
         fake_session(&root.join("a"));
         std::fs::create_dir_all(root.join("not_a_session")).expect("mkdir");
-        let got = resolve_recordings(&[root.clone()]).expect("folder of sessions");
+        let got = resolve_recordings(std::slice::from_ref(&root)).expect("folder of sessions");
         assert_eq!(got, vec![root.join("a"), root.join("b")]);
         let got = resolve_recordings(&[root.join("b")]).expect("one session");
         assert_eq!(got, vec![root.join("b")]);

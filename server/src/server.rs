@@ -280,10 +280,11 @@ impl RunningServer {
                 {
                     Ok(r) => r,
                     Err(e) => {
-                        let _ =
-                            ready_tx
-                                .send(Err(anyhow::Error::new(e)
-                                    .context("could not start the tokio runtime")));
+                        // The receiver waits in `start_with` until this send or the thread's end.
+                        report_ready(
+                            &ready_tx,
+                            Err(anyhow::Error::new(e).context("could not start the tokio runtime")),
+                        );
                         return;
                     }
                 };
@@ -292,12 +293,15 @@ impl RunningServer {
                     let handle = match serve_with_trainer(config, trainer).await {
                         Ok(h) => h,
                         Err(e) => {
-                            let _ = ready_tx.send(Err(e));
+                            report_ready(&ready_tx, Err(e));
                             return;
                         }
                     };
-                    let _ = ready_tx.send(Ok((handle.addr, handle.state.clone())));
-                    let _ = tokio::task::spawn_blocking(move || stop_rx.recv()).await;
+                    report_ready(&ready_tx, Ok((handle.addr, handle.state.clone())));
+                    // A closed stop channel (the RunningServer was dropped) also means stop.
+                    if let Err(e) = tokio::task::spawn_blocking(move || stop_rx.recv()).await {
+                        tracing::error!(error = %e, "the server's stop waiter panicked");
+                    }
                     if let Err(e) = handle.shutdown().await {
                         tracing::error!(error = %format!("{e:#}"), "server shutdown");
                     }
@@ -321,11 +325,24 @@ impl RunningServer {
 
     fn stop_inner(&mut self) {
         if let Some(tx) = self.stop_tx.take() {
-            let _ = tx.send(());
+            if tx.send(()).is_err() {
+                tracing::debug!("the server thread had already ended");
+            }
         }
         if let Some(t) = self.thread.take() {
-            let _ = t.join();
+            if t.join().is_err() {
+                tracing::error!("the gaitcast-server thread panicked");
+            }
         }
+    }
+}
+
+type Ready = anyhow::Result<(SocketAddr, AppState)>;
+
+/// Sends the start-up result to `start_with`; if it has stopped waiting, says so in the log.
+fn report_ready(tx: &std::sync::mpsc::Sender<Ready>, ready: Ready) {
+    if tx.send(ready).is_err() {
+        tracing::warn!("the server started after its caller stopped waiting");
     }
 }
 

@@ -1,5 +1,10 @@
 //! egui_kittest tests of the dashboard's views, natively, against a fake transport: find
 //! widgets by label, click, and check state and the API requests that come out.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;

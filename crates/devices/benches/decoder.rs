@@ -1,4 +1,9 @@
 //! Decoder throughput: `cargo bench -p gaitcast-devices --bench decoder`.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use gaitcast_devices::emulator::{EmulatorControl, EmulatorEngine, EmulatorState};

@@ -319,7 +319,10 @@ impl DeviceHub {
             e.stop();
         }
         for t in self.threads.drain(..) {
-            let _ = t.join();
+            let name = t.thread().name().unwrap_or("unnamed").to_string();
+            if t.join().is_err() {
+                tracing::error!(thread = %name, "device reader thread panicked");
+            }
         }
     }
 }

@@ -70,7 +70,9 @@ pub fn probe_port(path: &str, baud: u32, listen: Duration) -> ProbeReport {
         .open()
     {
         Ok(mut port) => {
-            let _ = port.clear(serialport::ClearBuffer::Input);
+            if let Err(e) = port.clear(serialport::ClearBuffer::Input) {
+                tracing::debug!(error = %e, "probe: could not clear the input buffer");
+            }
             probe_stream(&mut port, listen)
         }
         Err(e) => ProbeReport {

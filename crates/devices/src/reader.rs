@@ -85,7 +85,9 @@ impl PortOpener for SerialOpener {
             .open()
             .map_err(|e| format!("cannot open {}: {e}", self.path))?;
         // Drop whatever was buffered while nobody was reading.
-        let _ = port.clear(serialport::ClearBuffer::Input);
+        if let Err(e) = port.clear(serialport::ClearBuffer::Input) {
+            tracing::debug!(error = %e, "could not clear the serial input buffer");
+        }
         Ok(Box::new(port))
     }
     fn port_name(&self) -> String {
@@ -471,11 +473,13 @@ fn read_until_disconnect(
                             None => arrival,
                         };
                         if let Some(raw) = &setup.raw {
-                            let _ = raw.try_send(RawFrame {
+                            // Full: the raw copy (frames.bin) drops this frame; the decoded
+                            // sample below still reaches the pipeline.
+                            drop(raw.try_send(RawFrame {
                                 host_time_us: (arrival * 1000.0) as u64,
                                 role: setup.role,
                                 bytes: wire,
-                            });
+                            }));
                         }
                         let sample = DeviceSample {
                             role: setup.role,

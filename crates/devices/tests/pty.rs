@@ -1,5 +1,10 @@
 //! Device tests over real pty pairs (serialport::TTYPort::pair): the reader cannot tell them
 //! from hardware.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::io::Write;
 use std::sync::atomic::AtomicBool;
@@ -116,8 +121,10 @@ fn garbage_and_dropouts_resync_and_are_counted_then_unplug_and_replug() {
     }))
     .expect("hub");
     let frames = hub.take_frames().expect("frames");
-    let drain =
-        std::thread::spawn(move || while frames.recv_timeout(Duration::from_secs(3)).is_ok() {});
+    let drain = std::thread::Builder::new()
+        .name("test-drain".into())
+        .spawn(move || while frames.recv_timeout(Duration::from_secs(3)).is_ok() {})
+        .expect("spawn drain");
     let ctl = hub.emulator().expect("control");
     assert!(wait_for(Duration::from_secs(2), || health_of(
         &hub.health(),
@@ -200,7 +207,7 @@ fn garbage_and_dropouts_resync_and_are_counted_then_unplug_and_replug() {
         health_of(&hub.health(), DeviceRole::LeftShoe)
     );
     hub.stop();
-    let _ = drain.join();
+    drain.join().expect("drain thread");
 }
 
 #[test]

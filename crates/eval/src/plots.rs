@@ -82,6 +82,10 @@ pub fn middle_step(tr: &Trace) -> Option<(usize, usize)> {
 /// One test step (plus a quarter step either side): for each controlled channel the
 /// measurement, the estimate now with its +-2 sigma band, and the forecast made
 /// `horizon_samples` earlier for each sample.
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
 pub fn plot_step(tr: &Trace, names: &[String], path: &Path) -> Result<(), EvalError> {
     let text = init_font().is_some();
     let (a, b) = middle_step(tr).ok_or_else(|| {

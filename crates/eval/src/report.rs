@@ -1,4 +1,8 @@
 //! The Markdown report (`report.md`) and its PNG figures.
+#![allow(
+    clippy::let_underscore_must_use,
+    reason = "writeln! into a String (fmt::Write for String cannot fail)"
+)]
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -64,6 +68,10 @@ fn channel_row(out: &mut String, method: &str, ch: &str, now: &ChannelScore, ahe
 }
 
 /// The report's Markdown text (figures referenced by file name).
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
 pub fn markdown(out: &EvalOutput, ctx: &ReportContext, figures: &[(String, String)]) -> String {
     let r = &out.result;
     let mut s = String::new();

@@ -1,4 +1,9 @@
 //! End to end on synthetic walking: evaluation, analyses, JSON shape and the written report.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::f64::consts::TAU;
 

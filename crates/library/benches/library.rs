@@ -3,6 +3,11 @@
 //! emulated level -> stairs stream; plus the predictive log-likelihood alone.
 //!
 //! `cargo bench -p gaitcast-library --bench library`
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::hint::black_box;
 

@@ -1,6 +1,11 @@
 //! Development probe: prints the selector's scores around each condition change of an
 //! emulated switching trial, and the time per sample of each estimator.
 //! `cargo run --release -p gaitcast-library --example probe [segment_secs] [minutes]`
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::time::Instant;
 

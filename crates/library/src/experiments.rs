@@ -11,6 +11,10 @@
 //!   library's expert of the true condition.
 //! - Transfer: level trials at 1.8, 2.0, 2.2, 2.5 and 3.0 mph; models trained on one speed
 //!   (and on the two extremes) are tested on every speed's held-out steps.
+#![allow(
+    clippy::let_underscore_must_use,
+    reason = "writeln! into a String (fmt::Write for String cannot fail)"
+)]
 
 use std::collections::BTreeMap;
 
@@ -277,6 +281,10 @@ fn score_ranges(
 ) -> (f64, f64, f64) {
     let nc = trial.controlled.len();
     let (mut now_sum, mut ahead_sum, mut cov_sum, mut cnt) = (0.0, 0.0, 0.0, 0usize);
+    #[allow(
+        clippy::needless_range_loop,
+        reason = "the index addresses several parallel arrays"
+    )]
     for c in 0..nc {
         let meas = &trial.controlled[c].values;
         let (mut m, mut mu, mut sd) = (Vec::new(), Vec::new(), Vec::new());
@@ -314,6 +322,10 @@ fn score_ranges(
 
 /// The switching experiment on a level -> incline -> stairs -> level trial. `experts` are the
 /// labelled training trials (one or more per condition).
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
 pub fn switching_experiment(
     cfg: &ExperimentConfig,
     experts: &[LabelledTrial],
@@ -369,6 +381,10 @@ pub fn switching_experiment(
     );
     let mut active = Vec::with_capacity(n);
     let mut obs = vec![0.0; trial.observed.len()];
+    #[allow(
+        clippy::needless_range_loop,
+        reason = "the index addresses several parallel arrays"
+    )]
     for k in 0..n {
         for (o, c) in obs.iter_mut().zip(&trial.observed) {
             *o = c.values[k];
@@ -598,6 +614,10 @@ fn pct(v: f64) -> String {
 
 /// The Markdown report. `command` is the exact command line; `figures` are (caption, relative
 /// path) pairs to embed.
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
 pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String)]) -> String {
     use std::fmt::Write as _;
     let mut o = String::new();

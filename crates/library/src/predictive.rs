@@ -91,6 +91,10 @@ pub fn log_predictive(
     if mm < m * m {
         return None;
     }
+    #[allow(
+        clippy::needless_range_loop,
+        reason = "the index addresses several parallel arrays"
+    )]
     for d in 0..m {
         s.err[d] = observed[d] - dot(&model.prior.mean[d * b..(d + 1) * b], &s.row);
         for e in 0..=d {

@@ -1,5 +1,10 @@
 //! Library file round trip, single-expert equivalence, recognition of condition changes and a
 //! quick run of the experiments, all on short emulated trials.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::sync::OnceLock;
 

@@ -4,6 +4,11 @@
 //!
 //! `cargo bench -p gaitcast-method --bench method`
 #![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
+#![allow(
     clippy::needless_range_loop,
     clippy::type_complexity,
     clippy::cloned_ref_to_slice_refs

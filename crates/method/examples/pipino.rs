@@ -4,6 +4,11 @@
 //! Reads ../shared/datasets/walking-pipino/trials/*.csv relative to the repository root
 //! (or $PIPINO_DIR); prints one JSON object per split. Examples may do I/O; the library may not.
 #![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
+#![allow(
     clippy::needless_range_loop,
     clippy::type_complexity,
     clippy::cloned_ref_to_slice_refs,
@@ -16,6 +21,10 @@ mod pipino;
 use gaitcast_method::{evaluate, PhaseMethod, TrainConfig, Trial};
 use pipino::{read_trial, splits};
 
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let which = args

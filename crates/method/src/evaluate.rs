@@ -193,6 +193,10 @@ fn mean_of(xs: impl Iterator<Item = f64>) -> f64 {
 }
 
 /// Trains on `train`, evaluates `methods` on `test` (see the module doc).
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
 pub fn evaluate(
     train_trials: &[Trial],
     test: &[Trial],

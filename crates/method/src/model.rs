@@ -393,6 +393,10 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 
 /// Trains a model from trials (each must have the same observed and controlled channels and a
 /// `heel_index`). Errors name the trial and what is wrong.
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
 pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> {
     let first = trials.first().ok_or_else(|| MethodError::NotEnoughSteps {
         found: 0,

@@ -2,6 +2,11 @@
 //! across-people split with the per-trial standing calibration. cip must beat the mean
 //! baseline and meet the bar (NRMSE <= 0.25), with a sane +-2 sd coverage.
 #![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
+#![allow(
     clippy::needless_range_loop,
     clippy::type_complexity,
     clippy::cloned_ref_to_slice_refs

@@ -1,6 +1,11 @@
 //! Property tests of the mathematics (proptest). Each property can fail: the expected values
 //! come from closed forms or from the synthetic generator, never from the code under test.
 #![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
+#![allow(
     clippy::needless_range_loop,
     clippy::type_complexity,
     clippy::cloned_ref_to_slice_refs

@@ -1,5 +1,10 @@
 //! Unit checks of orientation, calibration and the IMU heel-strike detector against closed
 //! forms built here.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 mod common;
 

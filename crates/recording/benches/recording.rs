@@ -2,6 +2,11 @@
 //! (both legs, every measured and live column: 84 columns at 100 Hz).
 //!
 //! cargo bench -p gaitcast-recording --bench recording
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::hint::black_box;
 use std::io::Cursor;

@@ -291,6 +291,10 @@ fn read_table(path: &Path, needed: &[&str]) -> Result<Table> {
 /// [`crate::orientation_fallback`]),
 /// `{leg}_shank_sag_gyro_dps`, raw `{leg}_gyro_*_dps`, `{leg}_acc_*_ms2` and
 /// `{leg}_{sensor}_counts`.
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
 pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathBuf> {
     let ierr = |message: String| RecordingError::Import {
         path: csv_path.to_path_buf(),

@@ -289,7 +289,12 @@ impl Drop for SessionWriter {
         if !self.finished {
             // Best effort: keep what was appended. The session stays `recording` on disk and
             // is reported interrupted from now on.
-            let _ = self.flush();
+            if let Err(e) = self.flush() {
+                eprintln!(
+                    "gaitcast-recording: session {}: final flush failed: {e}",
+                    self.meta.id
+                );
+            }
             if let Some(l) = self.live.take() {
                 l.remove(&self.meta.id);
             }
@@ -297,6 +302,10 @@ impl Drop for SessionWriter {
     }
 }
 
+#[allow(
+    clippy::let_underscore_must_use,
+    reason = "io::Write for Vec<u8> cannot fail"
+)]
 fn write_cell(buf: &mut Vec<u8>, cell: &Cell<'_>) {
     match cell {
         Cell::Gap => {}

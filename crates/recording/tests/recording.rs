@@ -1,4 +1,9 @@
 //! Session folder round trips, crash behaviour, malformed input, exports and import.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::io::{Cursor, Read};
 use std::path::{Path, PathBuf};

@@ -110,7 +110,9 @@ impl RunningEmulator {
     pub fn stop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
-            let _ = t.join();
+            if t.join().is_err() {
+                tracing::error!("the pty emulator thread panicked");
+            }
         }
     }
 }
@@ -338,14 +340,16 @@ impl PortFactory for PtyFactory {
             role: role.as_str(),
             message: e.to_string(),
         })?;
-        let _ = master.set_timeout(Duration::from_millis(0));
+        if let Err(e) = master.set_timeout(Duration::from_millis(0)) {
+            tracing::warn!(error = %e, "pty master: could not set a zero timeout");
+        }
         let target = slave.name().ok_or_else(|| EmulatorError::Pty {
             role: role.as_str(),
             message: "pty slave has no name".into(),
         })?;
         let link = self.dir.join(role.as_str());
         let tmp = self.dir.join(format!(".{}.tmp", role.as_str()));
-        let _ = std::fs::remove_file(&tmp);
+        remove_if_present(&tmp);
         let link_err = |source| EmulatorError::Link {
             link: link.display().to_string(),
             target: target.clone(),
@@ -365,7 +369,7 @@ impl PortFactory for PtyFactory {
     }
 
     fn unplug(&mut self, role: DeviceRole) {
-        let _ = std::fs::remove_file(self.dir.join(role.as_str()));
+        remove_if_present(&self.dir.join(role.as_str()));
         self.open[role_index(role)] = false;
     }
 }
@@ -410,5 +414,14 @@ impl PortFactory for ChannelFactory {
             Ok(mut g) => g[role_index(role)] = None,
             Err(p) => p.into_inner()[role_index(role)] = None,
         }
+    }
+}
+
+/// Removes a file that may not exist; any other failure is logged (the caller goes on).
+fn remove_if_present(path: &std::path::Path) {
+    match std::fs::remove_file(path) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => tracing::warn!(path = %path.display(), error = %e, "could not remove"),
     }
 }

@@ -1,0 +1,58 @@
+#!/usr/bin/env bash
+# The README's first command the way a new user runs it: `cargo run --release` on a Rust
+# installation that has no wasm32 target (a copy of this machine's rustup home with that
+# target removed; rustup does not add rust-toolchain.toml's targets to an installed toolchain).
+# Passes when the dashboard page, its wasm bundle and the status API answer on port 8080, and
+# the copied toolchain then has the wasm32 target (server/build.rs added it).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+TARGET=wasm32-unknown-unknown
+PORT=8080
+src_home="${RUSTUP_HOME:-$HOME/.rustup}"
+toolchain=$(rustup show active-toolchain | awk '{print $1}')
+toolchain_dir=$(readlink -f "$src_home/toolchains/$toolchain")
+work=$(mktemp -d /tmp/gaitcast-fresh.XXXXXX)
+server_pid=""
+cleanup() {
+    if [ -n "$server_pid" ]; then kill -- "-$server_pid" 2>/dev/null || kill "$server_pid" 2>/dev/null || true; fi
+    rm -rf "$work"
+}
+trap cleanup EXIT
+
+echo "== fresh start: copying toolchain $toolchain without $TARGET"
+mkdir -p "$work/rustup/toolchains"
+cp -a "$src_home/settings.toml" "$work/rustup/"
+cp -a "$toolchain_dir" "$work/rustup/toolchains/$toolchain"
+lib="$work/rustup/toolchains/$toolchain/lib/rustlib"
+rm -rf "$lib/$TARGET" "$lib/manifest-rust-std-$TARGET"
+if [ -f "$lib/components" ]; then grep -v "^rust-std-$TARGET\$" "$lib/components" > "$lib/components.new" || true; mv "$lib/components.new" "$lib/components"; fi
+export RUSTUP_HOME="$work/rustup"
+if rustup target list --installed | grep -q "^$TARGET\$"; then
+    echo "fresh start: FAILED to prepare a toolchain without $TARGET" >&2; exit 1
+fi
+if curl -s -o /dev/null "http://127.0.0.1:$PORT/"; then
+    echo "fresh start: port $PORT is already in use" >&2; exit 1
+fi
+
+echo "== fresh start: cargo run --release (log: $work/run.log)"
+set -m
+cargo run --release > "$work/run.log" 2>&1 &
+server_pid=$!
+set +m
+deadline=$(( $(date +%s) + 45 * 60 ))
+until curl -sf -o "$work/index.html" "http://127.0.0.1:$PORT/"; do
+    if ! kill -0 "$server_pid" 2>/dev/null; then
+        echo "fresh start: FAILED: \`cargo run --release\` exited before the dashboard answered:" >&2
+        tail -40 "$work/run.log" >&2; exit 1
+    fi
+    if [ "$(date +%s)" -gt "$deadline" ]; then
+        echo "fresh start: FAILED: no answer on port $PORT within 45 min" >&2; tail -40 "$work/run.log" >&2; exit 1
+    fi
+    sleep 5
+done
+grep -q gaitcast_web "$work/index.html" || { echo "fresh start: FAILED: / does not load the dashboard bundle" >&2; exit 1; }
+wasm_bytes=$(curl -sf "http://127.0.0.1:$PORT/pkg/gaitcast_web_bg.wasm" | wc -c)
+[ "$wasm_bytes" -gt 1000000 ] || { echo "fresh start: FAILED: the wasm bundle is missing or tiny ($wasm_bytes bytes)" >&2; exit 1; }
+curl -sf "http://127.0.0.1:$PORT/api/status" > "$work/status.json" || { echo "fresh start: FAILED: /api/status does not answer" >&2; exit 1; }
+rustup target list --installed | grep -q "^$TARGET\$" || { echo "fresh start: FAILED: $TARGET was not added" >&2; exit 1; }
+echo "fresh start: OK (dashboard, ${wasm_bytes}-byte bundle and /api/status answered; $TARGET added by the build)"
