@@ -22,10 +22,16 @@ trap cleanup EXIT
 echo "== fresh start: copying toolchain $toolchain without $TARGET"
 mkdir -p "$work/rustup/toolchains"
 cp -a "$src_home/settings.toml" "$work/rustup/"
-cp -a "$toolchain_dir" "$work/rustup/toolchains/$toolchain"
+# Hard links (cheap): the two files rustup rewrites are replaced by new files below, and what
+# `rustup target add` installs goes into new files, so the original toolchain is untouched.
+cp -al "$toolchain_dir" "$work/rustup/toolchains/$toolchain"
 lib="$work/rustup/toolchains/$toolchain/lib/rustlib"
 rm -rf "$lib/$TARGET" "$lib/manifest-rust-std-$TARGET"
-if [ -f "$lib/components" ]; then grep -v "^rust-std-$TARGET\$" "$lib/components" > "$lib/components.new" || true; mv "$lib/components.new" "$lib/components"; fi
+grep -v "^rust-std-$TARGET\$" "$lib/components" > "$lib/components.new" || true
+rm -f "$lib/components" && mv "$lib/components.new" "$lib/components"
+awk -v t="target = \"$TARGET\"" 'BEGIN { RS = ""; ORS = "\n\n" } index($0, t) == 0' \
+    "$lib/multirust-config.toml" > "$lib/multirust-config.toml.new"
+rm -f "$lib/multirust-config.toml" && mv "$lib/multirust-config.toml.new" "$lib/multirust-config.toml"
 export RUSTUP_HOME="$work/rustup"
 if rustup target list --installed | grep -q "^$TARGET\$"; then
     echo "fresh start: FAILED to prepare a toolchain without $TARGET" >&2; exit 1

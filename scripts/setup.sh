@@ -1,19 +1,14 @@
 #!/usr/bin/env bash
-# Installs what the tests need on a fresh machine (idempotent): the wasm32 target, wasm-opt
-# from crates.io (binaryen 116; Debian's 108 breaks the bundle), Debian's chromium (headless
-# browser tests) and the e2e driver (playwright-core from npm).
+# Installs what the tests need on a fresh machine (idempotent): the wasm32 target, Debian's
+# chromium (headless browser tests) and the e2e driver (playwright-core from npm). wasm-opt is
+# optional (server/build.rs uses it when installed: `cargo install wasm-opt --version 0.116.1`,
+# about 7 min of compiling binaryen once), so CI does not spend its time building it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 if ! rustup target list --installed 2>/dev/null | grep -q '^wasm32-unknown-unknown$'; then
     echo "setup: adding rust target wasm32-unknown-unknown"
     rustup target add wasm32-unknown-unknown
-fi
-
-wasm_opt_major=$(wasm-opt --version 2>/dev/null | grep -oE '[0-9]+' | head -1 || true)
-if [ "${wasm_opt_major:-0}" -lt 116 ]; then
-    echo "setup: installing wasm-opt 0.116.1 (crates.io; builds binaryen, several minutes once)"
-    cargo install wasm-opt --version 0.116.1 --locked --quiet
 fi
 
 if ! command -v chromium >/dev/null 2>&1; then
