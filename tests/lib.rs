@@ -16,9 +16,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use gaitcast::models::{Progress, Trainer};
-use gaitcast::predictor::LiveModel;
 use gaitcast::source::{FrameSource, ImuInput, LegInput, SourceError, SourceFactory, SourceFrame};
 use gaitcast::{RunningServer, ServeConfig, SourceSpec};
+use gaitcast_library::AnyModel;
 use gaitcast_method::{Channel, Trial};
 use gaitcast_wire::{DeviceHealth, DeviceRole, EmulatorRequest, LinkState, ServerMsg};
 use tokio_tungstenite::tungstenite::{self, Message, WebSocket};
@@ -206,22 +206,19 @@ impl Trainer for SyntheticTrainer {
         dir: &std::path::Path,
         ids: &[String],
         progress: Progress<'_>,
-    ) -> anyhow::Result<Arc<dyn LiveModel>> {
-        gaitcast::method_adapter::MethodTrainer.train_sessions(dir, ids, progress)
+    ) -> anyhow::Result<Arc<AnyModel>> {
+        gaitcast::trainer::MethodTrainer.train_sessions(dir, ids, progress)
     }
     fn train_library(
         &self,
         dir: &std::path::Path,
         ids: &[String],
         progress: Progress<'_>,
-    ) -> anyhow::Result<Arc<dyn LiveModel>> {
-        gaitcast::method_adapter::MethodTrainer.train_library(dir, ids, progress)
+    ) -> anyhow::Result<Arc<AnyModel>> {
+        gaitcast::trainer::MethodTrainer.train_library(dir, ids, progress)
     }
-    fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>> {
-        gaitcast::method_adapter::MethodTrainer::train(&self.0.trials(30.0), progress)
-    }
-    fn load(&self, json: &str) -> anyhow::Result<Arc<dyn LiveModel>> {
-        gaitcast::method_adapter::MethodTrainer.load(json)
+    fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Arc<AnyModel>> {
+        gaitcast::trainer::MethodTrainer::train(&self.0.trials(30.0), progress)
     }
 }
 

@@ -114,13 +114,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// Trains one model (as the server would at first start) into `dir`.
 fn prepare_model(dir: &Path) -> anyhow::Result<()> {
-    let trainer = crate::method_adapter::MethodTrainer;
+    let trainer = crate::trainer::MethodTrainer;
     let model = trainer.train_first(&|_, _| {})?;
     let store = ModelStore::new(dir.to_path_buf(), None);
     store.save(
-        &*model,
+        &model,
         &ModelMeta {
-            id: model.id(),
+            id: model.id().to_string(),
             created_ms: gaitcast_wire::now_ms(),
             sessions: Vec::new(),
             eval: None,

@@ -3,7 +3,7 @@
 //! real server in-process on an ephemeral port ([`RunningServer::start`]).
 //!
 //! Data flow (see ARCHITECTURE.md): frame source (emulated or hardware devices) -> pipeline
-//! thread (calibration -> per-leg predictor -> [`gaitcast_wire::Frame`]) -> [`hub::Hub`]
+//! thread (calibration -> per-leg live estimator [`live_model`] -> [`gaitcast_wire::Frame`]) -> [`hub::Hub`]
 //! (bounded per-client queues) -> `/ws`, and -> recorder thread (session folder).
 
 pub mod api;
@@ -16,15 +16,15 @@ pub mod devices_source;
 pub mod error;
 pub mod hub;
 pub mod ids;
-pub mod method_adapter;
+pub mod live_model;
 pub mod models;
 pub mod pipeline;
-pub mod predictor;
 pub mod recorder;
 pub mod server;
 pub mod source;
 pub mod state;
 pub mod static_files;
+pub mod trainer;
 pub mod ws;
 
 pub use config::{ServeConfig, SourceSpec};

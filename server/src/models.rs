@@ -8,16 +8,18 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, RwLock};
 
+use gaitcast_library::AnyModel;
 use gaitcast_wire::{ModelSummary, ServerMsg, TrainProgress, WIRE_VERSION};
 use serde::{Deserialize, Serialize};
 
 use crate::hub::Hub;
-use crate::predictor::LiveModel;
 
 /// Reports training progress: (fraction 0..1, stage in words).
 pub type Progress<'a> = &'a (dyn Fn(f64, &str) + Sync);
 
-/// What trains and loads models (the method crate behind a trait).
+/// What trains models (the method crate and the model library behind a trait, so tests can
+/// train on synthetic gait). Loading needs no trainer: [`AnyModel::from_json`] reads both
+/// kinds of model file.
 pub trait Trainer: Send + Sync {
     /// Trains from recorded sessions under `recordings_dir`.
     fn train_sessions(
@@ -25,18 +27,16 @@ pub trait Trainer: Send + Sync {
         recordings_dir: &Path,
         session_ids: &[String],
         progress: Progress<'_>,
-    ) -> anyhow::Result<Arc<dyn LiveModel>>;
+    ) -> anyhow::Result<Arc<AnyModel>>;
     /// Trains a model library (one expert per `labels.condition`) from recorded sessions.
     fn train_library(
         &self,
         recordings_dir: &Path,
         session_ids: &[String],
         progress: Progress<'_>,
-    ) -> anyhow::Result<Arc<dyn LiveModel>>;
+    ) -> anyhow::Result<Arc<AnyModel>>;
     /// Trains a first model from emulated walking (no recordings needed).
-    fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Arc<dyn LiveModel>>;
-    /// Loads a model file's JSON text.
-    fn load(&self, json: &str) -> anyhow::Result<Arc<dyn LiveModel>>;
+    fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Arc<AnyModel>>;
 }
 
 /// `<id>.meta.json`: what the library shows about a model.
@@ -69,7 +69,7 @@ pub enum ModelError {
 pub struct ModelStore {
     dir: PathBuf,
     trainer: Option<Arc<dyn Trainer>>,
-    active: RwLock<Option<Arc<dyn LiveModel>>>,
+    active: RwLock<Option<Arc<AnyModel>>>,
     generation: AtomicU64,
     jobs: AtomicU64,
 }
@@ -94,12 +94,12 @@ impl ModelStore {
     }
 
     /// The active model, if any.
-    pub fn active(&self) -> Option<Arc<dyn LiveModel>> {
+    pub fn active(&self) -> Option<Arc<AnyModel>> {
         self.active.read().ok().and_then(|a| a.clone())
     }
 
     pub fn active_id(&self) -> Option<String> {
-        self.active().map(|m| m.id())
+        self.active().map(|m| m.id().to_string())
     }
 
     /// Changes each time the active model changes.
@@ -108,8 +108,8 @@ impl ModelStore {
     }
 
     /// Makes `model` the live model and remembers it in `<dir>/active`.
-    pub fn set_active(&self, model: Arc<dyn LiveModel>) -> Result<(), ModelError> {
-        let id = model.id();
+    pub fn set_active(&self, model: Arc<AnyModel>) -> Result<(), ModelError> {
+        let id = model.id().to_string();
         if let Ok(mut a) = self.active.write() {
             *a = Some(model);
         }
@@ -126,7 +126,7 @@ impl ModelStore {
     }
 
     /// Loads model `id` from the library.
-    pub fn load(&self, id: &str) -> Result<Arc<dyn LiveModel>, ModelError> {
+    pub fn load(&self, id: &str) -> Result<Arc<AnyModel>, ModelError> {
         crate::ids::validate_id("model", id)?;
         let path = self.dir.join(format!("{id}.json"));
         let json = match std::fs::read_to_string(&path) {
@@ -141,19 +141,17 @@ impl ModelStore {
                 })
             }
         };
-        let trainer = self
-            .trainer
-            .as_ref()
-            .ok_or_else(|| ModelError::NoTrainer("no model loader".into()))?;
-        trainer.load(&json).map_err(|e| ModelError::Load {
-            path,
-            message: format!("{e:#}"),
-        })
+        AnyModel::from_json(&json)
+            .map(Arc::new)
+            .map_err(|e| ModelError::Load {
+                path,
+                message: e.to_string(),
+            })
     }
 
     /// Saves a model and its metadata (temp file + rename each).
-    pub fn save(&self, model: &dyn LiveModel, meta: &ModelMeta) -> Result<(), ModelError> {
-        let id = model.id();
+    pub fn save(&self, model: &AnyModel, meta: &ModelMeta) -> Result<(), ModelError> {
+        let id = model.id().to_string();
         let io = |source| ModelError::Io {
             id: id.clone(),
             source,
@@ -161,7 +159,7 @@ impl ModelStore {
         std::fs::create_dir_all(&self.dir).map_err(io)?;
         let json = model.to_json().map_err(|e| ModelError::Load {
             path: self.dir.join(&id),
-            message: format!("{e:#}"),
+            message: e.to_string(),
         })?;
         write_atomic(&self.dir.join(format!("{id}.json")), json.as_bytes()).map_err(io)?;
         let meta_text =
@@ -299,16 +297,16 @@ fn run_training(
     };
     let outcome = trained.and_then(|model| {
         let meta = ModelMeta {
-            id: model.id(),
+            id: model.id().to_string(),
             created_ms: gaitcast_wire::now_ms(),
             sessions,
             eval: None,
         };
-        store.save(&*model, &meta)?;
+        store.save(&model, &meta)?;
         if activate {
             store.set_active(Arc::clone(&model))?;
         }
-        Ok(model.id())
+        Ok(model.id().to_string())
     });
     match outcome {
         Ok(id) => {

@@ -1,4 +1,4 @@
-//! The live pipeline thread: source frame -> calibration -> per-leg predictor -> wire
+//! The live pipeline thread: source frame -> calibration -> per-leg live estimator ([`crate::live_model`]) -> wire
 //! [`Frame`] -> hub (websocket fan-out) and recorder.
 //!
 //! One named thread (`gaitcast-pipeline`). Neither output can block it: the hub drops
@@ -9,23 +9,18 @@ use std::sync::mpsc::RecvTimeoutError;
 use std::sync::Arc;
 use std::time::Duration;
 
-use gaitcast_wire::{Estimate, Frame, LegCalibration, LegFrame, ServerMsg, WIRE_VERSION};
+use gaitcast_method::ConditionReadout;
+use gaitcast_wire::{Frame, LegCalibration, LegFrame, ServerMsg, WIRE_VERSION};
 
 use crate::calibration::Calibration;
 use crate::hub::Hub;
+use crate::live_model::{LiveLeg, LiveLegs};
 use crate::models::ModelStore;
-use crate::predictor::{
-    controlled_slots, observed_inputs, observed_vector, to_slots, ConditionEstimate, LegEstimator,
-    ObservedInput,
-};
 use crate::recorder::{RecordRow, Recorder};
 use crate::source::{FrameReceiver, LegInput, SourceFrame};
 
 /// A foot whose tared sensors all read below this is judged off the ground (counts, of 4095).
 pub const OFF_GROUND_COUNTS: f64 = 40.0;
-/// Through an IMU gap up to this many frames (0.5 s) the estimator keeps predicting from its
-/// phase rate with no observation (its sd grows); after that the leg shows no prediction.
-pub const MAX_PREDICT_THROUGH_GAP_FRAMES: u32 = 50;
 
 /// What the pipeline thread shares with the rest of the server.
 pub struct PipelineDeps {
@@ -34,59 +29,6 @@ pub struct PipelineDeps {
     pub models: Arc<ModelStore>,
     pub recorder: Arc<Recorder>,
     pub horizon_ms: f64,
-}
-
-/// A leg's running estimator and how to feed and read it.
-struct LegPredictor {
-    estimator: Box<dyn LegEstimator>,
-    inputs: Vec<ObservedInput>,
-    slots: Vec<Option<usize>>,
-    observed: Vec<f64>,
-    /// Consecutive frames without IMU data.
-    gap_frames: u32,
-}
-
-/// Per-leg estimators for the active model generation.
-struct Predictors {
-    generation: u64,
-    legs: Option<[LegPredictor; 2]>,
-}
-
-impl Predictors {
-    /// Rebuilds the estimators when the active model changed.
-    fn refresh(&mut self, models: &ModelStore, horizon_ms: f64) {
-        let generation = models.generation();
-        if generation == self.generation {
-            return;
-        }
-        self.generation = generation;
-        self.legs = models.active().and_then(|model| {
-            let build = || -> anyhow::Result<[LegPredictor; 2]> {
-                let inputs = observed_inputs(&model.observed_names())?;
-                let slots = controlled_slots(&model.controlled_names());
-                let leg = || -> anyhow::Result<LegPredictor> {
-                    Ok(LegPredictor {
-                        estimator: model.estimator(horizon_ms)?,
-                        inputs: inputs.clone(),
-                        slots: slots.clone(),
-                        observed: Vec::with_capacity(inputs.len()),
-                        gap_frames: 0,
-                    })
-                };
-                Ok([leg()?, leg()?])
-            };
-            match build() {
-                Ok(legs) => {
-                    tracing::info!(model_id = %model.id(), "live predictor uses model");
-                    Some(legs)
-                }
-                Err(e) => {
-                    tracing::error!(model_id = %model.id(), error = %format!("{e:#}"), "model cannot run live");
-                    None
-                }
-            }
-        });
-    }
 }
 
 /// Starts the pipeline thread. It ends when the source disconnects or `stop` is set.
@@ -101,10 +43,7 @@ pub fn spawn(
 }
 
 fn run(frames: &mut dyn FrameReceiver, deps: &PipelineDeps, stop: &AtomicBool) {
-    let mut predictors = Predictors {
-        generation: u64::MAX,
-        legs: None,
-    };
+    let mut live = LiveLegs::default();
     let mut condition = ConditionReporter::default();
     while !stop.load(Ordering::Relaxed) {
         let source_frame = match frames.recv_timeout(Duration::from_millis(100)) {
@@ -112,14 +51,9 @@ fn run(frames: &mut dyn FrameReceiver, deps: &PipelineDeps, stop: &AtomicBool) {
             Err(RecvTimeoutError::Timeout) => continue,
             Err(RecvTimeoutError::Disconnected) => break,
         };
-        predictors.refresh(&deps.models, deps.horizon_ms);
+        live.refresh(&deps.models, deps.horizon_ms);
         let cal = deps.calibration.observe(&source_frame.legs);
-        let (frame, recognised) = process(
-            &source_frame,
-            &cal,
-            predictors.legs.as_mut(),
-            deps.horizon_ms,
-        );
+        let (frame, recognised) = process(&source_frame, &cal, live.legs_mut(), deps.horizon_ms);
         let frame = Arc::new(frame);
         deps.hub.publish(Arc::clone(&frame));
         if let Some(msg) = condition.update(recognised.as_ref()) {
@@ -148,7 +82,7 @@ struct ConditionReporter {
 }
 
 impl ConditionReporter {
-    fn update(&mut self, recognised: Option<&ConditionEstimate>) -> Option<ServerMsg> {
+    fn update(&mut self, recognised: Option<&ConditionReadout>) -> Option<ServerMsg> {
         let Some(c) = recognised else {
             return self.last.take().map(|_| ServerMsg::Condition {
                 v: WIRE_VERSION,
@@ -176,10 +110,10 @@ impl ConditionReporter {
 fn process(
     source: &SourceFrame,
     cal: &[LegCalibration; 2],
-    predictors: Option<&mut [LegPredictor; 2]>,
+    legs: Option<&mut [LiveLeg; 2]>,
     horizon_ms: f64,
-) -> (Frame, Option<ConditionEstimate>) {
-    let (left_pred, right_pred) = match predictors {
+) -> (Frame, Option<ConditionReadout>) {
+    let (left_pred, right_pred) = match legs {
         Some([l, r]) => (Some(l), Some(r)),
         None => (None, None),
     };
@@ -196,13 +130,13 @@ fn process(
     (frame, left_condition.or(right_condition))
 }
 
-/// One leg: calibration applied, then the estimator stepped on the IMU channels. A frame
-/// without IMU data has no prediction (the estimator is not stepped on invented data).
+/// One leg: calibration applied, then the leg's estimator stepped on the IMU channels (see
+/// [`LiveLeg::step`] for IMU gaps).
 fn leg_frame(
     input: &LegInput,
     cal: &LegCalibration,
-    predictor: Option<&mut LegPredictor>,
-) -> (LegFrame, Option<ConditionEstimate>) {
+    live: Option<&mut LiveLeg>,
+) -> (LegFrame, Option<ConditionReadout>) {
     let mut out = LegFrame::default();
     if let Some(raw) = input.shoe_raw_counts {
         out.force_raw_counts = raw.map(Some);
@@ -210,75 +144,41 @@ fn leg_frame(
         out.force_counts = tared.map(Some);
         out.foot_off_ground = tared.iter().all(|f| *f < OFF_GROUND_COUNTS);
     }
-    match (input.imu, predictor) {
-        (Some(mut imu), predictor) => {
-            imu.angle_deg -= cal.mount.as_ref().map_or(0.0, |m| m.angle_offset_deg);
-            out.tibia_angle_deg = Some(imu.angle_deg);
-            out.tibia_vel_dps = Some(imu.sag_gyro_dps);
-            out.tilt_frontal_deg = Some(imu.tilt_frontal_deg);
-            let Some(p) = predictor else {
-                return (out, None);
-            };
-            p.gap_frames = 0;
-            observed_vector(&p.inputs, &imu, &mut p.observed);
-            predict(out, p)
-        }
-        (None, Some(p)) if p.gap_frames < MAX_PREDICT_THROUGH_GAP_FRAMES => {
-            // A short IMU gap: the measured fields stay empty; the estimator predicts on with
-            // NaN observations (the method's "gap" input: no Kalman update).
-            p.gap_frames += 1;
-            p.observed.clear();
-            p.observed.resize(p.inputs.len(), f64::NAN);
-            predict(out, p)
-        }
-        (None, _) => (out, None),
-    }
-}
-
-/// Steps the estimator on `p.observed` and fills the estimate fields of `out`.
-fn predict(mut out: LegFrame, p: &mut LegPredictor) -> (LegFrame, Option<ConditionEstimate>) {
-    let est = p.estimator.step(&p.observed);
-    // Before the estimator has locked on, it answers NaN: that is "no estimate" on the
-    // wire (JSON has no NaN; serde would write null where the client expects a number).
-    out.phase = finite(est.phase);
-    out.phase_rate_hz = finite(est.phase_rate_hz);
-    out.heel_strike = est.heel_strike;
-    out.predicted_now = to_slots(&p.slots, &est.now).map(finite_estimate);
-    out.predicted_ahead = to_slots(&p.slots, &est.ahead).map(finite_estimate);
-    (out, est.condition)
-}
-
-fn finite(x: f64) -> Option<f64> {
-    x.is_finite().then_some(x)
-}
-
-fn finite_estimate(e: Option<Estimate>) -> Option<Estimate> {
-    e.filter(|e| e.mean.is_finite() && e.sd.is_finite())
+    let imu = input.imu.map(|mut imu| {
+        imu.angle_deg -= cal.mount.as_ref().map_or(0.0, |m| m.angle_offset_deg);
+        out.tibia_angle_deg = Some(imu.angle_deg);
+        out.tibia_vel_dps = Some(imu.sag_gyro_dps);
+        out.tilt_frontal_deg = Some(imu.tilt_frontal_deg);
+        imu
+    });
+    let condition = live.and_then(|leg| leg.step(imu.as_ref(), &mut out));
+    (out, condition)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::predictor::LegEstimate;
+    use crate::live_model::{ObservedInput, MAX_PREDICT_THROUGH_GAP_FRAMES};
     use crate::source::ImuInput;
+    use gaitcast_method::{Estimator, Gaussian, StepEstimate};
     use gaitcast_wire::MountReference;
 
     /// Echoes its observed input as the heel estimate so the test sees what it was fed.
     struct Echo;
-    impl LegEstimator for Echo {
-        fn step(&mut self, observed: &[f64]) -> LegEstimate {
-            LegEstimate {
+    impl Estimator for Echo {
+        fn step(&mut self, observed: &[f64]) -> StepEstimate {
+            StepEstimate {
                 phase: 0.5,
                 phase_rate_hz: 1.0,
                 heel_strike: false,
-                now: vec![Estimate {
+                now: vec![Gaussian {
                     mean: observed[0],
                     sd: observed[1],
                 }],
                 ahead: vec![],
-                condition: None,
             }
         }
+        fn reset(&mut self) {}
     }
 
     #[test]
@@ -299,13 +199,11 @@ mod tests {
                 ..Default::default()
             }),
         };
-        let mut p = LegPredictor {
-            estimator: Box::new(Echo),
-            inputs: vec![ObservedInput::AngleDeg, ObservedInput::SagGyroDps],
-            slots: vec![Some(0)],
-            observed: Vec::new(),
-            gap_frames: 0,
-        };
+        let mut p = LiveLeg::new(
+            Box::new(Echo),
+            vec![ObservedInput::AngleDeg, ObservedInput::SagGyroDps],
+            vec![Some(0)],
+        );
         let (leg, _) = leg_frame(&input, &cal, Some(&mut p));
         assert_eq!(
             leg.force_counts,
@@ -316,7 +214,7 @@ mod tests {
         assert_eq!(leg.tibia_angle_deg, Some(20.0));
         assert_eq!(
             leg.predicted_now[0],
-            Some(Estimate {
+            Some(Gaussian {
                 mean: 20.0,
                 sd: 5.0
             }),
@@ -338,26 +236,26 @@ mod tests {
         assert_eq!(long_gap.phase, None);
         let (back, _) = leg_frame(&input, &cal, Some(&mut p));
         assert_eq!(back.phase, Some(0.5));
-        assert_eq!(p.gap_frames, 0);
+        assert_eq!(p.gap_frames(), 0);
     }
 
     /// An estimator that has not locked on yet (NaN everywhere).
     struct NotYet;
-    impl LegEstimator for NotYet {
-        fn step(&mut self, _observed: &[f64]) -> LegEstimate {
-            let nan = Estimate {
+    impl Estimator for NotYet {
+        fn step(&mut self, _observed: &[f64]) -> StepEstimate {
+            let nan = Gaussian {
                 mean: f64::NAN,
                 sd: f64::NAN,
             };
-            LegEstimate {
+            StepEstimate {
                 phase: f64::NAN,
                 phase_rate_hz: f64::NAN,
                 heel_strike: false,
                 now: vec![nan],
                 ahead: vec![nan],
-                condition: None,
             }
         }
+        fn reset(&mut self) {}
     }
 
     #[test]
@@ -366,13 +264,11 @@ mod tests {
             imu: Some(ImuInput::default()),
             shoe_raw_counts: None,
         };
-        let mut p = LegPredictor {
-            estimator: Box::new(NotYet),
-            inputs: vec![ObservedInput::AngleDeg],
-            slots: vec![Some(0)],
-            observed: Vec::new(),
-            gap_frames: 0,
-        };
+        let mut p = LiveLeg::new(
+            Box::new(NotYet),
+            vec![ObservedInput::AngleDeg],
+            vec![Some(0)],
+        );
         let (leg, _) = leg_frame(&input, &LegCalibration::default(), Some(&mut p));
         assert_eq!(
             (leg.phase, leg.predicted_now[0], leg.predicted_ahead[0]),
@@ -390,11 +286,11 @@ mod tests {
     #[test]
     fn condition_messages_on_change_and_once_a_second() {
         let mut r = ConditionReporter::default();
-        let level = ConditionEstimate {
+        let level = ConditionReadout {
             condition: "level".into(),
             weights: vec![("level".into(), 0.9), ("stairs".into(), 0.1)],
         };
-        let stairs = ConditionEstimate {
+        let stairs = ConditionReadout {
             condition: "stairs".into(),
             weights: vec![("level".into(), 0.2), ("stairs".into(), 0.8)],
         };

@@ -121,7 +121,7 @@ pub fn router(state: AppState) -> Router {
 /// Starts everything and listens on the configured address (port 0 = ephemeral).
 pub async fn serve_with(config: ServeConfig) -> anyhow::Result<ServerHandle> {
     config.validate()?;
-    let trainer = crate::method_adapter::trainer();
+    let trainer = crate::trainer::trainer();
     serve_with_trainer(config, trainer).await
 }
 
@@ -289,7 +289,7 @@ impl RunningServer {
                     }
                 };
                 runtime.block_on(async move {
-                    let trainer = trainer.or_else(crate::method_adapter::trainer);
+                    let trainer = trainer.or_else(crate::trainer::trainer);
                     let handle = match serve_with_trainer(config, trainer).await {
                         Ok(h) => h,
                         Err(e) => {

@@ -39,8 +39,10 @@ pub fn hello(state: &AppState) -> ServerMsg {
         v: WIRE_VERSION,
         server_version: env!("CARGO_PKG_VERSION").to_string(),
         frame_rate_hz: 100.0,
-        active_model_id: model.as_ref().map(|m| m.id()),
-        force_channels: model.map(|m| m.controlled_names()).unwrap_or_default(),
+        active_model_id: model.as_ref().map(|m| m.id().to_string()),
+        force_channels: model
+            .map(|m| m.controlled_names().to_vec())
+            .unwrap_or_default(),
     }
 }
 

@@ -13,7 +13,7 @@
 //! A library of one expert returns that expert's estimate unchanged (same numbers as the
 //! single model's estimator).
 
-use gaitcast_method::{Estimator, Gaussian, Model, PhaseMethod, StepEstimate};
+use gaitcast_method::{ConditionReadout, Estimator, Gaussian, Model, PhaseMethod, StepEstimate};
 
 use crate::library::ModelLibrary;
 use crate::predictive::{log_predictive, PredictiveScratch};
@@ -272,5 +272,12 @@ impl Estimator for LibraryEstimator {
         let n = self.experts.len();
         self.scores = vec![f64::NAN; n];
         self.weights = vec![1.0 / n as f64; n];
+    }
+
+    fn condition(&self) -> Option<ConditionReadout> {
+        Some(ConditionReadout {
+            condition: self.active_condition().to_string(),
+            weights: self.weights(),
+        })
     }
 }

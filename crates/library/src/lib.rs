@@ -13,6 +13,9 @@
 //! [`emulate`] and [`experiments`] reproduce the thesis' condition experiments (5.5-5.7), the
 //! switching experiment and the speed-transfer experiment on the emulator.
 
+// Index loops mirror the equations (observed DOF d, expert k, sample k), as in gaitcast-method.
+#![allow(clippy::needless_range_loop)]
+
 pub mod emulate;
 mod error;
 pub mod estimator;

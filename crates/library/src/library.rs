@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use gaitcast_method::{train, Model, PhaseMethod, TrainConfig, Trial};
+use gaitcast_method::{train, Estimator, Model, PhaseMethod, TrainConfig, Trial};
 
 use crate::estimator::LibraryEstimator;
 use crate::selector::SelectorConfig;
@@ -304,6 +304,57 @@ impl AnyModel {
             Ok(AnyModel::Library(Box::new(ModelLibrary::from_json(s)?)))
         } else {
             Ok(AnyModel::Single(Box::new(Model::from_json(s)?)))
+        }
+    }
+
+    /// The model's or the library's id.
+    pub fn id(&self) -> &str {
+        match self {
+            AnyModel::Single(m) => m.id(),
+            AnyModel::Library(l) => &l.id,
+        }
+    }
+
+    /// Observed channel names, model order (a library's experts share them).
+    pub fn observed_names(&self) -> &[String] {
+        match self {
+            AnyModel::Single(m) => m.observed_names(),
+            AnyModel::Library(l) => l
+                .experts
+                .first()
+                .map_or(&[][..], |e| e.model.observed_names()),
+        }
+    }
+
+    /// Controlled channel names, model order (a library's experts share them).
+    pub fn controlled_names(&self) -> &[String] {
+        match self {
+            AnyModel::Single(m) => m.controlled_names(),
+            AnyModel::Library(l) => l
+                .experts
+                .first()
+                .map_or(&[][..], |e| e.model.controlled_names()),
+        }
+    }
+
+    /// A live estimator with `method` and a forecast `horizon_ms` ahead; a library's reports
+    /// its recognised condition through [`gaitcast_method::Estimator::condition`].
+    pub fn estimator(
+        &self,
+        method: PhaseMethod,
+        horizon_ms: f64,
+    ) -> Result<Box<dyn Estimator>, LibraryError> {
+        match self {
+            AnyModel::Single(m) => Ok(m.estimator(method, horizon_ms)?),
+            AnyModel::Library(l) => Ok(Box::new(l.estimator(method, horizon_ms)?)),
+        }
+    }
+
+    /// The model file (pretty JSON), of its own kind.
+    pub fn to_json(&self) -> Result<String, LibraryError> {
+        match self {
+            AnyModel::Single(m) => Ok(m.to_json()?),
+            AnyModel::Library(l) => l.to_json(),
         }
     }
 }

@@ -76,11 +76,17 @@ impl FromStr for PhaseMethod {
     }
 }
 
-/// A scalar Gaussian: mean and standard deviation in the DOF's unit.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-pub struct Gaussian {
-    pub mean: f64,
-    pub sd: f64,
+/// A scalar Gaussian: mean and standard deviation in the DOF's unit. It is the wire's
+/// `{mean, sd}` type itself (one type from the estimator to the browser), named for what it
+/// is here.
+pub use gaitcast_wire::Estimate as Gaussian;
+
+/// What an estimator that chooses among per-condition experts (a model library) recognises:
+/// the active expert's condition label and each expert's weight in 0..1, library order.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ConditionReadout {
+    pub condition: String,
+    pub weights: Vec<(String, f64)>,
 }
 
 /// The estimator's output for one sample.
@@ -104,6 +110,11 @@ pub trait Estimator: Send {
     fn step(&mut self, observed: &[f64]) -> StepEstimate;
     /// Forgets everything since construction (back to the prior).
     fn reset(&mut self);
+    /// The recognised walking condition after the last step, for an estimator over
+    /// per-condition experts; `None` (the default) for a single model.
+    fn condition(&self) -> Option<ConditionReadout> {
+        None
+    }
 }
 
 impl Model {

@@ -32,7 +32,7 @@ pub mod prior;
 pub mod segment;
 
 pub use error::MethodError;
-pub use estimator::{Estimator, Gaussian, PhaseMethod, StepEstimate};
+pub use estimator::{ConditionReadout, Estimator, Gaussian, PhaseMethod, StepEstimate};
 pub use evaluate::{evaluate, EvalResult};
 pub use model::{train, Model, TrainConfig, MODEL_FORMAT, MODEL_FORMAT_VERSION};
 pub use orientation::with_estimated_angle;

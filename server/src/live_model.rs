@@ -1,0 +1,317 @@
+//! The one path from a trained model to a live per-leg estimate.
+//!
+//! ```text
+//! model file (gaitcast-model or gaitcast-model-library JSON)
+//!   --AnyModel::from_json--> AnyModel (ModelStore::active, swapped atomically)
+//!   --AnyModel::estimator(Cip, horizon_ms)--> one Box<dyn gaitcast_method::Estimator> per leg
+//!   per frame: IMU (mount offset applied) --observed_vector--> Estimator::step
+//!   --> StepEstimate {phase, rate, heel strike, now/ahead [Gaussian]} --to_slots--> LegFrame
+//!   --> Estimator::condition (a library's recognised condition; None for a single model)
+//! ```
+//!
+//! Live estimation uses [`PhaseMethod::Cip`]: phase by Phase Projection on the tibia limit
+//! cycle, then Kalman conditioning of the learned weight prior on the observed IMU channels
+//! (thesis ch. 4); the forecast reads the conditioned weights at the phase `horizon_ms` ahead.
+//! A model library runs one such estimator per condition and picks the active expert by
+//! predictive likelihood with hysteresis (gaitcast-library).
+
+use gaitcast_library::AnyModel;
+use gaitcast_method::{ConditionReadout, Estimator, Gaussian, PhaseMethod, StepEstimate};
+use gaitcast_wire::{LegFrame, SHOE_SENSORS};
+
+use crate::models::ModelStore;
+use crate::source::ImuInput;
+
+/// Through an IMU gap up to this many frames (0.5 s) the estimator keeps predicting from its
+/// phase rate with no observation (its sd grows); after that the leg shows no prediction.
+pub const MAX_PREDICT_THROUGH_GAP_FRAMES: u32 = 50;
+
+/// The phase method every live estimator runs.
+pub const LIVE_METHOD: PhaseMethod = PhaseMethod::Cip;
+
+/// Which IMU quantity an observed channel is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObservedInput {
+    AngleDeg,
+    SagGyroDps,
+    TiltFrontalDeg,
+}
+
+/// Why a model's channels cannot be run live.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ChannelError {
+    #[error("model observes channel {0:?}, which the live IMUs do not provide (known: shank_angle_deg, shank_sag_gyro_dps, tilt_frontal_deg)")]
+    UnknownObserved(String),
+}
+
+/// Strips a `left_`/`right_` prefix: models may name channels per leg.
+fn unprefixed(name: &str) -> &str {
+    name.strip_prefix("left_")
+        .or_else(|| name.strip_prefix("right_"))
+        .unwrap_or(name)
+}
+
+/// Maps each observed channel name to the IMU quantity that feeds it.
+pub fn observed_inputs(names: &[String]) -> Result<Vec<ObservedInput>, ChannelError> {
+    names
+        .iter()
+        .map(|n| match unprefixed(n) {
+            "shank_angle_deg" | "tibia_angle_deg" => Ok(ObservedInput::AngleDeg),
+            "shank_sag_gyro_dps" | "tibia_vel_dps" => Ok(ObservedInput::SagGyroDps),
+            "tilt_frontal_deg" => Ok(ObservedInput::TiltFrontalDeg),
+            _ => Err(ChannelError::UnknownObserved(n.clone())),
+        })
+        .collect()
+}
+
+/// For each controlled channel, the wire sensor slot it fills (`heel_counts` -> 0), or `None`
+/// for a channel that is not a shoe sensor (it is predicted but not shown).
+pub fn controlled_slots(names: &[String]) -> Vec<Option<usize>> {
+    names
+        .iter()
+        .map(|n| {
+            let base = unprefixed(n);
+            let base = base.strip_suffix("_counts").unwrap_or(base);
+            SHOE_SENSORS.iter().position(|s| *s == base)
+        })
+        .collect()
+}
+
+/// Builds the observed vector, `angle_offset_deg` already subtracted by the caller.
+pub fn observed_vector(inputs: &[ObservedInput], imu: &ImuInput, out: &mut Vec<f64>) {
+    out.clear();
+    out.extend(inputs.iter().map(|i| match i {
+        ObservedInput::AngleDeg => imu.angle_deg,
+        ObservedInput::SagGyroDps => imu.sag_gyro_dps,
+        ObservedInput::TiltFrontalDeg => imu.tilt_frontal_deg,
+    }));
+}
+
+/// Places model-order estimates into the four sensor slots.
+pub fn to_slots(slots: &[Option<usize>], values: &[Gaussian]) -> [Option<Gaussian>; 4] {
+    let mut out = [None; 4];
+    for (slot, value) in slots.iter().zip(values) {
+        if let Some(i) = slot {
+            out[*i] = Some(*value);
+        }
+    }
+    out
+}
+
+/// One leg's running estimator and how to feed and read it.
+pub struct LiveLeg {
+    estimator: Box<dyn Estimator>,
+    inputs: Vec<ObservedInput>,
+    slots: Vec<Option<usize>>,
+    observed: Vec<f64>,
+    /// Consecutive frames without IMU data.
+    gap_frames: u32,
+}
+
+impl LiveLeg {
+    /// A leg fed `inputs` (model order) whose controlled channels fill `slots`.
+    pub fn new(
+        estimator: Box<dyn Estimator>,
+        inputs: Vec<ObservedInput>,
+        slots: Vec<Option<usize>>,
+    ) -> LiveLeg {
+        LiveLeg {
+            estimator,
+            observed: Vec::with_capacity(inputs.len()),
+            inputs,
+            slots,
+            gap_frames: 0,
+        }
+    }
+
+    /// Both legs' estimators for `model`.
+    pub fn pair(model: &AnyModel, horizon_ms: f64) -> anyhow::Result<[LiveLeg; 2]> {
+        let inputs = observed_inputs(model.observed_names())?;
+        let slots = controlled_slots(model.controlled_names());
+        let leg = || -> anyhow::Result<LiveLeg> {
+            Ok(LiveLeg::new(
+                model.estimator(LIVE_METHOD, horizon_ms)?,
+                inputs.clone(),
+                slots.clone(),
+            ))
+        };
+        Ok([leg()?, leg()?])
+    }
+
+    /// Consecutive frames this leg has had no IMU data.
+    pub fn gap_frames(&self) -> u32 {
+        self.gap_frames
+    }
+
+    /// Steps the estimator on this frame's IMU reading (`None` = gap) and fills the estimate
+    /// fields of `out`. Returns the recognised condition of a model library.
+    ///
+    /// A short IMU gap (up to [`MAX_PREDICT_THROUGH_GAP_FRAMES`]) steps with NaN observations
+    /// (the method's "gap" input: predict only, no Kalman update); a longer gap leaves the
+    /// estimate fields empty and does not step (nothing is invented).
+    pub fn step(&mut self, imu: Option<&ImuInput>, out: &mut LegFrame) -> Option<ConditionReadout> {
+        match imu {
+            Some(imu) => {
+                self.gap_frames = 0;
+                observed_vector(&self.inputs, imu, &mut self.observed);
+            }
+            None if self.gap_frames < MAX_PREDICT_THROUGH_GAP_FRAMES => {
+                self.gap_frames += 1;
+                self.observed.clear();
+                self.observed.resize(self.inputs.len(), f64::NAN);
+            }
+            None => return None,
+        }
+        let est = self.estimator.step(&self.observed);
+        fill_estimate(out, &est, &self.slots);
+        self.estimator.condition()
+    }
+}
+
+/// Copies a step estimate into the wire's per-leg fields. Before the estimator has locked on
+/// it answers NaN: that is "no estimate" on the wire (JSON has no NaN; serde would write
+/// null where the client expects a number).
+fn fill_estimate(out: &mut LegFrame, est: &StepEstimate, slots: &[Option<usize>]) {
+    out.phase = finite(est.phase);
+    out.phase_rate_hz = finite(est.phase_rate_hz);
+    out.heel_strike = est.heel_strike;
+    out.predicted_now = to_slots(slots, &est.now).map(finite_estimate);
+    out.predicted_ahead = to_slots(slots, &est.ahead).map(finite_estimate);
+}
+
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+fn finite_estimate(e: Option<Gaussian>) -> Option<Gaussian> {
+    e.filter(|e| e.mean.is_finite() && e.sd.is_finite())
+}
+
+/// Both legs' estimators for the active model generation, rebuilt when it changes.
+pub struct LiveLegs {
+    generation: u64,
+    legs: Option<[LiveLeg; 2]>,
+}
+
+impl Default for LiveLegs {
+    fn default() -> Self {
+        LiveLegs {
+            generation: u64::MAX,
+            legs: None,
+        }
+    }
+}
+
+impl LiveLegs {
+    /// Rebuilds the estimators when the active model changed. A model whose channels cannot
+    /// run live is logged once and leaves both legs without estimates.
+    pub fn refresh(&mut self, models: &ModelStore, horizon_ms: f64) {
+        let generation = models.generation();
+        if generation == self.generation {
+            return;
+        }
+        self.generation = generation;
+        self.legs = models
+            .active()
+            .and_then(|model| match LiveLeg::pair(&model, horizon_ms) {
+                Ok(legs) => {
+                    tracing::info!(model_id = %model.id(), "live estimators use model");
+                    Some(legs)
+                }
+                Err(e) => {
+                    tracing::error!(model_id = %model.id(), error = %format!("{e:#}"), "model cannot run live");
+                    None
+                }
+            });
+    }
+
+    /// `[left, right]`, or `None` without a runnable model.
+    pub fn legs_mut(&mut self) -> Option<&mut [LiveLeg; 2]> {
+        self.legs.as_mut()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn channels_map_by_name_with_or_without_leg_prefix() {
+        let obs = vec![
+            "shank_angle_deg".to_string(),
+            "left_shank_sag_gyro_dps".to_string(),
+        ];
+        assert_eq!(
+            observed_inputs(&obs),
+            Ok(vec![ObservedInput::AngleDeg, ObservedInput::SagGyroDps])
+        );
+        assert!(observed_inputs(&["knee_deg".to_string()]).is_err());
+        let ctl: Vec<String> = [
+            "toe_counts",
+            "right_heel_counts",
+            "hip_moment",
+            "met_outer_counts",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        assert_eq!(
+            controlled_slots(&ctl),
+            vec![Some(1), Some(0), None, Some(3)]
+        );
+        let est = |m| Gaussian { mean: m, sd: 1.0 };
+        let slots = to_slots(
+            &controlled_slots(&ctl),
+            &[est(1.0), est(2.0), est(3.0), est(4.0)],
+        );
+        assert_eq!(
+            slots,
+            [Some(est(2.0)), Some(est(1.0)), None, Some(est(4.0))]
+        );
+    }
+
+    /// A real single model and a real one-expert library built from it run through the same
+    /// path and give the same numbers; only the library reports a condition.
+    #[test]
+    fn single_models_and_libraries_share_one_path() {
+        let trials = crate::devices_source::emulated_trials(0.5, 5).expect("emulated trials");
+        let model = gaitcast_method::train(&trials, &gaitcast_method::TrainConfig::default())
+            .expect("train");
+        let lib = gaitcast_library::ModelLibrary::from_experts(
+            vec![gaitcast_library::Expert {
+                condition: "level".into(),
+                model: model.clone(),
+            }],
+            gaitcast_library::SelectorConfig::default(),
+        )
+        .expect("library");
+        let single = AnyModel::from_json(&model.to_json().expect("json")).expect("load single");
+        let library = AnyModel::from_json(&lib.to_json().expect("json")).expect("load library");
+        assert!(matches!(single, AnyModel::Single(_)));
+        assert!(matches!(library, AnyModel::Library(_)));
+        assert_eq!(single.observed_names(), library.observed_names());
+        let [mut a, _] = LiveLeg::pair(&single, 100.0).expect("single legs");
+        let [mut b, _] = LiveLeg::pair(&library, 100.0).expect("library legs");
+        let t = &trials[0];
+        let (mut fa, mut fb) = (LegFrame::default(), LegFrame::default());
+        let mut locked = 0;
+        for k in 0..t.len() {
+            let imu = ImuInput {
+                angle_deg: t.observed[0].values[k],
+                sag_gyro_dps: t.observed[1].values[k],
+                ..Default::default()
+            };
+            let ca = a.step(Some(&imu), &mut fa);
+            let cb = b.step(Some(&imu), &mut fb);
+            assert_eq!(fa, fb, "sample {k}");
+            assert_eq!(ca, None);
+            assert_eq!(cb.map(|c| c.condition).as_deref(), Some("level"));
+            locked += usize::from(fa.predicted_now[0].is_some());
+        }
+        assert!(
+            locked > t.len() / 2,
+            "estimates on {locked} of {} samples",
+            t.len()
+        );
+    }
+}
