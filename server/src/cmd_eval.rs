@@ -45,6 +45,20 @@ pub struct Args {
     /// Choose the number of bases and their width by held-out reproduction error.
     #[arg(long)]
     pub select_basis: bool,
+    /// Use the configuration as given: skip the grouped cross-validation that otherwise
+    /// chooses every setting inside the training recordings.
+    #[arg(long)]
+    pub no_select: bool,
+    /// Write per-sample predictions: DIR/<method>/<recording>.csv (layout: docs/method.md).
+    #[arg(long, value_name = "DIR")]
+    pub predictions: Option<PathBuf>,
+    /// Score another tool's predictions (NAME=DIR, DIR holding <recording>.csv per test
+    /// recording in the --predictions layout) with the same metric; repeatable.
+    #[arg(long, value_name = "NAME=DIR")]
+    pub external: Vec<String>,
+    /// Number of grouped folds of the inner cross-validation.
+    #[arg(long, default_value_t = 4, value_name = "K")]
+    pub folds: usize,
 }
 
 impl Default for Args {
@@ -59,6 +73,10 @@ impl Default for Args {
             calibrate_standing: false,
             config: None,
             select_basis: false,
+            no_select: false,
+            predictions: None,
+            external: Vec::new(),
+            folds: 4,
         }
     }
 }
@@ -78,6 +96,21 @@ fn parse_methods(list: &str) -> anyhow::Result<Vec<PhaseMethod>> {
     Ok(methods)
 }
 
+/// `NAME=DIR` of `--external`.
+fn parse_external(arg: &str) -> anyhow::Result<(String, PathBuf)> {
+    let (name, dir) = arg
+        .split_once('=')
+        .ok_or_else(|| anyhow::anyhow!("--external {arg}: expected NAME=DIR"))?;
+    let name = name.trim();
+    if name.is_empty() || dir.trim().is_empty() {
+        anyhow::bail!("--external {arg}: expected NAME=DIR with a non-empty name and folder");
+    }
+    if name.parse::<PhaseMethod>().is_ok() {
+        anyhow::bail!("--external {arg}: `{name}` is a built-in method name; pick another");
+    }
+    Ok((name.to_string(), PathBuf::from(dir.trim())))
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     let methods = parse_methods(&args.methods)?;
     if !(args.horizon_ms >= 0.0 && args.horizon_ms.is_finite()) {
@@ -95,6 +128,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (test, test_ids) = load_trials(&test_dirs)?;
     let mut cfg = load_config(args.config.as_deref(), args.select_basis)?;
     cfg.standing_calibration = args.calibrate_standing;
+    let selection = if args.no_select {
+        None
+    } else {
+        let sel = crate::cmd_train::select_settings(&train, &cfg, args.folds, args.horizon_ms)?;
+        cfg = sel.config.clone();
+        Some(sel)
+    };
     eprintln!(
         "training on {} recordings ({} legs), testing on {} ({} legs)...",
         train_ids.len(),
@@ -102,7 +142,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         test_ids.len(),
         test.len()
     );
-    let out = gaitcast_eval::run(&train, &test, &methods, args.horizon_ms, &cfg)?;
+    let externals = args
+        .external
+        .iter()
+        .map(|e| parse_external(e))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut out = gaitcast_eval::run(&train, &test, &methods, args.horizon_ms, &cfg)?;
+    out.selection = selection;
+    if let Some(dir) = &args.predictions {
+        let files = gaitcast_eval::predictions::write_predictions(
+            dir,
+            &out.result.traces,
+            &out.result.controlled_names,
+        )?;
+        eprintln!("predictions: {} files under {}", files.len(), dir.display());
+    }
+    for (name, dir) in &externals {
+        let (mr, pc) = gaitcast_eval::predictions::score_external(
+            name,
+            dir,
+            &test,
+            &out.result.controlled_names,
+            args.horizon_ms,
+            &cfg,
+        )
+        .with_context(|| format!("--external {name}={}", dir.display()))?;
+        out.result.methods.insert(name.clone(), mr);
+        out.result.phase.by_method.insert(name.clone(), pc);
+    }
     if let Some(dir) = &args.report {
         let ctx = ReportContext {
             command: std::env::args().collect::<Vec<_>>().join(" "),

@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use gaitcast_method::select::{default_grid, select, SelectConfig, Selection};
 use gaitcast_method::{train, TrainConfig, Trial};
 use gaitcast_recording::{Recording, SessionStatus, META_FILE};
 
@@ -18,6 +19,13 @@ pub struct Args {
     /// Choose the number of bases and their width by held-out reproduction error.
     #[arg(long)]
     pub select_basis: bool,
+    /// Choose every setting (bases, width, noise, carry-over, aid weight, observed channels)
+    /// and the sd calibration by grouped cross-validation inside these recordings.
+    #[arg(long)]
+    pub select: bool,
+    /// Number of grouped folds for --select.
+    #[arg(long, default_value_t = 4, value_name = "K")]
+    pub folds: usize,
     /// Session folders, or folders of session folders (a shell glob works).
     #[arg(required = true, value_name = "RECORDING")]
     pub recordings: Vec<PathBuf>,
@@ -101,11 +109,63 @@ pub fn load_config(path: Option<&Path>, select_basis: bool) -> anyhow::Result<Tr
     Ok(cfg)
 }
 
+/// Grouped cross-validation over the fixed grid (see `gaitcast_method::select`), with its
+/// table on stderr. Groups are recordings without their leg suffix (so on walking-pipino's
+/// `Young__` recordings, subjects).
+pub fn select_settings(
+    trials: &[Trial],
+    base: &TrainConfig,
+    folds: usize,
+    horizon_ms: f64,
+) -> anyhow::Result<Selection> {
+    let sel_cfg = SelectConfig {
+        folds,
+        horizon_ms,
+        ..SelectConfig::default()
+    };
+    let t0 = std::time::Instant::now();
+    let sel = select(trials, base, &default_grid(), &sel_cfg)
+        .context("cross-validated selection inside the training recordings failed")?;
+    eprintln!(
+        "selection: {} grouped folds {:?}; inner score (NRMSE now+ahead)/2 of {}:",
+        sel.folds, sel.fold_groups, sel.method
+    );
+    for r in &sel.rows {
+        eprintln!(
+            "  {:<22} {:>6}  score {:.4}  now {:.4}  ahead {:.4}  cov {:.3}",
+            r.lever,
+            r.value,
+            r.inner_score,
+            r.inner_nrmse_now,
+            r.inner_nrmse_ahead,
+            r.inner_coverage
+        );
+    }
+    eprintln!(
+        "selection: chose {} (inner score {:.4}); sd x {:.3} (inner coverage {:.3} -> {:.3}); {} evaluations in {:.1} s",
+        sel.chosen.join(", "),
+        sel.inner_score,
+        sel.output_sd_scale,
+        sel.inner_coverage_before,
+        sel.inner_coverage_after,
+        sel.evaluations,
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(sel)
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     let dirs = resolve_recordings(&args.recordings)?;
     let (trials, ids) = load_trials(&dirs)?;
-    let cfg = load_config(args.config.as_deref(), args.select_basis)?;
-    let model = train(&trials, &cfg).context("training failed")?;
+    let mut cfg = load_config(args.config.as_deref(), args.select_basis)?;
+    let mut chosen = Vec::new();
+    if args.select {
+        let sel = select_settings(&trials, &cfg, args.folds, 100.0)?;
+        chosen = sel.chosen.clone();
+        cfg = sel.config;
+    }
+    let mut model = train(&trials, &cfg).context("training failed")?;
+    model.training.cv_selection = chosen;
     let json = model.to_json().context("cannot serialise the model")?;
     let tmp = args.out.with_extension("json.tmp");
     std::fs::write(&tmp, json).with_context(|| format!("cannot write {}", tmp.display()))?;

@@ -177,6 +177,7 @@ fn fill_estimate(out: &mut LegFrame, est: &StepEstimate, slots: &[Option<usize>]
     out.heel_strike = est.heel_strike;
     out.predicted_now = to_slots(slots, &est.now).map(finite_estimate);
     out.predicted_ahead = to_slots(slots, &est.ahead).map(finite_estimate);
+    out.fit_nis = finite(est.fit_nis).map(|x| x as f32);
 }
 
 fn finite(x: f64) -> Option<f64> {

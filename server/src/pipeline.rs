@@ -176,6 +176,7 @@ mod tests {
                     sd: observed[1],
                 }],
                 ahead: vec![],
+                fit_nis: 1.25,
             }
         }
         fn reset(&mut self) {}
@@ -221,6 +222,9 @@ mod tests {
             "model sees the mounted angle"
         );
         assert_eq!(leg.predicted_now[1], None);
+        assert_eq!(leg.fit_nis, Some(1.25), "the estimator's fit statistic");
+        let (no_model, _) = leg_frame(&input, &cal, None);
+        assert_eq!(no_model.fit_nis, None, "no model, no fit statistic");
 
         // An IMU gap: nothing measured is invented; the estimator predicts on (Echo answers
         // phase 0.5 and echoes the NaN input, which goes on the wire as no estimate)...
@@ -253,6 +257,7 @@ mod tests {
                 heel_strike: false,
                 now: vec![nan],
                 ahead: vec![nan],
+                fit_nis: f64::NAN,
             }
         }
         fn reset(&mut self) {}
@@ -273,6 +278,10 @@ mod tests {
         assert_eq!(
             (leg.phase, leg.predicted_now[0], leg.predicted_ahead[0]),
             (None, None, None)
+        );
+        assert_eq!(
+            leg.fit_nis, None,
+            "an undefined fit statistic is null on the wire"
         );
         let frame = Frame {
             left: leg,

@@ -36,6 +36,7 @@ fn walking_frames(n: u64) -> Vec<Frame> {
                 predicted_ahead: [e; 4],
                 heel_strike: seq % 110 == 0,
                 foot_off_ground: phase >= 0.6,
+                fit_nis: Some(1.0),
             };
             Frame {
                 seq,

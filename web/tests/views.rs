@@ -76,6 +76,7 @@ fn frames(seq0: u64, n: u64, end_ms: f64, tilt_deg: f64) -> Vec<Frame> {
                 predicted_ahead: [e; 4],
                 heel_strike: phase == 0.0,
                 foot_off_ground: phase >= 0.6,
+                fit_nis: Some(1.0),
             };
             Frame {
                 seq,

@@ -6,6 +6,7 @@
 pub mod analyses;
 pub mod error;
 pub mod plots;
+pub mod predictions;
 pub mod report;
 
 use gaitcast_method::basis::Basis;
@@ -100,6 +101,8 @@ pub struct EvalOutput {
     pub result: EvalResult,
     pub analyses: Analyses,
     pub standing: Vec<StandingBehaviour>,
+    /// The grouped cross-validation inside the training trials that chose the settings.
+    pub selection: Option<gaitcast_method::select::Selection>,
 }
 
 impl EvalOutput {
@@ -117,6 +120,11 @@ impl EvalOutput {
             obj.insert(
                 "standing_behaviour".into(),
                 serde_json::to_value(&self.standing)
+                    .map_err(|e| EvalError::Input(e.to_string()))?,
+            );
+            obj.insert(
+                "selection".into(),
+                serde_json::to_value(&self.selection)
                     .map_err(|e| EvalError::Input(e.to_string()))?,
             );
         }
@@ -154,5 +162,6 @@ pub fn run(
         result,
         analyses,
         standing,
+        selection: None,
     })
 }

@@ -242,6 +242,8 @@ impl LibraryEstimator {
             heel_strike: active.heel_strike,
             now: mix(&|s: &StepEstimate| &s.now),
             ahead: mix(&|s: &StepEstimate| &s.ahead),
+            // the fit of the active expert (the one whose phase is reported)
+            fit_nis: active.fit_nis,
         }
     }
 }

@@ -17,7 +17,7 @@
 //! cyclic differences from the circular mean; each member wraps on its own.
 
 use crate::condition::{Belief, ObsRow};
-use crate::estimator::{Estimator, Gaussian, StepEstimate};
+use crate::estimator::{Estimator, FitMonitor, Gaussian, StepEstimate};
 use crate::linalg;
 use crate::phase::{circular_mean_sd, wrap01, wrap_diff};
 use crate::segment::ImuHeelStrike;
@@ -50,6 +50,7 @@ pub struct BipEstimator {
     drow: Vec<f64>,
     scratch: Vec<f64>,
     noise: Vec<f64>,
+    fit: FitMonitor,
 }
 
 impl BipEstimator {
@@ -74,6 +75,7 @@ impl BipEstimator {
             drow: vec![0.0; b],
             scratch: vec![0.0; b],
             noise,
+            fit: FitMonitor::new(model.sample_rate_hz),
             horizon_secs,
             model,
         })
@@ -232,6 +234,7 @@ impl Estimator for BipEstimator {
                 }
             }
             s.update(&obs[..k]);
+            self.fit.push(s.last_nis());
             s.mean[0] = wrap01(s.mean[0]);
             s.mean[1] = s.mean[1].clamp(MIN_RATE_HZ, MAX_RATE_HZ);
         }
@@ -249,6 +252,7 @@ impl Estimator for BipEstimator {
             heel_strike,
             now: Vec::new(),
             ahead: Vec::new(),
+            fit_nis: self.fit.value(),
         };
         let ahead = wrap01(phase + rate * self.horizon_secs);
         match &self.state {
@@ -273,6 +277,7 @@ impl Estimator for BipEstimator {
         self.state = None;
         self.pending_dphase = 0.0;
         self.hs.reset();
+        self.fit.reset();
     }
 }
 
@@ -314,6 +319,7 @@ pub struct EnkfEstimator {
     rng: Rng,
     noise: Vec<f64>,
     row: Vec<f64>,
+    fit: FitMonitor,
 }
 
 impl EnkfEstimator {
@@ -333,6 +339,7 @@ impl EnkfEstimator {
             rng: Rng::new(model.config.seed),
             noise,
             row: vec![0.0; model.basis.len()],
+            fit: FitMonitor::new(model.sample_rate_hz),
             horizon_secs,
             model,
         })
@@ -448,6 +455,14 @@ impl EnkfEstimator {
         if !linalg::cholesky_in_place(&mut s, m) {
             return;
         }
+        // NIS of the ensemble-mean innovation: |L^-1 (y - mean h)|^2 with S = L L^T.
+        let mut nu: Vec<f64> = obs_idx
+            .iter()
+            .enumerate()
+            .map(|(j, &d)| observed[d] - hbar[j])
+            .collect();
+        linalg::forward_subst(&s, m, &mut nu);
+        self.fit.push(Some((nu.iter().map(|x| x * x).sum(), m)));
         for i in 0..e {
             let mut innov: Vec<f64> = obs_idx
                 .iter()
@@ -488,7 +503,7 @@ impl EnkfEstimator {
             let var = (s2 / e - mean * mean).max(0.0) * e / (e - 1.0).max(1.0);
             out.push(Gaussian {
                 mean,
-                sd: (var + self.model.residual_var[d]).sqrt(),
+                sd: self.model.config.output_sd_scale * (var + self.model.residual_var[d]).sqrt(),
             });
         }
     }
@@ -510,6 +525,7 @@ impl Estimator for EnkfEstimator {
                 heel_strike,
                 now: Vec::new(),
                 ahead: Vec::new(),
+                fit_nis: self.fit.value(),
             };
             let p = Belief::from_prior(&self.model.prior);
             let mut scratch = vec![0.0; self.model.basis.len()];
@@ -529,6 +545,7 @@ impl Estimator for EnkfEstimator {
             heel_strike,
             now: Vec::new(),
             ahead: Vec::new(),
+            fit_nis: self.fit.value(),
         };
         let mut now = Vec::new();
         self.read(0.0, &mut now);
@@ -542,6 +559,7 @@ impl Estimator for EnkfEstimator {
     fn reset(&mut self) {
         self.members.clear();
         self.hs.reset();
+        self.fit.reset();
         self.rng = Rng::new(self.model.config.seed);
     }
 }

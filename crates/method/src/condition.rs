@@ -26,6 +26,9 @@ pub struct Belief {
     pub n: usize,
     /// Index of a phase entry in the state (BIP), whose column enters `H` via `phase_coef`.
     pub phase_index: Option<usize>,
+    /// Normalised innovation squared of the last update's channel rows (see
+    /// [`Belief::last_nis`]): `(nu^T S^-1 nu, number of channel rows)`.
+    nis: (f64, usize),
     // scratch (no allocation per sample)
     p: Vec<f64>,
     s: Vec<f64>,
@@ -59,6 +62,7 @@ impl Belief {
             cov: prior.cov.clone(),
             n,
             phase_index: None,
+            nis: (f64::NAN, 0),
             p: Vec::new(),
             s: Vec::new(),
             e: Vec::new(),
@@ -80,6 +84,7 @@ impl Belief {
             }
         }
         let valid = |j: usize| &obs[idx[j]];
+        self.nis = (f64::NAN, 0);
         if m == 0 {
             return true;
         }
@@ -126,8 +131,15 @@ impl Belief {
         if !linalg::cholesky_in_place(&mut self.s, m) {
             return false;
         }
-        // alpha = S^-1 e ; mean += P alpha
+        // alpha = S^-1 e ; mean += P alpha. After the forward substitution `e` holds
+        // `L^-1 nu`; its leading `m_ch` entries depend only on the leading channel rows, so
+        // their squared norm is `nu_ch^T S_ch^-1 nu_ch` (the channel rows' own NIS).
         linalg::forward_subst(&self.s, m, &mut self.e);
+        let m_ch = (0..m).take_while(|&j| !valid(j).row.is_empty()).count();
+        if m_ch > 0 {
+            let q: f64 = self.e[..m_ch].iter().map(|x| x * x).sum();
+            self.nis = (q, m_ch);
+        }
         linalg::backward_subst_t(&self.s, m, &mut self.e);
         for j in 0..m {
             let a = self.e[j];
@@ -165,6 +177,19 @@ impl Belief {
         true
     }
 
+    /// The normalised innovation squared of the last [`Belief::update`] over its *channel*
+    /// rows (rows with a basis row; direct phase measurements, whose `row` is empty, are
+    /// left out), `nu^T S^-1 nu` with `nu = y - h(mu)` and `S = H Sigma H^T + R` (before
+    /// the update), and the number of such rows. The channel rows must come first in the
+    /// update (every estimator here appends the phase aids after them). `None` if the last
+    /// update had no finite channel observation.
+    ///
+    /// Under the model, `nu ~ N(0, S)`, so `NIS / rows` has mean 1 (Bar-Shalom, Li &
+    /// Kirubarajan 2001, 5.4.2, the NIS consistency test).
+    pub fn last_nis(&self) -> Option<(f64, usize)> {
+        (self.nis.1 > 0 && self.nis.0.is_finite()).then_some(self.nis)
+    }
+
     /// A belief over an arbitrary state (mean, `n x n` covariance).
     pub fn new(mean: Vec<f64>, cov: Vec<f64>) -> Belief {
         let n = mean.len();
@@ -173,6 +198,7 @@ impl Belief {
             cov,
             n,
             phase_index: None,
+            nis: (f64::NAN, 0),
             p: Vec::new(),
             s: Vec::new(),
             e: Vec::new(),

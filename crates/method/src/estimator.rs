@@ -39,6 +39,10 @@ pub enum PhaseMethod {
     /// Prior mean at the time-normalised phase (no conditioning).
     #[serde(rename = "mean")]
     Mean,
+    /// Learned competitor: ridge regression from phase-aligned IMU windows
+    /// ([`crate::regress`]); not in [`PhaseMethod::ALL`] (it needs its own training).
+    #[serde(rename = "ridge")]
+    Ridge,
 }
 
 impl PhaseMethod {
@@ -56,6 +60,7 @@ impl PhaseMethod {
             PhaseMethod::Bip => "bip",
             PhaseMethod::Enkf => "enkf",
             PhaseMethod::Mean => "mean",
+            PhaseMethod::Ridge => "ridge",
         }
     }
 }
@@ -71,6 +76,7 @@ impl FromStr for PhaseMethod {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         PhaseMethod::ALL
             .into_iter()
+            .chain([PhaseMethod::Ridge])
             .find(|m| m.as_str() == s.trim())
             .ok_or_else(|| MethodError::UnknownMethod(s.to_string()))
     }
@@ -102,6 +108,71 @@ pub struct StepEstimate {
     pub now: Vec<Gaussian>,
     /// Controlled DOFs at the horizon ahead.
     pub ahead: Vec<Gaussian>,
+    /// How well the observations fit the model: the normalised innovation squared of the
+    /// observed channels, `nu^T S^-1 nu / m` (`m` = observed, non-gap channels this sample),
+    /// averaged over an exponential window of [`FIT_NIS_WINDOW_SECS`] (about three strides).
+    /// About 1 when the observations behave as the model expects; much larger when they do
+    /// not (a shifted or flipped mount, another walking condition, a lost phase lock).
+    /// NaN until the estimator has made [`FIT_NIS_MIN_SECS`] of updates, and always NaN for
+    /// the `mean` template, which has no innovation.
+    pub fit_nis: f64,
+}
+
+/// Time constant of the exponential window of [`StepEstimate::fit_nis`] (s).
+pub const FIT_NIS_WINDOW_SECS: f64 = 3.0;
+/// Updates needed before [`StepEstimate::fit_nis`] is defined (s of observed samples).
+pub const FIT_NIS_MIN_SECS: f64 = 0.5;
+
+/// The running [`StepEstimate::fit_nis`]: a bias-corrected exponential average of the
+/// per-sample `NIS / m` over [`FIT_NIS_WINDOW_SECS`]. Samples without an observation (gaps,
+/// before the filter starts) leave it unchanged.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitMonitor {
+    alpha: f64,
+    num: f64,
+    den: f64,
+    count: usize,
+    min_count: usize,
+}
+
+impl FitMonitor {
+    pub fn new(sample_rate_hz: f64) -> Self {
+        let dt = 1.0 / sample_rate_hz.max(1e-9);
+        FitMonitor {
+            alpha: (dt / FIT_NIS_WINDOW_SECS).clamp(1e-6, 1.0),
+            num: 0.0,
+            den: 0.0,
+            count: 0,
+            min_count: (FIT_NIS_MIN_SECS / dt).ceil() as usize,
+        }
+    }
+
+    /// Adds one sample's `(nu^T S^-1 nu, m)`; `None` (no observation) changes nothing.
+    pub fn push(&mut self, nis: Option<(f64, usize)>) {
+        let Some((q, m)) = nis else { return };
+        if m == 0 || !q.is_finite() {
+            return;
+        }
+        let a = self.alpha;
+        self.num = (1.0 - a) * self.num + a * q / m as f64;
+        self.den = (1.0 - a) * self.den + a;
+        self.count += 1;
+    }
+
+    /// The windowed mean, NaN until defined.
+    pub fn value(&self) -> f64 {
+        if self.count >= self.min_count && self.den > 0.0 {
+            self.num / self.den
+        } else {
+            f64::NAN
+        }
+    }
+
+    pub fn reset(&mut self) {
+        self.num = 0.0;
+        self.den = 0.0;
+        self.count = 0;
+    }
 }
 
 /// A causal, per-leg estimator. `observed` is one sample of the observed DOFs in
@@ -146,6 +217,17 @@ impl Model {
             PhaseMethod::Mean => Box::new(MeanEstimator::new(self.clone(), h)),
             PhaseMethod::Bip => Box::new(crate::bip::BipEstimator::new(self.clone(), h)?),
             PhaseMethod::Enkf => Box::new(crate::bip::EnkfEstimator::new(self.clone(), h)?),
+            PhaseMethod::Ridge => {
+                let r = crate::regress::RidgeEstimator::new(self.clone())?;
+                let want = (h * self.sample_rate_hz).round() as usize;
+                let have = self.ridge.as_ref().map_or(0, |r| r.horizon_samples);
+                if want != have {
+                    return Err(MethodError::BadConfig(format!(
+                        "the ridge regressor was trained for a {have}-sample horizon, asked for {want}"
+                    )));
+                }
+                Box::new(r)
+            }
         })
     }
 
@@ -173,12 +255,13 @@ impl Model {
         }
         self.basis.row_into(phase, row);
         let n_obs = self.observed_names.len();
+        let k = self.config.output_sd_scale;
         for c in 0..self.controlled_names.len() {
             let d = n_obs + c;
             let (m, v) = bel.read(state_offset + self.dof_offset(d), row);
             out.push(Gaussian {
                 mean: m,
-                sd: (v + self.residual_var[d]).sqrt(),
+                sd: k * (v + self.residual_var[d]).sqrt(),
             });
         }
     }
@@ -196,6 +279,7 @@ pub struct CipEstimator {
     rows: Vec<Vec<f64>>,
     scratch: Vec<f64>,
     noise: Vec<f64>,
+    fit: FitMonitor,
 }
 
 impl CipEstimator {
@@ -213,6 +297,7 @@ impl CipEstimator {
             rows: vec![vec![0.0; b]; 1],
             scratch: vec![0.0; b],
             noise,
+            fit: FitMonitor::new(model.sample_rate_hz),
             projection,
             horizon_secs,
             model,
@@ -253,6 +338,7 @@ impl Estimator for CipEstimator {
             heel_strike,
             now: Vec::new(),
             ahead: Vec::new(),
+            fit_nis: f64::NAN,
         };
         if phase.is_finite() {
             self.belief
@@ -280,7 +366,9 @@ impl Estimator for CipEstimator {
                 };
             }
             self.belief.update(&obs[..k]);
+            self.fit.push(self.belief.last_nis());
         }
+        out.fit_nis = self.fit.value();
         m.read_controlled(&self.belief, phase, &mut self.scratch, 0, &mut out.now);
         let ahead_phase = crate::phase::wrap01(phase + out.phase_rate_hz * self.horizon_secs);
         m.read_controlled(
@@ -301,6 +389,7 @@ impl Estimator for CipEstimator {
         self.tracker.reset();
         self.belief = Belief::from_prior(&self.model.prior);
         self.hs.reset();
+        self.fit.reset();
     }
 }
 
@@ -349,6 +438,8 @@ impl Estimator for MeanEstimator {
             heel_strike,
             now: Vec::new(),
             ahead: Vec::new(),
+            // the template has no innovation
+            fit_nis: f64::NAN,
         };
         self.model
             .read_controlled(&self.belief, phase, &mut self.scratch, 0, &mut out.now);

@@ -192,6 +192,27 @@ fn mean_of(xs: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
+/// The trials as the evaluation sees them: the extra observed channels of `cfg` appended,
+/// then the standing calibration when `cfg.standing_calibration` (the measured forces of
+/// every trace and prediction file are in these units).
+pub fn prepare_eval_trials(trials: &[Trial], cfg: &TrainConfig) -> Result<Vec<Trial>, MethodError> {
+    let cal = StandingCalibration {
+        per_channel: cfg.standing_calibration_per_channel,
+        ..StandingCalibration::default()
+    };
+    trials
+        .iter()
+        .map(|t| {
+            let t = crate::model::prepare_trial(t, cfg)?;
+            if cfg.standing_calibration {
+                calibrate_standing(&t, cfg.velocity_index, &cal)
+            } else {
+                Ok(t)
+            }
+        })
+        .collect()
+}
+
 /// Trains on `train`, evaluates `methods` on `test` (see the module doc).
 #[allow(
     clippy::too_many_lines,
@@ -204,147 +225,32 @@ pub fn evaluate(
     horizon_ms: f64,
     cfg: &TrainConfig,
 ) -> Result<EvalResult, MethodError> {
-    let cal = StandingCalibration {
-        per_channel: cfg.standing_calibration_per_channel,
-        ..StandingCalibration::default()
-    };
-    let prep = |ts: &[Trial]| -> Result<Vec<Trial>, MethodError> {
-        ts.iter()
-            .map(|t| {
-                if cfg.standing_calibration {
-                    calibrate_standing(t, cfg.velocity_index, &cal)
-                } else {
-                    Ok(t.clone())
-                }
-            })
-            .collect()
-    };
-    let train_t = prep(train_trials)?;
-    let test_t = prep(test)?;
-    let model = train(&train_t, cfg)?;
-    let nc = model.controlled_names.len();
-    let toe = model
-        .controlled_names
-        .iter()
-        .position(|n| n.contains("toe"));
+    let train_t = prepare_eval_trials(train_trials, cfg)?;
+    let test_t = prepare_eval_trials(test, cfg)?;
+    let mut model = train(&train_t, cfg)?;
+    if methods.contains(&PhaseMethod::Ridge) {
+        model.ridge = Some(crate::regress::fit_ridge(
+            &train_t, &model, cfg, horizon_ms, 4,
+        )?);
+    }
     let mut methods_out = BTreeMap::new();
     let mut by_method = BTreeMap::new();
     let mut traces = Vec::new();
     for &method in methods {
-        let mut now: Vec<Pool> = (0..nc).map(|_| Pool::new()).collect();
-        let mut ahead: Vec<Pool> = (0..nc).map(|_| Pool::new()).collect();
-        let mut before: Vec<Pool> = (0..nc).map(|_| Pool::new()).collect();
-        let mut after: Vec<Pool> = (0..nc).map(|_| Pool::new()).collect();
         let (mut us_sum, mut us_n) = (0.0, 0usize);
-        let (mut hs_ph, mut po_ph) = (Vec::new(), Vec::new());
-        let (mut per_trial_now, mut per_trial_ahead) = (Vec::new(), Vec::new());
+        let mut method_traces = Vec::with_capacity(test_t.len());
         for t in &test_t {
-            let hs = trial_heel_strikes(t, &cfg.segmentation)?;
             let (mut tr, us) = run_trial(&model, method, horizon_ms, t)?;
             us_sum += us * t.len() as f64;
             us_n += t.len();
-            tr.heel_strikes = hs.clone();
-            if let (Some(&a), Some(&b)) = (hs.first(), hs.last()) {
-                let h = tr.horizon_samples;
-                for c in 0..nc {
-                    let meas = &t.controlled[c].values;
-                    let win = &meas[a..=b];
-                    let range = metrics::range_p1_p99(win);
-                    let now_mu: Vec<f64> = tr.now[c][a..=b].iter().map(|g| g.mean).collect();
-                    per_trial_now.push(metrics::rmse(win, &now_mu) / range);
-                    let (mut m_ahead, mut p_ahead) = (Vec::new(), Vec::new());
-                    for k in a.saturating_sub(h)..=b.saturating_sub(h) {
-                        if k + h >= a && k + h <= b {
-                            m_ahead.push(meas[k + h]);
-                            p_ahead.push(tr.ahead[c][k].mean);
-                        }
-                    }
-                    per_trial_ahead.push(metrics::rmse(&m_ahead, &p_ahead) / range);
-                    for k in 0..t.len() {
-                        if k < a {
-                            before[c].push(meas[k], tr.now[c][k]);
-                        } else if k > b {
-                            after[c].push(meas[k], tr.now[c][k]);
-                        } else {
-                            now[c].push(meas[k], tr.now[c][k]);
-                        }
-                        if k + h >= a && k + h <= b {
-                            ahead[c].push(meas[k + h], tr.ahead[c][k]);
-                        }
-                    }
-                }
-                for w in hs.windows(2) {
-                    if (w[1] - w[0]) as f64 / t.sample_rate_hz > cfg.max_step_secs {
-                        continue;
-                    }
-                    hs_ph.push(tr.phase[w[0]]);
-                    if let Some(ti) = toe {
-                        let seg = &t.controlled[ti].values[w[0]..w[1]];
-                        if let Some((i, _)) = seg
-                            .iter()
-                            .enumerate()
-                            .filter(|(_, v)| v.is_finite())
-                            .max_by(|a, b| a.1.total_cmp(b.1))
-                        {
-                            po_ph.push(tr.phase[w[0] + i]);
-                        }
-                    }
-                }
-            }
-            traces.push(tr);
+            tr.heel_strikes = trial_heel_strikes(t, &cfg.segmentation)?;
+            method_traces.push(tr);
         }
-        let mut channels = BTreeMap::new();
-        let mut cov_n = (0usize, 0.0, 0usize, 0.0);
-        for c in 0..nc {
-            let range = metrics::range_p1_p99(&now[c].m);
-            let s_now = metrics::score(&now[c].m, &now[c].mu, &now[c].sd, range);
-            let s_ahead = metrics::score(&ahead[c].m, &ahead[c].mu, &ahead[c].sd, range);
-            let s_b = metrics::score(&before[c].m, &before[c].mu, &before[c].sd, range);
-            let s_a = metrics::score(&after[c].m, &after[c].mu, &after[c].sd, range);
-            cov_n.0 += s_now.n;
-            cov_n.1 += s_now.coverage_2sigma * s_now.n as f64;
-            cov_n.2 += s_ahead.n;
-            cov_n.3 += s_ahead.coverage_2sigma * s_ahead.n as f64;
-            channels.insert(
-                model.controlled_names[c].clone(),
-                ChannelResult {
-                    now: s_now,
-                    ahead: s_ahead,
-                    standing_before: s_b,
-                    standing_after: s_a,
-                },
-            );
-        }
-        let avg = |f: &dyn Fn(&ChannelResult) -> f64| mean_of(channels.values().map(f));
-        let (hm, hsd) = circular_mean_sd(&hs_ph);
-        let (pm, psd) = circular_mean_sd(&po_ph);
-        by_method.insert(
-            method.to_string(),
-            PhaseCoherence {
-                heel_strike_mean_pct: 100.0 * hm,
-                heel_strike_sd_pct: 100.0 * hsd,
-                push_off_mean_pct: 100.0 * pm,
-                push_off_sd_pct: 100.0 * psd,
-                n_steps: hs_ph.len(),
-            },
-        );
-        methods_out.insert(
-            method.to_string(),
-            MethodResult {
-                nrmse_now: avg(&|c| c.now.nrmse),
-                nrmse_ahead: avg(&|c| c.ahead.nrmse),
-                nrmse_now_per_trial: mean_of(per_trial_now.iter().copied()),
-                nrmse_ahead_per_trial: mean_of(per_trial_ahead.iter().copied()),
-                coverage_2sigma: cov_n.1 / cov_n.0.max(1) as f64,
-                coverage_2sigma_ahead: cov_n.3 / cov_n.2.max(1) as f64,
-                mape_stance_pct_now: avg(&|c| c.now.mape_stance_pct),
-                r2_now: avg(&|c| c.now.r2),
-                nrmse_standing_before: avg(&|c| c.standing_before.nrmse),
-                nrmse_standing_after: avg(&|c| c.standing_after.nrmse),
-                us_per_sample: us_sum / us_n.max(1) as f64,
-                channels,
-            },
-        );
+        let (mut mr, pc) = score_traces(&test_t, &method_traces, &model.controlled_names, cfg)?;
+        mr.us_per_sample = us_sum / us_n.max(1) as f64;
+        by_method.insert(method.to_string(), pc);
+        methods_out.insert(method.to_string(), mr);
+        traces.extend(method_traces);
     }
     let nan = PhaseCoherence {
         heel_strike_mean_pct: f64::NAN,
@@ -377,4 +283,141 @@ pub fn evaluate(
         traces,
         model: Some(model),
     })
+}
+
+/// Scores the traces of one method (one per test trial, same order; `trace.heel_strikes` and
+/// `trace.horizon_samples` set; `trace.ahead[c][k]` = the forecast made at `k` for `k + h`)
+/// against the test trials, as described in the module doc. `us_per_sample` is left NaN.
+pub fn score_traces(
+    test: &[Trial],
+    traces: &[Trace],
+    controlled_names: &[String],
+    cfg: &TrainConfig,
+) -> Result<(MethodResult, PhaseCoherence), MethodError> {
+    let nc = controlled_names.len();
+    let toe = controlled_names.iter().position(|n| n.contains("toe"));
+    if traces.len() != test.len() {
+        return Err(MethodError::BadConfig(format!(
+            "{} traces for {} test trials",
+            traces.len(),
+            test.len()
+        )));
+    }
+    let mut now: Vec<Pool> = (0..nc).map(|_| Pool::new()).collect();
+    let mut ahead: Vec<Pool> = (0..nc).map(|_| Pool::new()).collect();
+    let mut before: Vec<Pool> = (0..nc).map(|_| Pool::new()).collect();
+    let mut after: Vec<Pool> = (0..nc).map(|_| Pool::new()).collect();
+    let (mut hs_ph, mut po_ph) = (Vec::new(), Vec::new());
+    let (mut per_trial_now, mut per_trial_ahead) = (Vec::new(), Vec::new());
+    for (t, tr) in test.iter().zip(traces) {
+        let hs = trial_heel_strikes(t, &cfg.segmentation)?;
+        if tr.phase.len() != t.len()
+            || tr.now.len() != nc
+            || tr.ahead.len() != nc
+            || tr.now.iter().chain(&tr.ahead).any(|c| c.len() != t.len())
+        {
+            return Err(MethodError::BadTrial {
+                    trial: t.name.clone(),
+                    what: format!(
+                        "its {} trace has another length or channel count than the trial ({} samples, {nc} channels)",
+                        tr.method,
+                        t.len()
+                    ),
+                });
+        }
+        if let (Some(&a), Some(&b)) = (hs.first(), hs.last()) {
+            let h = tr.horizon_samples;
+            for c in 0..nc {
+                let meas = &t.controlled[c].values;
+                let win = &meas[a..=b];
+                let range = metrics::range_p1_p99(win);
+                let now_mu: Vec<f64> = tr.now[c][a..=b].iter().map(|g| g.mean).collect();
+                per_trial_now.push(metrics::rmse(win, &now_mu) / range);
+                let (mut m_ahead, mut p_ahead) = (Vec::new(), Vec::new());
+                for k in a.saturating_sub(h)..=b.saturating_sub(h) {
+                    if k + h >= a && k + h <= b {
+                        m_ahead.push(meas[k + h]);
+                        p_ahead.push(tr.ahead[c][k].mean);
+                    }
+                }
+                per_trial_ahead.push(metrics::rmse(&m_ahead, &p_ahead) / range);
+                for k in 0..t.len() {
+                    if k < a {
+                        before[c].push(meas[k], tr.now[c][k]);
+                    } else if k > b {
+                        after[c].push(meas[k], tr.now[c][k]);
+                    } else {
+                        now[c].push(meas[k], tr.now[c][k]);
+                    }
+                    if k + h >= a && k + h <= b {
+                        ahead[c].push(meas[k + h], tr.ahead[c][k]);
+                    }
+                }
+            }
+            for w in hs.windows(2) {
+                if (w[1] - w[0]) as f64 / t.sample_rate_hz > cfg.max_step_secs {
+                    continue;
+                }
+                hs_ph.push(tr.phase[w[0]]);
+                if let Some(ti) = toe {
+                    let seg = &t.controlled[ti].values[w[0]..w[1]];
+                    if let Some((i, _)) = seg
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, v)| v.is_finite())
+                        .max_by(|a, b| a.1.total_cmp(b.1))
+                    {
+                        po_ph.push(tr.phase[w[0] + i]);
+                    }
+                }
+            }
+        }
+    }
+    let mut channels = BTreeMap::new();
+    let mut cov_n = (0usize, 0.0, 0usize, 0.0);
+    for c in 0..nc {
+        let range = metrics::range_p1_p99(&now[c].m);
+        let s_now = metrics::score(&now[c].m, &now[c].mu, &now[c].sd, range);
+        let s_ahead = metrics::score(&ahead[c].m, &ahead[c].mu, &ahead[c].sd, range);
+        let s_b = metrics::score(&before[c].m, &before[c].mu, &before[c].sd, range);
+        let s_a = metrics::score(&after[c].m, &after[c].mu, &after[c].sd, range);
+        cov_n.0 += s_now.n;
+        cov_n.1 += s_now.coverage_2sigma * s_now.n as f64;
+        cov_n.2 += s_ahead.n;
+        cov_n.3 += s_ahead.coverage_2sigma * s_ahead.n as f64;
+        channels.insert(
+            controlled_names[c].clone(),
+            ChannelResult {
+                now: s_now,
+                ahead: s_ahead,
+                standing_before: s_b,
+                standing_after: s_a,
+            },
+        );
+    }
+    let avg = |f: &dyn Fn(&ChannelResult) -> f64| mean_of(channels.values().map(f));
+    let (hm, hsd) = circular_mean_sd(&hs_ph);
+    let (pm, psd) = circular_mean_sd(&po_ph);
+    let pc = PhaseCoherence {
+        heel_strike_mean_pct: 100.0 * hm,
+        heel_strike_sd_pct: 100.0 * hsd,
+        push_off_mean_pct: 100.0 * pm,
+        push_off_sd_pct: 100.0 * psd,
+        n_steps: hs_ph.len(),
+    };
+    let mr = MethodResult {
+        nrmse_now: avg(&|c| c.now.nrmse),
+        nrmse_ahead: avg(&|c| c.ahead.nrmse),
+        nrmse_now_per_trial: mean_of(per_trial_now.iter().copied()),
+        nrmse_ahead_per_trial: mean_of(per_trial_ahead.iter().copied()),
+        coverage_2sigma: cov_n.1 / cov_n.0.max(1) as f64,
+        coverage_2sigma_ahead: cov_n.3 / cov_n.2.max(1) as f64,
+        mape_stance_pct_now: avg(&|c| c.now.mape_stance_pct),
+        r2_now: avg(&|c| c.now.r2),
+        nrmse_standing_before: avg(&|c| c.standing_before.nrmse),
+        nrmse_standing_after: avg(&|c| c.standing_after.nrmse),
+        us_per_sample: f64::NAN,
+        channels,
+    };
+    Ok((mr, pc))
 }

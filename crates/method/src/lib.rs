@@ -29,10 +29,14 @@ pub mod model;
 pub mod orientation;
 pub mod phase;
 pub mod prior;
+pub mod regress;
 pub mod segment;
+pub mod select;
 
 pub use error::MethodError;
-pub use estimator::{ConditionReadout, Estimator, Gaussian, PhaseMethod, StepEstimate};
+pub use estimator::{
+    ConditionReadout, Estimator, Gaussian, PhaseMethod, StepEstimate, FIT_NIS_WINDOW_SECS,
+};
 pub use evaluate::{evaluate, EvalResult};
 pub use model::{train, Model, TrainConfig, MODEL_FORMAT, MODEL_FORMAT_VERSION};
 pub use orientation::with_estimated_angle;

@@ -80,6 +80,15 @@ pub struct TrainConfig {
     pub enkf_members: usize,
     /// Seed of the ensemble's random numbers.
     pub seed: u64,
+    /// Width factor of the von Mises basis (see [`Basis::von_mises_auto`]); kept so that a
+    /// change of the number of bases keeps the width (selection).
+    pub basis_width: f64,
+    /// Every output sd is multiplied by this (the +-2 sd recalibration of
+    /// [`crate::select`], chosen on held-out groups of the training trials).
+    pub output_sd_scale: f64,
+    /// Extra observed channels derived from the raw IMU ([`crate::orientation::ACC_CHANNELS`]),
+    /// appended after the trial's observed channels by [`prepare_trial`].
+    pub extra_observed: Vec<String>,
 }
 
 impl Default for TrainConfig {
@@ -114,6 +123,9 @@ impl Default for TrainConfig {
             bip_phase_accel_var: 0.1,
             enkf_members: 32,
             seed: 7,
+            basis_width: 1.0,
+            output_sd_scale: 1.0,
+            extra_observed: Vec::new(),
         }
     }
 }
@@ -125,6 +137,9 @@ pub struct TrainingSummary {
     pub n_steps: usize,
     /// Held-out score of each candidate basis when selection ran: (label, normalised MSE).
     pub basis_selection: Vec<(String, f64)>,
+    /// The settings chosen by grouped cross-validation (`lever=value`), when it ran.
+    #[serde(default)]
+    pub cv_selection: Vec<String>,
 }
 
 /// A trained model (serialised as the model file).
@@ -149,6 +164,9 @@ pub struct Model {
     pub rate_mean_hz: f64,
     pub rate_sd_hz: f64,
     pub training: TrainingSummary,
+    /// The `ridge` competitor, when it was trained ([`crate::regress`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ridge: Option<crate::regress::RidgeModel>,
 }
 
 /// One training step: per DOF (observed then controlled) the samples, plus its phases.
@@ -175,6 +193,16 @@ fn check_names(trial: &Trial, obs: &[String], ctl: &[String]) -> Result<(), Meth
         });
     }
     Ok(())
+}
+
+/// A trial as the model with configuration `cfg` sees it: the extra observed channels of
+/// `cfg.extra_observed` appended (the standing calibration is applied by the caller).
+pub fn prepare_trial(trial: &Trial, cfg: &TrainConfig) -> Result<Trial, MethodError> {
+    if cfg.extra_observed.is_empty() {
+        return Ok(trial.clone());
+    }
+    let names: Vec<&str> = cfg.extra_observed.iter().map(|s| s.as_str()).collect();
+    crate::orientation::with_extra_observed(trial, &names)
 }
 
 /// Heel strikes of a trial from its heel force channel (training and scoring only).
@@ -398,13 +426,18 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     reason = "one linear scenario or table; to be split"
 )]
 pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> {
+    let prepared: Vec<Trial> = trials
+        .iter()
+        .map(|t| prepare_trial(t, cfg))
+        .collect::<Result<_, _>>()?;
+    let trials = &prepared[..];
     let first = trials.first().ok_or_else(|| MethodError::NotEnoughSteps {
         found: 0,
         needed: 2,
         detail: "no trials given".into(),
     })?;
     let (mut obs_names, mut ctl_names) = names_of(first);
-    if !cfg.observed_names.is_empty() {
+    if !cfg.observed_names.is_empty() && cfg.extra_observed.is_empty() {
         obs_names = cfg.observed_names.clone();
     }
     if !cfg.controlled_names.is_empty() {
@@ -613,7 +646,9 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
             trials: trial_names,
             n_steps: steps.len(),
             basis_selection: selection,
+            cv_selection: Vec::new(),
         },
+        ridge: None,
     };
     let body = serde_json::to_vec(&model).map_err(|e| MethodError::ModelParse(e.to_string()))?;
     model.id = format!("cip-{:016x}", fnv1a(&body));

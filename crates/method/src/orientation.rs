@@ -150,3 +150,66 @@ pub fn with_estimated_angle(trial: &Trial) -> Result<Trial, MethodError> {
     );
     Ok(out)
 }
+
+/// Extra observed channels derived from the raw accelerometer, in a mount-independent frame:
+/// `acc_long_ms2` = the axis along the shank (`acc_x`, about +9.8 standing; carries the
+/// impact at heel strike), `acc_ap_ms2` = the antero-posterior axis with the mount's sign
+/// removed (`s * acc_y`, `s` = the sign that relates `gyro_z` to the sagittal rate: a sensor
+/// strapped on mirrored flips y and z together).
+pub const ACC_CHANNELS: &[&str] = &["acc_long_ms2", "acc_ap_ms2"];
+
+/// The sign relating `gyro_z` to the sagittal rate (observed channel named `*sag_gyro*`, else
+/// the second observed channel) over the trial: +1 or -1; `None` without `gyro_z`.
+pub fn mount_z_sign(trial: &Trial) -> Option<f64> {
+    let sag = trial
+        .observed
+        .iter()
+        .find(|c| c.name.contains("sag_gyro"))
+        .or_else(|| trial.observed.get(1))?;
+    let gz = find(&trial.imu_raw, &["gyro_z"])?;
+    let s: f64 = gz
+        .values
+        .iter()
+        .zip(&sag.values)
+        .filter(|(a, b)| a.is_finite() && b.is_finite())
+        .map(|(a, b)| a * b)
+        .sum();
+    Some(if s >= 0.0 { 1.0 } else { -1.0 })
+}
+
+/// Appends the named [`ACC_CHANNELS`] to the trial's observed channels (those already
+/// present are kept as they are). Errors name the missing raw channel.
+pub fn with_extra_observed(trial: &Trial, names: &[&str]) -> Result<Trial, MethodError> {
+    let mut out = trial.clone();
+    let bad = |what: String| MethodError::BadTrial {
+        trial: trial.name.clone(),
+        what,
+    };
+    for &name in names {
+        if out.observed.iter().any(|c| c.name == name) {
+            continue;
+        }
+        let values = match name {
+            "acc_long_ms2" => find(&trial.imu_raw, &["acc_x"])
+                .ok_or_else(|| bad("imu_raw has no `acc_x` channel".into()))?
+                .values
+                .clone(),
+            "acc_ap_ms2" => {
+                let ay = find(&trial.imu_raw, &["acc_y"])
+                    .ok_or_else(|| bad("imu_raw has no `acc_y` channel".into()))?;
+                let s = mount_z_sign(trial)
+                    .ok_or_else(|| bad("imu_raw has no `gyro_z` channel (mount sign)".into()))?;
+                ay.values.iter().map(|v| s * v).collect()
+            }
+            other => return Err(bad(format!("unknown extra observed channel `{other}`"))),
+        };
+        if values.len() != trial.len() {
+            return Err(bad(format!("`{name}` has a different length")));
+        }
+        out.observed.push(Channel {
+            name: name.to_string(),
+            values,
+        });
+    }
+    Ok(out)
+}

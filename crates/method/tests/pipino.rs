@@ -1,4 +1,4 @@
-//! Real-data check on walking-pipino (skips with a message when ../shared is absent): the
+//! Real-data check on walking-pipino (fails when ../shared is absent: CI has it): the
 //! across-people split with the per-trial standing calibration. cip must beat the mean
 //! baseline and meet the bar (NRMSE <= 0.25), with a sane +-2 sd coverage.
 #![allow(
@@ -19,10 +19,9 @@ use gaitcast_method::{evaluate, PhaseMethod, TrainConfig, Trial};
 
 #[test]
 fn across_people_cip_beats_mean() {
-    let Some(dir) = pipino::dataset_dir() else {
-        eprintln!("SKIP: walking-pipino dataset not found at ../shared/datasets/walking-pipino/trials (set PIPINO_DIR)");
-        return;
-    };
+    let dir = pipino::dataset_dir().expect(
+        "walking-pipino dataset not found at ../shared/datasets/walking-pipino/trials (set PIPINO_DIR): this test needs it",
+    );
     let splits = pipino::splits(&dir).expect("splits");
     let (_, tr, te) = splits
         .into_iter()

@@ -65,6 +65,12 @@ pub struct LegFrame {
     pub heel_strike: bool,
     /// Whether the foot is judged off the ground (all sensors near zero), for lacing.
     pub foot_off_ground: bool,
+    /// How well the IMU observations fit the model: the estimator's normalised innovation
+    /// squared per observed channel, averaged over about 3 s. About 1 when they fit; much
+    /// larger when they do not (bad mount, wrong condition, lost lock). `None` when there is
+    /// no model or the estimator has no such statistic yet (the `mean` template never has).
+    #[serde(default)]
+    pub fit_nis: Option<f32>,
 }
 
 /// One assembled 100 Hz frame for both legs.
