@@ -1,5 +1,10 @@
 //! Prediction files: export, then score the same files as an external tool's: the figures
 //! must be identical; a malformed file is rejected with its name and line.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::f64::consts::TAU;
 

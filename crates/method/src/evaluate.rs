@@ -288,6 +288,10 @@ pub fn evaluate(
 /// Scores the traces of one method (one per test trial, same order; `trace.heel_strikes` and
 /// `trace.horizon_samples` set; `trace.ahead[c][k]` = the forecast made at `k` for `k + h`)
 /// against the test trials, as described in the module doc. `us_per_sample` is left NaN.
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
 pub fn score_traces(
     test: &[Trial],
     traces: &[Trace],

@@ -131,6 +131,10 @@ struct Design {
 }
 
 /// Fits the regressor to the (prepared, calibrated) training trials of `model`.
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
 pub fn fit_ridge(
     trials: &[Trial],
     model: &Model,

@@ -6,6 +6,11 @@
 //! phase advancing at the model's mean step rate, and each observed channel
 //! `Phi(phase)^T w_d` plus white noise of the model's measurement variance. The expected
 //! value (1) comes from the NIS consistency test, not from the code under test.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 #![allow(clippy::needless_range_loop)]
 
 mod common;
