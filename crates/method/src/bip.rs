@@ -239,9 +239,7 @@ impl Estimator for BipEstimator {
             s.mean[1] = s.mean[1].clamp(MIN_RATE_HZ, MAX_RATE_HZ);
         }
         // Before the filter starts, hold the prior at the detector's phase (where the first
-        // heel strike will come). Holding it at the projected phase instead predicts standing
-        // better (standing NRMSE 0.18 vs 0.44 within) but scored worse on the walking window
-        // across people (0.196 vs 0.158), so it is not done.
+        // heel strike will come).
         let (phase, rate) = match &self.state {
             Some(s) => (s.mean[0], s.mean[1]),
             None => (self.model.clock.detector_phase, 0.0),
