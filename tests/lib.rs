@@ -332,7 +332,25 @@ pub fn http(
     })
 }
 
-fn parse_response(raw: &[u8]) -> Option<HttpResponse> {
+/// Sends `request` (a whole HTTP/1.1 request, as bytes) over a fresh TCP connection and reads
+/// the answer until the server closes; for requests [`http`] cannot make (other Host headers,
+/// bodies that lie about their length).
+pub fn raw_http(addr: SocketAddr, request: &[u8]) -> std::io::Result<HttpResponse> {
+    let mut stream = TcpStream::connect(addr)?;
+    stream.set_read_timeout(Some(Duration::from_secs(20)))?;
+    stream.write_all(request)?;
+    let mut raw = Vec::new();
+    stream.read_to_end(&mut raw)?;
+    parse_response(&raw).ok_or_else(|| {
+        std::io::Error::other(format!(
+            "unparseable HTTP answer: {:?}",
+            String::from_utf8_lossy(&raw[..raw.len().min(300)])
+        ))
+    })
+}
+
+/// Parses an HTTP/1.1 answer (status line, headers, plain or chunked body).
+pub fn parse_response(raw: &[u8]) -> Option<HttpResponse> {
     let split = raw.windows(4).position(|w| w == b"\r\n\r\n")?;
     let head = std::str::from_utf8(&raw[..split]).ok()?;
     let mut lines = head.split("\r\n");

@@ -421,13 +421,19 @@ fn token_is_required_on_api_and_ws_when_set() {
     )
     .expect("get");
     assert_eq!(ok.status, 200, "{}", ok.text());
-    assert_eq!(get(t.addr(), "/api/devices?token=lab-secret").status, 200);
+    // The token is not taken from API or websocket URLs (it would end up in logs and
+    // history); the page login and the cookie are tested in tests/hardening.rs.
+    let in_url = get(t.addr(), "/api/devices?token=lab-secret");
+    assert_eq!(in_url.status, 401, "{}", in_url.text());
+    assert!(in_url.text().contains("not accepted in an API"), "{}", in_url.text());
     assert!(
         ws_connect(t.addr(), "").is_err(),
         "ws without token accepted"
     );
-    let mut ws = ws_connect(t.addr(), "?token=lab-secret").expect("ws with token");
-    assert!(matches!(ws_next(&mut ws), Ok(ServerMsg::Hello { .. })));
+    assert!(
+        ws_connect(t.addr(), "?token=lab-secret").is_err(),
+        "ws with the token in its URL accepted"
+    );
 }
 
 #[test]

@@ -1,15 +1,13 @@
 //! The JSON API under `/api` (docs/api.md). Every failure is a 4xx/5xx with
 //! [`gaitcast_wire::ApiError`] JSON.
 
-use std::io::Cursor;
-
 use axum::extract::rejection::PathRejection;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
-use gaitcast_recording::Recording;
+use gaitcast_recording::{Recording, SessionMeta};
 use gaitcast_wire::{
     CalibrationState, CreatedId, DeviceHealth, EmulatorRequest, ModelSummary, MountRequest,
     ServerMsg, ServerStatus, SessionLabels, SessionSummary, TareRequest, TrainRequest,
@@ -20,7 +18,8 @@ use serde::Deserialize;
 use crate::calibration::CalibrationError;
 use crate::error::{path_id, ApiFailure, ApiResult, JsonBody};
 use crate::models::{spawn_training, ModelError, TrainSource};
-use crate::recorder::{RecorderError, StartContext};
+use crate::download::Format;
+use crate::recorder::{RecorderError, StartContext, Stopped};
 use crate::source::SourceError;
 use crate::state::AppState;
 
@@ -64,16 +63,21 @@ async fn blocking<T: Send + 'static>(
 }
 
 async fn status(State(s): State<AppState>) -> Json<ServerStatus> {
+    let recording = s.recorder.status();
     Json(ServerStatus {
         server_version: env!("CARGO_PKG_VERSION").to_string(),
         wire_version: WIRE_VERSION,
         source: s.source.describe(),
         active_model_id: s.models.active_id(),
-        recording_session_id: s.recorder.status().map(|(id, _, _)| id),
+        recording_session_id: recording.as_ref().map(|r| r.id.clone()),
         uptime_secs: s.started.elapsed().as_secs_f64(),
         horizon_ms: s.config.horizon_ms,
         ws_clients: s.hub.client_count(),
         frames: s.hub.published(),
+        recording_status: recording.as_ref().map(|r| {
+            if r.error.is_some() { "failed" } else { "recording" }.to_string()
+        }),
+        recording_error: recording.and_then(|r| r.error),
     })
 }
 
@@ -97,11 +101,23 @@ async fn emulator(
 async fn list_sessions(State(s): State<AppState>) -> ApiResult<Json<Vec<SessionSummary>>> {
     let recorder = s.recorder.clone();
     blocking(move || {
-        let listing =
+        let mut listing =
             gaitcast_recording::list_sessions(recorder.root(), Some(recorder.live_sessions()))
                 .map_err(ApiFailure::internal)?;
         for (path, err) in &listing.unreadable {
             tracing::warn!(path = %path.display(), error = %err, "unreadable session folder");
+        }
+        let live = recorder.status();
+        for summary in &mut listing.sessions {
+            if let Some(error) = recorder.failure_of(&summary.id) {
+                summary.status = "failed".into();
+                summary.error = Some(error);
+            }
+            if let Some(r) = live.as_ref().filter(|r| r.id == summary.id) {
+                // Rows the writer has taken, not what reached the file yet.
+                summary.frames = r.written;
+                summary.duration_secs = r.written as f64 / 100.0;
+            }
         }
         Ok(Json(listing.sessions))
     })
@@ -110,7 +126,7 @@ async fn list_sessions(State(s): State<AppState>) -> ApiResult<Json<Vec<SessionS
 
 fn publish_recording_state(s: &AppState) {
     let (session_id, frames_written) = match s.recorder.status() {
-        Some((id, written, _)) => (Some(id), written),
+        Some(r) => (Some(r.id), r.written),
         None => (None, 0),
     };
     s.hub.event(ServerMsg::Recording {
@@ -135,7 +151,12 @@ async fn start_session(
         recorder
             .start(ctx, gaitcast_wire::now_ms())
             .map_err(|e| match e {
-                RecorderError::AlreadyRecording(_) => ApiFailure::conflict(e.to_string()),
+                RecorderError::AlreadyRecording(_) | RecorderError::Starting => {
+                    ApiFailure::conflict(e.to_string())
+                }
+                RecorderError::NoSpace { .. } => {
+                    ApiFailure::new(StatusCode::INSUFFICIENT_STORAGE, e.to_string())
+                }
                 other => ApiFailure::internal(other),
             })
     })
@@ -151,28 +172,52 @@ async fn stop_session(
     let id = path_id("session", path)?;
     let recorder = s.recorder.clone();
     let summary = blocking(move || {
-        let meta = recorder.stop(&id).map_err(|e| match e {
+        let stopped = recorder.stop(&id).map_err(|e| match e {
             RecorderError::NotRecording(_) => ApiFailure::conflict(e.to_string()),
             other => ApiFailure::internal(other),
         })?;
-        let dir = recorder.root().join(&meta.id);
-        Recording::open(&dir)
+        let (id, failure) = match stopped {
+            Stopped::Complete(meta) => (meta.id, None),
+            Stopped::Failed { id, error } => (id, Some(error)),
+        };
+        let dir = recorder.root().join(&id);
+        let mut summary = Recording::open(&dir)
             .map(|r| r.summary())
-            .map_err(ApiFailure::internal)
+            .map_err(|e| {
+                ApiFailure::new(
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                    format!("session {id} stopped but cannot be read back: {e}"),
+                )
+            })?;
+        if let Some(error) = failure {
+            summary.status = "failed".into();
+            summary.error = Some(error);
+        }
+        Ok(summary)
     })
     .await?;
     publish_recording_state(&s);
     Ok(Json(summary))
 }
 
-/// Opens session `id` (validated) or answers 404.
-fn open_session(s: &AppState, id: &str) -> ApiResult<Recording> {
+/// The checked metadata of session `id` (validated), 404 if there is none, 422 if it
+/// cannot be read.
+fn session_meta(s: &AppState, id: &str) -> ApiResult<(std::path::PathBuf, SessionMeta)> {
     let dir = gaitcast_recording::session_dir(s.recorder.root(), id)
         .map_err(|e| ApiFailure::bad_request(e.to_string()))?;
     if !dir.join(gaitcast_recording::META_FILE).is_file() {
         return Err(ApiFailure::not_found(format!("no session {id:?}")));
     }
-    Recording::open_with_live(&dir, Some(s.recorder.live_sessions())).map_err(ApiFailure::internal)
+    let meta = gaitcast_recording::read_checked_meta(&dir, Some(s.recorder.live_sessions()))
+        .map_err(|e| unreadable(id, &e))?;
+    Ok((dir, meta))
+}
+
+fn unreadable(id: &str, e: &gaitcast_recording::RecordingError) -> ApiFailure {
+    ApiFailure::new(
+        StatusCode::UNPROCESSABLE_ENTITY,
+        format!("session {id} cannot be read: {e}"),
+    )
 }
 
 #[derive(Deserialize)]
@@ -189,40 +234,39 @@ async fn download_session(
     let Query(query) =
         query.map_err(|e| ApiFailure::bad_request(format!("bad query string: {e}")))?;
     let format = query.format.unwrap_or_else(|| "csv".into());
-    let (content_type, ext) = match format.as_str() {
-        "csv" => ("text/csv; charset=utf-8", "csv"),
-        "mcap" => ("application/octet-stream", "mcap"),
-        "zip" => ("application/zip", "zip"),
+    let format = match format.as_str() {
+        "csv" => Format::Csv,
+        "mcap" => Format::Mcap,
+        "zip" => Format::Zip,
         other => {
             return Err(ApiFailure::bad_request(format!(
                 "unknown download format {other:?}; use csv, mcap or zip"
             )))
         }
     };
-    let state = s.clone();
-    let fmt = format.clone();
-    let export_id = id.clone();
-    let bytes = blocking(move || {
-        let rec = open_session(&state, &export_id)?;
-        let mut out = Cursor::new(Vec::new());
-        let result = match fmt.as_str() {
-            "csv" => gaitcast_recording::export_csv(&rec, &mut out).map(|_| ()),
-            "mcap" => gaitcast_recording::export_mcap(&rec, &mut out),
-            _ => gaitcast_recording::export_zip(&rec, &mut out),
-        };
-        result.map_err(ApiFailure::internal)?;
-        Ok(out.into_inner())
-    })
-    .await?;
-    let disposition = format!("attachment; filename=\"{id}.{ext}\"");
-    Ok((
+    let (dir, meta) = {
+        let s = s.clone();
+        let id = id.clone();
+        blocking(move || session_meta(&s, &id)).await?
+    };
+    let (report, body) =
+        crate::download::start(dir, meta, format, s.recorder.root().to_path_buf()).await?;
+    let disposition = format!("attachment; filename=\"{id}.{}\"", format.ext());
+    let mut response = (
         [
-            (header::CONTENT_TYPE, content_type.to_string()),
+            (header::CONTENT_TYPE, format.content_type().to_string()),
             (header::CONTENT_DISPOSITION, disposition),
         ],
-        bytes,
+        body,
     )
-        .into_response())
+        .into_response();
+    let headers = response.headers_mut();
+    headers.insert("x-gaitcast-rows", report.rows.into());
+    headers.insert("x-gaitcast-damaged-rows", report.damaged_rows.into());
+    if report.damaged_rows > 0 {
+        tracing::warn!(session = %id, damaged_rows = report.damaged_rows, "download leaves out damaged rows");
+    }
+    Ok(response)
 }
 
 async fn delete_session(
@@ -230,10 +274,7 @@ async fn delete_session(
     path: Result<Path<String>, PathRejection>,
 ) -> ApiResult<StatusCode> {
     let id = path_id("session", path)?;
-    if s.recorder
-        .status()
-        .is_some_and(|(rec_id, _, _)| rec_id == id)
-    {
+    if s.recorder.current_id().is_some_and(|rec_id| rec_id == id) {
         return Err(ApiFailure::conflict(format!(
             "session {id} is recording; stop it before deleting it"
         )));
@@ -258,6 +299,7 @@ async fn delete_session(
 fn model_failure(e: ModelError) -> ApiFailure {
     match e {
         ModelError::Unknown(_) => ApiFailure::not_found(e.to_string()),
+        ModelError::Load { .. } => ApiFailure::new(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()),
         ModelError::BadId(_) => ApiFailure::bad_request(e.to_string()),
         ModelError::NoTrainer(_) => ApiFailure::unavailable(e.to_string()),
         other => ApiFailure::internal(other),
@@ -266,7 +308,35 @@ fn model_failure(e: ModelError) -> ApiFailure {
 
 async fn list_models(State(s): State<AppState>) -> ApiResult<Json<Vec<ModelSummary>>> {
     let models = s.models.clone();
-    blocking(move || Ok(Json(models.list()))).await
+    blocking(move || {
+        let mut list = models.list();
+        for m in &mut list {
+            m.error = model_file_error(models.dir(), &m.id);
+        }
+        Ok(Json(list))
+    })
+    .await
+}
+
+/// Why `<dir>/<id>.json` cannot be a model (unreadable, not JSON, not an object), if so. A
+/// cheap check for the listing; activating loads it fully.
+fn model_file_error(dir: &std::path::Path, id: &str) -> Option<String> {
+    let path = dir.join(format!("{id}.json"));
+    let check = || -> Result<(), String> {
+        let file = std::fs::File::open(&path).map_err(|e| e.to_string())?;
+        let value: serde_json::Value =
+            serde_json::from_reader(std::io::BufReader::new(file)).map_err(|e| {
+                format!("not valid JSON (truncated or damaged?): {e}")
+            })?;
+        if value.is_object() {
+            Ok(())
+        } else {
+            Err("not a JSON object".into())
+        }
+    };
+    check()
+        .err()
+        .map(|e| format!("model file {} cannot be used: {e}", path.display()))
 }
 
 async fn train_model(
@@ -286,7 +356,7 @@ async fn train_model(
                 "no session {id:?} to train from"
             )));
         }
-        if s.recorder.status().is_some_and(|(rec, _, _)| &rec == id) {
+        if s.recorder.current_id().is_some_and(|rec| &rec == id) {
             return Err(ApiFailure::conflict(format!(
                 "session {id} is still recording; stop it first"
             )));
@@ -363,9 +433,9 @@ async fn calibration(
         Some(subject) => {
             let cal = s.calibration.clone();
             blocking(move || {
-                cal.select_subject(&subject)
-                    .map(Json)
-                    .map_err(calibration_failure)
+                let state = cal.select_subject(&subject).map_err(calibration_failure)?;
+                persist_calibration(&cal);
+                Ok(Json(state))
             })
             .await
         }
@@ -373,14 +443,27 @@ async fn calibration(
     }
 }
 
+/// Saves the calibration in use for the next start; a failure is logged, not fatal (the
+/// calibration itself was taken).
+fn persist_calibration(cal: &crate::calibration::Calibration) {
+    if let Err(e) = cal.persist() {
+        tracing::error!(error = %e, "calibration not saved: a restart will lose it");
+    }
+}
+
 async fn tare(
     State(s): State<AppState>,
     JsonBody(req): JsonBody<TareRequest>,
 ) -> ApiResult<Json<CalibrationState>> {
-    let state = s
-        .calibration
-        .tare(req.leg, gaitcast_wire::now_ms())
-        .map_err(calibration_failure)?;
+    let cal = s.calibration.clone();
+    let state = blocking(move || {
+        let state = cal
+            .tare(req.leg, gaitcast_wire::now_ms())
+            .map_err(calibration_failure)?;
+        persist_calibration(&cal);
+        Ok(state)
+    })
+    .await?;
     calibration_changed(&s, &state);
     Ok(Json(state))
 }
@@ -391,8 +474,11 @@ async fn mount(
 ) -> ApiResult<Json<CalibrationState>> {
     let cal = s.calibration.clone();
     let state = blocking(move || {
-        cal.mount(&req, gaitcast_wire::now_ms())
-            .map_err(calibration_failure)
+        let state = cal
+            .mount(&req, gaitcast_wire::now_ms())
+            .map_err(calibration_failure)?;
+        persist_calibration(&cal);
+        Ok(state)
     })
     .await?;
     calibration_changed(&s, &state);

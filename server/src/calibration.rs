@@ -45,6 +45,11 @@ pub enum CalibrationError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("could not save the calibration in use to {path}: {source}")]
+    WriteState {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 #[derive(Default)]
@@ -81,7 +86,12 @@ struct Inner {
 pub struct Calibration {
     inner: Mutex<Inner>,
     subjects_dir: PathBuf,
+    /// Where the calibration in use is kept across restarts ([`Calibration::persist`]).
+    state_file: Option<PathBuf>,
 }
+
+/// File name of the calibration in use, in the recordings folder.
+pub const STATE_FILE: &str = "calibration.json";
 
 fn leg_index(leg: Leg) -> usize {
     match leg {
@@ -103,7 +113,78 @@ impl Calibration {
                 windows: Default::default(),
             }),
             subjects_dir,
+            state_file: None,
         }
+    }
+
+    /// As [`Calibration::new`], keeping the calibration in use in `state_file` and restoring
+    /// it from there now. The outcome is in [`CalibrationState::notice`] (and the log).
+    pub fn persistent(subjects_dir: PathBuf, state_file: PathBuf) -> Self {
+        let mut cal = Self::new(subjects_dir);
+        let restored = match std::fs::read(&state_file) {
+            Ok(bytes) => match serde_json::from_slice::<CalibrationState>(&bytes) {
+                Ok(mut saved) => {
+                    saved.notice = Some(format!(
+                        "tare and mount references restored from {} (saved before the restart)",
+                        state_file.display()
+                    ));
+                    tracing::info!(file = %state_file.display(), "calibration restored");
+                    Some(saved)
+                }
+                Err(e) => {
+                    tracing::error!(file = %state_file.display(), error = %e, "saved calibration unreadable: it is lost");
+                    Some(CalibrationState {
+                        notice: Some(format!(
+                            "the saved calibration {} could not be read ({e}): tare the shoes and take the mount references again",
+                            state_file.display()
+                        )),
+                        ..Default::default()
+                    })
+                }
+            },
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+            Err(e) => {
+                tracing::error!(file = %state_file.display(), error = %e, "saved calibration unreadable: it is lost");
+                Some(CalibrationState {
+                    notice: Some(format!(
+                        "the saved calibration {} could not be read ({e}): tare the shoes and take the mount references again",
+                        state_file.display()
+                    )),
+                    ..Default::default()
+                })
+            }
+        };
+        if let Some(state) = restored {
+            cal.lock().state = state;
+        }
+        cal.state_file = Some(state_file);
+        cal
+    }
+
+    /// Saves the calibration in use (temp file + rename) so a restart restores it. Call after
+    /// every change, off the async workers (it writes a file).
+    pub fn persist(&self) -> Result<(), CalibrationError> {
+        let Some(path) = &self.state_file else {
+            return Ok(());
+        };
+        let state = {
+            let mut inner = self.lock();
+            inner.state.notice = None;
+            inner.state.clone()
+        };
+        let write = || -> std::io::Result<()> {
+            if let Some(dir) = path.parent() {
+                std::fs::create_dir_all(dir)?;
+            }
+            let text = serde_json::to_vec_pretty(&state).map_err(std::io::Error::other)?;
+            let tmp = path.with_extension("json.tmp");
+            std::fs::write(&tmp, text)?;
+            std::fs::rename(&tmp, path)
+        };
+        write().map_err(|source| CalibrationError::WriteState {
+            path: path.clone(),
+            source,
+        })
     }
 
     /// Records this frame's raw readings and returns the calibration to apply, `[left, right]`.

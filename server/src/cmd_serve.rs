@@ -39,6 +39,20 @@ pub struct Args {
     /// Seed of the emulated devices.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Also answer to this host name (besides localhost, loopback addresses and the bound
+    /// address); repeat for several. Other names are refused (DNS rebinding).
+    #[arg(long = "allow-host", value_name = "NAME")]
+    pub allow_hosts: Vec<String>,
+    /// Also accept state-changing requests and websockets from this origin
+    /// (scheme://host[:port]); repeat for several. Default: the server's own origin only.
+    #[arg(long = "allow-origin", value_name = "ORIGIN")]
+    pub allow_origins: Vec<String>,
+    /// Serve HTTPS with this PEM certificate chain (needs --tls-key).
+    #[arg(long, value_name = "FILE", requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
 }
 
 impl Args {
@@ -65,6 +79,18 @@ impl Args {
         if let Some(b) = self.batch_ms {
             c.batch_ms = b;
         }
+        c.allow_hosts = self
+            .allow_hosts
+            .iter()
+            .map(|h| h.to_ascii_lowercase())
+            .collect();
+        c.allow_origins = self.allow_origins.clone();
+        if let (Some(cert), Some(key)) = (&self.tls_cert, &self.tls_key) {
+            c.tls = Some(crate::config::TlsFiles {
+                cert_chain: cert.clone(),
+                private_key: key.clone(),
+            });
+        }
         c.source = match &self.devices {
             Some(path) => SourceSpec::DevicesFile(path.clone()),
             None => SourceSpec::Emulated { seed: self.seed },
@@ -84,8 +110,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .context("could not start the async runtime")?;
     runtime.block_on(async move {
         let handle = crate::serve_with(config).await?;
+        let scheme = if handle.state.config.tls.is_some() {
+            "https"
+        } else {
+            "http"
+        };
+        let login = if handle.state.config.token.is_some() {
+            "?token=<your token>"
+        } else {
+            ""
+        };
         println!(
-            "gaitcast: dashboard at http://{}/ (Ctrl-C to stop)",
+            "gaitcast: dashboard at {scheme}://{}/{login} (Ctrl-C to stop)",
             handle.addr
         );
         let mut terminate =

@@ -2,6 +2,7 @@
 
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::path::PathBuf;
+use std::time::Duration;
 
 use crate::source::SourceFactory;
 
@@ -52,7 +53,31 @@ pub struct ServeConfig {
     /// Train a first model from emulated walking when the models dir has none.
     pub first_model: bool,
     pub source: SourceSpec,
+    /// Extra `Host` names accepted besides loopback names and the bound address (DNS names
+    /// the lab uses to reach this machine), lower case, without port.
+    pub allow_hosts: Vec<String>,
+    /// Extra origins (`scheme://host[:port]`) allowed to change state and open `/ws`, besides
+    /// the server's own origin.
+    pub allow_origins: Vec<String>,
+    /// TLS certificate chain and private key (PEM files); `None` serves plain HTTP.
+    pub tls: Option<TlsFiles>,
+    /// Longest time a client may take to send a request's headers, or a request body.
+    pub request_read_timeout: Duration,
+    /// Largest request body accepted (bytes); larger ones get 413.
+    pub max_body_bytes: usize,
 }
+
+/// PEM files for `--tls-cert` / `--tls-key`.
+#[derive(Debug, Clone)]
+pub struct TlsFiles {
+    pub cert_chain: PathBuf,
+    pub private_key: PathBuf,
+}
+
+/// Default of [`ServeConfig::request_read_timeout`].
+pub const REQUEST_READ_TIMEOUT: Duration = Duration::from_secs(10);
+/// Default of [`ServeConfig::max_body_bytes`]: API bodies are small JSON objects.
+pub const MAX_BODY_BYTES: usize = 64 * 1024;
 
 impl Default for ServeConfig {
     fn default() -> Self {
@@ -68,6 +93,11 @@ impl Default for ServeConfig {
             client_queue_frames: 200,
             first_model: true,
             source: SourceSpec::Emulated { seed: 1 },
+            allow_hosts: Vec::new(),
+            allow_origins: Vec::new(),
+            tls: None,
+            request_read_timeout: REQUEST_READ_TIMEOUT,
+            max_body_bytes: MAX_BODY_BYTES,
         }
     }
 }
@@ -83,6 +113,10 @@ pub enum ConfigError {
     BadHorizon(f64),
     #[error("the client queue must hold at least one frame")]
     EmptyQueue,
+    #[error("--allow-origin {0:?} must be scheme://host[:port] (for example http://lab-pc:8080), without a path")]
+    BadOrigin(String),
+    #[error("--allow-host {0:?} must be a host name without scheme, port or path")]
+    BadHost(String),
 }
 
 impl ServeConfig {
@@ -98,6 +132,21 @@ impl ServeConfig {
         }
         if self.client_queue_frames == 0 {
             return Err(ConfigError::EmptyQueue);
+        }
+        for origin in &self.allow_origins {
+            let ok = origin
+                .split_once("://")
+                .is_some_and(|(scheme, rest)| {
+                    matches!(scheme, "http" | "https") && !rest.is_empty() && !rest.contains('/')
+                });
+            if !ok {
+                return Err(ConfigError::BadOrigin(origin.clone()));
+            }
+        }
+        for host in &self.allow_hosts {
+            if host.is_empty() || host.contains(['/', ':', ' ']) {
+                return Err(ConfigError::BadHost(host.clone()));
+            }
         }
         Ok(())
     }

@@ -11,6 +11,7 @@ mod cmd_eval;
 mod cmd_experiments;
 mod cmd_import;
 use gaitcast::cmd_serve;
+use gaitcast::cmd_soak;
 mod cmd_simulate;
 mod cmd_train;
 
@@ -40,6 +41,9 @@ enum Command {
     Experiments(cmd_experiments::Args),
     /// Measure pipeline latency (pty byte to websocket message).
     Bench(cmd_bench::Args),
+    /// Record an hour of emulated data, download it in every format, kill -9 while recording:
+    /// the memory and data-loss figures of BENCHMARKS.md.
+    Soak(cmd_soak::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -53,6 +57,7 @@ fn main() -> std::process::ExitCode {
         Some(Command::Train(a)) => cmd_train::run(a),
         Some(Command::Eval(a)) => cmd_eval::run(a),
         Some(Command::Bench(a)) => cmd_bench::run(a),
+        Some(Command::Soak(a)) => cmd_soak::run(a),
         Some(Command::Experiments(a)) => cmd_experiments::run(a),
     };
     match result {

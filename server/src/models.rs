@@ -190,6 +190,7 @@ impl ModelStore {
                     sessions: meta.as_ref().map_or_else(Vec::new, |m| m.sessions.clone()),
                     active: active.as_deref() == Some(id),
                     eval: meta.and_then(|m| m.eval),
+                    error: None,
                 })
             })
             .collect();

@@ -1,11 +1,19 @@
 //! Recording sessions from the live pipeline into session folders (crates/recording).
 //!
 //! The pipeline offers every frame with [`Recorder::offer`], which never blocks: rows go
-//! through a bounded queue to a named writer thread that appends them to `samples.csv`
-//! (and raw device frames to `frames.bin`) and flushes at least every 0.5 s. If the disk is
-//! so slow that the queue fills, frames are not written (their `seq` numbers are missing
-//! from the file, which marks the gap) and counted in `frames_lost`. Websocket clients play
-//! no part in this path.
+//! through a bounded queue ([`RECORDER_QUEUE_FRAMES`]; when it is full the newest frame is not
+//! written, its `seq` is missing from the file, which marks the gap, and it counts in
+//! `frames_lost`) to a named writer thread that appends them to `samples.csv` (and raw device
+//! frames to `frames.bin`) and flushes at least every 0.5 s. Websocket clients play no part
+//! in this path, and no lock is held across disk work: a start creates the folder (and syncs
+//! `session.json`) with the slot marked `Starting`, calibration changes are left in a slot the
+//! writer thread picks up, and a stop joins the thread after releasing the lock.
+//!
+//! A write error fails the session at once: the writer thread stops, marks `session.json`
+//! `failed` with the error when the disk still lets it, logs one line and calls the failure
+//! hook (the server sends a websocket `error` message). The rows written before stay on disk
+//! and download as usual; `GET /api/status` shows `recording_status: "failed"` until the
+//! session is stopped or a new one starts.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -13,7 +21,10 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use gaitcast_recording::{columns, Cell, DeviceInfo, LiveSessions, SessionMeta, SessionWriter};
+use gaitcast_recording::{
+    columns, Cell, DeviceInfo, LiveSessions, RecordingError, SessionMeta, SessionStatus,
+    SessionWriter,
+};
 use gaitcast_wire::{DeviceHealth, Frame, Leg, LegFrame, SessionLabels};
 
 use crate::source::{ImuInput, RawDeviceFrame};
@@ -33,7 +44,6 @@ pub struct RecordRow {
 
 enum RecMsg {
     Row(Box<RecordRow>),
-    Calibration(serde_json::Value),
     Stop,
 }
 
@@ -42,22 +52,70 @@ enum RecMsg {
 pub enum RecorderError {
     #[error("session {0} is already recording; stop it first")]
     AlreadyRecording(String),
+    #[error("a session is being started; try again in a moment")]
+    Starting,
     #[error("session {0} is not the one recording")]
     NotRecording(String),
+    #[error("no space left for a new session in {}: {source}; free some space (or delete old sessions) and start again", path.display())]
+    NoSpace {
+        path: PathBuf,
+        source: RecordingError,
+    },
     #[error(transparent)]
-    Recording(#[from] gaitcast_recording::RecordingError),
+    Recording(#[from] RecordingError),
     #[error("could not start the recorder thread: {0}")]
     Thread(std::io::Error),
     #[error("the recorder thread of session {0} panicked; rows up to the last flush are on disk")]
     Panicked(String),
 }
 
+/// Called once when a session fails: `(session id, error message)`.
+pub type FailureHook = Arc<dyn Fn(&str, &str) + Send + Sync>;
+
+/// What the writer thread and the handlers share about one session.
+#[derive(Default)]
+struct Shared {
+    written: AtomicU64,
+    lost: AtomicU64,
+    /// The write error that ended the session, if one did.
+    failed: Mutex<Option<String>>,
+    /// New calibration for `session.json`, picked up by the writer thread.
+    calibration: Mutex<Option<serde_json::Value>>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    // Every update replaces a whole value, so a poisoned lock is still consistent.
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+impl Shared {
+    fn failure(&self) -> Option<String> {
+        lock(&self.failed).clone()
+    }
+}
+
 struct Active {
     id: String,
     tx: SyncSender<RecMsg>,
-    thread: std::thread::JoinHandle<Result<SessionMeta, gaitcast_recording::RecordingError>>,
-    written: Arc<AtomicU64>,
-    lost: Arc<AtomicU64>,
+    thread: std::thread::JoinHandle<Result<SessionMeta, RecordingError>>,
+    shared: Arc<Shared>,
+}
+
+enum Slot {
+    Idle,
+    /// A start is creating the folder (outside the lock).
+    Starting,
+    Active(Active),
+}
+
+/// What `GET /api/status` says about recording.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecorderStatus {
+    pub id: String,
+    pub written: u64,
+    pub lost: u64,
+    /// The write error that failed the session (status `failed`), if any.
+    pub error: Option<String>,
 }
 
 /// What a session start needs to know about the server.
@@ -68,11 +126,22 @@ pub struct StartContext {
     pub model_id: Option<String>,
 }
 
+/// How a stop went: the final metadata, or the failure that had ended the session already.
+#[derive(Debug)]
+pub enum Stopped {
+    Complete(SessionMeta),
+    /// The session had failed; its rows up to the failure are on disk.
+    Failed { id: String, error: String },
+}
+
 /// The live recorder: at most one session at a time.
 pub struct Recorder {
     root: PathBuf,
     live: LiveSessions,
-    current: Mutex<Option<Active>>,
+    current: Mutex<Slot>,
+    /// Sessions that failed in this process: id -> error (for the listing).
+    failed: Arc<Mutex<Vec<(String, String)>>>,
+    on_failure: Mutex<Option<FailureHook>>,
 }
 
 impl Recorder {
@@ -80,8 +149,15 @@ impl Recorder {
         Self {
             root,
             live: LiveSessions::new(),
-            current: Mutex::new(None),
+            current: Mutex::new(Slot::Idle),
+            failed: Arc::new(Mutex::new(Vec::new())),
+            on_failure: Mutex::new(None),
         }
+    }
+
+    /// Sets what to do (besides the log line) when a session fails.
+    pub fn set_failure_hook(&self, hook: FailureHook) {
+        *lock(&self.on_failure) = Some(hook);
     }
 
     pub fn root(&self) -> &Path {
@@ -93,30 +169,67 @@ impl Recorder {
         &self.live
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, Option<Active>> {
-        // Every update replaces the whole Option, so a poisoned lock is still consistent.
-        self.current
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    /// The error of a session that failed while this server ran, if `id` is one.
+    pub fn failure_of(&self, id: &str) -> Option<String> {
+        lock(&self.failed)
+            .iter()
+            .find(|(f, _)| f == id)
+            .map(|(_, e)| e.clone())
     }
 
-    /// The recording session id and rows written so far.
-    pub fn status(&self) -> Option<(String, u64, u64)> {
-        self.lock().as_ref().map(|a| {
-            (
-                a.id.clone(),
-                a.written.load(Ordering::Relaxed),
-                a.lost.load(Ordering::Relaxed),
-            )
-        })
-    }
-
-    /// Starts a session folder and its writer thread; returns the new id.
-    pub fn start(&self, ctx: StartContext, now_ms: f64) -> Result<String, RecorderError> {
-        let mut current = self.lock();
-        if let Some(active) = current.as_ref() {
-            return Err(RecorderError::AlreadyRecording(active.id.clone()));
+    /// The recording session, rows written and lost so far, and its failure if it failed.
+    pub fn status(&self) -> Option<RecorderStatus> {
+        match &*lock(&self.current) {
+            Slot::Active(a) => Some(RecorderStatus {
+                id: a.id.clone(),
+                written: a.shared.written.load(Ordering::Relaxed),
+                lost: a.shared.lost.load(Ordering::Relaxed),
+                error: a.shared.failure(),
+            }),
+            Slot::Idle | Slot::Starting => None,
         }
+    }
+
+    /// The id being recorded (also a failed one not yet stopped).
+    pub fn current_id(&self) -> Option<String> {
+        self.status().map(|s| s.id)
+    }
+
+    /// Starts a session folder and its writer thread; returns the new id. A failed session
+    /// still in the slot is put away first. Nothing is left on disk when the start fails.
+    pub fn start(&self, ctx: StartContext, now_ms: f64) -> Result<String, RecorderError> {
+        {
+            let mut current = lock(&self.current);
+            match &*current {
+                Slot::Active(a) if a.shared.failure().is_none() => {
+                    return Err(RecorderError::AlreadyRecording(a.id.clone()))
+                }
+                Slot::Starting => return Err(RecorderError::Starting),
+                Slot::Active(_) | Slot::Idle => {}
+            }
+            if let Slot::Active(failed) = std::mem::replace(&mut *current, Slot::Starting) {
+                drop(current);
+                let _ended = failed.tx.try_send(RecMsg::Stop);
+                let _result_was_reported = failed.thread.join();
+            }
+        }
+        let started = self.create(ctx, now_ms);
+        let mut current = lock(&self.current);
+        match started {
+            Ok(active) => {
+                let id = active.id.clone();
+                *current = Slot::Active(active);
+                Ok(id)
+            }
+            Err(e) => {
+                *current = Slot::Idle;
+                Err(e)
+            }
+        }
+    }
+
+    /// Creates the folder and the writer thread (no lock held: this syncs to disk).
+    fn create(&self, ctx: StartContext, now_ms: f64) -> Result<Active, RecorderError> {
         let id = self.unique_id(&ctx.labels.subject, now_ms);
         let mut meta = SessionMeta::new(&id, 100.0, Leg::BOTH.to_vec(), "live");
         meta.labels = ctx.labels;
@@ -131,74 +244,116 @@ impl Recorder {
                 firmware: d.firmware.clone(),
             })
             .collect();
-        let writer = SessionWriter::create(&self.root, meta, live_columns(), Some(&self.live))?;
+        let dir = self.root.join(&id);
+        let writer =
+            match SessionWriter::create(&self.root, meta, live_columns(), Some(&self.live)) {
+                Ok(w) => w,
+                Err(e) => {
+                    remove_failed_start(&dir);
+                    return Err(if is_no_space(&e) {
+                        RecorderError::NoSpace {
+                            path: self.root.clone(),
+                            source: e,
+                        }
+                    } else {
+                        RecorderError::Recording(e)
+                    });
+                }
+            };
         let (tx, rx) = std::sync::mpsc::sync_channel(RECORDER_QUEUE_FRAMES);
-        let written = Arc::new(AtomicU64::new(0));
-        let thread_written = Arc::clone(&written);
-        let thread = std::thread::Builder::new()
+        let shared = Arc::new(Shared::default());
+        let on_fail = OnFail {
+            shared: Arc::clone(&shared),
+            failed: Arc::clone(&self.failed),
+            hook: lock(&self.on_failure).clone(),
+        };
+        let spawned = std::thread::Builder::new()
             .name("gaitcast-recorder".into())
-            .spawn(move || write_loop(writer, &rx, &thread_written))
-            .map_err(RecorderError::Thread)?;
-        *current = Some(Active {
-            id: id.clone(),
+            .spawn(move || write_loop(writer, &rx, &on_fail));
+        let thread = match spawned {
+            Ok(t) => t,
+            Err(e) => {
+                // The writer went with the closure; its drop left the folder `recording`.
+                remove_failed_start(&dir);
+                return Err(RecorderError::Thread(e));
+            }
+        };
+        Ok(Active {
+            id,
             tx,
             thread,
-            written,
-            lost: Arc::new(AtomicU64::new(0)),
-        });
-        Ok(id)
+            shared,
+        })
     }
 
-    /// Offers a frame to the recording session, if any. Never blocks.
+    /// Offers a frame to the recording session, if any. Never blocks (the lock is only held
+    /// for a `try_send`).
     pub fn offer(&self, row: RecordRow) {
-        let current = self.lock();
-        let Some(active) = current.as_ref() else {
+        let current = lock(&self.current);
+        let Slot::Active(active) = &*current else {
             return;
         };
         match active.tx.try_send(RecMsg::Row(Box::new(row))) {
             Ok(()) => {}
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
-                active.lost.fetch_add(1, Ordering::Relaxed);
+                active.shared.lost.fetch_add(1, Ordering::Relaxed);
             }
         }
     }
 
     /// Whether a session is recording (cheap check for the pipeline).
     pub fn is_recording(&self) -> bool {
-        self.lock().is_some()
+        matches!(&*lock(&self.current), Slot::Active(a) if lock(&a.shared.failed).is_none())
     }
 
-    /// Stores new calibration in the recording session's metadata.
+    /// Stores new calibration in the recording session's metadata (the writer thread rewrites
+    /// `session.json` within 0.2 s). Never blocks.
     pub fn set_calibration(&self, calibration: serde_json::Value) {
-        if let Some(active) = self.lock().as_ref() {
-            // Blocking send: calibration is rare and must not be lost.
-            let _ended = active.tx.send(RecMsg::Calibration(calibration));
+        if let Slot::Active(active) = &*lock(&self.current) {
+            *lock(&active.shared.calibration) = Some(calibration);
         }
     }
 
-    /// Stops session `id`: drains its queue, flushes, marks it complete.
-    pub fn stop(&self, id: &str) -> Result<SessionMeta, RecorderError> {
+    /// Stops session `id`: drains its queue, flushes, marks it complete; or, when it had
+    /// failed, puts it away and says so.
+    pub fn stop(&self, id: &str) -> Result<Stopped, RecorderError> {
         let active = {
-            let mut current = self.lock();
-            match current.as_ref() {
-                Some(a) if a.id == id => current.take(),
+            let mut current = lock(&self.current);
+            match &*current {
+                Slot::Active(a) if a.id == id => {
+                    match std::mem::replace(&mut *current, Slot::Idle) {
+                        Slot::Active(a) => Some(a),
+                        _ => None,
+                    }
+                }
                 _ => None,
             }
         };
         let Some(active) = active else {
             return Err(RecorderError::NotRecording(id.to_string()));
         };
+        // The queue may be full: a blocking send here is fine (no lock held, the writer
+        // drains it), and it fails at once when the writer has ended.
         let _thread_may_have_ended = active.tx.send(RecMsg::Stop);
-        let meta = active
+        let joined = active
             .thread
             .join()
-            .map_err(|_| RecorderError::Panicked(active.id.clone()))??;
-        Ok(meta)
+            .map_err(|_| RecorderError::Panicked(active.id.clone()))?;
+        match joined {
+            Ok(meta) => Ok(Stopped::Complete(meta)),
+            Err(_) => Ok(Stopped::Failed {
+                id: active.id.clone(),
+                error: active
+                    .shared
+                    .failure()
+                    .unwrap_or_else(|| "the session failed".into()),
+            }),
+        }
     }
 
     /// Stops whatever is recording (server shutdown).
-    pub fn stop_any(&self) -> Option<Result<SessionMeta, RecorderError>> {
-        let id = self.lock().as_ref().map(|a| a.id.clone())?;
+    pub fn stop_any(&self) -> Option<Result<Stopped, RecorderError>> {
+        let id = self.current_id()?;
         Some(self.stop(&id))
     }
 
@@ -220,11 +375,88 @@ impl Recorder {
     }
 }
 
+/// Removes the folder of a session whose start failed (its id was new, so it is ours).
+fn remove_failed_start(dir: &Path) {
+    if dir.is_dir() {
+        if let Err(e) = std::fs::remove_dir_all(dir) {
+            tracing::warn!(dir = %dir.display(), error = %e, "could not remove the folder of a session that failed to start");
+        }
+    }
+}
+
+/// ENOSPC or EDQUOT anywhere in the error.
+pub fn is_no_space(e: &RecordingError) -> bool {
+    match e {
+        RecordingError::Io { source, .. } => matches!(source.raw_os_error(), Some(28 | 122)),
+        _ => false,
+    }
+}
+
+/// What the writer thread does when a write fails.
+struct OnFail {
+    shared: Arc<Shared>,
+    failed: Arc<Mutex<Vec<(String, String)>>>,
+    hook: Option<FailureHook>,
+}
+
+impl OnFail {
+    /// Records the failure, marks `session.json` failed (if the disk lets it), logs one line.
+    fn fail(&self, writer: &SessionWriter, error: &RecordingError) {
+        let id = writer.id().to_string();
+        let message = if is_no_space(error) {
+            format!("the disk is full: {error}")
+        } else {
+            error.to_string()
+        };
+        *lock(&self.shared.failed) = Some(message.clone());
+        lock(&self.failed).push((id.clone(), message.clone()));
+        let mut meta = writer.meta().clone();
+        meta.status = SessionStatus::Failed;
+        meta.error = Some(message.clone());
+        meta.stopped_ms = Some(gaitcast_wire::now_ms().max(meta.started_ms));
+        let marked = gaitcast_recording::meta::write_meta_atomic(writer.dir(), &meta);
+        tracing::error!(
+            session = %id,
+            error = %message,
+            rows_kept = self.shared.written.load(Ordering::Relaxed),
+            session_json_marked = marked.is_ok(),
+            "recording failed: the session stopped; its rows up to the failure are kept"
+        );
+        if let Some(hook) = &self.hook {
+            hook(&id, &message);
+        }
+    }
+}
+
 fn write_loop(
     mut writer: SessionWriter,
     rx: &Receiver<RecMsg>,
-    written: &AtomicU64,
-) -> Result<SessionMeta, gaitcast_recording::RecordingError> {
+    on_fail: &OnFail,
+) -> Result<SessionMeta, RecordingError> {
+    match write_rows(&mut writer, rx, &on_fail.shared) {
+        Ok(()) => writer.finish().inspect_err(|e| on_fail.fail_finished(e)),
+        Err(e) => {
+            on_fail.fail(&writer, &e);
+            Err(e)
+        }
+    }
+}
+
+impl OnFail {
+    /// `finish` failed (the last flush or sync): the writer is gone, so only report.
+    fn fail_finished(&self, error: &RecordingError) {
+        let message = error.to_string();
+        *lock(&self.shared.failed) = Some(message.clone());
+        tracing::error!(error = %message, "recording could not be finished; rows up to the last flush are kept");
+    }
+}
+
+/// Writes rows until a stop (Ok) or the first write error.
+fn write_rows(
+    writer: &mut SessionWriter,
+    rx: &Receiver<RecMsg>,
+    shared: &Shared,
+) -> Result<(), RecordingError> {
     let started_ms = writer.meta().started_ms;
     let mut values = Vec::with_capacity(writer.columns().len());
     loop {
@@ -237,11 +469,14 @@ fn write_loop(
                 for raw in &row.raw {
                     writer.append_raw_frame(raw.host_time_us, raw.role, &raw.bytes)?;
                 }
-                written.fetch_add(1, Ordering::Relaxed);
+                shared.written.fetch_add(1, Ordering::Relaxed);
             }
-            Ok(RecMsg::Calibration(cal)) => writer.update_meta(|m| m.calibration = cal)?,
-            Ok(RecMsg::Stop) | Err(RecvTimeoutError::Disconnected) => return writer.finish(),
+            Ok(RecMsg::Stop) | Err(RecvTimeoutError::Disconnected) => return Ok(()),
             Err(RecvTimeoutError::Timeout) => {}
+        }
+        let calibration = lock(&shared.calibration).take();
+        if let Some(cal) = calibration {
+            writer.update_meta(|m| m.calibration = cal)?;
         }
         writer.flush_if_due()?;
     }

@@ -11,7 +11,7 @@ use anyhow::Context;
 use axum::routing::get;
 use axum::Router;
 use gaitcast_wire::{ServerMsg, WIRE_VERSION};
-use tokio::sync::oneshot;
+use tokio::sync::watch;
 use tower_http::services::ServeDir;
 
 use crate::calibration::Calibration;
@@ -27,7 +27,7 @@ use crate::{api, auth, pipeline, static_files, ws};
 pub struct ServerHandle {
     pub addr: SocketAddr,
     pub state: AppState,
-    shutdown_tx: Option<oneshot::Sender<()>>,
+    shutdown_tx: Option<watch::Sender<bool>>,
     serve_task: Option<tokio::task::JoinHandle<std::io::Result<()>>>,
     pipeline_stop: Arc<AtomicBool>,
     pipeline: Option<std::thread::JoinHandle<()>>,
@@ -63,13 +63,18 @@ impl ServerHandle {
 
     fn stop_parts(&mut self) {
         if let Some(tx) = self.shutdown_tx.take() {
-            let _already_stopped = tx.send(());
+            let _already_stopped = tx.send(true);
         }
         self.pipeline_stop.store(true, Ordering::Relaxed);
         self.state.source.stop();
         if let Some(result) = self.state.recorder.stop_any() {
             match result {
-                Ok(meta) => tracing::info!(id = %meta.id, "recording finished at shutdown"),
+                Ok(crate::recorder::Stopped::Complete(meta)) => {
+                    tracing::info!(id = %meta.id, "recording finished at shutdown")
+                }
+                Ok(crate::recorder::Stopped::Failed { id, error }) => {
+                    tracing::warn!(%id, %error, "the recording had failed before shutdown")
+                }
                 Err(e) => {
                     tracing::error!(error = %e, "recording could not be finished at shutdown")
                 }
@@ -109,12 +114,18 @@ pub fn router(state: AppState) -> Router {
                 state.clone(),
                 auth::require_token,
             ));
+    let body_limit = state.config.max_body_bytes;
     Router::new()
         .nest("/api", api)
         .merge(live)
         .route("/", get(static_files::index))
         .route("/index.html", get(static_files::index))
         .fallback_service(ServeDir::new(&state.config.static_dir))
+        .layer(axum::extract::DefaultBodyLimit::max(body_limit))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            auth::browser_trust,
+        ))
         .with_state(state)
 }
 
@@ -137,10 +148,28 @@ pub async fn serve_with_trainer(
     let addr = listener
         .local_addr()
         .context("listener has no local address")?;
+    let tls = match &config.tls {
+        Some(files) => Some(crate::tls::acceptor(files)?),
+        None => None,
+    };
     let hub = Arc::new(Hub::new(config.client_queue_frames));
     let models = Arc::new(ModelStore::new(config.models_dir(), trainer));
-    let calibration = Arc::new(Calibration::new(config.recordings_dir.join("subjects")));
+    let calibration = Arc::new(Calibration::persistent(
+        config.recordings_dir.join("subjects"),
+        config
+            .recordings_dir
+            .join(crate::calibration::STATE_FILE),
+    ));
     let recorder = Arc::new(Recorder::new(config.recordings_dir.clone()));
+    {
+        let hub = hub.clone();
+        recorder.set_failure_hook(Arc::new(move |id: &str, error: &str| {
+            hub.event(ServerMsg::Error {
+                v: WIRE_VERSION,
+                message: format!("recording {id} failed and stopped: {error}"),
+            });
+        }));
+    }
     let StartedSource {
         handle: source,
         frames,
@@ -153,6 +182,7 @@ pub async fn serve_with_trainer(
         recorder: recorder.clone(),
         source,
         started: Instant::now(),
+        local_addr: addr,
     };
     let pipeline_stop = Arc::new(AtomicBool::new(false));
     let deps = pipeline::PipelineDeps {
@@ -166,22 +196,13 @@ pub async fn serve_with_trainer(
         .context("could not start the pipeline thread")?;
     first_model(&state);
     tokio::spawn(health_ticker(state.clone()));
-    let (shutdown_tx, shutdown_rx) = oneshot::channel::<()>();
+    let (shutdown_tx, shutdown_rx) = watch::channel(false);
     let app = router(state.clone());
-    // TCP_NODELAY on every accepted socket: with Nagle's algorithm a small websocket message
-    // that follows another unacknowledged one waits for the client's delayed ACK (~40 ms).
-    let listener = axum::serve::ListenerExt::tap_io(listener, |tcp: &mut tokio::net::TcpStream| {
-        if let Err(e) = tcp.set_nodelay(true) {
-            tracing::warn!(error = %e, "could not set TCP_NODELAY on a connection");
-        }
-    });
-    let serve_task = tokio::spawn(async move {
-        axum::serve(listener, app)
-            .with_graceful_shutdown(async move {
-                let _either_way = shutdown_rx.await;
-            })
-            .await
-    });
+    let options = crate::listen::ListenOptions {
+        request_read_timeout: state.config.request_read_timeout,
+        tls,
+    };
+    let serve_task = tokio::spawn(crate::listen::serve(listener, app, options, shutdown_rx));
     tracing::info!(%addr, "gaitcast serving");
     Ok(ServerHandle {
         addr,
@@ -238,11 +259,11 @@ async fn health_ticker(state: AppState) {
             v: WIRE_VERSION,
             devices: state.source.health(),
         });
-        if let Some((id, written, _lost)) = state.recorder.status() {
+        if let Some(r) = state.recorder.status() {
             state.hub.event(ServerMsg::Recording {
                 v: WIRE_VERSION,
-                session_id: Some(id),
-                frames_written: written,
+                session_id: Some(r.id),
+                frames_written: r.written,
             });
         }
     }

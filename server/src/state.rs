@@ -1,5 +1,6 @@
 //! Shared server state handed to every HTTP and websocket handler.
 
+use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -20,4 +21,6 @@ pub struct AppState {
     pub recorder: Arc<Recorder>,
     pub source: Arc<dyn FrameSource>,
     pub started: Instant,
+    /// The address the server listens on (its port names the token cookie).
+    pub local_addr: SocketAddr,
 }

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use axum::extract::State;
-use axum::http::{header, StatusCode};
+use axum::http::{header, StatusCode, Uri};
 use axum::response::{Html, IntoResponse, Response};
 
 use crate::state::AppState;
@@ -33,8 +33,12 @@ fn html_escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-/// `GET /` and `GET /index.html`.
-pub async fn index(State(state): State<AppState>) -> Response {
+/// `GET /` and `GET /index.html`. With a token in the URL (`/?token=T`), sets the token
+/// cookie and redirects to the page without it (crate::auth).
+pub async fn index(State(state): State<AppState>, uri: Uri) -> Response {
+    if let Some(login) = crate::auth::page_login(&state, uri.path(), uri.query()) {
+        return login;
+    }
     let dir = state.config.static_dir.clone();
     if !dir.join("pkg").is_dir() {
         return (StatusCode::OK, Html(not_built_page(&dir))).into_response();

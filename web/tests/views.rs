@@ -120,6 +120,7 @@ fn session(id: &str, status: &str) -> SessionSummary {
         started_ms: 1.0,
         duration_secs: 65.0,
         frames: 6500,
+        error: None,
     }
 }
 
@@ -525,6 +526,7 @@ fn models_train_from_chosen_sessions_show_progress_and_activate() {
             sessions: vec!["x".into()],
             active: true,
             eval: None,
+            error: None,
         },
         ModelSummary {
             id: "m-new".into(),
@@ -532,6 +534,7 @@ fn models_train_from_chosen_sessions_show_progress_and_activate() {
             sessions: vec!["walk1".into()],
             active: false,
             eval: Some(serde_json::json!({"cip": {"nrmse_now": 0.0812}})),
+            error: None,
         },
     ])
     .unwrap();

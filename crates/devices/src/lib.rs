@@ -23,6 +23,7 @@ pub use sample::{
     ImuSample, SampleData, ShoeSample,
 };
 pub mod emulator;
+pub mod events;
 pub mod hub;
 pub mod probe;
 pub mod reader;

@@ -18,6 +18,7 @@ use gaitcast_wire::{DeviceHealth, DeviceRole, LinkState};
 
 use crate::clock::ClockSync;
 use crate::config::{DeviceConfig, WireFormat};
+use crate::events::DeviceEvents;
 use crate::emulator::pty::InProcessPorts;
 use crate::protocol::{standard_layout, DecodeEvent, DeviceKind, Payload, StreamDecoder};
 use crate::sample::{DeviceSample, SampleData};
@@ -388,13 +389,20 @@ fn run_reader(mut setup: ReaderSetup, health: &HealthCell) {
     };
     let mut sync = ClockSync::new();
     let mut backoff_ms = BACKOFF_MIN_MS;
+    let mut log = DeviceEvents::new(setup.role, setup.opener.port_name());
     while !setup.stop.load(Ordering::Relaxed) {
         health.with(|h| h.health.state = LinkState::Connecting);
         match setup.opener.open() {
             Ok(port) => {
                 decoder.reset_stream();
-                let got_data =
-                    read_until_disconnect(&mut setup, port, &mut decoder, &mut sync, health, kind);
+                let mut conn = Connection {
+                    decoder: &mut decoder,
+                    sync: &mut sync,
+                    health,
+                    kind,
+                    log: &mut log,
+                };
+                let got_data = read_until_disconnect(&mut setup, port, &mut conn);
                 if got_data {
                     backoff_ms = BACKOFF_MIN_MS;
                 }
@@ -404,6 +412,7 @@ fn run_reader(mut setup: ReaderSetup, health: &HealthCell) {
                 h.health.last_error = Some(e);
             }),
         }
+        observe(&mut log, health);
         if setup.stop.load(Ordering::Relaxed) {
             break;
         }
@@ -412,15 +421,41 @@ fn run_reader(mut setup: ReaderSetup, health: &HealthCell) {
     }
 }
 
+/// Logs what changed in `health` (crate::events: once per change, bad frames rate-limited).
+fn observe(log: &mut DeviceEvents, health: &HealthCell) {
+    let (state, bad, error) = health.with(|h| {
+        (
+            h.health.state,
+            h.health.crc_errors,
+            h.health.last_error.clone(),
+        )
+    });
+    log.observe(Instant::now(), state, bad, error.as_deref());
+}
+
+/// What one connection's reading needs besides the setup.
+struct Connection<'a> {
+    decoder: &'a mut Decoder,
+    sync: &'a mut ClockSync,
+    health: &'a HealthCell,
+    kind: DeviceKind,
+    log: &'a mut DeviceEvents,
+}
+
 /// Read one connection until it drops or stop is set. Returns whether any good frame came.
 fn read_until_disconnect(
     setup: &mut ReaderSetup,
     mut port: Box<dyn Read + Send>,
-    decoder: &mut Decoder,
-    sync: &mut ClockSync,
-    health: &HealthCell,
-    kind: DeviceKind,
+    conn: &mut Connection<'_>,
 ) -> bool {
+    let Connection {
+        decoder,
+        sync,
+        health,
+        kind,
+        log,
+    } = conn;
+    let (health, kind) = (*health, *kind);
     let mut buf = [0u8; 512];
     let mut events = Vec::with_capacity(16);
     let opened = Instant::now();
@@ -538,6 +573,7 @@ fn read_until_disconnect(
                 LinkState::Streaming
             };
         });
+        observe(log, health);
     }
     got_data
 }

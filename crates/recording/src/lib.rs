@@ -12,13 +12,19 @@ pub mod reader;
 pub mod writer;
 
 pub use error::{RecordingError, Result};
-pub use export::{export_csv, export_mcap, export_zip};
+pub use export::{
+    export_csv, export_csv_stream, export_mcap, export_mcap_stream, export_zip, export_zip_to,
+    DAMAGE_NOTE_FILE,
+};
 pub use import::{import, ImportMap};
 pub use meta::{
     sanitize_id, session_dir, validate_id, DeviceInfo, LiveSessions, SessionMeta, SessionStatus,
     FORMAT_VERSION, FRAMES_FILE, META_FILE, SAMPLES_FILE,
 };
-pub use reader::{list_sessions, Column, ColumnData, RawFrame, Recording, SessionListing};
+pub use reader::{
+    estimate_rows, list_sessions, read_checked_meta, CellValue, Column, ColumnData, RawFrame,
+    Recording, SampleRows, SamplesReport, SessionListing,
+};
 pub use writer::{Cell, SessionWriter, FLUSH_INTERVAL};
 
 /// Standard samples column names for one leg (docs/recording-format.md).

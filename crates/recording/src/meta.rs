@@ -34,6 +34,9 @@ pub enum SessionStatus {
     Complete,
     /// Was recording when its writer went away without finishing (crash, kill, power cut).
     Interrupted,
+    /// A write failed (disk full, I/O error): the writer stopped at once; `error` says why.
+    /// Rows before the failure are readable.
+    Failed,
 }
 
 impl SessionStatus {
@@ -42,6 +45,7 @@ impl SessionStatus {
             SessionStatus::Recording => "recording",
             SessionStatus::Complete => "complete",
             SessionStatus::Interrupted => "interrupted",
+            SessionStatus::Failed => "failed",
         }
     }
 }
@@ -82,6 +86,13 @@ pub struct SessionMeta {
     #[serde(default)]
     pub stopped_ms: Option<f64>,
     pub status: SessionStatus,
+    /// Rows in samples.csv, stored when the session is finished (so listing need not read
+    /// the file); `None` for sessions still recording, interrupted, or written before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frames: Option<u64>,
+    /// Why the session failed (status `failed`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }
 
 impl SessionMeta {
@@ -106,6 +117,8 @@ impl SessionMeta {
             started_ms: gaitcast_wire::now_ms(),
             stopped_ms: None,
             status: SessionStatus::Recording,
+            frames: None,
+            error: None,
         }
     }
 }

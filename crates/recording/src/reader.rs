@@ -57,8 +57,11 @@ pub struct Recording {
     pub meta: SessionMeta,
     pub columns: Vec<Column>,
     rows: usize,
+    /// Rows of samples.csv that could not be read (wrong number of cells, a number column
+    /// that is not a number, a cut last line of a finished session) and were left out.
+    pub damaged_rows: u64,
     /// Things that were tolerated, in words (e.g. a truncated last row of an interrupted
-    /// session, dropped).
+    /// session, dropped; the first damaged rows, with file, line and column).
     pub warnings: Vec<String>,
 }
 
@@ -70,31 +73,43 @@ impl Recording {
     }
 
     /// As [`Recording::open`], treating the ids in `live` as owned by a live writer.
+    /// Damaged rows are left out and counted ([`Recording::damaged_rows`]); only an unreadable
+    /// session.json or header, or an id that differs from the folder name, is an error.
     pub fn open_with_live(dir: &Path, live: Option<&LiveSessions>) -> Result<Recording> {
-        let mut meta = read_meta(dir)?;
-        validate_id(&meta.id).map_err(|e| RecordingError::Import {
-            path: dir.join(META_FILE),
-            message: e.to_string(),
-        })?;
-        let mut warnings = Vec::new();
-        if dir.file_name().and_then(|n| n.to_str()) != Some(meta.id.as_str()) {
-            warnings.push(format!(
-                "folder name {:?} differs from the id {:?} in session.json",
-                dir.file_name().unwrap_or_default(),
-                meta.id
-            ));
+        let meta = read_checked_meta(dir, live)?;
+        let mut samples = SampleRows::open(dir, meta.status)?;
+        let names = samples.names().to_vec();
+        let numeric = samples.numeric().to_vec();
+        let mut num_data: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
+        let mut text_data: Vec<Vec<String>> = vec![Vec::new(); names.len()];
+        while let Some(row) = samples.next_row()? {
+            for (i, cell) in row.iter().enumerate() {
+                match cell {
+                    CellValue::Num(v) => num_data[i].push(*v),
+                    CellValue::Text(t) => text_data[i].push(t.clone()),
+                }
+            }
         }
-        meta.status = resolve_status(&meta, live);
-        let may_be_cut = meta.status != SessionStatus::Complete;
-        let path = dir.join(SAMPLES_FILE);
-        let bytes = fs::read(&path).map_err(io_at(&path))?;
-        let (columns, rows) = parse_samples(&path, &bytes, may_be_cut, &mut warnings)?;
+        let columns = names
+            .into_iter()
+            .enumerate()
+            .map(|(i, name)| Column {
+                data: if numeric[i] {
+                    ColumnData::Numeric(std::mem::take(&mut num_data[i]))
+                } else {
+                    ColumnData::Text(std::mem::take(&mut text_data[i]))
+                },
+                name,
+            })
+            .collect();
+        let report = samples.finish();
         Ok(Recording {
             dir: dir.to_path_buf(),
             meta,
             columns,
-            rows,
-            warnings,
+            rows: report.rows as usize,
+            damaged_rows: report.damaged_rows,
+            warnings: report.warnings,
         })
     }
 
@@ -254,19 +269,24 @@ pub fn summary_of(meta: &SessionMeta, rows: u64) -> SessionSummary {
         started_ms: meta.started_ms,
         duration_secs,
         frames: rows,
+        error: meta.error.clone(),
     }
 }
 
 /// The sessions under `root`, and the folders that could not be read (with why).
 #[derive(Debug, Default)]
 pub struct SessionListing {
-    /// Newest first.
+    /// Newest first. Folders whose session.json cannot be read, or names another id, are
+    /// listed too, under the folder name, with status `unreadable` and the error.
     pub sessions: Vec<SessionSummary>,
+    /// The same unreadable folders with their errors (for the log); folders whose name is not
+    /// a valid id are only here.
     pub unreadable: Vec<(PathBuf, RecordingError)>,
 }
 
-/// List the session folders under `root` (a missing root is an empty list). Reads only
-/// session.json and counts the rows of samples.csv, so it stays cheap for long sessions.
+/// List the session folders under `root` (a missing root is an empty list). Cheap for long
+/// sessions: reads session.json, which holds the row count of finished sessions, and for
+/// others only the first and last lines of samples.csv (rows estimated from the last `t_s`).
 pub fn list_sessions(root: &Path, live: Option<&LiveSessions>) -> Result<SessionListing> {
     let mut out = SessionListing::default();
     let entries = match fs::read_dir(root) {
@@ -287,7 +307,13 @@ pub fn list_sessions(root: &Path, live: Option<&LiveSessions>) -> Result<Session
         }
         match summarise_dir(&dir, live) {
             Ok(s) => out.sessions.push(s),
-            Err(e) => out.unreadable.push((dir, e)),
+            Err(e) => {
+                let folder = dir.file_name().and_then(|n| n.to_str()).unwrap_or("");
+                if validate_id(folder).is_ok() {
+                    out.sessions.push(unreadable_summary(&dir, folder, &e));
+                }
+                out.unreadable.push((dir, e));
+            }
         }
     }
     out.sessions.sort_by(|a, b| {
@@ -298,142 +324,383 @@ pub fn list_sessions(root: &Path, live: Option<&LiveSessions>) -> Result<Session
     Ok(out)
 }
 
-fn summarise_dir(dir: &Path, live: Option<&LiveSessions>) -> Result<SessionSummary> {
-    let mut meta = read_meta(dir)?;
-    meta.status = resolve_status(&meta, live);
-    let path = dir.join(SAMPLES_FILE);
-    let bytes = fs::read(&path).map_err(io_at(&path))?;
-    let lines = bytes.iter().filter(|&&b| b == b'\n').count() as u64;
-    Ok(summary_of(&meta, lines.saturating_sub(1)))
+/// The listing row of a folder that cannot be read: its name, `unreadable`, the error, and
+/// the folder's modification time as the start.
+fn unreadable_summary(dir: &Path, folder: &str, err: &RecordingError) -> SessionSummary {
+    let started_ms = fs::metadata(dir)
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+        .map_or(0.0, |d| d.as_secs_f64() * 1000.0);
+    SessionSummary {
+        id: folder.to_string(),
+        labels: Default::default(),
+        status: "unreadable".into(),
+        started_ms,
+        duration_secs: 0.0,
+        frames: 0,
+        error: Some(err.to_string()),
+    }
 }
 
-/// Parse samples.csv. `may_be_cut`: the session did not finish, so a last line without its
-/// newline is a row cut by the crash and is dropped (with a warning) instead of rejected.
-fn parse_samples(
-    path: &Path,
-    bytes: &[u8],
-    may_be_cut: bool,
-    warnings: &mut Vec<String>,
-) -> Result<(Vec<Column>, usize)> {
-    let csv_err = |line: u64, column: Option<String>, message: String| RecordingError::Csv {
-        path: path.to_path_buf(),
-        line,
-        column,
-        message,
+/// session.json of `dir`, checked (valid id equal to the folder name) and its status
+/// resolved.
+pub fn read_checked_meta(dir: &Path, live: Option<&LiveSessions>) -> Result<SessionMeta> {
+    let mut meta = read_meta(dir)?;
+    let path = dir.join(META_FILE);
+    validate_id(&meta.id).map_err(|e| RecordingError::Import {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
+    let folder = dir.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    if folder != meta.id {
+        return Err(RecordingError::Import {
+            path,
+            message: format!(
+                "session.json names the id {:?} but the folder is {folder:?}; rename the folder \
+                 or fix the id so they agree",
+                meta.id
+            ),
+        });
+    }
+    meta.status = resolve_status(&meta, live);
+    Ok(meta)
+}
+
+fn summarise_dir(dir: &Path, live: Option<&LiveSessions>) -> Result<SessionSummary> {
+    let meta = read_checked_meta(dir, live)?;
+    let rows = match meta.frames {
+        Some(n) => n,
+        None => estimate_rows(&dir.join(SAMPLES_FILE), meta.sample_rate_hz)?,
     };
-    let mut body = bytes;
-    if may_be_cut && !bytes.is_empty() && !bytes.ends_with(b"\n") {
-        let cut = bytes.iter().rposition(|&b| b == b'\n').map_or(0, |p| p + 1);
-        if cut > 0 {
-            let line = bytes[..cut].iter().filter(|&&b| b == b'\n').count() + 1;
-            warnings.push(format!(
-                "{}: line {line} was cut off by the interruption ({} bytes) and was dropped",
-                path.display(),
-                bytes.len() - cut
-            ));
-            body = &bytes[..cut];
+    Ok(summary_of(&meta, rows))
+}
+
+/// Bytes read from each end of samples.csv by [`estimate_rows`].
+const TAIL_BYTES: u64 = 64 * 1024;
+
+/// Rows of a samples.csv without reading it whole: the `t_s` of the last complete row times
+/// the sample rate, plus one (exact for a session without lost frames). 0 without rows.
+pub fn estimate_rows(path: &Path, sample_rate_hz: f64) -> Result<u64> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = fs::File::open(path).map_err(io_at(path))?;
+    let len = f.metadata().map_err(io_at(path))?.len();
+    let mut head = Vec::new();
+    (&mut f)
+        .take(TAIL_BYTES)
+        .read_to_end(&mut head)
+        .map_err(io_at(path))?;
+    let Some(header_end) = head.iter().position(|&b| b == b'\n') else {
+        return Ok(0);
+    };
+    let header = String::from_utf8_lossy(&head[..header_end]);
+    let names: Vec<&str> = header.split(',').map(str::trim).collect();
+    let Some(t_col) = names.iter().position(|n| *n == "t_s") else {
+        return Ok(0);
+    };
+    let from = len.saturating_sub(TAIL_BYTES).max(header_end as u64 + 1);
+    f.seek(SeekFrom::Start(from)).map_err(io_at(path))?;
+    let mut tail = Vec::new();
+    f.read_to_end(&mut tail).map_err(io_at(path))?;
+    let text = String::from_utf8_lossy(&tail);
+    // Complete lines only (the last may be cut), newest first.
+    let complete = match text.rfind('\n') {
+        Some(end) => &text[..end],
+        None => return Ok(0),
+    };
+    for line in complete.rsplit('\n') {
+        let cells: Vec<&str> = line.split(',').collect();
+        if cells.len() != names.len() {
+            continue;
+        }
+        if let Ok(t) = cells[t_col].trim().parse::<f64>() {
+            if t.is_finite() && t >= 0.0 && sample_rate_hz > 0.0 {
+                return Ok((t * sample_rate_hz).round() as u64 + 1);
+            }
         }
     }
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .from_reader(body);
-    let mut records = rdr.records();
-    let header = match records.next() {
-        None => {
-            return Err(csv_err(
+    Ok(0)
+}
+
+/// One cell of a samples row as read.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CellValue {
+    /// A numeric column's value; `NaN` = gap.
+    Num(f64),
+    /// A text column's value; empty = gap.
+    Text(String),
+}
+
+/// Detailed warnings kept per session; further damaged rows are only counted.
+pub const MAX_DAMAGE_WARNINGS: usize = 10;
+
+/// What reading a samples.csv found.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SamplesReport {
+    pub rows: u64,
+    pub damaged_rows: u64,
+    pub warnings: Vec<String>,
+}
+
+impl SamplesReport {
+    /// A few lines for a download note: rows, damaged rows, the first damage.
+    pub fn note(&self) -> String {
+        let mut s = format!(
+            "{} rows read, {} damaged rows left out.",
+            self.rows, self.damaged_rows
+        );
+        for w in &self.warnings {
+            s.push('\n');
+            s.push_str(w);
+        }
+        s.push('\n');
+        s
+    }
+}
+
+/// samples.csv read row by row in constant memory: damaged rows are skipped and counted, a
+/// last line cut by an interruption is dropped. Used by [`Recording::open`] and the exports.
+pub struct SampleRows {
+    path: PathBuf,
+    names: Vec<String>,
+    numeric: Vec<bool>,
+    reader: csv::Reader<std::io::Take<std::io::BufReader<fs::File>>>,
+    record: csv::ByteRecord,
+    row: Vec<CellValue>,
+    report: SamplesReport,
+    /// Bytes after the last newline (a cut last line), and whether that is expected.
+    cut_tail: Option<(u64, bool)>,
+    last_line: u64,
+    /// Damaged rows described in `report.warnings`.
+    described: u64,
+}
+
+impl SampleRows {
+    /// Opens `dir`/samples.csv and reads its header. `status`: a session that did not finish
+    /// may end in a cut line (dropped with a warning); in a complete one that counts as a
+    /// damaged row.
+    pub fn open(dir: &Path, status: SessionStatus) -> Result<SampleRows> {
+        use std::io::{Read, Seek, SeekFrom};
+        let path = dir.join(SAMPLES_FILE);
+        let mut f = fs::File::open(&path).map_err(io_at(&path))?;
+        let len = f.metadata().map_err(io_at(&path))?.len();
+        // Where the last complete line ends.
+        let mut limit = len;
+        if len > 0 {
+            let from = len.saturating_sub(TAIL_BYTES);
+            f.seek(SeekFrom::Start(from)).map_err(io_at(&path))?;
+            let mut tail = Vec::new();
+            (&mut f).read_to_end(&mut tail).map_err(io_at(&path))?;
+            if tail.last() != Some(&b'\n') {
+                if let Some(p) = tail.iter().rposition(|&b| b == b'\n') {
+                    limit = from + p as u64 + 1;
+                }
+            }
+            f.seek(SeekFrom::Start(0)).map_err(io_at(&path))?;
+        }
+        let cut_tail = (limit < len).then_some((len - limit, status != SessionStatus::Complete));
+        let reader = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .from_reader(std::io::BufReader::with_capacity(64 * 1024, f).take(limit));
+        let mut rows = SampleRows {
+            path,
+            names: Vec::new(),
+            numeric: Vec::new(),
+            reader,
+            record: csv::ByteRecord::new(),
+            row: Vec::new(),
+            report: SamplesReport::default(),
+            cut_tail,
+            last_line: 1,
+            described: 0,
+        };
+        rows.read_header()?;
+        Ok(rows)
+    }
+
+    fn csv_err(&self, line: u64, column: Option<String>, message: String) -> RecordingError {
+        RecordingError::Csv {
+            path: self.path.clone(),
+            line,
+            column,
+            message,
+        }
+    }
+
+    fn read_header(&mut self) -> Result<()> {
+        let mut header = csv::ByteRecord::new();
+        let got = self
+            .reader
+            .read_byte_record(&mut header)
+            .map_err(|e| self.csv_err(1, None, e.to_string()))?;
+        if !got {
+            return Err(self.csv_err(
                 1,
                 None,
                 "the file is empty: expected a header line of column names".into(),
-            ))
-        }
-        Some(r) => r.map_err(|e| csv_err(1, None, e.to_string()))?,
-    };
-    let names: Vec<String> = header.iter().map(|s| s.trim().to_string()).collect();
-    for (i, n) in names.iter().enumerate() {
-        if n.is_empty() {
-            return Err(csv_err(
-                1,
-                Some(format!("{}", i + 1)),
-                "empty column name in the header".into(),
             ));
         }
-        if names[..i].contains(n) {
-            return Err(csv_err(
+        let names: Vec<String> = header
+            .iter()
+            .map(|s| String::from_utf8_lossy(s).trim().to_string())
+            .collect();
+        for (i, n) in names.iter().enumerate() {
+            if n.is_empty() {
+                return Err(self.csv_err(
+                    1,
+                    Some(format!("{}", i + 1)),
+                    "empty column name in the header".into(),
+                ));
+            }
+            if names[..i].contains(n) {
+                return Err(self.csv_err(
+                    1,
+                    Some(format!("{} ({n})", i + 1)),
+                    "duplicate column name".into(),
+                ));
+            }
+        }
+        if !names.iter().any(|n| n == "t_s") {
+            return Err(self.csv_err(
                 1,
-                Some(format!("{} ({n})", i + 1)),
-                "duplicate column name".into(),
-            ));
-        }
-    }
-    if !names.iter().any(|n| n == "t_s") {
-        return Err(csv_err(
-            1,
-            None,
-            format!(
-                "the header has no `t_s` column (found: {})",
-                names.join(",")
-            ),
-        ));
-    }
-    let numeric: Vec<bool> = names.iter().map(|n| is_numeric_column(n)).collect();
-    let mut num_data: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
-    let mut text_data: Vec<Vec<String>> = vec![Vec::new(); names.len()];
-    let mut rows = 0usize;
-    for rec in records {
-        let rec = rec.map_err(|e| {
-            let line = e.position().map_or(0, |p| p.line());
-            csv_err(line, None, e.to_string())
-        })?;
-        let line = rec.position().map_or(rows as u64 + 2, |p| p.line());
-        if rec.len() == 1 && rec.get(0).is_some_and(|s| s.trim().is_empty()) {
-            continue; // blank line
-        }
-        if rec.len() != names.len() {
-            return Err(csv_err(
-                line,
                 None,
                 format!(
-                    "{} cells, but the header has {} columns (truncated or corrupted row)",
-                    rec.len(),
-                    names.len()
+                    "the header has no `t_s` column (found: {})",
+                    names.join(",")
                 ),
             ));
         }
-        for (i, cell) in rec.iter().enumerate() {
-            if numeric[i] {
-                let t = cell.trim();
+        self.numeric = names.iter().map(|n| is_numeric_column(n)).collect();
+        self.names = names;
+        Ok(())
+    }
+
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+    /// Per column: holds numbers (by its name).
+    pub fn numeric(&self) -> &[bool] {
+        &self.numeric
+    }
+    /// The raw cells of the row last returned by [`SampleRows::next_row`].
+    pub fn record(&self) -> &csv::ByteRecord {
+        &self.record
+    }
+
+    fn damaged(&mut self, what: String) {
+        self.report.damaged_rows += 1;
+        if self.described < MAX_DAMAGE_WARNINGS as u64 {
+            self.report.warnings.push(what);
+            self.described += 1;
+        }
+    }
+
+    /// The next readable row (damaged ones are skipped and counted), `None` at the end.
+    pub fn next_row(&mut self) -> Result<Option<&[CellValue]>> {
+        loop {
+            let got = match self.reader.read_byte_record(&mut self.record) {
+                Ok(g) => g,
+                Err(e) => {
+                    let line = e.position().map_or(self.last_line + 1, |p| p.line());
+                    if matches!(e.kind(), csv::ErrorKind::Io(_)) {
+                        return Err(self.csv_err(line, None, e.to_string()));
+                    }
+                    self.last_line = line;
+                    self.damaged(format!(
+                        "{}: line {line}: {e} (row left out)",
+                        self.path.display()
+                    ));
+                    continue;
+                }
+            };
+            if !got {
+                return Ok(None);
+            }
+            let line = self
+                .record
+                .position()
+                .map_or(self.last_line + 1, |p| p.line());
+            self.last_line = line;
+            let blank = self.record.len() == 1
+                && self.record.get(0).is_some_and(|c| c.trim_ascii().is_empty());
+            if blank {
+                continue;
+            }
+            if self.record.len() != self.names.len() {
+                let what = format!(
+                    "{}: line {line}: {} cells, but the header has {} columns (truncated or \
+                     corrupted row, left out)",
+                    self.path.display(),
+                    self.record.len(),
+                    self.names.len()
+                );
+                self.damaged(what);
+                continue;
+            }
+            match self.parse_row(line) {
+                Ok(()) => {
+                    self.report.rows += 1;
+                    return Ok(Some(&self.row));
+                }
+                Err(what) => self.damaged(what),
+            }
+        }
+    }
+
+    /// Fills `self.row` from `self.record`, or says what is wrong with it.
+    fn parse_row(&mut self, line: u64) -> std::result::Result<(), String> {
+        self.row.clear();
+        for (i, cell) in self.record.iter().enumerate() {
+            let bad = |why: String| {
+                format!(
+                    "{}: line {line}, column {} ({}): {why} (row left out)",
+                    self.path.display(),
+                    i + 1,
+                    self.names[i]
+                )
+            };
+            let text = std::str::from_utf8(cell).map_err(|_| bad("not UTF-8 text".into()))?;
+            if self.numeric[i] {
+                let t = text.trim();
                 let v = if t.is_empty() {
                     f64::NAN
                 } else {
-                    t.parse::<f64>().map_err(|_| {
-                        csv_err(
-                            line,
-                            Some(format!("{} ({})", i + 1, names[i])),
-                            format!("{t:?} is not a number"),
-                        )
-                    })?
+                    t.parse::<f64>()
+                        .map_err(|_| bad(format!("{t:?} is not a number")))?
                 };
-                num_data[i].push(v);
+                self.row.push(CellValue::Num(v));
             } else {
-                text_data[i].push(cell.to_string());
+                self.row.push(CellValue::Text(text.to_string()));
             }
         }
-        rows += 1;
+        Ok(())
     }
-    let columns = names
-        .into_iter()
-        .enumerate()
-        .map(|(i, name)| Column {
-            data: if numeric[i] {
-                ColumnData::Numeric(std::mem::take(&mut num_data[i]))
+
+    /// Ends the reading: rows, damaged rows and warnings (the cut last line included).
+    pub fn finish(mut self) -> SamplesReport {
+        if let Some((bytes, expected)) = self.cut_tail.take() {
+            let line = self.last_line + 1;
+            let what = format!(
+                "{}: line {line} was cut off ({bytes} bytes without their newline) and was dropped",
+                self.path.display()
+            );
+            if expected {
+                self.report
+                    .warnings
+                    .push(format!("{what} (the session did not finish)"));
             } else {
-                ColumnData::Text(std::mem::take(&mut text_data[i]))
-            },
-            name,
-        })
-        .collect();
-    Ok((columns, rows))
+                self.damaged(what);
+            }
+        }
+        if self.report.damaged_rows > self.described {
+            let more = self.report.damaged_rows - self.described;
+            self.report
+                .warnings
+                .push(format!("... and {more} more damaged rows"));
+        }
+        self.report
+    }
 }
 
 /// Read a frames.bin file; a missing file is empty; a record cut at the end is dropped.

@@ -275,6 +275,7 @@ impl SessionWriter {
         }
         self.meta.status = SessionStatus::Complete;
         self.meta.stopped_ms = Some(gaitcast_wire::now_ms().max(self.meta.started_ms));
+        self.meta.frames = Some(self.rows);
         write_meta_atomic(&self.dir, &self.meta)?;
         self.finished = true;
         if let Some(l) = self.live.take() {

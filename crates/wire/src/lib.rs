@@ -241,11 +241,15 @@ pub struct SessionLabels {
 pub struct SessionSummary {
     pub id: String,
     pub labels: SessionLabels,
-    /// "recording", "complete" or "interrupted".
+    /// "recording", "complete", "interrupted", "failed" (a write error stopped it; `error`
+    /// says which) or "unreadable" (its session.json cannot be read; `error` says why).
     pub status: String,
     pub started_ms: f64,
     pub duration_secs: f64,
     pub frames: u64,
+    /// What went wrong with this session, for `failed` and `unreadable`.
+    #[serde(default)]
+    pub error: Option<String>,
 }
 
 /// One row of `GET /api/models`.
@@ -258,6 +262,10 @@ pub struct ModelSummary {
     /// Held-out evaluation figures, when available (method name -> nrmse now).
     #[serde(default)]
     pub eval: Option<serde_json::Value>,
+    /// Why the model file cannot be used (not JSON, truncated), when it cannot; such a model
+    /// is listed but cannot be activated.
+    #[serde(default)]
+    pub error: Option<String>,
 }
 
 /// `GET /api/status` answer.
@@ -275,6 +283,12 @@ pub struct ServerStatus {
     pub ws_clients: usize,
     /// Frames produced by the pipeline since start.
     pub frames: u64,
+    /// "recording" or "failed" while `recording_session_id` is set.
+    #[serde(default)]
+    pub recording_status: Option<String>,
+    /// The write error of a failed recording (disk full, I/O error).
+    #[serde(default)]
+    pub recording_error: Option<String>,
 }
 
 /// `POST /api/sessions` answer and other "here is the new id" answers.
@@ -353,6 +367,10 @@ pub struct CalibrationState {
     /// session) when one exists, for the fitting view's "mount differs" warning.
     pub subject: Option<String>,
     pub subject_reference: Option<SubjectMount>,
+    /// Said once after a restart: whether the tare offsets and mount references in use were
+    /// restored from the recordings folder, or lost (then tare and mount again).
+    #[serde(default)]
+    pub notice: Option<String>,
 }
 
 /// `recordings/subjects/<subject>.json`: a subject's saved mount references.
