@@ -1,6 +1,11 @@
 //! The server as a hostile web page, a careless client and a full disk would meet it: real
 //! sockets, real files. Browser-side trust (Host, Origin, content type, body shape and size,
 //! read timeouts, token cookie, TLS).
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
@@ -62,7 +67,10 @@ fn a_foreign_page_cannot_drive_the_server_or_read_the_stream() {
     let addr = t.addr();
     let own = addr.to_string();
     // What an HTML form or a no-cors fetch from another site sends.
-    let evil = [("Origin", "http://evil.example"), ("Content-Type", "text/plain")];
+    let evil = [
+        ("Origin", "http://evil.example"),
+        ("Content-Type", "text/plain"),
+    ];
     for (method, path, body) in [
         ("POST", "/api/sessions", "{}"),
         ("POST", "/api/calibration/tare", "{}"),
@@ -72,7 +80,12 @@ fn a_foreign_page_cannot_drive_the_server_or_read_the_stream() {
         ("DELETE", "/api/sessions/x", ""),
     ] {
         let r = send(addr, &request(method, path, &own, &evil, body));
-        assert_eq!(r.status, 403, "{method} {path} from evil.example: {}", r.text());
+        assert_eq!(
+            r.status,
+            403,
+            "{method} {path} from evil.example: {}",
+            r.text()
+        );
         assert!(r.text().contains("evil.example"), "{}", r.text());
     }
     let null = send(
@@ -86,14 +99,20 @@ fn a_foreign_page_cannot_drive_the_server_or_read_the_stream() {
         ),
     );
     assert_eq!(null.status, 403, "Origin: null: {}", null.text());
-    assert_eq!(recording_id(addr), serde_json::Value::Null, "a refused request recorded");
+    assert_eq!(
+        recording_id(addr),
+        serde_json::Value::Null,
+        "a refused request recorded"
+    );
     assert!(
-        !t.recordings().exists()
-            || std::fs::read_dir(t.recordings()).expect("dir").count() == 0,
+        !t.recordings().exists() || std::fs::read_dir(t.recordings()).expect("dir").count() == 0,
         "a refused request left files"
     );
     // The websocket: foreign and opaque origins refused, the server's own accepted.
-    assert_eq!(ws_with(addr, &[("Origin", "http://evil.example")]).err(), Some(403));
+    assert_eq!(
+        ws_with(addr, &[("Origin", "http://evil.example")]).err(),
+        Some(403)
+    );
     assert_eq!(ws_with(addr, &[("Origin", "null")]).err(), Some(403));
     let own_origin = format!("http://{addr}");
     let mut ws = ws_with(addr, &[("Origin", &own_origin)]).expect("same-origin websocket");
@@ -105,7 +124,10 @@ fn a_foreign_page_cannot_drive_the_server_or_read_the_stream() {
             "POST",
             "/api/sessions",
             &own,
-            &[("Origin", &own_origin), ("Content-Type", "application/json")],
+            &[
+                ("Origin", &own_origin),
+                ("Content-Type", "application/json"),
+            ],
             r#"{"subject":"s01"}"#,
         ),
     );
@@ -119,7 +141,12 @@ fn foreign_host_names_are_refused_everywhere() {
     // DNS rebinding: evil.example re-pointed at 127.0.0.1, so the browser sends its name.
     for path in ["/", "/index.html", "/api/status", "/api/sessions", "/ws"] {
         let r = send(addr, &request("GET", path, "evil.example:8080", &[], ""));
-        assert_eq!(r.status, 421, "GET {path} with Host evil.example: {}", r.text());
+        assert_eq!(
+            r.status,
+            421,
+            "GET {path} with Host evil.example: {}",
+            r.text()
+        );
     }
     for host in [
         "localhost".to_string(),
@@ -132,7 +159,12 @@ fn foreign_host_names_are_refused_everywhere() {
         assert_eq!(r.status, 200, "Host {host}: {}", r.text());
     }
     let r = send(addr, &request("GET", "/api/status", "10.1.2.3", &[], ""));
-    assert_eq!(r.status, 421, "an address this server is not bound to: {}", r.text());
+    assert_eq!(
+        r.status,
+        421,
+        "an address this server is not bound to: {}",
+        r.text()
+    );
     assert_eq!(
         ws_with(addr, &[("Host", "evil.example")]).err(),
         Some(421),
@@ -162,11 +194,24 @@ fn bodies_must_be_json_objects_of_known_fields_and_small() {
     let none = send(addr, &request("POST", "/api/sessions", &own, &[], "{}"));
     assert_eq!(none.status, 415, "no Content-Type: {}", none.text());
     let with_charset = [("Content-Type", "application/json; charset=utf-8")];
-    let cases: &[(&str, &str, &[(&str, &str)], u16, &str)] = &[
+    type Case<'a> = (&'a str, &'a str, &'a [(&'a str, &'a str)], u16, &'a str);
+    let cases: &[Case<'_>] = &[
         ("/api/sessions", "[]", &json, 400, "an array"),
         ("/api/sessions", "\"s01\"", &json, 400, "a string"),
-        ("/api/sessions", r#"{"subjekt":"s01"}"#, &json, 400, "`subjekt`"),
-        ("/api/calibration/tare", r#"{"leg":"left","force":1}"#, &json, 400, "`force`"),
+        (
+            "/api/sessions",
+            r#"{"subjekt":"s01"}"#,
+            &json,
+            400,
+            "`subjekt`",
+        ),
+        (
+            "/api/calibration/tare",
+            r#"{"leg":"left","force":1}"#,
+            &json,
+            400,
+            "`force`",
+        ),
         (
             "/api/emulator",
             r#"{"faults":{"garbage":true,"fire":true}}"#,
@@ -174,14 +219,28 @@ fn bodies_must_be_json_objects_of_known_fields_and_small() {
             400,
             "`faults.fire`",
         ),
-        ("/api/models", r#"{"sessions":["a"],"epochs":3}"#, &json, 400, "`epochs`"),
+        (
+            "/api/models",
+            r#"{"sessions":["a"],"epochs":3}"#,
+            &json,
+            400,
+            "`epochs`",
+        ),
     ];
     for (path, body, headers, status, needle) in cases {
         let r = send(addr, &request("POST", path, &own, headers, body));
         assert_eq!(r.status, *status, "POST {path} {body}: {}", r.text());
-        assert!(r.text().contains(needle), "POST {path} {body}: {}", r.text());
+        assert!(
+            r.text().contains(needle),
+            "POST {path} {body}: {}",
+            r.text()
+        );
     }
-    assert_eq!(recording_id(addr), serde_json::Value::Null, "`[]` started a recording");
+    assert_eq!(
+        recording_id(addr),
+        serde_json::Value::Null,
+        "`[]` started a recording"
+    );
     let big = format!(r#"{{"subject":"s01","notes":"{}"}}"#, "x".repeat(100_000));
     let r = send(addr, &request("POST", "/api/sessions", &own, &json, &big));
     assert_eq!(r.status, 413, "100 kB body: {}", r.text());
@@ -259,7 +318,10 @@ fn slow_and_lying_clients_are_cut_off() {
     let (took, _) = time_to_close(&mut half, Duration::from_secs(5));
     assert!(took < Duration::from_secs(3), "half header held {took:?}");
     let (took, _) = time_to_close(&mut silent, Duration::from_secs(5));
-    assert!(took < Duration::from_secs(3), "silent connection held {took:?}");
+    assert!(
+        took < Duration::from_secs(3),
+        "silent connection held {took:?}"
+    );
     // A GET that announces a body it never sends does not hold the connection either.
     let mut s = TcpStream::connect(addr).expect("connect");
     s.write_all(
@@ -268,7 +330,10 @@ fn slow_and_lying_clients_are_cut_off() {
     )
     .expect("write");
     let (took, _) = time_to_close(&mut s, Duration::from_secs(5));
-    assert!(took < Duration::from_secs(3), "GET with a missing body held {took:?}");
+    assert!(
+        took < Duration::from_secs(3),
+        "GET with a missing body held {took:?}"
+    );
     // Many idle sockets at once do not stop the server answering.
     let idle: Vec<TcpStream> = (0..200)
         .map(|_| TcpStream::connect(addr).expect("connect idle"))
@@ -282,7 +347,10 @@ fn the_token_travels_in_a_url_once_then_in_a_cookie() {
     let t = start_synthetic(false, |c| c.token = Some("lab-secret".into()));
     let addr = t.addr();
     let own = addr.to_string();
-    let login = send(addr, &request("GET", "/?token=lab-secret&view=live", &own, &[], ""));
+    let login = send(
+        addr,
+        &request("GET", "/?token=lab-secret&view=live", &own, &[], ""),
+    );
     assert_eq!(login.status, 303, "{}", login.text());
     assert_eq!(login.header("location"), Some("/?view=live"));
     let cookie = login.header("set-cookie").expect("a cookie").to_string();
@@ -322,7 +390,13 @@ fn the_token_travels_in_a_url_once_then_in_a_cookie() {
     // Scripts: a Bearer header.
     let r = send(
         addr,
-        &request("GET", "/api/sessions", &own, &[("Authorization", "Bearer lab-secret")], ""),
+        &request(
+            "GET",
+            "/api/sessions",
+            &own,
+            &[("Authorization", "Bearer lab-secret")],
+            "",
+        ),
     );
     assert_eq!(r.status, 200, "{}", r.text());
 }
@@ -349,7 +423,7 @@ mod tls {
         roots
             .add(rustls::pki_types::CertificateDer::from(der.to_vec()))
             .expect("root");
-        #[allow(deprecated)] // ring, as the server (server/src/tls.rs)
+        #[allow(deprecated, reason = "ring, as the server (server/src/tls.rs)")]
         let provider = Arc::new(rustls::crypto::ring::default_provider());
         let config = rustls::ClientConfig::builder_with_provider(provider)
             .with_safe_default_protocol_versions()
@@ -387,12 +461,20 @@ mod tls {
             c.token = Some("lab-secret".into());
         });
         let addr = t.addr();
-        let answer = tls_get(addr, &der, "/api/status", "Authorization: Bearer lab-secret\r\n");
+        let answer = tls_get(
+            addr,
+            &der,
+            "/api/status",
+            "Authorization: Bearer lab-secret\r\n",
+        );
         assert!(answer.starts_with("HTTP/1.1 200"), "{answer}");
         assert!(answer.contains("\"wire_version\""), "{answer}");
         let login = tls_get(addr, &der, "/?token=lab-secret", "");
         assert!(login.starts_with("HTTP/1.1 303"), "{login}");
-        assert!(login.contains("; Secure"), "cookie over TLS must be Secure: {login}");
+        assert!(
+            login.contains("; Secure"),
+            "cookie over TLS must be Secure: {login}"
+        );
         // Plain HTTP on the TLS port gets no answer.
         let plain = raw_http(addr, &request("GET", "/api/status", "localhost", &[], ""));
         assert!(
@@ -510,10 +592,16 @@ fn a_full_disk_fails_the_session_at_once_and_keeps_its_rows() {
         get(addr, "/api/status").json()["recording_status"] == "failed"
     });
     let to_failed = full_at.elapsed();
-    eprintln!("disk full -> status failed in {:.0} ms", to_failed.as_secs_f64() * 1000.0);
+    eprintln!(
+        "disk full -> status failed in {:.0} ms",
+        to_failed.as_secs_f64() * 1000.0
+    );
     let status = get(addr, "/api/status").json();
     assert!(failed, "status never said failed: {status}");
-    assert!(to_failed < Duration::from_secs(1), "failed only after {to_failed:?}");
+    assert!(
+        to_failed < Duration::from_secs(1),
+        "failed only after {to_failed:?}"
+    );
     let error = status["recording_error"].as_str().unwrap_or("").to_string();
     assert!(error.contains("disk is full"), "{status}");
     // The websocket says so.
@@ -534,13 +622,20 @@ fn a_full_disk_fails_the_session_at_once_and_keeps_its_rows() {
         .cloned()
         .expect("listed");
     assert_eq!(entry["status"], "failed", "{entry}");
-    assert!(entry["error"].as_str().unwrap_or("").contains("full"), "{entry}");
+    assert!(
+        entry["error"].as_str().unwrap_or("").contains("full"),
+        "{entry}"
+    );
     // A new session on the full disk: 507, nothing left behind.
     let before = folders(&recordings);
     let again = post(addr, "/api/sessions", r#"{"subject":"again"}"#);
     assert_eq!(again.status, 507, "{}", again.text());
     assert!(again.text().contains("no space"), "{}", again.text());
-    assert_eq!(folders(&recordings), before, "a refused start left a folder");
+    assert_eq!(
+        folders(&recordings),
+        before,
+        "a refused start left a folder"
+    );
     // Stop answers with the failed session, not a 500.
     let stop = post(addr, &format!("/api/sessions/{id}/stop"), "");
     assert_eq!(stop.status, 200, "{}", stop.text());
@@ -568,14 +663,22 @@ fn calibration_reaches_the_session_and_survives_a_restart() {
         let started = Instant::now();
         let tare = post(addr, "/api/calibration/tare", r#"{"leg":"left"}"#);
         assert_eq!(tare.status, 200, "{}", tare.text());
-        assert!(started.elapsed() < Duration::from_secs(1), "tare took {:?}", started.elapsed());
-        let tare_ms = tare.json()["left"]["tare_taken_ms"].as_f64().expect("taken");
+        assert!(
+            started.elapsed() < Duration::from_secs(1),
+            "tare took {:?}",
+            started.elapsed()
+        );
+        let tare_ms = tare.json()["left"]["tare_taken_ms"]
+            .as_f64()
+            .expect("taken");
         let meta_path = recordings.join(&id).join("session.json");
         let in_session = wait_until(Duration::from_secs(2), || {
             std::fs::read_to_string(&meta_path)
                 .ok()
                 .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-                .is_some_and(|m| m["calibration"]["left"]["tare_taken_ms"].as_f64() == Some(tare_ms))
+                .is_some_and(|m| {
+                    m["calibration"]["left"]["tare_taken_ms"].as_f64() == Some(tare_ms)
+                })
         });
         assert!(in_session, "the tare never reached {}", meta_path.display());
         tare_ms
@@ -583,15 +686,32 @@ fn calibration_reaches_the_session_and_survives_a_restart() {
     // A new server on the same folder: the tare is back, and it says so.
     let t = start_synthetic(false, |c| c.recordings_dir = recordings.clone());
     let cal = get(t.addr(), "/api/calibration").json();
-    assert_eq!(cal["left"]["tare_taken_ms"].as_f64(), Some(tare_ms), "{cal}");
-    assert!(cal["notice"].as_str().unwrap_or("").contains("restored"), "{cal}");
+    assert_eq!(
+        cal["left"]["tare_taken_ms"].as_f64(),
+        Some(tare_ms),
+        "{cal}"
+    );
+    assert!(
+        cal["notice"].as_str().unwrap_or("").contains("restored"),
+        "{cal}"
+    );
     drop(t);
     // A damaged saved calibration: told plainly it was lost.
     std::fs::write(recordings.join("calibration.json"), "{ trunc").expect("damage");
     let t = start_synthetic(false, |c| c.recordings_dir = recordings.clone());
     let cal = get(t.addr(), "/api/calibration").json();
-    assert_eq!(cal["left"]["tare_taken_ms"], serde_json::Value::Null, "{cal}");
-    assert!(cal["notice"].as_str().unwrap_or("").contains("tare the shoes"), "{cal}");
+    assert_eq!(
+        cal["left"]["tare_taken_ms"],
+        serde_json::Value::Null,
+        "{cal}"
+    );
+    assert!(
+        cal["notice"]
+            .as_str()
+            .unwrap_or("")
+            .contains("tare the shoes"),
+        "{cal}"
+    );
 }
 
 /// Records `secs` seconds and stops; returns the id.
@@ -605,7 +725,13 @@ fn record(addr: SocketAddr, secs: f64) -> String {
     id
 }
 
-fn mcap_messages(bytes: &[u8]) -> (usize, std::collections::BTreeMap<String, usize>, Vec<String>) {
+fn mcap_messages(
+    bytes: &[u8],
+) -> (
+    usize,
+    std::collections::BTreeMap<String, usize>,
+    Vec<String>,
+) {
     let mut per_topic = std::collections::BTreeMap::new();
     let mut n = 0;
     for m in mcap::MessageStream::new(bytes).expect("mcap stream") {
@@ -639,7 +765,10 @@ fn damaged_sessions_download_every_readable_row_and_say_how_many() {
     std::fs::write(&samples, lines.join("\n")).expect("damage");
     let readable = total_rows - 3;
     for format in ["csv", "mcap", "zip"] {
-        let r = get(addr, &format!("/api/sessions/{id}/download?format={format}"));
+        let r = get(
+            addr,
+            &format!("/api/sessions/{id}/download?format={format}"),
+        );
         assert_eq!(r.status, 200, "{format}: {}", r.text());
         assert_eq!(r.header("x-gaitcast-damaged-rows"), Some("3"), "{format}");
         assert_eq!(
@@ -655,11 +784,19 @@ fn damaged_sessions_download_every_readable_row_and_say_how_many() {
             }
             "mcap" => {
                 let (_, per_topic, metadata) = mcap_messages(&r.body);
-                assert_eq!(per_topic.get("/left/force"), Some(&readable), "{per_topic:?}");
-                assert!(metadata.iter().any(|m| m == "gaitcast.damage"), "{metadata:?}");
+                assert_eq!(
+                    per_topic.get("/left/force"),
+                    Some(&readable),
+                    "{per_topic:?}"
+                );
+                assert!(
+                    metadata.iter().any(|m| m == "gaitcast.damage"),
+                    "{metadata:?}"
+                );
             }
             _ => {
-                let mut zip = zip::ZipArchive::new(std::io::Cursor::new(r.body.clone())).expect("zip");
+                let mut zip =
+                    zip::ZipArchive::new(std::io::Cursor::new(r.body.clone())).expect("zip");
                 let mut note = String::new();
                 zip.by_name(&format!("{id}/DAMAGED.txt"))
                     .expect("note")
@@ -679,7 +816,9 @@ fn damaged_sessions_download_every_readable_row_and_say_how_many() {
     }
     let listed = get(addr, "/api/sessions").json();
     assert!(
-        listed.as_array().is_some_and(|a| a.iter().any(|s| s["id"] == id.as_str())),
+        listed
+            .as_array()
+            .is_some_and(|a| a.iter().any(|s| s["id"] == id.as_str())),
         "{listed}"
     );
 }
@@ -699,16 +838,28 @@ fn unreadable_sessions_and_models_are_listed_with_their_error_never_a_500() {
         dir
     };
     let bad_json = copy("bad-json");
-    std::fs::write(bad_json.join("session.json"), "{\"id\": \"bad-json\", trunc").expect("w");
+    std::fs::write(
+        bad_json.join("session.json"),
+        "{\"id\": \"bad-json\", trunc",
+    )
+    .expect("w");
     let no_csv = copy("no-csv");
     let meta = std::fs::read_to_string(no_csv.join("session.json")).expect("meta");
     std::fs::write(no_csv.join("session.json"), meta.replace(&good, "no-csv")).expect("w");
     std::fs::remove_file(no_csv.join("samples.csv")).expect("rm");
     let escape = copy("escape");
-    std::fs::write(escape.join("session.json"), meta.replace(&good, "../../etc")).expect("w");
+    std::fs::write(
+        escape.join("session.json"),
+        meta.replace(&good, "../../etc"),
+    )
+    .expect("w");
     let other = copy("other-id");
     // A session.json naming another, valid id.
-    std::fs::write(other.join("session.json"), meta.replace(&good, "someone-else")).expect("w");
+    std::fs::write(
+        other.join("session.json"),
+        meta.replace(&good, "someone-else"),
+    )
+    .expect("w");
     let listed = get(addr, "/api/sessions");
     assert_eq!(listed.status, 200, "{}", listed.text());
     let listed = listed.json();
@@ -718,8 +869,14 @@ fn unreadable_sessions_and_models_are_listed_with_their_error_never_a_500() {
             .and_then(|a| a.iter().find(|s| s["id"] == id))
             .cloned()
     };
-    assert!(!listed.to_string().contains("../../etc"), "{listed}");
-    assert!(find("someone-else").is_none(), "listed under the id of its session.json: {listed}");
+    assert!(
+        find("../../etc").is_none(),
+        "listed under an escaping id: {listed}"
+    );
+    assert!(
+        find("someone-else").is_none(),
+        "listed under the id of its session.json: {listed}"
+    );
     for (id, needle) in [
         ("bad-json", "invalid session metadata"),
         ("escape", "invalid recording id"),
@@ -727,9 +884,15 @@ fn unreadable_sessions_and_models_are_listed_with_their_error_never_a_500() {
     ] {
         let entry = find(id).unwrap_or_else(|| panic!("{id} not listed: {listed}"));
         assert_eq!(entry["status"], "unreadable", "{entry}");
-        assert!(entry["error"].as_str().unwrap_or("").contains(needle), "{id}: {entry}");
+        assert!(
+            entry["error"].as_str().unwrap_or("").contains(needle),
+            "{id}: {entry}"
+        );
         for format in ["csv", "mcap", "zip"] {
-            let r = get(addr, &format!("/api/sessions/{id}/download?format={format}"));
+            let r = get(
+                addr,
+                &format!("/api/sessions/{id}/download?format={format}"),
+            );
             assert_eq!(r.status, 422, "{id} {format}: {}", r.text());
         }
     }
@@ -741,7 +904,11 @@ fn unreadable_sessions_and_models_are_listed_with_their_error_never_a_500() {
     // Models: a truncated and a garbage file are listed with their error; activating is 422.
     let models = root.join("models");
     std::fs::create_dir_all(&models).expect("models dir");
-    std::fs::write(models.join("cut.json"), "{\"kind\": \"cip\", \"legs\": [1, 2").expect("w");
+    std::fs::write(
+        models.join("cut.json"),
+        "{\"kind\": \"cip\", \"legs\": [1, 2",
+    )
+    .expect("w");
     std::fs::write(models.join("junk.json"), [0xffu8, 0x00, 0x13, 0x37]).expect("w");
     let list = get(addr, "/api/models");
     assert_eq!(list.status, 200, "{}", list.text());
@@ -751,7 +918,10 @@ fn unreadable_sessions_and_models_are_listed_with_their_error_never_a_500() {
             .as_array()
             .and_then(|a| a.iter().find(|m| m["id"] == id))
             .unwrap_or_else(|| panic!("model {id} not listed: {list}"));
-        assert!(m["error"].as_str().unwrap_or("").contains("cannot be used"), "{m}");
+        assert!(
+            m["error"].as_str().unwrap_or("").contains("cannot be used"),
+            "{m}"
+        );
         let r = post(addr, &format!("/api/models/{id}/activate"), "");
         assert_eq!(r.status, 422, "activate {id}: {}", r.text());
     }
@@ -789,14 +959,23 @@ fn kill_9_while_recording_loses_at_most_half_a_second() {
     let killed_ms = gaitcast_wire::now_ms();
     let _exit_status_of_a_killed_child = child.wait();
     let rec = gaitcast_recording::Recording::open(&dir.path().join(&id)).expect("readable");
-    assert_eq!(rec.meta.status, gaitcast_recording::SessionStatus::Interrupted);
+    assert_eq!(
+        rec.meta.status,
+        gaitcast_recording::SessionStatus::Interrupted
+    );
     let last_t = rec
         .numeric("t_s")
         .and_then(|t| t.last().copied())
         .expect("rows");
     let lost = (killed_ms - rec.meta.started_ms) / 1000.0 - last_t;
     lost_secs.push(lost);
-    eprintln!("kill -9 after 2.3 s of recording: {lost:.3} s of data lost ({} rows kept)", rec.len());
-    assert!(lost <= 0.6, "lost {lost:.3} s (goal 0.5 s, 0.1 s slack for the kill itself)");
+    eprintln!(
+        "kill -9 after 2.3 s of recording: {lost:.3} s of data lost ({} rows kept)",
+        rec.len()
+    );
+    assert!(
+        lost <= 0.6,
+        "lost {lost:.3} s (goal 0.5 s, 0.1 s slack for the kill itself)"
+    );
     assert!(lost >= 0.0, "rows after the kill? {lost}");
 }

@@ -2,6 +2,11 @@
 //! with the session. Alone in its test binary, because it reads this process's peak resident
 //! memory (Linux `VmHWM`, reset through `/proc/self/clear_refs`). The hour-long figures are
 //! `gaitcast soak` (BENCHMARKS.md).
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
@@ -30,7 +35,11 @@ fn download(addr: SocketAddr, path: &str) -> (String, u64) {
     let mut s = TcpStream::connect(addr).expect("connect");
     s.set_read_timeout(Some(Duration::from_secs(60)))
         .expect("timeout");
-    write!(s, "GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").expect("send");
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
+    )
+    .expect("send");
     let mut buf = vec![0u8; 64 * 1024];
     let mut head = Vec::new();
     let mut total = 0u64;
@@ -44,7 +53,11 @@ fn download(addr: SocketAddr, path: &str) -> (String, u64) {
         }
         total += n as u64;
     }
-    let status = String::from_utf8_lossy(&head).lines().next().unwrap_or("").to_string();
+    let status = String::from_utf8_lossy(&head)
+        .lines()
+        .next()
+        .unwrap_or("")
+        .to_string();
     (status, total)
 }
 
@@ -83,7 +96,10 @@ fn downloads_stream_in_bounded_memory() {
         let (idle_kb, _) = memory_kb();
         std::fs::write("/proc/self/clear_refs", "5").expect("reset the peak RSS");
         let took = Instant::now();
-        let (status, bytes) = download(t.addr(), &format!("/api/sessions/long/download?format={format}"));
+        let (status, bytes) = download(
+            t.addr(),
+            &format!("/api/sessions/long/download?format={format}"),
+        );
         let (_, peak_kb) = memory_kb();
         assert!(status.contains(" 200 "), "{format}: {status}");
         let above_mb = peak_kb.saturating_sub(idle_kb) as f64 / 1024.0;

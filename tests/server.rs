@@ -425,7 +425,11 @@ fn token_is_required_on_api_and_ws_when_set() {
     // history); the page login and the cookie are tested in tests/hardening.rs.
     let in_url = get(t.addr(), "/api/devices?token=lab-secret");
     assert_eq!(in_url.status, 401, "{}", in_url.text());
-    assert!(in_url.text().contains("not accepted in an API"), "{}", in_url.text());
+    assert!(
+        in_url.text().contains("not accepted in an API"),
+        "{}",
+        in_url.text()
+    );
     assert!(
         ws_connect(t.addr(), "").is_err(),
         "ws without token accepted"

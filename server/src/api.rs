@@ -16,9 +16,9 @@ use gaitcast_wire::{
 use serde::Deserialize;
 
 use crate::calibration::CalibrationError;
+use crate::download::Format;
 use crate::error::{path_id, ApiFailure, ApiResult, JsonBody};
 use crate::models::{spawn_training, ModelError, TrainSource};
-use crate::download::Format;
 use crate::recorder::{RecorderError, StartContext, Stopped};
 use crate::source::SourceError;
 use crate::state::AppState;
@@ -75,7 +75,12 @@ async fn status(State(s): State<AppState>) -> Json<ServerStatus> {
         ws_clients: s.hub.client_count(),
         frames: s.hub.published(),
         recording_status: recording.as_ref().map(|r| {
-            if r.error.is_some() { "failed" } else { "recording" }.to_string()
+            if r.error.is_some() {
+                "failed"
+            } else {
+                "recording"
+            }
+            .to_string()
         }),
         recording_error: recording.and_then(|r| r.error),
     })
@@ -181,14 +186,12 @@ async fn stop_session(
             Stopped::Failed { id, error } => (id, Some(error)),
         };
         let dir = recorder.root().join(&id);
-        let mut summary = Recording::open(&dir)
-            .map(|r| r.summary())
-            .map_err(|e| {
-                ApiFailure::new(
-                    StatusCode::UNPROCESSABLE_ENTITY,
-                    format!("session {id} stopped but cannot be read back: {e}"),
-                )
-            })?;
+        let mut summary = Recording::open(&dir).map(|r| r.summary()).map_err(|e| {
+            ApiFailure::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                format!("session {id} stopped but cannot be read back: {e}"),
+            )
+        })?;
         if let Some(error) = failure {
             summary.status = "failed".into();
             summary.error = Some(error);
@@ -300,6 +303,10 @@ fn model_failure(e: ModelError) -> ApiFailure {
     match e {
         ModelError::Unknown(_) => ApiFailure::not_found(e.to_string()),
         ModelError::Load { .. } => ApiFailure::new(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()),
+        // Not text at all (garbage bytes): as unusable as a model that does not parse.
+        ModelError::Io { ref source, .. } if source.kind() == std::io::ErrorKind::InvalidData => {
+            ApiFailure::new(StatusCode::UNPROCESSABLE_ENTITY, e.to_string())
+        }
         ModelError::BadId(_) => ApiFailure::bad_request(e.to_string()),
         ModelError::NoTrainer(_) => ApiFailure::unavailable(e.to_string()),
         other => ApiFailure::internal(other),
@@ -324,10 +331,8 @@ fn model_file_error(dir: &std::path::Path, id: &str) -> Option<String> {
     let path = dir.join(format!("{id}.json"));
     let check = || -> Result<(), String> {
         let file = std::fs::File::open(&path).map_err(|e| e.to_string())?;
-        let value: serde_json::Value =
-            serde_json::from_reader(std::io::BufReader::new(file)).map_err(|e| {
-                format!("not valid JSON (truncated or damaged?): {e}")
-            })?;
+        let value: serde_json::Value = serde_json::from_reader(std::io::BufReader::new(file))
+            .map_err(|e| format!("not valid JSON (truncated or damaged?): {e}"))?;
         if value.is_object() {
             Ok(())
         } else {

@@ -49,7 +49,10 @@ pub fn host_allowed(config: &ServeConfig, name: &str) -> bool {
         // An address cannot be re-pointed by DNS; bound to all interfaces, any of ours works.
         return ip.is_loopback() || ip == config.bind || config.bind.is_unspecified();
     }
-    config.allow_hosts.iter().any(|h| h.eq_ignore_ascii_case(name))
+    config
+        .allow_hosts
+        .iter()
+        .any(|h| h.eq_ignore_ascii_case(name))
 }
 
 /// `scheme://host` with the scheme's default port removed, lower case.
@@ -73,7 +76,11 @@ pub fn origin_refusal(config: &ServeConfig, origin: &str, host: &str) -> Option<
                 .into(),
         );
     }
-    let scheme = if config.tls.is_some() { "https" } else { "http" };
+    let scheme = if config.tls.is_some() {
+        "https"
+    } else {
+        "http"
+    };
     let given = normalise_origin(origin);
     if given == normalise_origin(&format!("{scheme}://{host}")) {
         return None;
@@ -237,14 +244,12 @@ pub async fn require_token(
             StatusCode::UNAUTHORIZED,
             "wrong access token",
         )),
-        None if req.uri().query().and_then(token_from_query).is_some() => {
-            Err(ApiFailure::new(
-                StatusCode::UNAUTHORIZED,
-                "the access token is not accepted in an API or websocket URL: send \
+        None if req.uri().query().and_then(token_from_query).is_some() => Err(ApiFailure::new(
+            StatusCode::UNAUTHORIZED,
+            "the access token is not accepted in an API or websocket URL: send \
                  `Authorization: Bearer <token>`, or open the dashboard once as /?token=<token> \
                  (it sets a cookie)",
-            ))
-        }
+        )),
         None => Err(ApiFailure::new(
             StatusCode::UNAUTHORIZED,
             "this server needs an access token: send `Authorization: Bearer <token>`, or open \
@@ -363,13 +368,19 @@ mod tests {
         assert!(!host_allowed(&c, "10.0.0.5"));
         c.allow_hosts.push("lab-pc".into());
         assert!(host_allowed(&c, "lab-pc"));
-        assert_eq!(origin_refusal(&c, "http://127.0.0.1:8080", "127.0.0.1:8080"), None);
+        assert_eq!(
+            origin_refusal(&c, "http://127.0.0.1:8080", "127.0.0.1:8080"),
+            None
+        );
         assert_eq!(origin_refusal(&c, "http://localhost", "localhost:80"), None);
         assert!(origin_refusal(&c, "http://evil.example", "127.0.0.1:8080").is_some());
         assert!(origin_refusal(&c, "null", "127.0.0.1:8080").is_some());
         assert!(origin_refusal(&c, "https://127.0.0.1:8080", "127.0.0.1:8080").is_some());
         c.allow_origins.push("http://lab-pc:9000".into());
-        assert_eq!(origin_refusal(&c, "http://LAB-PC:9000", "127.0.0.1:8080"), None);
+        assert_eq!(
+            origin_refusal(&c, "http://LAB-PC:9000", "127.0.0.1:8080"),
+            None
+        );
         assert!(is_json("application/json; charset=utf-8"));
         assert!(!is_json("text/plain"));
     }

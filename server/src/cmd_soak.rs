@@ -59,7 +59,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let recordings = root.join("recordings");
     std::fs::create_dir_all(&recordings)
         .with_context(|| format!("cannot create {}", recordings.display()))?;
-    println!("gaitcast soak: {} min session in {}", args.minutes, root.display());
+    println!(
+        "gaitcast soak: {} min session in {}",
+        args.minutes,
+        root.display()
+    );
     let id = format!("soak-{}min", args.minutes);
     let started = Instant::now();
     let rows = write_session(&recordings, &id, args.minutes)?;
@@ -223,8 +227,10 @@ fn downloads(recordings: &Path, id: &str) -> anyhow::Result<()> {
         let (idle_kb, _) = memory_kb();
         reset_peak()?;
         let started = Instant::now();
-        let (status, bytes) =
-            download(server.addr, &format!("/api/sessions/{id}/download?format={format}"))?;
+        let (status, bytes) = download(
+            server.addr,
+            &format!("/api/sessions/{id}/download?format={format}"),
+        )?;
         let secs = started.elapsed().as_secs_f64();
         let (_, peak_kb) = memory_kb();
         if !status.contains(" 200 ") {
@@ -354,7 +360,12 @@ fn disk_full_on(dir: &Path) -> anyhow::Result<()> {
         while f.write_all(&[0u8; 512]).is_ok() {}
         let full = Instant::now();
         let failed = loop {
-            if server.state.recorder.status().is_some_and(|s| s.error.is_some()) {
+            if server
+                .state
+                .recorder
+                .status()
+                .is_some_and(|s| s.error.is_some())
+            {
                 break Some(full.elapsed());
             }
             if full.elapsed() > Duration::from_secs(10) {

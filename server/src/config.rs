@@ -134,11 +134,9 @@ impl ServeConfig {
             return Err(ConfigError::EmptyQueue);
         }
         for origin in &self.allow_origins {
-            let ok = origin
-                .split_once("://")
-                .is_some_and(|(scheme, rest)| {
-                    matches!(scheme, "http" | "https") && !rest.is_empty() && !rest.contains('/')
-                });
+            let ok = origin.split_once("://").is_some_and(|(scheme, rest)| {
+                matches!(scheme, "http" | "https") && !rest.is_empty() && !rest.contains('/')
+            });
             if !ok {
                 return Err(ConfigError::BadOrigin(origin.clone()));
             }

@@ -139,7 +139,9 @@ pub async fn start(
         }
     });
     let report = head_rx.await.map_err(|_| {
-        ApiFailure::internal(format!("the export of session {id} ended before it started"))
+        ApiFailure::internal(format!(
+            "the export of session {id} ended before it started"
+        ))
     })??;
     Ok((report, Body::new(ChannelBody(rx))))
 }
@@ -160,6 +162,12 @@ fn failure_before_body(id: &str, e: &RecordingError) -> ApiFailure {
         );
     }
     match e {
+        RecordingError::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+            ApiFailure::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                format!("session {id} cannot be read: {e}"),
+            )
+        }
         RecordingError::Io { .. } | RecordingError::Mcap(_) | RecordingError::Zip(_) => {
             ApiFailure::internal(format!("could not export session {id}: {e}"))
         }

@@ -67,11 +67,9 @@ pub async fn serve(
             match options.tls.clone() {
                 None => serve_conn(tcp, app, &options, shutdown).await,
                 Some(acceptor) => {
-                    let handshake = tokio::time::timeout(
-                        options.request_read_timeout,
-                        acceptor.accept(tcp),
-                    )
-                    .await;
+                    let handshake =
+                        tokio::time::timeout(options.request_read_timeout, acceptor.accept(tcp))
+                            .await;
                     match handshake {
                         Ok(Ok(tls)) => serve_conn(tls, app, &options, shutdown).await,
                         Ok(Err(e)) => tracing::debug!(%peer, error = %e, "TLS handshake failed"),

@@ -129,9 +129,12 @@ pub struct StartContext {
 /// How a stop went: the final metadata, or the failure that had ended the session already.
 #[derive(Debug)]
 pub enum Stopped {
-    Complete(SessionMeta),
+    Complete(Box<SessionMeta>),
     /// The session had failed; its rows up to the failure are on disk.
-    Failed { id: String, error: String },
+    Failed {
+        id: String,
+        error: String,
+    },
 }
 
 /// The live recorder: at most one session at a time.
@@ -198,7 +201,7 @@ impl Recorder {
     /// Starts a session folder and its writer thread; returns the new id. A failed session
     /// still in the slot is put away first. Nothing is left on disk when the start fails.
     pub fn start(&self, ctx: StartContext, now_ms: f64) -> Result<String, RecorderError> {
-        {
+        let previous = {
             let mut current = lock(&self.current);
             match &*current {
                 Slot::Active(a) if a.shared.failure().is_none() => {
@@ -207,22 +210,29 @@ impl Recorder {
                 Slot::Starting => return Err(RecorderError::Starting),
                 Slot::Active(_) | Slot::Idle => {}
             }
-            if let Slot::Active(failed) = std::mem::replace(&mut *current, Slot::Starting) {
-                drop(current);
-                let _ended = failed.tx.try_send(RecMsg::Stop);
-                let _result_was_reported = failed.thread.join();
+            match std::mem::replace(&mut *current, Slot::Starting) {
+                Slot::Active(failed) => Some(failed),
+                Slot::Idle | Slot::Starting => None,
             }
-        }
+        };
         let started = self.create(ctx, now_ms);
         let mut current = lock(&self.current);
         match started {
             Ok(active) => {
                 let id = active.id.clone();
                 *current = Slot::Active(active);
+                drop(current);
+                if let Some(failed) = previous {
+                    // Its writer thread ended when the session failed: the join is immediate.
+                    if failed.thread.join().is_err() {
+                        tracing::error!(session = %failed.id, "the recorder thread of a failed session panicked");
+                    }
+                }
                 Ok(id)
             }
             Err(e) => {
-                *current = Slot::Idle;
+                // A failed session stays in place (still to be stopped), else nothing.
+                *current = previous.map_or(Slot::Idle, Slot::Active);
                 Err(e)
             }
         }
@@ -245,21 +255,21 @@ impl Recorder {
             })
             .collect();
         let dir = self.root.join(&id);
-        let writer =
-            match SessionWriter::create(&self.root, meta, live_columns(), Some(&self.live)) {
-                Ok(w) => w,
-                Err(e) => {
-                    remove_failed_start(&dir);
-                    return Err(if is_no_space(&e) {
-                        RecorderError::NoSpace {
-                            path: self.root.clone(),
-                            source: e,
-                        }
-                    } else {
-                        RecorderError::Recording(e)
-                    });
-                }
-            };
+        let writer = match SessionWriter::create(&self.root, meta, live_columns(), Some(&self.live))
+        {
+            Ok(w) => w,
+            Err(e) => {
+                remove_failed_start(&dir);
+                return Err(if is_no_space(&e) {
+                    RecorderError::NoSpace {
+                        path: self.root.clone(),
+                        source: e,
+                    }
+                } else {
+                    RecorderError::Recording(e)
+                });
+            }
+        };
         let (tx, rx) = std::sync::mpsc::sync_channel(RECORDER_QUEUE_FRAMES);
         let shared = Arc::new(Shared::default());
         let on_fail = OnFail {
@@ -340,7 +350,7 @@ impl Recorder {
             .join()
             .map_err(|_| RecorderError::Panicked(active.id.clone()))?;
         match joined {
-            Ok(meta) => Ok(Stopped::Complete(meta)),
+            Ok(meta) => Ok(Stopped::Complete(Box::new(meta))),
             Err(_) => Ok(Stopped::Failed {
                 id: active.id.clone(),
                 error: active

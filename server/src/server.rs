@@ -156,9 +156,7 @@ pub async fn serve_with_trainer(
     let models = Arc::new(ModelStore::new(config.models_dir(), trainer));
     let calibration = Arc::new(Calibration::persistent(
         config.recordings_dir.join("subjects"),
-        config
-            .recordings_dir
-            .join(crate::calibration::STATE_FILE),
+        config.recordings_dir.join(crate::calibration::STATE_FILE),
     ));
     let recorder = Arc::new(Recorder::new(config.recordings_dir.clone()));
     {

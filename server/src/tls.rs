@@ -15,21 +15,20 @@ pub type Acceptor = tokio_rustls::TlsAcceptor;
 
 /// Reads the PEM files and builds the acceptor (HTTP/1.1 only, announced by ALPN).
 pub fn acceptor(files: &TlsFiles) -> anyhow::Result<Acceptor> {
-    let certs: Vec<CertificateDer<'static>> =
-        CertificateDer::pem_file_iter(&files.cert_chain)
-            .with_context(|| {
-                format!(
-                    "could not read the TLS certificate {}",
-                    files.cert_chain.display()
-                )
-            })?
-            .collect::<Result<_, _>>()
-            .with_context(|| {
-                format!(
-                    "{} is not a PEM certificate chain",
-                    files.cert_chain.display()
-                )
-            })?;
+    let certs: Vec<CertificateDer<'static>> = CertificateDer::pem_file_iter(&files.cert_chain)
+        .with_context(|| {
+            format!(
+                "could not read the TLS certificate {}",
+                files.cert_chain.display()
+            )
+        })?
+        .collect::<Result<_, _>>()
+        .with_context(|| {
+            format!(
+                "{} is not a PEM certificate chain",
+                files.cert_chain.display()
+            )
+        })?;
     if certs.is_empty() {
         anyhow::bail!(
             "{} holds no certificate (expected -----BEGIN CERTIFICATE-----)",
@@ -44,7 +43,7 @@ pub fn acceptor(files: &TlsFiles) -> anyhow::Result<Acceptor> {
     })?;
     // ring, not aws-lc-rs: no C/cmake toolchain needed to build. rustls deprecates it for
     // lacking post-quantum key exchange, which a lab network does not need to resist.
-    #[allow(deprecated)]
+    #[allow(deprecated, reason = "ring: see above")]
     let provider = Arc::new(rustls::crypto::ring::default_provider());
     let mut config = rustls::ServerConfig::builder_with_provider(provider)
         .with_safe_default_protocol_versions()

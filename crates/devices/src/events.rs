@@ -76,8 +76,7 @@ impl DeviceEvents {
                 if self.up != Some(false) && self.down_since.is_none() {
                     out.push(DeviceEvent::Down {
                         state,
-                        reason: last_error
-                            .map_or_else(|| "no data".to_string(), str::to_string),
+                        reason: last_error.map_or_else(|| "no data".to_string(), str::to_string),
                     });
                     self.down_since = Some(now);
                     self.up = Some(false);
@@ -138,7 +137,10 @@ mod tests {
         let t0 = Instant::now();
         let mut ev = DeviceEvents::new(DeviceRole::LeftShoe, "pty".into());
         assert!(ev.observe(t0, LinkState::Connecting, 0, None).is_empty());
-        assert!(ev.observe(t0, LinkState::Streaming, 0, None).is_empty(), "first start is not a reconnect");
+        assert!(
+            ev.observe(t0, LinkState::Streaming, 0, None).is_empty(),
+            "first start is not a reconnect"
+        );
         let down = ev.observe(t0, LinkState::Disconnected, 0, Some("port closed"));
         assert_eq!(
             down,
@@ -162,7 +164,9 @@ mod tests {
                 down_for: Duration::from_secs(12)
             }]
         );
-        assert!(ev.observe(t0 + Duration::from_secs(13), LinkState::Streaming, 0, None).is_empty());
+        assert!(ev
+            .observe(t0 + Duration::from_secs(13), LinkState::Streaming, 0, None)
+            .is_empty());
     }
 
     #[test]
@@ -182,7 +186,12 @@ mod tests {
         }
         assert!((2..=3).contains(&lines), "{lines} bad-frame lines in 30 s");
         // The counts add up: what was reported plus what is pending equals the total.
-        let later = ev.observe(t0 + Duration::from_secs(60), LinkState::Streaming, 3356, None);
+        let later = ev.observe(
+            t0 + Duration::from_secs(60),
+            LinkState::Streaming,
+            3356,
+            None,
+        );
         match later.as_slice() {
             [DeviceEvent::BadFrames { total, .. }] => assert_eq!(*total, 3356),
             other => panic!("expected one bad-frame line, got {other:?}"),

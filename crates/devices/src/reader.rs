@@ -18,8 +18,8 @@ use gaitcast_wire::{DeviceHealth, DeviceRole, LinkState};
 
 use crate::clock::ClockSync;
 use crate::config::{DeviceConfig, WireFormat};
-use crate::events::DeviceEvents;
 use crate::emulator::pty::InProcessPorts;
+use crate::events::DeviceEvents;
 use crate::protocol::{standard_layout, DecodeEvent, DeviceKind, Payload, StreamDecoder};
 use crate::sample::{DeviceSample, SampleData};
 use crate::text::{TextEvent, TextLineDecoder};
@@ -433,6 +433,33 @@ fn observe(log: &mut DeviceEvents, health: &HealthCell) {
     log.observe(Instant::now(), state, bad, error.as_deref());
 }
 
+/// Counters, clock and link state of `health` after a read.
+fn update_link(
+    health: &HealthCell,
+    decoder: &Decoder,
+    sync: &ClockSync,
+    last_good: Option<Instant>,
+    opened: Instant,
+) {
+    let (bytes, frames, bad, gaps) = decoder.counts();
+    let stalled = last_good.unwrap_or(opened).elapsed() > Duration::from_millis(WATCHDOG_MS);
+    health.with(|h| {
+        h.health.bytes = bytes;
+        h.health.frames = frames;
+        h.health.crc_errors = bad;
+        h.health.seq_gaps = gaps;
+        h.health.clock_offset_ms = sync.offset_ms();
+        h.health.clock_drift_ppm = sync.drift_ppm();
+        h.health.state = if stalled {
+            LinkState::Stalled
+        } else if last_good.is_none() {
+            LinkState::Connecting
+        } else {
+            LinkState::Streaming
+        };
+    });
+}
+
 /// What one connection's reading needs besides the setup.
 struct Connection<'a> {
     decoder: &'a mut Decoder,
@@ -556,23 +583,7 @@ fn read_until_disconnect(
                 }
             }
         }
-        let (bytes, frames, bad, gaps) = decoder.counts();
-        let stalled = last_good.unwrap_or(opened).elapsed() > Duration::from_millis(WATCHDOG_MS);
-        health.with(|h| {
-            h.health.bytes = bytes;
-            h.health.frames = frames;
-            h.health.crc_errors = bad;
-            h.health.seq_gaps = gaps;
-            h.health.clock_offset_ms = sync.offset_ms();
-            h.health.clock_drift_ppm = sync.drift_ppm();
-            h.health.state = if stalled {
-                LinkState::Stalled
-            } else if last_good.is_none() {
-                LinkState::Connecting
-            } else {
-                LinkState::Streaming
-            };
-        });
+        update_link(health, decoder, sync, last_good, opened);
         observe(log, health);
     }
     got_data

@@ -142,7 +142,7 @@ pub fn export_mcap<W: Write + Seek>(rec: &Recording, out: &mut W) -> Result<()> 
 
 /// Write `dir`'s session as MCAP: one JSON channel per leg and signal group (see
 /// [`mcap_topic_of`]), one message per readable row and topic with log time = session start
-/// + `t_s` (ns since the Unix epoch), gaps as `null`, session.json as a metadata record named
+/// plus `t_s` (ns since the Unix epoch), gaps as `null`, session.json as a metadata record named
 /// `gaitcast.session`, and, when rows were damaged, a `gaitcast.damage` record with the count
 /// and the first damaged lines. `out` need not seek (chunks are built in memory, one at a
 /// time, so memory stays bounded).

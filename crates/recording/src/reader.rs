@@ -490,7 +490,7 @@ impl SampleRows {
             let from = len.saturating_sub(TAIL_BYTES);
             f.seek(SeekFrom::Start(from)).map_err(io_at(&path))?;
             let mut tail = Vec::new();
-            (&mut f).read_to_end(&mut tail).map_err(io_at(&path))?;
+            f.read_to_end(&mut tail).map_err(io_at(&path))?;
             if tail.last() != Some(&b'\n') {
                 if let Some(p) = tail.iter().rposition(|&b| b == b'\n') {
                     limit = from + p as u64 + 1;
@@ -623,7 +623,10 @@ impl SampleRows {
                 .map_or(self.last_line + 1, |p| p.line());
             self.last_line = line;
             let blank = self.record.len() == 1
-                && self.record.get(0).is_some_and(|c| c.trim_ascii().is_empty());
+                && self
+                    .record
+                    .get(0)
+                    .is_some_and(|c| c.trim_ascii().is_empty());
             if blank {
                 continue;
             }

@@ -247,8 +247,10 @@ fn malformed_samples_name_the_file_line_and_column() {
         "t_s,left_heel_counts\n0,1\n0.01,abc\n",
         true,
     );
-    let err = Recording::open(&dir).expect_err("non-numeric");
-    let msg = err.to_string();
+    // A damaged row is left out and counted; the warning names file, line and column.
+    let rec = Recording::open(&dir).expect("readable around the damage");
+    assert_eq!((rec.len(), rec.damaged_rows), (1, 1));
+    let msg = rec.warnings.join("\n");
     assert!(
         msg.contains("samples.csv")
             && msg.contains("line 3")
@@ -267,15 +269,17 @@ fn malformed_samples_name_the_file_line_and_column() {
         .to_string()
         .contains("duplicate"));
 
-    // A complete session cut mid-row is corrupted, not interrupted: refuse, naming the line.
+    // A complete session cut mid-row is damaged, not interrupted: the cut row is counted.
     let dir = session_with_samples(
         root.path(),
         "m4",
         "t_s,left_heel_counts\n0,1\n0.01,2\n0.02",
         true,
     );
-    let msg = Recording::open(&dir).expect_err("truncated").to_string();
-    assert!(msg.contains("line 4") && msg.contains("1 cells"), "{msg}");
+    let rec = Recording::open(&dir).expect("readable up to the cut");
+    assert_eq!((rec.len(), rec.damaged_rows), (2, 1));
+    let msg = rec.warnings.join("\n");
+    assert!(msg.contains("line 4") && msg.contains("cut off"), "{msg}");
 
     let dir = session_with_samples(root.path(), "m5", "", true);
     assert!(Recording::open(&dir)
@@ -301,7 +305,18 @@ fn malformed_samples_name_the_file_line_and_column() {
     assert!(msg.contains("session.json"), "{msg}");
     let listing = list_sessions(root.path(), None).expect("list");
     assert_eq!(listing.unreadable.len(), 1);
-    assert_eq!(listing.sessions.len(), 5);
+    assert_eq!(
+        listing.sessions.len(),
+        6,
+        "the unreadable one is listed too"
+    );
+    let m6 = listing
+        .sessions
+        .iter()
+        .find(|s| s.id == "m6")
+        .expect("m6 listed");
+    assert_eq!(m6.status, "unreadable");
+    assert!(m6.error.as_deref().unwrap_or("").contains("session.json"));
 }
 
 fn two_leg_recording(root: &Path) -> Recording {
