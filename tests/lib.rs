@@ -483,15 +483,6 @@ pub fn wait_until(timeout: Duration, mut cond: impl FnMut() -> bool) -> bool {
     cond()
 }
 
-/// ../shared next to the repository root, when present.
-pub fn shared_dir() -> Option<PathBuf> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .join("..")
-        .join("shared");
-    dir.is_dir().then_some(dir)
-}
-
 /// Reads 300 ms windows until at least 90 % of the frames of three windows in a row satisfy `pred` (the
 /// pipeline's start-up transient is over: clock sync has seen prompt samples, the estimators
 /// have seen a first heel strike), or `timeout` passes. Returns the time it took, `None` if it

@@ -733,7 +733,7 @@ fn a_session_cut_by_a_crash_is_listed_as_interrupted_and_still_downloads() {
     assert_eq!(csv.text().lines().count(), 31);
 }
 
-/// Issue 5 on the live server: a model library trained from sessions labelled with their
+/// The model library on the live server: a model library trained from sessions labelled with their
 /// condition recognises the condition live, says so on the websocket and records it.
 #[test]
 fn a_model_library_from_labelled_sessions_reports_the_condition() {

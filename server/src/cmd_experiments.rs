@@ -1,7 +1,7 @@
 //! `gaitcast experiments`: the thesis' condition experiments (5.5 level 3.0 mph, 5.6 3.0 mph at
 //! 6 % grade, 5.7 stair ascent) on emulated trials, the model-library switching experiment
 //! against a single model and an oracle, and the speed-transfer experiment; writes
-//! docs/experiments.md, optionally with a force figure per condition (crates/library, issue 5).
+//! docs/experiments.md, optionally with a force figure per condition (crates/library).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

@@ -1,5 +1,5 @@
 //! The thesis' condition experiments on the emulator, the switching experiment and the
-//! speed-transfer experiment (issue 5). Pure computation: [`run_all`] returns the figures and
+//! speed-transfer experiment. Pure computation: [`run_all`] returns the figures and
 //! [`markdown`] renders them; `gaitcast experiments` writes the file.
 //!
 //! - Conditions (thesis 5.5 level 3.0 mph, 5.6 3.0 mph at 6 % grade, 5.7 stair ascent): one

@@ -1,5 +1,5 @@
 //! A library of per-condition models (level, incline, stairs, ...) and a live selector that
-//! recognises the walking mode (issue 5; thesis 6.2.2, "continuous activity switching via
+//! recognises the walking mode (thesis 6.2.2, "continuous activity switching via
 //! mixtures of symbiotic controllers").
 //!
 //! ```text

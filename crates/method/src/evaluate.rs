@@ -91,7 +91,7 @@ pub struct Trace {
     pub velocity: Vec<f64>,
 }
 
-/// The evaluation result (serialises to the `--json` shape of issue 2; traces are skipped).
+/// The evaluation result (serialises to the `gaitcast eval --json` shape; traces are skipped).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalResult {
     pub methods: BTreeMap<String, MethodResult>,

@@ -622,7 +622,8 @@ fn import_errors_are_clear_and_write_nothing() {
     assert!(!out.exists() || std::fs::read_dir(&out).expect("dir").count() == 0);
 }
 
-/// The shipped map on the real dataset, read from ../shared (skipped when absent).
+/// The shipped map on the real dataset, read from ../shared (fails, naming the folder, when
+/// the dataset is absent: CI has it beside the clone).
 #[test]
 fn import_of_a_real_walking_pipino_file() {
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
@@ -633,10 +634,12 @@ fn import_of_a_real_walking_pipino_file() {
     } else {
         data.join("Young__20180518_1_R.csv")
     };
-    if !file.exists() {
-        eprintln!("SKIP import_of_a_real_walking_pipino_file: {} not found (the shared dataset is absent)", data.display());
-        return;
-    }
+    assert!(
+        file.exists(),
+        "the walking-pipino dataset is absent: no Marzia__20_R.csv or Young__20180518_1_R.csv in {} \
+         (this test needs ../shared beside the repository)",
+        data.display()
+    );
     let map = ImportMap::from_file(&repo.join("docs/import/walking-pipino.toml"))
         .expect("shipped map parses");
     let tmp = tempfile::tempdir().expect("tmp");
