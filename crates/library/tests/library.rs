@@ -154,9 +154,11 @@ fn single_condition_library_behaves_as_the_single_model() {
             for k in 0..t.len() {
                 obs[0] = t.observed[0].values[k];
                 obs[1] = t.observed[1].values[k];
+                // Compared through Debug: every field identical, and a NaN (`fit_nis` before
+                // it is defined) equal to a NaN, which `==` on f64 would refuse.
                 assert_eq!(
-                    a.step(&obs),
-                    b.step(&obs),
+                    format!("{:?}", a.step(&obs)),
+                    format!("{:?}", b.step(&obs)),
                     "{method} sample {k} of {}",
                     t.name
                 );
