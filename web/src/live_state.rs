@@ -50,7 +50,7 @@ pub struct LiveState {
     pub health_received_ms: Option<f64>,
     pub active_model_id: Option<String>,
     pub force_channels: Vec<String>,
-    /// Walking condition recognised by the model library (issue 5); `None` with a single model.
+    /// Walking condition recognised by the model library; `None` with a single model.
     pub condition: Option<String>,
     /// Each expert's weight (condition, 0..1), library order.
     pub condition_weights: Vec<(String, f64)>,

@@ -194,7 +194,7 @@ pub enum ServerMsg {
         session_id: Option<String>,
         frames_written: u64,
     },
-    /// Model library: recognised walking condition and expert weights (issue 5).
+    /// Model library: recognised walking condition and expert weights.
     Condition {
         v: u32,
         condition: Option<String>,

@@ -60,7 +60,7 @@ fn controls_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>) {
     });
 }
 
-/// The model library's recognised condition and each expert's weight (issue 5).
+/// The model library's recognised condition and each expert's weight.
 fn condition_ui(ui: &mut egui::Ui, condition: &Option<String>, weights: &[(String, f64)]) {
     let Some(condition) = condition else { return };
     ui.separator();

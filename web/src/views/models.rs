@@ -19,7 +19,7 @@ pub struct ModelsState {
     pub progress: Option<TrainProgress>,
     pub last_job_id: Option<String>,
     pub train_error: Option<String>,
-    /// Walking condition the model library recognises (issue 5), if any.
+    /// Walking condition the model library recognises, if any.
     pub condition: Option<String>,
 }
 
