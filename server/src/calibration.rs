@@ -131,28 +131,10 @@ impl Calibration {
                     tracing::info!(file = %state_file.display(), "calibration restored");
                     Some(saved)
                 }
-                Err(e) => {
-                    tracing::error!(file = %state_file.display(), error = %e, "saved calibration unreadable: it is lost");
-                    Some(CalibrationState {
-                        notice: Some(format!(
-                            "the saved calibration {} could not be read ({e}): tare the shoes and take the mount references again",
-                            state_file.display()
-                        )),
-                        ..Default::default()
-                    })
-                }
+                Err(e) => Some(lost_calibration(&state_file, &e)),
             },
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
-            Err(e) => {
-                tracing::error!(file = %state_file.display(), error = %e, "saved calibration unreadable: it is lost");
-                Some(CalibrationState {
-                    notice: Some(format!(
-                        "the saved calibration {} could not be read ({e}): tare the shoes and take the mount references again",
-                        state_file.display()
-                    )),
-                    ..Default::default()
-                })
-            }
+            Err(e) => Some(lost_calibration(&state_file, &e)),
         };
         if let Some(state) = restored {
             cal.lock().state = state;
@@ -450,5 +432,18 @@ mod tests {
             cal2.mount(&bad, 3.0),
             Err(CalibrationError::BadSubject(_))
         ));
+    }
+}
+
+/// The state after a saved calibration file could not be read (unreadable or not JSON): empty,
+/// with a notice telling the dashboard it was lost; logged once here.
+fn lost_calibration(state_file: &std::path::Path, e: &dyn std::fmt::Display) -> CalibrationState {
+    tracing::error!(file = %state_file.display(), error = %e, "saved calibration unreadable: it is lost");
+    CalibrationState {
+        notice: Some(format!(
+            "the saved calibration {} could not be read ({e}): tare the shoes and take the mount references again",
+            state_file.display()
+        )),
+        ..Default::default()
     }
 }
