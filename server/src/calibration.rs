@@ -342,6 +342,19 @@ fn mean4<'a>(values: impl Iterator<Item = &'a [f64; 4]>) -> [f64; 4] {
     sum.map(|s| if n > 0.0 { s / n } else { 0.0 })
 }
 
+/// The state after a saved calibration file could not be read (unreadable or not JSON): empty,
+/// with a notice telling the dashboard it was lost; logged once here.
+fn lost_calibration(state_file: &std::path::Path, e: &dyn std::fmt::Display) -> CalibrationState {
+    tracing::error!(file = %state_file.display(), error = %e, "saved calibration unreadable: it is lost");
+    CalibrationState {
+        notice: Some(format!(
+            "the saved calibration {} could not be read ({e}): tare the shoes and take the mount references again",
+            state_file.display()
+        )),
+        ..Default::default()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -432,18 +445,5 @@ mod tests {
             cal2.mount(&bad, 3.0),
             Err(CalibrationError::BadSubject(_))
         ));
-    }
-}
-
-/// The state after a saved calibration file could not be read (unreadable or not JSON): empty,
-/// with a notice telling the dashboard it was lost; logged once here.
-fn lost_calibration(state_file: &std::path::Path, e: &dyn std::fmt::Display) -> CalibrationState {
-    tracing::error!(file = %state_file.display(), error = %e, "saved calibration unreadable: it is lost");
-    CalibrationState {
-        notice: Some(format!(
-            "the saved calibration {} could not be read ({e}): tare the shoes and take the mount references again",
-            state_file.display()
-        )),
-        ..Default::default()
     }
 }

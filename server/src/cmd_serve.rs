@@ -24,7 +24,7 @@ pub struct Args {
     /// Recordings folder (sessions, models/, subjects/). Default recordings/.
     #[arg(long, value_name = "DIR")]
     pub recordings: Option<PathBuf>,
-    /// Models folder (default <recordings>/models).
+    /// Models folder (default: RECORDINGS/models).
     #[arg(long, value_name = "DIR")]
     pub models: Option<PathBuf>,
     /// Frontend folder (default static/ here or next to the repository root).
@@ -44,7 +44,7 @@ pub struct Args {
     #[arg(long = "allow-host", value_name = "NAME")]
     pub allow_hosts: Vec<String>,
     /// Also accept state-changing requests and websockets from this origin
-    /// (scheme://host[:port]); repeat for several. Default: the server's own origin only.
+    /// (scheme://host or scheme://host:port); repeat for several. Default: the server's own origin only.
     #[arg(long = "allow-origin", value_name = "ORIGIN")]
     pub allow_origins: Vec<String>,
     /// Serve HTTPS with this PEM certificate chain (needs --tls-key).

@@ -67,7 +67,7 @@ pub enum SourceError {
 
 /// A running frame source. Frames arrive on the receiver returned next to it.
 pub trait FrameSource: Send + Sync {
-    /// "emulator", "devices:<file>", ...
+    /// `emulator`, `devices:<file>`, ...
     fn describe(&self) -> String;
     /// Health of each device.
     fn health(&self) -> Vec<DeviceHealth>;

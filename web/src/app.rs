@@ -64,7 +64,7 @@ pub struct Connection {
     pub opens: u32,
     pub last_close_reason: Option<String>,
     pub server_version: Option<String>,
-    /// The server's device source ("emulator" or "devices:<file>"), from `/api/status`.
+    /// The server's device source (`emulator` or `devices:<file>`), from `/api/status`.
     pub source: Option<String>,
 }
 

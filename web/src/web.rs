@@ -59,7 +59,9 @@ impl Drop for Socket {
         self.ws.set_onopen(None);
         self.ws.set_onclose(None);
         self.ws.set_onmessage(None);
-        let _ = self.ws.close();
+        if let Err(e) = self.ws.close() {
+            log::debug!("closing the websocket: {e:?}");
+        }
     }
 }
 
@@ -282,7 +284,10 @@ impl WebApp {
         };
         let text = self.dashboard.hook_summary().to_string();
         if let Ok(value) = js_sys::JSON::parse(&text) {
-            let _ = js_sys::Reflect::set(&window, &JsValue::from_str("__gaitcast"), &value);
+            if let Err(e) = js_sys::Reflect::set(&window, &JsValue::from_str("__gaitcast"), &value)
+            {
+                log::debug!("publishing the test hook: {e:?}");
+            }
         }
     }
 }
@@ -311,7 +316,9 @@ fn set_status_text(text: &str, is_error: bool) {
     };
     if let Some(element) = document.get_element_by_id("gaitcast_status") {
         element.set_text_content(Some(text));
-        let _ = element.set_attribute("class", if is_error { "error" } else { "hidden" });
+        if let Err(e) = element.set_attribute("class", if is_error { "error" } else { "hidden" }) {
+            log::warn!("styling the status line: {e:?}");
+        }
     }
 }
 
@@ -335,7 +342,10 @@ async fn run() -> Result<(), JsValue> {
 /// Entry point, run when the wasm module is instantiated.
 #[wasm_bindgen(start)]
 pub fn start() {
-    let _ = eframe::WebLogger::init(log::LevelFilter::Info);
+    // Fails only when a logger is already installed (a second start): keep that one.
+    if eframe::WebLogger::init(log::LevelFilter::Info).is_err() {
+        log::debug!("a logger was already installed");
+    }
     wasm_bindgen_futures::spawn_local(async {
         match run().await {
             Ok(()) => set_status_text("", false),

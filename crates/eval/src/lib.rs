@@ -1,5 +1,5 @@
 //! Offline evaluation of the method on recordings: runs the method library's pure engine
-//! ([`gaitcast_method::evaluate`]), adds the thesis' analyses ([`analyses`]), measures what
+//! ([`gaitcast_method::evaluate()`]), adds the thesis' analyses ([`analyses`]), measures what
 //! each predictor does while the subject stands, and writes a Markdown + PNG report
 //! ([`report`]).
 

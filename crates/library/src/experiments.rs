@@ -4,7 +4,7 @@
 //!
 //! - Conditions (thesis 5.5 level 3.0 mph, 5.6 3.0 mph at 6 % grade, 5.7 stair ascent): one
 //!   emulated trial each; the first 70 % of its steps train, the last 30 % test (cut at a heel
-//!   strike of the heel channel); every phase method through [`gaitcast_method::evaluate`].
+//!   strike of the heel channel); every phase method through [`gaitcast_method::evaluate()`].
 //! - Switching: a trial level -> incline -> stairs -> level (each stretch its own emulator
 //!   run, joined at a left foot contact), scored for the library (switch and blend), a single
 //!   model trained on all three conditions' training steps, and an oracle that runs the

@@ -70,7 +70,7 @@ pub struct TrainConfig {
     /// carry-over process model of [`crate::condition`]).
     pub carryover_per_cycle: f64,
     /// Normalise every trial's forces by its standing period before the first step (the
-    /// calibration the walking-pipino README allows; used by [`crate::evaluate`]).
+    /// calibration the walking-pipino README allows; used by [`crate::evaluate()`]).
     pub standing_calibration: bool,
     /// Per-channel standing scale (else one scale per foot); see [`crate::calibration`].
     pub standing_calibration_per_channel: bool,

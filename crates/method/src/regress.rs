@@ -17,7 +17,7 @@
 //! sd per channel and phase decile is the RMS of those held-out residuals, so the +-2 sd
 //! band is calibrated on people (or trials) the fit did not see. Training samples: every
 //! sample from a trial's first to its last heel strike (walking; heel force for scoring
-//! windows only, as in [`crate::evaluate`]).
+//! windows only, as in [`crate::evaluate()`]).
 //!
 //! Song et al. (2024) report lightweight regressors of this kind matching LSTMs on ground
 //! reaction forces from shank IMUs.

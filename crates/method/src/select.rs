@@ -12,7 +12,7 @@
 //! inner score while the others stay at their current best (an evaluation is never repeated:
 //! scores are cached by the full configuration). The inner score is the mean over folds of
 //! `(NRMSE now + NRMSE at the horizon) / 2` of one method (pooled over the fold's held-out
-//! trials, as [`crate::evaluate`] scores).
+//! trials, as [`crate::evaluate()`] scores).
 //!
 //! Uncertainty calibration: after the search, the predictive sd is scaled by
 //! `output_sd_scale = q / 2`, `q` = the [`SelectConfig::target_coverage`] quantile of

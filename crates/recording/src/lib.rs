@@ -1,7 +1,7 @@
 //! Session folders (see docs/recording-format.md): a crash-safe append-only
 //! [`SessionWriter`], a validating [`Recording`] reader with conversion to method
 //! [`gaitcast_method::Trial`]s, [`list_sessions`], id validation, exports (CSV, MCAP with JSON
-//! channels, zip) and the import of third-party CSV files through a TOML map ([`import`]).
+//! channels, zip) and the import of third-party CSV files through a TOML map ([`mod@import`]).
 
 pub mod error;
 pub mod export;

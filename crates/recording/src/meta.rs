@@ -54,7 +54,7 @@ impl SessionStatus {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DeviceInfo {
     pub role: DeviceRole,
-    /// Serial port path, or "emulator:<role>".
+    /// Serial port path, or `emulator:<role>`.
     pub port: String,
     #[serde(default)]
     pub firmware: Option<String>,
@@ -78,7 +78,7 @@ pub struct SessionMeta {
     pub model_id: Option<String>,
     #[serde(default)]
     pub software_version: String,
-    /// "live", "simulate" or "import:<file>".
+    /// `live`, `simulate` or `import:<file>`.
     #[serde(default)]
     pub source: String,
     /// Session start, ms since the Unix epoch.

@@ -131,7 +131,7 @@ pub enum LinkState {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DeviceHealth {
     pub role: DeviceRole,
-    /// Serial port path, or "emulator:<role>".
+    /// Serial port path, or `emulator:<role>`.
     pub port: String,
     pub state: LinkState,
     pub firmware: Option<String>,
@@ -273,7 +273,7 @@ pub struct ModelSummary {
 pub struct ServerStatus {
     pub server_version: String,
     pub wire_version: u32,
-    /// "emulator" or "devices:<file>".
+    /// `emulator` or `devices:<file>`.
     pub source: String,
     pub active_model_id: Option<String>,
     /// The session being recorded, if any.
