@@ -195,14 +195,35 @@ mod tests {
         assert!(sync.drift_ppm().is_none());
     }
 
+    /// Samples taken every 10 ms, delivered 0-20 ms late (uniform): once two blocks are
+    /// closed, each placement is within 1 ms of the moment the sample was taken, while the
+    /// arrival times scatter over 20 ms. (Returning the arrival time would fail this; the
+    /// `min(arrival)` clamp alone cannot make it pass.)
     #[test]
-    fn estimate_is_never_later_than_arrival() {
+    fn placement_removes_the_transport_jitter() {
         let mut sync = ClockSync::new();
         let mut rng = rand::rngs::SmallRng::seed_from_u64(5);
+        let mut worst_ms = 0.0f64;
+        let mut arrival_late_sum_ms = 0.0;
+        let mut n = 0.0;
         for k in 0..3000u32 {
-            let arrival = 5e11 + f64::from(k) * 10.0 + rng.random_range(0.0..20.0);
+            let taken = 5e11 + f64::from(k) * 10.0;
+            let arrival = taken + rng.random_range(0.0..20.0);
             let est = sync.observe(k * 10, arrival);
-            assert!(est <= arrival);
+            if k >= 200 {
+                worst_ms = worst_ms.max((est - taken).abs());
+                arrival_late_sum_ms += arrival - taken;
+                n += 1.0;
+            }
         }
+        assert!(
+            worst_ms < 1.0,
+            "placement {worst_ms} ms from the sampling time"
+        );
+        let mean_late_ms = arrival_late_sum_ms / n;
+        assert!(
+            (mean_late_ms - 10.0).abs() < 1.0,
+            "the arrivals were jittered by {mean_late_ms} ms on average"
+        );
     }
 }

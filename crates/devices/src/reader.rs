@@ -169,7 +169,9 @@ impl HealthCell {
                     firmware: None,
                     frames: 0,
                     crc_errors: 0,
+                    framing_errors: 0,
                     seq_gaps: 0,
+                    raw_copy_dropped: 0,
                     bytes: 0,
                     rate_hz: 0.0,
                     last_seen_ms_ago: None,
@@ -327,24 +329,42 @@ impl Decoder {
         }
     }
 
-    /// (bytes, good frames, bad frames, seq gaps)
-    fn counts(&self) -> (u64, u64, u64, u64) {
+    /// The decoder's counters, each kept apart (text lines have no CRC: every bad line is a
+    /// framing error).
+    fn counts(&self) -> LinkCounts {
         match self {
             Decoder::Binary(d) => {
                 let s = d.stats();
-                (
-                    s.bytes,
-                    s.frames,
-                    s.crc_errors + s.framing_errors,
-                    s.seq_gaps,
-                )
+                LinkCounts {
+                    bytes: s.bytes,
+                    frames: s.frames,
+                    crc_errors: s.crc_errors,
+                    framing_errors: s.framing_errors,
+                    seq_gaps: s.seq_gaps,
+                }
             }
             Decoder::Text(d) => {
                 let s = d.stats();
-                (s.bytes, s.samples, s.errors, s.seq_gaps)
+                LinkCounts {
+                    bytes: s.bytes,
+                    frames: s.samples,
+                    crc_errors: 0,
+                    framing_errors: s.errors,
+                    seq_gaps: s.seq_gaps,
+                }
             }
         }
     }
+}
+
+/// Counters of one decoder, as [`DeviceHealth`] reports them.
+#[derive(Debug, Clone, Copy)]
+struct LinkCounts {
+    bytes: u64,
+    frames: u64,
+    crc_errors: u64,
+    framing_errors: u64,
+    seq_gaps: u64,
 }
 
 /// Spawn the reader thread `gaitcast-dev-<role>`; returns its health cell.
@@ -426,7 +446,7 @@ fn observe(log: &mut DeviceEvents, health: &HealthCell) {
     let (state, bad, error) = health.with(|h| {
         (
             h.health.state,
-            h.health.crc_errors,
+            h.health.crc_errors + h.health.framing_errors,
             h.health.last_error.clone(),
         )
     });
@@ -441,13 +461,14 @@ fn update_link(
     last_good: Option<Instant>,
     opened: Instant,
 ) {
-    let (bytes, frames, bad, gaps) = decoder.counts();
+    let counts = decoder.counts();
     let stalled = last_good.unwrap_or(opened).elapsed() > Duration::from_millis(WATCHDOG_MS);
     health.with(|h| {
-        h.health.bytes = bytes;
-        h.health.frames = frames;
-        h.health.crc_errors = bad;
-        h.health.seq_gaps = gaps;
+        h.health.bytes = counts.bytes;
+        h.health.frames = counts.frames;
+        h.health.crc_errors = counts.crc_errors;
+        h.health.framing_errors = counts.framing_errors;
+        h.health.seq_gaps = counts.seq_gaps;
         h.health.clock_offset_ms = sync.offset_ms();
         h.health.clock_drift_ppm = sync.drift_ppm();
         h.health.state = if stalled {
@@ -535,13 +556,19 @@ fn read_until_disconnect(
                             None => arrival,
                         };
                         if let Some(raw) = &setup.raw {
-                            // Full: the raw copy (frames.bin) drops this frame; the decoded
-                            // sample below still reaches the pipeline.
-                            drop(raw.try_send(RawFrame {
-                                host_time_us: (arrival * 1000.0) as u64,
-                                role: setup.role,
-                                bytes: wire,
-                            }));
+                            // Full (or its writer gone): the raw copy (frames.bin) loses this
+                            // frame, counted in `raw_copy_dropped`; the decoded sample below
+                            // still reaches the pipeline.
+                            if raw
+                                .try_send(RawFrame {
+                                    host_time_us: (arrival * 1000.0) as u64,
+                                    role: setup.role,
+                                    bytes: wire,
+                                })
+                                .is_err()
+                            {
+                                health.with(|h| h.health.raw_copy_dropped += 1);
+                            }
                         }
                         let sample = DeviceSample {
                             role: setup.role,
@@ -617,6 +644,82 @@ mod tests {
         fn port_name(&self) -> String {
             "zero".into()
         }
+    }
+
+    /// A port that delivers `bytes` once, then reads `Ok(0)` (unplugged).
+    struct OnceOpener {
+        bytes: Option<Vec<u8>>,
+    }
+
+    impl PortOpener for OnceOpener {
+        fn open(&mut self) -> Result<Box<dyn Read + Send>, String> {
+            let bytes = self.bytes.take().unwrap_or_default();
+            Ok(Box::new(std::io::Cursor::new(bytes)))
+        }
+        fn port_name(&self) -> String {
+            "once".into()
+        }
+    }
+
+    fn shoe_stream(frames: u16, damage_every: u16) -> Vec<u8> {
+        use crate::protocol::{encode_frame, Frame, ShoeRaw};
+        let mut out = Vec::new();
+        for seq in 0..frames {
+            let mut wire = encode_frame(&Frame {
+                kind: DeviceKind::Shoe,
+                device_id: 1,
+                seq,
+                device_ms: u32::from(seq) * 10,
+                payload: Payload::Shoe(ShoeRaw {
+                    counts: [100, 200, 300, 400],
+                }),
+            });
+            if damage_every > 0 && seq % damage_every == damage_every - 1 {
+                // One flipped bit in the heel count (COBS byte 0 is the overhead byte, so
+                // wire[11] is body[10], the low byte of 100): a CRC error, not a framing error.
+                wire[11] ^= 0x01;
+            }
+            out.extend(wire);
+        }
+        out
+    }
+
+    #[test]
+    fn raw_copy_drops_and_crc_errors_are_counted_apart() {
+        let (tx, rx) = sync_channel(1000);
+        // The raw copy's writer never reads: 5 frames fit, the rest must be counted as dropped.
+        let (raw_tx, _raw_rx) = sync_channel(5);
+        let stop = Arc::new(AtomicBool::new(false));
+        let setup = ReaderSetup {
+            role: DeviceRole::LeftShoe,
+            format: WireFormat::Binary,
+            text: None,
+            opener: Box::new(OnceOpener {
+                bytes: Some(shoe_stream(50, 10)),
+            }),
+            samples: tx,
+            raw: Some(raw_tx),
+            clock: HostClock::new(),
+            stop: stop.clone(),
+        };
+        let (health, handle) = spawn_reader(setup).expect("thread");
+        std::thread::sleep(Duration::from_millis(300));
+        let h = health.snapshot();
+        stop.store(true, Ordering::Relaxed);
+        handle.join().expect("join");
+        let samples = rx.try_iter().count() as u64;
+        assert_eq!(h.frames, 45, "{h:?}");
+        assert_eq!(samples, 45, "every good frame reached the pipeline: {h:?}");
+        assert_eq!(h.crc_errors, 5, "{h:?}");
+        assert_eq!(h.framing_errors, 0, "{h:?}");
+        assert_eq!(
+            h.seq_gaps, 4,
+            "the damaged frames between good ones are missing: {h:?}"
+        );
+        assert_eq!(
+            h.raw_copy_dropped, 40,
+            "45 good frames, 5 kept by the raw copy: {h:?}"
+        );
     }
 
     #[test]

@@ -144,11 +144,18 @@ fn garbage_and_dropouts_resync_and_are_counted_then_unplug_and_replug() {
     .expect("faults");
     std::thread::sleep(Duration::from_millis(1500));
     let h = health_of(&hub.health(), DeviceRole::LeftShoe);
-    assert!(h.crc_errors > 0, "garbage counted: {h:?}");
+    assert!(
+        h.crc_errors + h.framing_errors > 0,
+        "garbage counted: {h:?}"
+    );
     assert!(h.seq_gaps > 20, "dropouts counted as sequence gaps: {h:?}");
     assert!(h.rate_hz > 40.0, "still decoding between the faults: {h:?}");
     let other = health_of(&hub.health(), DeviceRole::RightShoe);
-    assert_eq!(other.crc_errors, 0, "other devices unaffected");
+    assert_eq!(
+        (other.crc_errors, other.framing_errors),
+        (0, 0),
+        "other devices unaffected"
+    );
 
     // Unplug: the pty closes, the reader sees it and backs off without spinning.
     ctl.apply(&EmulatorRequest {
@@ -420,7 +427,8 @@ fn text_line_device_over_a_pty_decodes_and_counts_bad_lines() {
         health.snapshot()
     );
     let h = health.snapshot();
-    assert_eq!(h.crc_errors, 2, "two bad lines counted: {h:?}");
+    assert_eq!(h.framing_errors, 2, "two bad lines counted: {h:?}");
+    assert_eq!(h.crc_errors, 0, "text lines carry no CRC: {h:?}");
     assert_eq!(
         h.seq_gaps, 2,
         "the two bad lines are missing samples: {h:?}"

@@ -265,8 +265,12 @@ fn quick_experiments_run_and_report() {
             "{}",
             c.label
         );
+        // The trial is split at the heel strike nearest 70 % of its length, and a minute of
+        // emulated walking (or stair climbing) holds 40-70 strides.
+        let total = c.train_steps + c.test_steps;
+        let train_fraction = c.train_steps as f64 / total as f64;
         assert!(
-            c.train_steps > 2 * c.test_steps / 2,
+            (40..=70).contains(&total) && (train_fraction - 0.7).abs() <= 2.0 / total as f64,
             "{}: {} train / {} test steps",
             c.label,
             c.train_steps,

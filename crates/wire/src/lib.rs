@@ -135,9 +135,20 @@ pub struct DeviceHealth {
     pub port: String,
     pub state: LinkState,
     pub firmware: Option<String>,
+    /// Good frames decoded.
     pub frames: u64,
+    /// Binary frames whose CRC-16 did not match (the bytes arrived, damaged).
     pub crc_errors: u64,
+    /// Frames that could not be delimited or parsed: bad COBS, wrong length or kind, and text
+    /// lines that are too long, not UTF-8, or with the wrong fields or numbers.
+    #[serde(default)]
+    pub framing_errors: u64,
+    /// Sequence numbers skipped: frames lost before they reached the host.
     pub seq_gaps: u64,
+    /// Good frames left out of the raw copy (`frames.bin`) because its writer fell behind;
+    /// the decoded samples still reached the pipeline and the recording.
+    #[serde(default)]
+    pub raw_copy_dropped: u64,
     pub bytes: u64,
     /// Measured frame rate over the last second (Hz).
     pub rate_hz: f64,

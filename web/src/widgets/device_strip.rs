@@ -40,7 +40,7 @@ pub fn badge_text(live: &LiveState, role: DeviceRole, now_ms: f64) -> String {
         "{}: {state} {:.0} Hz, drops {}, {seen}",
         role.as_str(),
         device.rate_hz,
-        device.crc_errors + device.seq_gaps
+        device.crc_errors + device.framing_errors + device.seq_gaps
     )
 }
 
