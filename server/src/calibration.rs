@@ -171,21 +171,14 @@ impl Calibration {
 
     /// Records this frame's raw readings and returns the calibration to apply, `[left, right]`.
     pub fn observe(&self, legs: &[LegInput; 2]) -> [LegCalibration; 2] {
-        match self.inner.lock() {
-            Ok(mut inner) => {
-                inner.windows[0].push(&legs[0]);
-                inner.windows[1].push(&legs[1]);
-                [inner.state.left.clone(), inner.state.right.clone()]
-            }
-            Err(_) => Default::default(),
-        }
+        let mut inner = self.lock();
+        inner.windows[0].push(&legs[0]);
+        inner.windows[1].push(&legs[1]);
+        [inner.state.left.clone(), inner.state.right.clone()]
     }
 
     pub fn state(&self) -> CalibrationState {
-        self.inner
-            .lock()
-            .map(|i| i.state.clone())
-            .unwrap_or_default()
+        self.lock().state.clone()
     }
 
     /// Sets the tare of `leg` (None = both) to the mean raw shoe reading of the last 0.5 s.
@@ -315,11 +308,9 @@ impl Calibration {
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
-        // A panic while holding this lock cannot leave the state half-written (every update
-        // is a whole-field assignment), so a poisoned lock is still usable.
-        self.inner
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
+        // Every update is a whole-field assignment, so a poisoned lock still holds whole
+        // state (gaitcast_wire::sync: logged once, then used).
+        gaitcast_wire::sync::lock(&self.inner, "calibration")
     }
 }
 

@@ -326,10 +326,9 @@ fn client(
             }
         }
     }
-    if let Ok(mut all) = out.lock() {
-        all.received_ms.extend(latencies.received_ms);
-        all.sent_ms.extend(latencies.sent_ms);
-    }
+    let mut all = gaitcast_wire::sync::lock(out, "bench latencies");
+    all.received_ms.extend(latencies.received_ms);
+    all.sent_ms.extend(latencies.sent_ms);
     Ok(received)
 }
 

@@ -182,10 +182,25 @@ fn reset_peak() -> anyhow::Result<()> {
         .context("cannot reset the peak RSS (/proc/self/clear_refs)")
 }
 
-/// GET `path`, reading the answer into a sink; (status line, body bytes).
-fn download(addr: SocketAddr, path: &str) -> anyhow::Result<(String, u64)> {
+/// No byte of a download for this long is an error (a zip is built whole before its first
+/// byte, minutes for an hour-long session on a busy machine).
+const DOWNLOAD_IDLE_SECS: u64 = 600;
+
+/// What one download took.
+struct Downloaded {
+    /// The HTTP status line.
+    status: String,
+    /// Bytes received, headers included.
+    bytes: u64,
+    /// From the request to the first byte of the answer.
+    first_byte_secs: f64,
+}
+
+/// GET `path`, reading the answer into a sink.
+fn download(addr: SocketAddr, path: &str) -> anyhow::Result<Downloaded> {
     let mut s = TcpStream::connect(addr)?;
-    s.set_read_timeout(Some(Duration::from_secs(120)))?;
+    s.set_read_timeout(Some(Duration::from_secs(DOWNLOAD_IDLE_SECS)))?;
+    let asked = Instant::now();
     write!(
         s,
         "GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
@@ -193,11 +208,15 @@ fn download(addr: SocketAddr, path: &str) -> anyhow::Result<(String, u64)> {
     let mut buf = vec![0u8; 64 * 1024];
     let mut total = 0u64;
     let mut head = Vec::new();
+    let mut first_byte_secs = None;
     loop {
-        let n = s.read(&mut buf)?;
+        let n = s.read(&mut buf).with_context(|| {
+            format!("reading the answer to GET {path} (nothing for {DOWNLOAD_IDLE_SECS} s, or the connection failed)")
+        })?;
         if n == 0 {
             break;
         }
+        first_byte_secs.get_or_insert_with(|| asked.elapsed().as_secs_f64());
         if head.len() < 4096 {
             head.extend_from_slice(&buf[..n.min(4096)]);
         }
@@ -208,7 +227,11 @@ fn download(addr: SocketAddr, path: &str) -> anyhow::Result<(String, u64)> {
         .next()
         .unwrap_or("")
         .to_string();
-    Ok((status, total))
+    Ok(Downloaded {
+        status,
+        bytes: total,
+        first_byte_secs: first_byte_secs.unwrap_or(f64::NAN),
+    })
 }
 
 fn downloads(recordings: &Path, id: &str) -> anyhow::Result<()> {
@@ -221,23 +244,25 @@ fn downloads(recordings: &Path, id: &str) -> anyhow::Result<()> {
     };
     let server = RunningServer::start_with(config, None)?;
     std::thread::sleep(Duration::from_secs(2));
-    println!("| download | bytes | seconds | peak RSS above idle (MB) |");
-    println!("| --- | --- | --- | --- |");
+    println!("| download | bytes | first byte (s) | total (s) | peak RSS above idle (MB) |");
+    println!("| --- | --- | --- | --- | --- |");
     for format in ["csv", "mcap", "zip"] {
         let (idle_kb, _) = memory_kb();
         reset_peak()?;
         let started = Instant::now();
-        let (status, bytes) = download(
+        let got = download(
             server.addr,
             &format!("/api/sessions/{id}/download?format={format}"),
         )?;
         let secs = started.elapsed().as_secs_f64();
         let (_, peak_kb) = memory_kb();
-        if !status.contains(" 200 ") {
-            bail!("{format} download answered {status:?}");
+        if !got.status.contains(" 200 ") {
+            bail!("{format} download answered {:?}", got.status);
         }
         println!(
-            "| {format} | {bytes} | {secs:.1} | {:.1} |",
+            "| {format} | {} | {:.1} | {secs:.1} | {:.1} |",
+            got.bytes,
+            got.first_byte_secs,
             peak_kb.saturating_sub(idle_kb) as f64 / 1024.0
         );
     }

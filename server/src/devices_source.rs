@@ -47,10 +47,8 @@ impl FrameSource for DevicesFrameSource {
         self.description.clone()
     }
     fn health(&self) -> Vec<DeviceHealth> {
-        self.hub
-            .lock()
-            .map(|h| h.health())
-            .unwrap_or_default()
+        gaitcast_wire::sync::lock(&self.hub, "device hub")
+            .health()
             .into_iter()
             .map(finite_health)
             .collect()
@@ -67,7 +65,8 @@ impl FrameSource for DevicesFrameSource {
     }
     fn stop(&self) {
         self.stop.store(true, Ordering::Relaxed);
-        if let Ok(mut hub) = self.hub.lock() {
+        {
+            let mut hub = gaitcast_wire::sync::lock(&self.hub, "device hub");
             let dropped = hub.counters().frames_dropped.load(Ordering::Relaxed);
             if dropped > 0 {
                 tracing::warn!(

@@ -42,7 +42,8 @@ impl ClientQueue {
     /// queue's short critical section.
     fn push(&self, frame: Arc<Frame>) {
         let mut dropped_now = 0;
-        if let Ok(mut frames) = self.frames.lock() {
+        {
+            let mut frames = gaitcast_wire::sync::lock(&self.frames, "client queue");
             while frames.len() >= self.capacity_frames {
                 frames.pop_front();
                 dropped_now += 1;
@@ -58,10 +59,9 @@ impl ClientQueue {
 
     /// Takes every queued frame and the count dropped since the previous drain.
     pub fn drain(&self) -> (Vec<Arc<Frame>>, u64) {
-        let frames = match self.frames.lock() {
-            Ok(mut q) => q.drain(..).collect(),
-            Err(_) => Vec::new(),
-        };
+        let frames = gaitcast_wire::sync::lock(&self.frames, "client queue")
+            .drain(..)
+            .collect();
         (frames, self.dropped.swap(0, Ordering::Relaxed))
     }
 
@@ -98,21 +98,17 @@ impl Hub {
     /// Registers a client; it is unregistered when the returned queue is dropped.
     pub fn subscribe(&self) -> (Arc<ClientQueue>, broadcast::Receiver<Arc<ServerMsg>>) {
         let queue = Arc::new(ClientQueue::new(self.client_capacity_frames));
-        if let Ok(mut clients) = self.clients.lock() {
-            clients.push(Arc::downgrade(&queue));
-        }
+        gaitcast_wire::sync::lock(&self.clients, "websocket clients").push(Arc::downgrade(&queue));
         (queue, self.events.subscribe())
     }
 
     /// Offers a frame to every client. Never blocks on a client.
     pub fn publish(&self, frame: Arc<Frame>) {
         self.published.fetch_add(1, Ordering::Relaxed);
-        let live: Vec<Arc<ClientQueue>> = match self.clients.lock() {
-            Ok(mut clients) => {
-                clients.retain(|w| w.strong_count() > 0);
-                clients.iter().filter_map(Weak::upgrade).collect()
-            }
-            Err(_) => return,
+        let live: Vec<Arc<ClientQueue>> = {
+            let mut clients = gaitcast_wire::sync::lock(&self.clients, "websocket clients");
+            clients.retain(|w| w.strong_count() > 0);
+            clients.iter().filter_map(Weak::upgrade).collect()
         };
         for client in live {
             client.push(Arc::clone(&frame));
@@ -126,10 +122,10 @@ impl Hub {
 
     /// Connected clients.
     pub fn client_count(&self) -> usize {
-        self.clients
-            .lock()
-            .map(|c| c.iter().filter(|w| w.strong_count() > 0).count())
-            .unwrap_or(0)
+        gaitcast_wire::sync::lock(&self.clients, "websocket clients")
+            .iter()
+            .filter(|w| w.strong_count() > 0)
+            .count()
     }
 
     /// Frames published since start.

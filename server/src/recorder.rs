@@ -84,8 +84,9 @@ struct Shared {
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
-    // Every update replaces a whole value, so a poisoned lock is still consistent.
-    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    // Every update replaces a whole value, so a poisoned lock is still consistent
+    // (gaitcast_wire::sync: logged once, then used).
+    gaitcast_wire::sync::lock(m, "recorder")
 }
 
 impl Shared {
@@ -224,7 +225,7 @@ impl Recorder {
                 drop(current);
                 if let Some(failed) = previous {
                     // Its writer thread ended when the session failed: the join is immediate.
-                    if failed.thread.join().is_err() {
+                    if !gaitcast_wire::sync::join(failed.thread) {
                         tracing::error!(session = %failed.id, "the recorder thread of a failed session panicked");
                     }
                 }

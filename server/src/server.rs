@@ -349,9 +349,8 @@ impl RunningServer {
             }
         }
         if let Some(t) = self.thread.take() {
-            if t.join().is_err() {
-                tracing::error!("the gaitcast-server thread panicked");
-            }
+            // A panic is logged by the join with the thread's name and message.
+            let _logged_if_panicked = gaitcast_wire::sync::join(t);
         }
     }
 }

@@ -319,10 +319,8 @@ impl DeviceHub {
             e.stop();
         }
         for t in self.threads.drain(..) {
-            let name = t.thread().name().unwrap_or("unnamed").to_string();
-            if t.join().is_err() {
-                tracing::error!(thread = %name, "device reader thread panicked");
-            }
+            // A panic is logged by the join with the thread's name and message.
+            let _logged_if_panicked = gaitcast_wire::sync::join(t);
         }
     }
 }

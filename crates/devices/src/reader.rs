@@ -187,10 +187,7 @@ impl HealthCell {
     }
 
     fn with<R>(&self, f: impl FnOnce(&mut HealthInner) -> R) -> R {
-        match self.inner.lock() {
-            Ok(mut g) => f(&mut g),
-            Err(p) => f(&mut p.into_inner()),
-        }
+        f(&mut gaitcast_wire::sync::lock(&self.inner, "device health"))
     }
 
     /// A snapshot for the API: rate over the last second, time since the last good frame.
@@ -703,10 +700,20 @@ mod tests {
             stop: stop.clone(),
         };
         let (health, handle) = spawn_reader(setup).expect("thread");
-        std::thread::sleep(Duration::from_millis(300));
+        // The port reads 0 bytes once the stream is consumed: Disconnected means every byte
+        // was decoded (the deadline only bounds a busy machine; reaching it fails the test).
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while health.snapshot().state != LinkState::Disconnected && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
         let h = health.snapshot();
         stop.store(true, Ordering::Relaxed);
         handle.join().expect("join");
+        assert_eq!(
+            h.state,
+            LinkState::Disconnected,
+            "the stream was not consumed: {h:?}"
+        );
         let samples = rx.try_iter().count() as u64;
         assert_eq!(h.frames, 45, "{h:?}");
         assert_eq!(samples, 45, "every good frame reached the pipeline: {h:?}");

@@ -236,9 +236,7 @@ impl LiveSessions {
     }
     fn lock(&self) -> std::sync::MutexGuard<'_, HashSet<String>> {
         // A panic while holding this lock cannot leave the set inconsistent (single ops).
-        self.0
-            .lock()
-            .unwrap_or_else(|poisoned| poisoned.into_inner())
+        gaitcast_wire::sync::lock(&self.0, "live sessions")
     }
     pub fn contains(&self, id: &str) -> bool {
         self.lock().contains(id)

@@ -7,6 +7,8 @@
 //!
 //! A client that reads a message with a `v` it does not know must say so rather than guess.
 
+pub mod sync;
+
 use serde::{Deserialize, Serialize};
 
 /// Version of the websocket and JSON API messages. Bump on any breaking change.

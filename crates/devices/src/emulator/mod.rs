@@ -111,19 +111,15 @@ impl EmulatorControl {
 
     /// Current settings.
     pub fn state(&self) -> EmulatorState {
-        match self.inner.lock() {
-            Ok(g) => g.1.clone(),
-            Err(poisoned) => poisoned.into_inner().1.clone(),
-        }
+        gaitcast_wire::sync::lock(&self.inner, "emulator settings")
+            .1
+            .clone()
     }
 
     /// Apply a request atomically; returns the new settings, or why it was refused (nothing
     /// changes then).
     pub fn apply(&self, req: &EmulatorRequest) -> Result<EmulatorState, ConditionError> {
-        let mut g = match self.inner.lock() {
-            Ok(g) => g,
-            Err(poisoned) => poisoned.into_inner(),
-        };
+        let mut g = gaitcast_wire::sync::lock(&self.inner, "emulator settings");
         let mut next = g.1.clone();
         next.apply(req)?;
         g.0 += 1;
@@ -133,20 +129,14 @@ impl EmulatorControl {
 
     /// Replace the settings.
     pub fn set(&self, state: EmulatorState) {
-        let mut g = match self.inner.lock() {
-            Ok(g) => g,
-            Err(poisoned) => poisoned.into_inner(),
-        };
+        let mut g = gaitcast_wire::sync::lock(&self.inner, "emulator settings");
         g.0 += 1;
         g.1 = state;
     }
 
     /// (version, settings): the version changes on every update.
     pub fn versioned(&self) -> (u64, EmulatorState) {
-        match self.inner.lock() {
-            Ok(g) => g.clone(),
-            Err(poisoned) => poisoned.into_inner().clone(),
-        }
+        gaitcast_wire::sync::lock(&self.inner, "emulator settings").clone()
     }
 }
 

@@ -110,9 +110,8 @@ impl RunningEmulator {
     pub fn stop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
-            if t.join().is_err() {
-                tracing::error!("the pty emulator thread panicked");
-            }
+            // A panic is logged by the join with the thread's name and message.
+            let _logged_if_panicked = gaitcast_wire::sync::join(t);
         }
     }
 }
@@ -171,10 +170,7 @@ impl InProcessPorts {
     /// Take the receiving end of a plugged-in device (as opening its port would); `None` while
     /// it is unplugged or already open.
     pub fn open(&self, role: DeviceRole) -> Option<Receiver<Vec<u8>>> {
-        match self.slots.lock() {
-            Ok(mut g) => g[role_index(role)].take(),
-            Err(p) => p.into_inner()[role_index(role)].take(),
-        }
+        gaitcast_wire::sync::lock(&self.slots, "emulated ports")[role_index(role)].take()
     }
 }
 
@@ -400,20 +396,14 @@ struct ChannelFactory {
 impl PortFactory for ChannelFactory {
     fn plug(&mut self, role: DeviceRole) -> Result<Box<dyn ByteSink>, EmulatorError> {
         let (tx, rx) = sync_channel(CHANNEL_CHUNKS);
-        match self.ports.slots.lock() {
-            Ok(mut g) => g[role_index(role)] = Some(rx),
-            Err(p) => p.into_inner()[role_index(role)] = Some(rx),
-        }
+        gaitcast_wire::sync::lock(&self.ports.slots, "emulated ports")[role_index(role)] = Some(rx);
         Ok(Box::new(ChannelSink { tx }))
     }
 
     fn unplug(&mut self, role: DeviceRole) {
         // Dropping the sink (done by the runner) disconnects an open reader; a receiver not
         // yet taken is removed here.
-        match self.ports.slots.lock() {
-            Ok(mut g) => g[role_index(role)] = None,
-            Err(p) => p.into_inner()[role_index(role)] = None,
-        }
+        gaitcast_wire::sync::lock(&self.ports.slots, "emulated ports")[role_index(role)] = None;
     }
 }
 
