@@ -121,7 +121,7 @@ async fn list_sessions(State(s): State<AppState>) -> ApiResult<Json<Vec<SessionS
             if let Some(r) = live.as_ref().filter(|r| r.id == summary.id) {
                 // Rows the writer has taken, not what reached the file yet.
                 summary.frames = r.written;
-                summary.duration_secs = r.written as f64 / 100.0;
+                summary.duration_secs = r.written as f64 / gaitcast_wire::FRAME_RATE_HZ;
             }
         }
         Ok(Json(listing.sessions))

@@ -220,7 +220,12 @@ pub fn record(
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     let first = segments.first().context("no segments")?;
-    let mut meta = SessionMeta::new(id, 100.0, Leg::BOTH.to_vec(), "simulate");
+    let mut meta = SessionMeta::new(
+        id,
+        gaitcast_wire::FRAME_RATE_HZ,
+        Leg::BOTH.to_vec(),
+        "simulate",
+    );
     meta.started_ms = SIM_EPOCH_MS;
     let single = segments.len() == 1;
     meta.labels = SessionLabels {

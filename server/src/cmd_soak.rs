@@ -129,7 +129,7 @@ fn live_row(f: &gaitcast_devices::AssembledFrame, t0_ms: f64) -> RecordRow {
 /// Writes the soak session; returns its rows.
 fn write_session(recordings: &Path, id: &str, minutes: f64) -> anyhow::Result<u64> {
     let condition = GaitCondition::from_parts("level", Some(2.5), Some(0.0))?;
-    let mut meta = SessionMeta::new(id, 100.0, Leg::BOTH.to_vec(), "soak");
+    let mut meta = SessionMeta::new(id, gaitcast_wire::FRAME_RATE_HZ, Leg::BOTH.to_vec(), "soak");
     meta.labels.subject = "soak".into();
     meta.labels.condition = "level".into();
     let t0_ms = meta.started_ms;
@@ -325,8 +325,11 @@ fn kills(root: &Path, times: usize) -> anyhow::Result<()> {
             .as_str()
             .with_context(|| format!("start answered {answer:?}"))?
             .to_string();
-        // Different phases of the 0.5 s flush interval.
-        std::thread::sleep(Duration::from_millis(2000 + 170 * k as u64));
+        // Different phases of the flush interval.
+        let flush_ms = gaitcast_recording::FLUSH_INTERVAL.as_millis() as u64;
+        std::thread::sleep(Duration::from_millis(
+            2000 + flush_ms * k as u64 / times as u64,
+        ));
         child.kill().context("kill -9")?;
         let killed_ms = gaitcast_wire::now_ms();
         let _exit_status_of_a_killed_child = child.wait();

@@ -231,7 +231,7 @@ fn trial_of(frames: &[SourceFrame], leg: usize, name: &str) -> Trial {
     };
     Trial {
         name: name.to_string(),
-        sample_rate_hz: 100.0,
+        sample_rate_hz: gaitcast_wire::FRAME_RATE_HZ,
         imu_raw: Vec::new(),
         observed: vec![
             Channel {

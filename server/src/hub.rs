@@ -143,8 +143,8 @@ pub struct Decimator {
 }
 
 impl Decimator {
-    /// Frame period of the pipeline (ms); a rate at or above 100 Hz keeps every frame.
-    const FRAME_PERIOD_MS: f64 = 10.0;
+    /// Frame period of the pipeline (ms); a rate at or above the frame rate keeps every frame.
+    const FRAME_PERIOD_MS: f64 = gaitcast_wire::FRAME_PERIOD_MS;
 
     pub fn new(max_rate_hz: f64) -> Self {
         let mut d = Self {

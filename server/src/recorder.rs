@@ -4,7 +4,8 @@
 //! through a bounded queue ([`RECORDER_QUEUE_FRAMES`]; when it is full the newest frame is not
 //! written, its `seq` is missing from the file, which marks the gap, and it counts in
 //! `frames_lost`) to a named writer thread that appends them to `samples.csv` (and raw device
-//! frames to `frames.bin`) and flushes at least every 0.5 s. Websocket clients play no part
+//! frames to `frames.bin`) and flushes at least every 0.2 s
+//! ([`gaitcast_recording::FLUSH_INTERVAL`]). Websocket clients play no part
 //! in this path, and no lock is held across disk work: a start creates the folder (and syncs
 //! `session.json`) with the slot marked `Starting`, calibration changes are left in a slot the
 //! writer thread picks up, and a stop joins the thread after releasing the lock.
@@ -242,7 +243,12 @@ impl Recorder {
     /// Creates the folder and the writer thread (no lock held: this syncs to disk).
     fn create(&self, ctx: StartContext, now_ms: f64) -> Result<Active, RecorderError> {
         let id = self.unique_id(&ctx.labels.subject, now_ms);
-        let mut meta = SessionMeta::new(&id, 100.0, Leg::BOTH.to_vec(), "live");
+        let mut meta = SessionMeta::new(
+            &id,
+            gaitcast_wire::FRAME_RATE_HZ,
+            Leg::BOTH.to_vec(),
+            "live",
+        );
         meta.labels = ctx.labels;
         meta.calibration = ctx.calibration;
         meta.model_id = ctx.model_id;

@@ -38,7 +38,7 @@ pub fn hello(state: &AppState) -> ServerMsg {
     ServerMsg::Hello {
         v: WIRE_VERSION,
         server_version: env!("CARGO_PKG_VERSION").to_string(),
-        frame_rate_hz: 100.0,
+        frame_rate_hz: gaitcast_wire::FRAME_RATE_HZ,
         active_model_id: model.as_ref().map(|m| m.id().to_string()),
         force_channels: model
             .map(|m| m.controlled_names().to_vec())
@@ -60,7 +60,7 @@ async fn client_loop(mut socket: WebSocket, state: AppState) -> Result<(), Strin
     let (queue, mut events) = state.hub.subscribe();
     send(&mut socket, &hello(&state)).await?;
     let batch = Duration::from_millis(state.config.batch_ms);
-    let mut decimator = Decimator::new(100.0);
+    let mut decimator = Decimator::new(gaitcast_wire::FRAME_RATE_HZ);
     loop {
         tokio::select! {
             () = queue.wait() => {

@@ -323,7 +323,7 @@ impl Dashboard {
         self.connection.opens += 1;
         self.transport.send(ClientMsg::Subscribe {
             v: WIRE_VERSION,
-            max_rate_hz: 100.0,
+            max_rate_hz: gaitcast_wire::FRAME_RATE_HZ,
         });
         for call in [
             ApiCall::Status,

@@ -8,7 +8,7 @@ use gaitcast_wire::{DeviceHealth, DeviceRole, Estimate, Frame, Leg, LegFrame, Li
 use crate::ring::Ring;
 
 /// Nominal stream rate (frames per second) until the server's hello says otherwise.
-pub const DEFAULT_FRAME_RATE_HZ: f64 = 100.0;
+pub const DEFAULT_FRAME_RATE_HZ: f64 = gaitcast_wire::FRAME_RATE_HZ;
 /// History lengths the user can choose (seconds).
 pub const HISTORY_RANGE_SECS: std::ops::RangeInclusive<f64> = 5.0..=60.0;
 /// A device with no good frame for longer than this is shown as stalled (the server's

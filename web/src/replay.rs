@@ -96,7 +96,9 @@ impl Row<'_> {
 }
 
 fn row_frame(row: &Row<'_>, index: u64) -> Result<Frame, ReplayError> {
-    let t_s = row.get("t_s")?.unwrap_or(index as f64 / 100.0);
+    let t_s = row
+        .get("t_s")?
+        .unwrap_or(index as f64 / gaitcast_wire::FRAME_RATE_HZ);
     let seq = row.get("seq")?.map_or(index, |s| s.max(0.0) as u64);
     Ok(Frame {
         seq,

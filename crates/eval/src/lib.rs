@@ -77,7 +77,9 @@ pub fn standing_behaviour(traces: &[Trace]) -> Vec<StandingBehaviour> {
                     as_ += s;
                 }
             }
-            let fs = traces.first().map_or(100.0, |t| t.sample_rate_hz);
+            let fs = traces
+                .first()
+                .map_or(gaitcast_wire::FRAME_RATE_HZ, |t| t.sample_rate_hz);
             StandingBehaviour {
                 method: m,
                 before_secs: bs,

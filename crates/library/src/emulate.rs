@@ -17,7 +17,7 @@ use gaitcast_wire::{Leg, SHOE_SENSORS};
 use crate::LibraryError;
 
 /// Sample rate of the emulator (Hz).
-pub const SAMPLE_RATE_HZ: f64 = 100.0;
+pub const SAMPLE_RATE_HZ: f64 = gaitcast_wire::FRAME_RATE_HZ;
 
 /// One leg of assembled frames as a trial; missing samples are NaN.
 pub fn trial_from_frames(name: &str, frames: &[AssembledFrame], leg: Leg) -> Trial {

@@ -189,7 +189,7 @@ pub fn export_mcap_stream<W: Write>(
     let fs = if meta.sample_rate_hz > 0.0 {
         meta.sample_rate_hz
     } else {
-        100.0
+        gaitcast_wire::FRAME_RATE_HZ
     };
     let mut row_index: u64 = 0;
     let mut data = Vec::with_capacity(1024);

@@ -19,8 +19,10 @@ use crate::meta::{
     FRAMES_FILE, SAMPLES_FILE,
 };
 
-/// Longest time rows wait in memory before they reach the file.
-pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
+/// Longest time rows wait in memory before they reach the file: what a crash loses, plus the
+/// frames still queued to the writer. 200 ms keeps a `kill -9` under the 0.5 s the lab asks
+/// for with margin on a busy machine (BENCHMARKS.md, `gaitcast soak`), at 5 writes a second.
+pub const FLUSH_INTERVAL: Duration = Duration::from_millis(200);
 
 /// One cell of a samples row.
 #[derive(Debug, Clone, Copy, PartialEq)]

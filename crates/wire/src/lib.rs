@@ -9,6 +9,12 @@
 
 pub mod sync;
 
+/// The frame rate of the whole system (Hz): every device samples at it, the pipeline assembles
+/// one [`Frame`] per period, recordings hold one row per frame. The one place it is stated.
+pub const FRAME_RATE_HZ: f64 = 100.0;
+/// One frame period (ms), `1000 / FRAME_RATE_HZ`.
+pub const FRAME_PERIOD_MS: f64 = 1000.0 / FRAME_RATE_HZ;
+
 use serde::{Deserialize, Serialize};
 
 /// Version of the websocket and JSON API messages. Bump on any breaking change.

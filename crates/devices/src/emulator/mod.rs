@@ -23,7 +23,7 @@ use crate::sample::{role_index, role_leg, AssembledFrame};
 pub use gait::{ConditionError, ConditionKind, GaitCondition, GaitSynth, LegFaults};
 
 /// Sample period of every emulated device, in its own clock (ms).
-pub const SAMPLE_PERIOD_MS: u32 = 10;
+pub const SAMPLE_PERIOD_MS: u32 = gaitcast_wire::FRAME_PERIOD_MS as u32;
 /// Hello frame interval (device ms).
 pub const HELLO_PERIOD_MS: u32 = 1000;
 /// Firmware strings the emulated devices announce.
@@ -355,7 +355,8 @@ pub fn generate_frames(
     minutes: f64,
     seed: u64,
 ) -> impl Iterator<Item = AssembledFrame> {
-    FrameGenerator::new(condition, seed).take((minutes.max(0.0) * 60.0 * 100.0).round() as usize)
+    FrameGenerator::new(condition, seed)
+        .take((minutes.max(0.0) * 60.0 * gaitcast_wire::FRAME_RATE_HZ).round() as usize)
 }
 
 /// Offline frame source behind [`generate_frames`]; its synthesizer can be changed mid-stream
