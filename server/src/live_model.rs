@@ -16,6 +16,7 @@
 //! predictive likelihood with hysteresis (gaitcast-library).
 
 use gaitcast_library::AnyModel;
+use gaitcast_method::orientation::ShankAxes;
 use gaitcast_method::{ConditionReadout, Estimator, Gaussian, PhaseMethod, StepEstimate};
 use gaitcast_wire::{LegFrame, SHOE_SENSORS};
 
@@ -35,12 +36,29 @@ pub enum ObservedInput {
     AngleDeg,
     SagGyroDps,
     TiltFrontalDeg,
+    /// `acc_long_ms2`: accelerometer along the shank, +9.8 standing (method crate's
+    /// `orientation::ACC_CHANNELS`).
+    AccLongMs2,
+    /// `acc_ap_ms2`: accelerometer antero-posterior axis, posterior-positive.
+    AccApMs2,
 }
+
+/// The accelerometer axes of the lab IMUs in the method's shank frame. Under the mounting
+/// convention of docs/protocol.md ("IMU axes": +x to the subject's right, +y anterior, +z
+/// proximal along the tibia) the long axis is +z and the posterior axis is -y, which is what
+/// `gaitcast_method::orientation::detect_shank_axes` finds on recordings made with that
+/// convention (so a model trained on them sees the same channels live).
+pub const LAB_AXES: ShankAxes = ShankAxes {
+    long_axis: 2,
+    long_sign: 1.0,
+    ap_axis: 1,
+    ap_sign: -1.0,
+};
 
 /// Why a model's channels cannot be run live.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ChannelError {
-    #[error("model observes channel {0:?}, which the live IMUs do not provide (known: shank_angle_deg, shank_sag_gyro_dps, tilt_frontal_deg)")]
+    #[error("model observes channel {0:?}, which the live IMUs do not provide (known: shank_angle_deg, shank_sag_gyro_dps, tilt_frontal_deg, acc_long_ms2, acc_ap_ms2)")]
     UnknownObserved(String),
 }
 
@@ -59,6 +77,8 @@ pub fn observed_inputs(names: &[String]) -> Result<Vec<ObservedInput>, ChannelEr
             "shank_angle_deg" | "tibia_angle_deg" => Ok(ObservedInput::AngleDeg),
             "shank_sag_gyro_dps" | "tibia_vel_dps" => Ok(ObservedInput::SagGyroDps),
             "tilt_frontal_deg" => Ok(ObservedInput::TiltFrontalDeg),
+            "acc_long_ms2" => Ok(ObservedInput::AccLongMs2),
+            "acc_ap_ms2" => Ok(ObservedInput::AccApMs2),
             _ => Err(ChannelError::UnknownObserved(n.clone())),
         })
         .collect()
@@ -77,13 +97,17 @@ pub fn controlled_slots(names: &[String]) -> Vec<Option<usize>> {
         .collect()
 }
 
-/// Builds the observed vector, `angle_offset_deg` already subtracted by the caller.
+/// Builds the observed vector, `angle_offset_deg` already subtracted by the caller. The
+/// accelerometer channels are the raw `acc_ms2` in the [`LAB_AXES`] frame.
 pub fn observed_vector(inputs: &[ObservedInput], imu: &ImuInput, out: &mut Vec<f64>) {
     out.clear();
+    let [acc_long, acc_ap] = LAB_AXES.project(imu.acc_ms2);
     out.extend(inputs.iter().map(|i| match i {
         ObservedInput::AngleDeg => imu.angle_deg,
         ObservedInput::SagGyroDps => imu.sag_gyro_dps,
         ObservedInput::TiltFrontalDeg => imu.tilt_frontal_deg,
+        ObservedInput::AccLongMs2 => acc_long,
+        ObservedInput::AccApMs2 => acc_ap,
     }));
 }
 
@@ -314,5 +338,88 @@ mod tests {
             "estimates on {locked} of {} samples",
             t.len()
         );
+    }
+
+    /// Emulated lab walking with the raw IMU axes: the training trials carry the emulator's
+    /// raw gyro and accelerometer (docs/protocol.md axes), so the method finds the shank frame
+    /// from the data. A model observing the accelerometer channels then runs live from
+    /// `ImuInput::acc_ms2` and gives exactly what the method's own evaluation loop gives on
+    /// the prepared trial.
+    #[test]
+    fn accelerometer_models_run_live_with_the_channels_they_were_trained_on() {
+        use gaitcast_devices::emulator::{generate_frames, GaitCondition};
+        use gaitcast_method::orientation::{detect_shank_axes, ACC_CHANNELS};
+        use gaitcast_method::{Channel, Trial};
+        let frames: Vec<crate::source::SourceFrame> =
+            generate_frames(GaitCondition::default(), 0.5, 3)
+                .map(|f| crate::devices_source::to_source_frame(&f))
+                .collect();
+        let base = crate::devices_source::emulated_trials(0.5, 3).expect("emulated trials");
+        let trials: Vec<Trial> = base
+            .into_iter()
+            .enumerate()
+            .map(|(leg, mut t)| {
+                let raw = |name: &str, f: &dyn Fn(&ImuInput) -> f64| Channel {
+                    name: name.to_string(),
+                    values: frames
+                        .iter()
+                        .map(|fr| fr.legs[leg].imu.as_ref().map_or(f64::NAN, f))
+                        .collect(),
+                };
+                t.imu_raw = vec![
+                    raw("gyro_x_dps", &|m| m.gyro_dps[0]),
+                    raw("gyro_y_dps", &|m| m.gyro_dps[1]),
+                    raw("gyro_z_dps", &|m| m.gyro_dps[2]),
+                    raw("acc_x_ms2", &|m| m.acc_ms2[0]),
+                    raw("acc_y_ms2", &|m| m.acc_ms2[1]),
+                    raw("acc_z_ms2", &|m| m.acc_ms2[2]),
+                ];
+                t
+            })
+            .collect();
+        assert_eq!(trials[0].len(), frames.len());
+        for t in &trials {
+            assert_eq!(detect_shank_axes(t).expect("axes"), LAB_AXES, "{}", t.name);
+        }
+        let cfg = gaitcast_method::TrainConfig {
+            extra_observed: ACC_CHANNELS.iter().map(|s| s.to_string()).collect(),
+            ..gaitcast_method::TrainConfig::default()
+        };
+        let model = gaitcast_method::train(&trials, &cfg).expect("train");
+        assert_eq!(
+            &model.observed_names[2..],
+            &["acc_long_ms2".to_string(), "acc_ap_ms2".to_string()]
+        );
+        let prepared = gaitcast_method::model::prepare_trial(&trials[0], &cfg).expect("prepare");
+        let (trace, _) =
+            gaitcast_method::evaluate::run_trial(&model, LIVE_METHOD, 100.0, &prepared)
+                .expect("run");
+        let any = AnyModel::Single(Box::new(model));
+        let [mut leg, _] = LiveLeg::pair(&any, 100.0).expect("an accelerometer model runs live");
+        let heel = controlled_slots(any.controlled_names());
+        let mut frame = LegFrame::default();
+        let mut compared = 0;
+        for (k, fr) in frames.iter().enumerate() {
+            let imu = fr.legs[0].imu;
+            leg.step(imu.as_ref(), &mut frame);
+            for (c, slot) in heel.iter().enumerate() {
+                let (Some(slot), want) = (slot, trace.now[c][k]) else {
+                    continue;
+                };
+                match frame.predicted_now[*slot] {
+                    Some(got) => {
+                        assert!(
+                            (got.mean - want.mean).abs() <= 1e-9 * want.mean.abs().max(1.0),
+                            "sample {k} channel {c}: live {} vs evaluation {}",
+                            got.mean,
+                            want.mean
+                        );
+                        compared += 1;
+                    }
+                    None => assert!(!want.mean.is_finite(), "sample {k}: live gave nothing"),
+                }
+            }
+        }
+        assert!(compared > frames.len(), "compared {compared} values");
     }
 }

@@ -71,3 +71,36 @@ fn across_people_cip_beats_mean() {
     assert!(json["methods"]["cip"]["channels"]["heel_counts"]["now"]["nrmse"].is_number());
     assert!(json["phase"]["heel_strike_sd_pct"].is_number());
 }
+
+/// The shank frame found from the IMU data alone matches the dataset's documented mounts on
+/// every file: x along the shank (+1 g), y antero-posterior, z medio-lateral and flipped on
+/// the left leg, so the posterior-positive AP channel is +acc_y on the right, -acc_y on the left.
+#[test]
+fn shank_axes_found_from_the_data_match_the_documented_mounts() {
+    let dir = pipino::dataset_dir().expect(
+        "walking-pipino dataset not found at ../shared/datasets/walking-pipino/trials (set PIPINO_DIR): this test needs it",
+    );
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .expect("list")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "csv"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 94, "{}", dir.display());
+    for p in &files {
+        let t = pipino::read_trial(p).expect("read");
+        let axes = gaitcast_method::orientation::detect_shank_axes(&t).expect("axes");
+        let right = t.name.ends_with("_R");
+        assert_eq!(
+            axes,
+            gaitcast_method::orientation::ShankAxes {
+                long_axis: 0,
+                long_sign: 1.0,
+                ap_axis: 1,
+                ap_sign: if right { 1.0 } else { -1.0 },
+            },
+            "{}",
+            t.name
+        );
+    }
+}
