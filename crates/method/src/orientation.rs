@@ -278,7 +278,7 @@ fn moving_mean(x: &[f64], half: usize) -> Vec<f64> {
 ///   the trial's sagittal rate (observed channel named `*sag_gyro*`, else the second observed
 ///   channel); the antero-posterior axis is the third one;
 /// - AP sign: `-sign(c1)`, `c1` the gravity coefficient of the axis against the integrated
-///   sagittal rate with the tangential acceleration fitted alongside ([`gravity_coefficient`]),
+///   sagittal rate with the tangential acceleration fitted alongside (`gravity_coefficient`),
 ///   so the signed axis reads `-g sin(theta)` (posterior-positive, see [`ACC_CHANNELS`]). On
 ///   walking-pipino this agrees with the documented mounts on all 94 files (`tests/pipino.rs`)
 ///   and on the emulator's pendulum shank, where the tilt's derivative alone has the wrong
