@@ -22,3 +22,18 @@ if [ -f tests/e2e/package.json ] && [ ! -d tests/e2e/node_modules/playwright-cor
     echo "setup: installing e2e driver (npm)"
     (cd tests/e2e && npm install --no-audit --no-fund --loglevel=error)
 fi
+
+# Python readers the interop tests run against (MCAP, C3D, LSL): a venv under target/ so
+# that it is cached with the build and never touches the system Python.
+PY_VENV=target/pyenv
+PY_PACKAGES="mcap==1.6.0 c3d==0.6.0 pylsl==1.18.6 websockets==17.4"
+if ! "$PY_VENV/bin/python" -c "import mcap, c3d, pylsl, websockets" >/dev/null 2>&1; then
+    echo "setup: creating the Python venv $PY_VENV ($PY_PACKAGES)"
+    if ! python3 -m venv "$PY_VENV" >/dev/null 2>&1; then
+        SUDO=""; [ "$(id -u)" = 0 ] || SUDO="sudo"
+        $SUDO apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq python3-venv >/dev/null
+        python3 -m venv "$PY_VENV"
+    fi
+    "$PY_VENV/bin/pip" install -q --disable-pip-version-check $PY_PACKAGES
+fi

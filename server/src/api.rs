@@ -10,8 +10,8 @@ use axum::{Json, Router};
 use gaitcast_recording::{Recording, SessionMeta};
 use gaitcast_wire::{
     CalibrationState, CreatedId, DeviceHealth, EmulatorRequest, ModelSummary, MountRequest,
-    ServerMsg, ServerStatus, SessionLabels, SessionSummary, TareRequest, TrainRequest,
-    WIRE_VERSION,
+    ServerMsg, ServerStatus, SessionLabels, SessionSummary, TareRequest, TrainRequest, UserEvent,
+    UserEventRecorded, WIRE_VERSION,
 };
 use serde::Deserialize;
 
@@ -33,6 +33,7 @@ pub fn router() -> Router<AppState> {
         .route("/sessions/{id}", axum::routing::delete(delete_session))
         .route("/sessions/{id}/stop", post(stop_session))
         .route("/sessions/{id}/download", get(download_session))
+        .route("/events", post(user_event))
         .route("/models", get(list_models).post(train_model))
         .route("/models/{id}/activate", post(activate_model))
         .route("/calibration", get(calibration))
@@ -201,6 +202,26 @@ async fn stop_session(
     .await?;
     publish_recording_state(&s);
     Ok(Json(summary))
+}
+
+/// `POST /api/events`: a user event ("mark event") into the session being recorded.
+async fn user_event(
+    State(s): State<AppState>,
+    JsonBody(event): JsonBody<UserEvent>,
+) -> ApiResult<(StatusCode, Json<UserEventRecorded>)> {
+    let label = if event.label.trim().is_empty() {
+        "mark".to_string()
+    } else {
+        event.label.trim().to_string()
+    };
+    let session_id = s.recorder.mark_event(&label).map_err(|e| match e {
+        RecorderError::Idle => ApiFailure::conflict(e.to_string()),
+        other => ApiFailure::new(StatusCode::SERVICE_UNAVAILABLE, other.to_string()),
+    })?;
+    Ok((
+        StatusCode::ACCEPTED,
+        Json(UserEventRecorded { session_id, label }),
+    ))
 }
 
 /// The checked metadata of session `id` (validated), 404 if there is none, 422 if it

@@ -184,21 +184,27 @@ fn columns() -> Vec<String> {
     c
 }
 
+/// One leg's measured cells, in the order of `gaitcast_recording::columns::measured`.
 fn leg_cells(f: &AssembledFrame, leg: Leg, out: &mut Vec<Cell<'static>>) {
+    use gaitcast_wire::channels::{leg_channels, Group, Quantity};
     let imu = f.imu(leg);
-    let num = |v: Option<f64>| v.map_or(Cell::Gap, Cell::Num);
-    out.push(num(imu.map(sagittal_angle_deg)));
-    out.push(num(imu.map(sagittal_gyro_dps)));
-    out.push(num(imu.map(frontal_tilt_deg)));
-    for a in 0..3 {
-        out.push(num(imu.map(|s| s.gyro_dps[a])));
-    }
-    for a in 0..3 {
-        out.push(num(imu.map(|s| s.acc_ms2[a])));
-    }
     let shoe = f.shoe(leg);
-    for k in 0..4 {
-        out.push(num(shoe.map(|s| s.counts[k])));
+    let num = |v: Option<f64>| v.map_or(Cell::Gap, Cell::Num);
+    for c in leg_channels() {
+        let v = match c.quantity {
+            Quantity::TibiaAngle => imu.map(sagittal_angle_deg),
+            Quantity::TibiaVel => imu.map(sagittal_gyro_dps),
+            Quantity::TiltFrontal => imu.map(frontal_tilt_deg),
+            Quantity::GyroY => imu.map(|s| s.gyro_dps[1]),
+            Quantity::GyroZ => imu.map(|s| s.gyro_dps[2]),
+            Quantity::AccX => imu.map(|s| s.acc_ms2[0]),
+            Quantity::AccY => imu.map(|s| s.acc_ms2[1]),
+            Quantity::AccZ => imu.map(|s| s.acc_ms2[2]),
+            Quantity::Force(k) => shoe.map(|s| s.counts[k]),
+            _ if c.group == Group::Imu => None,
+            _ => continue,
+        };
+        out.push(num(v));
     }
 }
 
@@ -418,7 +424,17 @@ mod tests {
         let text = String::from_utf8(read(&a, "samples.csv")).expect("utf8");
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 1 + 1800);
-        assert!(lines[0].starts_with("t_s,seq,left_shank_angle_deg"));
+        assert!(lines[0].starts_with("t_s,seq,left_tibia_angle_deg,left_tibia_vel_dps"));
+        let header: Vec<&str> = lines[0].split(',').collect();
+        let mut expected = vec!["t_s", "seq"];
+        let measured: Vec<String> = Leg::BOTH
+            .into_iter()
+            .flat_map(gaitcast_recording::columns::measured)
+            .collect();
+        expected.extend(measured.iter().map(String::as_str));
+        expected.push("condition");
+        assert_eq!(header, expected);
+        assert_eq!(lines[1].split(',').count(), header.len());
         assert!(lines[1].ends_with(",level") && lines[1800].ends_with(",stairs"));
         assert!(gaitcast_recording::Recording::open(&a).is_ok());
     }

@@ -23,10 +23,10 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use gaitcast_recording::{
-    columns, Cell, DeviceInfo, LiveSessions, RecordingError, SessionMeta, SessionStatus,
-    SessionWriter,
+    columns, Cell, DeviceInfo, ImuAxes, LiveSessions, RecordingError, RowBuilder, SessionMeta,
+    SessionStatus, SessionWriter,
 };
-use gaitcast_wire::{DeviceHealth, Frame, Leg, LegFrame, SessionLabels};
+use gaitcast_wire::{DeviceHealth, Frame, Leg, SessionLabels};
 
 use crate::source::{ImuInput, RawDeviceFrame};
 
@@ -45,6 +45,8 @@ pub struct RecordRow {
 
 enum RecMsg {
     Row(Box<RecordRow>),
+    /// A user event label, written into the next row's `event` cell.
+    Event(String),
     Stop,
 }
 
@@ -68,6 +70,10 @@ pub enum RecorderError {
     Thread(std::io::Error),
     #[error("the recorder thread of session {0} panicked; rows up to the last flush are on disk")]
     Panicked(String),
+    #[error("no session is recording: start one to record events")]
+    Idle,
+    #[error("the recorder of session {0} is not keeping up; the event was not recorded")]
+    Busy(String),
 }
 
 /// Called once when a session fails: `(session id, error message)`.
@@ -142,6 +148,8 @@ pub enum Stopped {
 /// The live recorder: at most one session at a time.
 pub struct Recorder {
     root: PathBuf,
+    /// Forecast horizon of the frames' `predicted_ahead` (ms), stored in session.json.
+    horizon_ms: f64,
     live: LiveSessions,
     current: Mutex<Slot>,
     /// Sessions that failed in this process: id -> error (for the listing).
@@ -150,9 +158,10 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    pub fn new(root: PathBuf) -> Self {
+    pub fn new(root: PathBuf, horizon_ms: f64) -> Self {
         Self {
             root,
+            horizon_ms,
             live: LiveSessions::new(),
             current: Mutex::new(Slot::Idle),
             failed: Arc::new(Mutex::new(Vec::new())),
@@ -252,6 +261,7 @@ impl Recorder {
         meta.labels = ctx.labels;
         meta.calibration = ctx.calibration;
         meta.model_id = ctx.model_id;
+        meta.forecast_horizon_ms = Some(self.horizon_ms);
         meta.devices = ctx
             .devices
             .iter()
@@ -262,8 +272,9 @@ impl Recorder {
             })
             .collect();
         let dir = self.root.join(&id);
-        let writer = match SessionWriter::create(&self.root, meta, live_columns(), Some(&self.live))
-        {
+        let created = SessionWriter::create(&self.root, meta, live_columns(), Some(&self.live))
+            .and_then(|mut w| w.write_mcap_too().map(|()| w));
+        let writer = match created {
             Ok(w) => w,
             Err(e) => {
                 remove_failed_start(&dir);
@@ -277,6 +288,7 @@ impl Recorder {
                 });
             }
         };
+        let builder = RowBuilder::new(self.horizon_ms, 100.0);
         let (tx, rx) = std::sync::mpsc::sync_channel(RECORDER_QUEUE_FRAMES);
         let shared = Arc::new(Shared::default());
         let on_fail = OnFail {
@@ -286,7 +298,7 @@ impl Recorder {
         };
         let spawned = std::thread::Builder::new()
             .name("gaitcast-recorder".into())
-            .spawn(move || write_loop(writer, &rx, &on_fail));
+            .spawn(move || write_loop(writer, builder, &rx, &on_fail));
         let thread = match spawned {
             Ok(t) => t,
             Err(e) => {
@@ -329,6 +341,27 @@ impl Recorder {
         if let Slot::Active(active) = &*lock(&self.current) {
             *lock(&active.shared.calibration) = Some(calibration);
         }
+    }
+
+    /// Records a user event into the session being recorded (the `event` cell of the next
+    /// row the writer writes, and an `/events` message in session.mcap). Returns the
+    /// session id. Never blocks.
+    pub fn mark_event(&self, label: &str) -> Result<String, RecorderError> {
+        let current = lock(&self.current);
+        let active = match &*current {
+            Slot::Active(a) if a.shared.failure().is_none() => a,
+            _ => return Err(RecorderError::Idle),
+        };
+        let label = if label.trim().is_empty() {
+            "mark".to_string()
+        } else {
+            label.trim().to_string()
+        };
+        active
+            .tx
+            .try_send(RecMsg::Event(label))
+            .map_err(|_| RecorderError::Busy(active.id.clone()))?;
+        Ok(active.id.clone())
     }
 
     /// Stops session `id`: drains its queue, flushes, marks it complete; or, when it had
@@ -447,10 +480,11 @@ impl OnFail {
 
 fn write_loop(
     mut writer: SessionWriter,
+    mut builder: RowBuilder,
     rx: &Receiver<RecMsg>,
     on_fail: &OnFail,
 ) -> Result<SessionMeta, RecordingError> {
-    match write_rows(&mut writer, rx, &on_fail.shared) {
+    match write_rows(&mut writer, &mut builder, rx, &on_fail.shared) {
         Ok(()) => writer.finish().inspect_err(|e| on_fail.fail_finished(e)),
         Err(e) => {
             on_fail.fail(&writer, &e);
@@ -471,23 +505,29 @@ impl OnFail {
 /// Writes rows until a stop (Ok) or the first write error.
 fn write_rows(
     writer: &mut SessionWriter,
+    builder: &mut RowBuilder,
     rx: &Receiver<RecMsg>,
     shared: &Shared,
 ) -> Result<(), RecordingError> {
     let started_ms = writer.meta().started_ms;
     let mut values = Vec::with_capacity(writer.columns().len());
+    let mut events: Vec<String> = Vec::new();
     loop {
         match rx.recv_timeout(Duration::from_millis(200)) {
             Ok(RecMsg::Row(row)) => {
-                row_values(&row, started_ms, &mut values);
+                row_values(builder, &row, started_ms, &mut values);
+                let event = events.join("; ");
+                events.clear();
                 let mut cells: Vec<Cell<'_>> = values.iter().map(|v| Cell::from(*v)).collect();
                 cells.push(row.condition.as_deref().map_or(Cell::Gap, Cell::Text));
+                cells.push(Cell::Text(&event));
                 writer.append_row(&cells)?;
                 for raw in &row.raw {
                     writer.append_raw_frame(raw.host_time_us, raw.role, &raw.bytes)?;
                 }
                 shared.written.fetch_add(1, Ordering::Relaxed);
             }
+            Ok(RecMsg::Event(label)) => events.push(label),
             Ok(RecMsg::Stop) | Err(RecvTimeoutError::Disconnected) => return Ok(()),
             Err(RecvTimeoutError::Timeout) => {}
         }
@@ -499,43 +539,32 @@ fn write_rows(
     }
 }
 
-/// The samples columns of a live session: `columns::live_both_legs()` then `condition`.
+/// The samples columns of a live session (`gaitcast_wire::channels::live_columns`): `t_s`,
+/// `seq`, both legs' channels, `condition`, `event`.
 pub fn live_columns() -> Vec<String> {
-    let mut c = columns::live_both_legs();
-    c.push("condition".into());
-    c
+    columns::live_both_legs()
 }
 
-/// One samples row in the order of `columns::live_both_legs()` (the `condition` cell follows).
-pub fn row_values(row: &RecordRow, started_ms: f64, out: &mut Vec<Option<f64>>) {
-    out.clear();
-    out.push(Some((row.frame.t_ms - started_ms) / 1000.0));
-    out.push(Some(row.frame.seq as f64));
-    for (leg, imu) in [
-        (&row.frame.left, row.imu[0]),
-        (&row.frame.right, row.imu[1]),
-    ] {
-        push_leg(leg, imu.as_ref(), out);
-    }
-}
-
-fn push_leg(leg: &LegFrame, imu: Option<&ImuInput>, out: &mut Vec<Option<f64>>) {
-    // measured: angle, sagittal gyro, tilt, gyro xyz, acc xyz, four tared forces
-    out.extend([leg.tibia_angle_deg, leg.tibia_vel_dps, leg.tilt_frontal_deg]);
-    out.extend((0..3).map(|i| imu.map(|m| m.gyro_dps[i])));
-    out.extend((0..3).map(|i| imu.map(|m| m.acc_ms2[i])));
-    out.extend(leg.force_counts);
-    // live extras: four raw forces, phase, then per sensor pred, pred_sd, ahead, ahead_sd
-    out.extend(leg.force_raw_counts);
-    out.push(leg.phase);
-    for (now, ahead) in leg.predicted_now.iter().zip(&leg.predicted_ahead) {
-        out.extend([
-            now.map(|e| e.mean),
-            now.map(|e| e.sd),
-            ahead.map(|e| e.mean),
-            ahead.map(|e| e.sd),
-        ]);
-    }
+/// The numeric cells of one samples row (all columns but the trailing `condition` and
+/// `event`).
+pub fn row_values(
+    builder: &mut RowBuilder,
+    row: &RecordRow,
+    started_ms: f64,
+    out: &mut Vec<Option<f64>>,
+) {
+    let axes = |imu: Option<ImuInput>| {
+        imu.map(|m| ImuAxes {
+            gyro_dps: m.gyro_dps,
+            acc_ms2: m.acc_ms2,
+        })
+    };
+    builder.fill(
+        &row.frame,
+        [axes(row.imu[0]), axes(row.imu[1])],
+        started_ms,
+        out,
+    );
 }
 
 /// `YYYY-MM-DDTHH-MM-SS` (UTC) for session ids.
@@ -599,9 +628,10 @@ mod tests {
             condition: None,
         };
         let mut values = Vec::new();
-        row_values(&row, 500.0, &mut values);
+        let mut builder = RowBuilder::new(100.0, 100.0);
+        row_values(builder, &row, 500.0, &mut values);
         let names = columns::live_both_legs();
-        assert_eq!(values.len(), names.len());
+        assert_eq!(values.len(), names.len() - 2, "condition and event follow");
         let at = |name: &str| values[names.iter().position(|n| n == name).expect(name)];
         assert_eq!(at("t_s"), Some(2.0));
         assert_eq!(at("seq"), Some(42.0));
@@ -610,6 +640,7 @@ mod tests {
         assert_eq!(at("right_met_outer_ahead_counts"), Some(9.0));
         assert_eq!(at("right_met_outer_ahead_sd_counts"), Some(2.0));
         assert_eq!(at("right_acc_y_ms2"), Some(9.81));
+        assert_eq!(at("right_heel_strike"), Some(0.0));
         assert_eq!(at("left_acc_y_ms2"), None, "no IMU = gap, never invented");
     }
 }

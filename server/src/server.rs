@@ -158,7 +158,10 @@ pub async fn serve_with_trainer(
         config.recordings_dir.join("subjects"),
         config.recordings_dir.join(crate::calibration::STATE_FILE),
     ));
-    let recorder = Arc::new(Recorder::new(config.recordings_dir.clone()));
+    let recorder = Arc::new(Recorder::new(
+        config.recordings_dir.clone(),
+        config.horizon_ms,
+    ));
     {
         let hub = hub.clone();
         recorder.set_failure_hook(Arc::new(move |id: &str, error: &str| {

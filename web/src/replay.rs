@@ -3,7 +3,8 @@
 
 use std::collections::HashMap;
 
-use gaitcast_wire::{Estimate, Frame, Leg, LegFrame, SHOE_SENSORS};
+use gaitcast_wire::channels::{column_name, format1_name, leg_channels, Quantity};
+use gaitcast_wire::{Frame, Leg, LegFrame};
 
 /// Why a CSV could not be replayed.
 #[derive(Debug, Clone, PartialEq)]
@@ -49,6 +50,7 @@ pub fn parse_samples_csv(text: &str) -> Result<Vec<Frame>, ReplayError> {
     if !columns.contains_key("t_s") {
         return Err(ReplayError::MissingColumn("t_s"));
     }
+    let plan = ColumnPlan::new(&columns);
     let mut frames = Vec::new();
     for (index, line) in lines {
         let cells: Vec<&str> = line.split(',').collect();
@@ -57,9 +59,39 @@ pub fn parse_samples_csv(text: &str) -> Result<Vec<Frame>, ReplayError> {
             columns: &columns,
             line: index + 1,
         };
-        frames.push(row_frame(&row, frames.len() as u64)?);
+        frames.push(row_frame(&row, &plan, frames.len() as u64)?);
     }
     Ok(frames)
+}
+
+/// Which column holds each vocabulary channel of each leg (`gaitcast_wire::channels`), found
+/// once from the header; format 1 sessions' older names are accepted.
+struct ColumnPlan {
+    /// `[left, right]`: (quantity, column name) of the channels present.
+    legs: [Vec<(Quantity, String)>; 2],
+}
+
+impl ColumnPlan {
+    fn new(columns: &HashMap<&str, usize>) -> Self {
+        let leg = |leg: Leg| {
+            leg_channels()
+                .iter()
+                .filter_map(|c| {
+                    let name = column_name(leg, &c.name);
+                    if columns.contains_key(name.as_str()) {
+                        return Some((c.quantity, name));
+                    }
+                    let old = column_name(leg, format1_name(&c.name)?);
+                    columns
+                        .contains_key(old.as_str())
+                        .then_some((c.quantity, old))
+                })
+                .collect()
+        };
+        Self {
+            legs: [leg(Leg::Left), leg(Leg::Right)],
+        }
+    }
 }
 
 struct Row<'a> {
@@ -86,16 +118,9 @@ impl Row<'_> {
                 text: text.to_string(),
             })
     }
-
-    fn estimate(&self, mean: &str, sd: &str) -> Result<Option<Estimate>, ReplayError> {
-        Ok(match (self.get(mean)?, self.get(sd)?) {
-            (Some(mean), Some(sd)) => Some(Estimate { mean, sd }),
-            _ => None,
-        })
-    }
 }
 
-fn row_frame(row: &Row<'_>, index: u64) -> Result<Frame, ReplayError> {
+fn row_frame(row: &Row<'_>, plan: &ColumnPlan, index: u64) -> Result<Frame, ReplayError> {
     let t_s = row
         .get("t_s")?
         .unwrap_or(index as f64 / gaitcast_wire::FRAME_RATE_HZ);
@@ -103,34 +128,27 @@ fn row_frame(row: &Row<'_>, index: u64) -> Result<Frame, ReplayError> {
     Ok(Frame {
         seq,
         t_ms: t_s * 1000.0,
-        left: leg_frame(row, Leg::Left)?,
-        right: leg_frame(row, Leg::Right)?,
+        left: leg_frame(row, &plan.legs[0])?,
+        right: leg_frame(row, &plan.legs[1])?,
         horizon_ms: 0.0,
         sent_ms: 0.0,
     })
 }
 
-fn leg_frame(row: &Row<'_>, leg: Leg) -> Result<LegFrame, ReplayError> {
-    let p = leg.as_str();
-    let mut out = LegFrame {
-        phase: row.get(&format!("{p}_phase"))?,
-        phase_rate_hz: None,
-        tibia_angle_deg: row.get(&format!("{p}_shank_angle_deg"))?,
-        tibia_vel_dps: row.get(&format!("{p}_shank_sag_gyro_dps"))?,
-        tilt_frontal_deg: row.get(&format!("{p}_tilt_frontal_deg"))?,
-        ..Default::default()
-    };
-    for (i, sensor) in SHOE_SENSORS.iter().enumerate() {
-        out.force_counts[i] = row.get(&format!("{p}_{sensor}_counts"))?;
-        out.force_raw_counts[i] = row.get(&format!("{p}_{sensor}_raw_counts"))?;
-        out.predicted_now[i] = row.estimate(
-            &format!("{p}_{sensor}_pred_counts"),
-            &format!("{p}_{sensor}_pred_sd_counts"),
-        )?;
-        out.predicted_ahead[i] = row.estimate(
-            &format!("{p}_{sensor}_ahead_counts"),
-            &format!("{p}_{sensor}_ahead_sd_counts"),
-        )?;
+fn leg_frame(row: &Row<'_>, channels: &[(Quantity, String)]) -> Result<LegFrame, ReplayError> {
+    let mut out = LegFrame::default();
+    for (q, column) in channels {
+        out.set_value(*q, row.get(column)?);
+    }
+    // A mean without its sd (or the reverse) is no estimate.
+    for e in out
+        .predicted_now
+        .iter_mut()
+        .chain(out.predicted_ahead.iter_mut())
+    {
+        if e.is_some_and(|x| !(x.mean.is_finite() && x.sd.is_finite())) {
+            *e = None;
+        }
     }
     Ok(out)
 }
@@ -200,6 +218,8 @@ impl ReplayPlayer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    use gaitcast_wire::Estimate;
 
     const CSV: &str = "t_s,seq,left_shank_angle_deg,left_heel_counts,left_heel_pred_counts,left_heel_pred_sd_counts,right_phase\n\
 0.00,0,10.5,100,,,0.25\n\

@@ -13,11 +13,11 @@ use std::fs::File;
 use std::io::{self, Seek, Write};
 use std::path::Path;
 
-use serde_json::{json, Map, Value};
-
 use crate::error::{io_at, RecordingError, Result};
+use crate::mcap_sink::McapSink;
 use crate::meta::{SessionMeta, FRAMES_FILE, META_FILE, SAMPLES_FILE};
-use crate::reader::{CellValue, Recording, SampleRows, SamplesReport};
+use crate::reader::{format1_column_name, CellValue, Recording, SampleRows, SamplesReport};
+use crate::writer::Cell;
 
 /// Name of the note on damaged rows inside a zip export.
 pub const DAMAGE_NOTE_FILE: &str = "DAMAGED.txt";
@@ -91,160 +91,56 @@ fn csv_write_err(dest: &str, e: csv::Error) -> RecordingError {
     }
 }
 
-/// The MCAP topic a samples column belongs to: `/{leg}/imu`, `/{leg}/force`,
-/// `/{leg}/estimate`, or `/frame` for everything else (time, seq, condition, unknown).
-/// Returns the topic and the field name inside its messages (leg prefix stripped).
-pub fn mcap_topic_of(column: &str) -> (String, String) {
-    for leg in ["left", "right"] {
-        if let Some(rest) = column.strip_prefix(leg).and_then(|r| r.strip_prefix('_')) {
-            let group = if rest == "phase" || rest.contains("_pred") || rest.contains("_ahead") {
-                "estimate"
-            } else if rest.ends_with("_counts") {
-                "force"
-            } else {
-                "imu"
-            };
-            return (format!("/{leg}/{group}"), rest.to_string());
-        }
-    }
-    ("/frame".to_string(), column.to_string())
-}
-
-struct Topic {
-    name: String,
-    /// (column index, field name)
-    fields: Vec<(usize, String)>,
-    channel_id: u16,
-}
-
-/// JSON Schema of one topic's messages: `t_s` plus one nullable field per column.
-fn topic_schema(numeric: &[bool], fields: &[(usize, String)]) -> Value {
-    let mut props = Map::new();
-    props.insert(
-        "t_s".into(),
-        json!({"type": "number", "description": "time since session start (s)"}),
-    );
-    for (i, f) in fields {
-        let ty = if numeric[*i] {
-            json!(["number", "null"])
-        } else {
-            json!(["string", "null"])
-        };
-        props.insert(f.clone(), json!({"type": ty}));
-    }
-    json!({"type": "object", "properties": props})
-}
+pub use crate::mcap_sink::mcap_topic_of;
 
 /// Write the recording as MCAP (see [`export_mcap_stream`]) to a seekable writer.
 pub fn export_mcap<W: Write + Seek>(rec: &Recording, out: &mut W) -> Result<()> {
     export_mcap_stream(&rec.dir, &rec.meta, out).map(|_| ())
 }
 
-/// Write `dir`'s session as MCAP: one JSON channel per leg and signal group (see
-/// [`mcap_topic_of`]), one message per readable row and topic with log time = session start
-/// plus `t_s` (ns since the Unix epoch), gaps as `null`, session.json as a metadata record named
-/// `gaitcast.session`, and, when rows were damaged, a `gaitcast.damage` record with the count
-/// and the first damaged lines. `out` need not seek (chunks are built in memory, one at a
-/// time, so memory stays bounded).
+/// Write `dir`'s session as MCAP through [`McapSink`] (see [`crate::mcap_sink`] for the
+/// topics, the `/events` channel and the schemas with units): one message per readable row
+/// and topic, session.json as the metadata record `gaitcast.session`, and, when rows were
+/// damaged, a `gaitcast.damage` record with the count and the first damaged lines. A format 1
+/// session's columns go out under the format 2 names. `out` need not seek (chunks are built
+/// in memory, one at a time, so memory stays bounded).
 pub fn export_mcap_stream<W: Write>(
     dir: &Path,
     meta: &SessionMeta,
     out: W,
 ) -> Result<SamplesReport> {
     let mut rows = SampleRows::open(dir, meta.status)?;
-    let numeric = rows.numeric().to_vec();
-    let mut writer = mcap::WriteOptions::new()
-        .library(concat!("gaitcast ", env!("CARGO_PKG_VERSION")))
-        .disable_seeking(true)
-        .create(mcap::write::NoSeek::new(out))?;
-    let mut topics: Vec<Topic> = Vec::new();
-    let mut t_col = None;
-    for (i, name) in rows.names().iter().enumerate() {
-        if name == "t_s" {
-            t_col = Some(i);
-            continue;
-        }
-        let (topic, field) = mcap_topic_of(name);
-        match topics.iter_mut().find(|t| t.name == topic) {
-            Some(t) => t.fields.push((i, field)),
-            None => topics.push(Topic {
-                name: topic,
-                fields: vec![(i, field)],
-                channel_id: 0,
-            }),
-        }
-    }
-    let channel_err = |message: String| RecordingError::Channel {
-        id: meta.id.clone(),
-        message,
-    };
-    for t in &mut topics {
-        let schema = serde_json::to_vec(&topic_schema(&numeric, &t.fields))
-            .map_err(|e| channel_err(format!("schema for {}: {e}", t.name)))?;
-        let schema_name = format!("gaitcast{}", t.name.replace('/', "."));
-        let schema_id = writer.add_schema(&schema_name, "jsonschema", &schema)?;
-        t.channel_id = writer.add_channel(schema_id, &t.name, "json", &BTreeMap::new())?;
-    }
-    let start_ns = meta.started_ms.max(0.0) * 1e6;
-    let fs = if meta.sample_rate_hz > 0.0 {
-        meta.sample_rate_hz
-    } else {
-        gaitcast_wire::FRAME_RATE_HZ
-    };
-    let mut row_index: u64 = 0;
-    let mut data = Vec::with_capacity(1024);
-    while let Some(cells) = rows.next_row()? {
-        let t = t_col
-            .and_then(|i| match cells.get(i) {
-                Some(CellValue::Num(v)) if v.is_finite() => Some(*v),
-                _ => None,
-            })
-            .unwrap_or(row_index as f64 / fs);
-        let log_time = (start_ns + t * 1e9).max(0.0) as u64;
-        for topic in &topics {
-            let mut msg = Map::new();
-            msg.insert("t_s".into(), json!(t));
-            for (i, field) in &topic.fields {
-                let v = match cells.get(*i) {
-                    Some(CellValue::Num(x)) if x.is_finite() => json!(x),
-                    Some(CellValue::Text(s)) if !s.is_empty() => json!(s),
-                    _ => Value::Null,
-                };
-                msg.insert(field.clone(), v);
+    let names: Vec<String> = rows
+        .names()
+        .iter()
+        .map(|n| {
+            if meta.format_version < 2 {
+                format1_column_name(n)
+            } else {
+                n.clone()
             }
-            data.clear();
-            serde_json::to_writer(&mut data, &Value::Object(msg))
-                .map_err(|e| channel_err(format!("row {row_index}: {e}")))?;
-            let header = mcap::records::MessageHeader {
-                channel_id: topic.channel_id,
-                sequence: u32::try_from(row_index).unwrap_or(u32::MAX),
-                log_time,
-                publish_time: log_time,
-            };
-            writer.write_to_known_channel(&header, &data)?;
-        }
-        row_index += 1;
+        })
+        .collect();
+    let mut sink = McapSink::new_streaming(mcap::write::NoSeek::new(out), &names, meta)?;
+    let mut cells: Vec<Cell<'_>> = Vec::with_capacity(names.len());
+    while let Some(values) = rows.next_row()? {
+        cells.clear();
+        cells.extend(values.iter().map(|v| match v {
+            CellValue::Num(x) => Cell::Num(*x),
+            CellValue::Text(t) if t.is_empty() => Cell::Gap,
+            CellValue::Text(t) => Cell::Text(t),
+        }));
+        sink.write_row(&cells)?;
     }
     let report = rows.finish();
-    let meta_json =
-        serde_json::to_string(meta).map_err(|e| channel_err(format!("session metadata: {e}")))?;
-    let mut md = BTreeMap::new();
-    md.insert("session.json".to_string(), meta_json);
-    writer.write_metadata(&mcap::records::Metadata {
-        name: "gaitcast.session".into(),
-        metadata: md,
-    })?;
     if report.damaged_rows > 0 {
         let mut md = BTreeMap::new();
         md.insert("damaged_rows".to_string(), report.damaged_rows.to_string());
         md.insert("rows".to_string(), report.rows.to_string());
         md.insert("note".to_string(), report.note());
-        writer.write_metadata(&mcap::records::Metadata {
-            name: "gaitcast.damage".into(),
-            metadata: md,
-        })?;
+        sink.write_metadata("gaitcast.damage", md)?;
     }
-    writer.finish()?;
+    sink.finish(None)?;
     Ok(report)
 }
 

@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 
+use gaitcast_wire::channels::{column_name, leg_channels, Quantity};
 use gaitcast_wire::{Leg, SessionLabels, SHOE_SENSORS};
 use serde::Deserialize;
 
@@ -286,11 +287,10 @@ fn read_table(path: &Path, needed: &[&str]) -> Result<Table> {
 }
 
 /// Import one CSV file with `map` into a new session folder under `out_root`, named after the
-/// file stem. Returns the folder. Writes `t_s`, `seq`, `{leg}_shank_angle_deg` (estimated from
+/// file stem. Returns the folder. Writes `t_s`, `seq`, `{leg}_tibia_angle_deg` (estimated from
 /// gyro and accelerometer by the method library's complementary filter, see
-/// [`crate::orientation_fallback`]),
-/// `{leg}_shank_sag_gyro_dps`, raw `{leg}_gyro_*_dps`, `{leg}_acc_*_ms2` and
-/// `{leg}_{sensor}_counts`.
+/// [`crate::orientation_fallback`]), `{leg}_tibia_vel_dps` (the map's sagittal gyro axis and
+/// sign), `{leg}_acc_{x,y,z}_ms2` (the file's accelerometer axes) and `{leg}_{sensor}_counts`.
 #[allow(
     clippy::too_many_lines,
     reason = "one linear scenario or table; to be split"
@@ -376,22 +376,29 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
         }
     }
 
-    let l = leg.as_str();
-    let mut columns = vec![
-        "t_s".to_string(),
-        "seq".to_string(),
-        format!("{l}_shank_angle_deg"),
-        format!("{l}_shank_sag_gyro_dps"),
-    ];
-    for a in ["x", "y", "z"] {
-        columns.push(format!("{l}_gyro_{a}_dps"));
+    // Columns in vocabulary order (gaitcast_wire::channels): angle, sagittal velocity, the
+    // accelerometer axes, then the mapped forces. The file's other gyro axes are not kept:
+    // one of them is the sagittal velocity, and the others are not in gaitcast's sensor axes.
+    let mut series: Vec<(String, &[f64])> = Vec::new();
+    for c in leg_channels() {
+        let values: Option<&[f64]> = match c.quantity {
+            Quantity::TibiaAngle => Some(&angle),
+            Quantity::TibiaVel => Some(&sag),
+            Quantity::AccX => Some(&acc[0]),
+            Quantity::AccY => Some(&acc[1]),
+            Quantity::AccZ => Some(&acc[2]),
+            Quantity::Force(i) => forces
+                .iter()
+                .find(|(s, _)| *s == SHOE_SENSORS[i])
+                .map(|(_, f)| *f),
+            _ => None,
+        };
+        if let Some(v) = values {
+            series.push((column_name(leg, &c.name), v));
+        }
     }
-    for a in ["x", "y", "z"] {
-        columns.push(format!("{l}_acc_{a}_ms2"));
-    }
-    for (s, _) in &forces {
-        columns.push(format!("{l}_{s}_counts"));
-    }
+    let mut columns = vec!["t_s".to_string(), "seq".to_string()];
+    columns.extend(series.iter().map(|(n, _)| n.clone()));
 
     let mut meta = SessionMeta::new(
         id,
@@ -420,11 +427,7 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
         row.clear();
         row.push(Cell::Num(t_s[k] - t0));
         row.push(Cell::Num(k as f64));
-        row.push(Cell::Num(angle[k]));
-        row.push(Cell::Num(sag[k]));
-        row.extend(gyro.iter().map(|g| Cell::Num(g[k])));
-        row.extend(acc.iter().map(|a| Cell::Num(a[k])));
-        row.extend(forces.iter().map(|(_, f)| Cell::Num(f[k])));
+        row.extend(series.iter().map(|(_, v)| Cell::Num(v[k])));
         w.append_row(&row)?;
     }
     let dir = w.dir().to_path_buf();

@@ -6,6 +6,8 @@
 pub mod error;
 pub mod export;
 pub mod import;
+pub mod live;
+pub mod mcap_sink;
 pub mod meta;
 pub mod orientation_fallback;
 pub mod reader;
@@ -17,6 +19,8 @@ pub use export::{
     DAMAGE_NOTE_FILE,
 };
 pub use import::{import, ImportMap};
+pub use live::{ImuAxes, RowBuilder};
+pub use mcap_sink::{McapSink, MCAP_FILE, MCAP_SESSION_METADATA};
 pub use meta::{
     sanitize_id, session_dir, validate_id, DeviceInfo, LiveSessions, SessionMeta, SessionStatus,
     FORMAT_VERSION, FRAMES_FILE, META_FILE, SAMPLES_FILE,
@@ -27,52 +31,23 @@ pub use reader::{
 };
 pub use writer::{Cell, SessionWriter, FLUSH_INTERVAL};
 
-/// Standard samples column names for one leg (docs/recording-format.md).
+/// Standard samples column names (docs/recording-format.md), from the channel vocabulary
+/// [`gaitcast_wire::channels`].
 pub mod columns {
-    use gaitcast_wire::{Leg, SHOE_SENSORS};
+    use gaitcast_wire::channels::{column_name, leg_channels, Group, Quantity};
+    use gaitcast_wire::Leg;
 
-    /// `{leg}_shank_angle_deg`, `{leg}_shank_sag_gyro_dps`, `{leg}_tilt_frontal_deg`, raw gyro
-    /// and accelerometer, then the four tared forces.
+    /// The measured channels of one leg: the IMU group, then the four tared forces.
     pub fn measured(leg: Leg) -> Vec<String> {
-        let l = leg.as_str();
-        let mut v = vec![
-            format!("{l}_shank_angle_deg"),
-            format!("{l}_shank_sag_gyro_dps"),
-            format!("{l}_tilt_frontal_deg"),
-        ];
-        for a in ["x", "y", "z"] {
-            v.push(format!("{l}_gyro_{a}_dps"));
-        }
-        for a in ["x", "y", "z"] {
-            v.push(format!("{l}_acc_{a}_ms2"));
-        }
-        v.extend(SHOE_SENSORS.iter().map(|s| format!("{l}_{s}_counts")));
-        v
-    }
-
-    /// Live-only columns: raw forces, phase, prediction now and ahead with their sd.
-    pub fn live_extra(leg: Leg) -> Vec<String> {
-        let l = leg.as_str();
-        let mut v: Vec<String> = SHOE_SENSORS
+        leg_channels()
             .iter()
-            .map(|s| format!("{l}_{s}_raw_counts"))
-            .collect();
-        v.push(format!("{l}_phase"));
-        for s in SHOE_SENSORS {
-            for kind in ["pred", "pred_sd", "ahead", "ahead_sd"] {
-                v.push(format!("{l}_{s}_{kind}_counts"));
-            }
-        }
-        v
+            .filter(|c| c.group == Group::Imu || matches!(c.quantity, Quantity::Force(_)))
+            .map(|c| column_name(leg, &c.name))
+            .collect()
     }
 
-    /// The full live column list: `t_s`, `seq`, both legs measured + live extras.
+    /// The full live column list: `t_s`, `seq`, both legs' channels, `condition`, `event`.
     pub fn live_both_legs() -> Vec<String> {
-        let mut v = vec!["t_s".to_string(), "seq".to_string()];
-        for leg in Leg::BOTH {
-            v.extend(measured(leg));
-            v.extend(live_extra(leg));
-        }
-        v
+        gaitcast_wire::channels::live_columns()
     }
 }

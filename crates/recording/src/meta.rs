@@ -13,7 +13,10 @@ use serde::{Deserialize, Serialize};
 use crate::error::{io_at, RecordingError, Result};
 
 /// Version of the session folder format this build writes and the newest it reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// 1: samples named `{leg}_shank_angle_deg`, `{leg}_shank_sag_gyro_dps` (and a duplicate
+/// `{leg}_gyro_x_dps`); read as version 2 names. 2: the channel vocabulary of
+/// `gaitcast_wire::channels`, the aligned forecast, events, `forecast_horizon_ms`.
+pub const FORMAT_VERSION: u32 = 2;
 
 /// File names inside a session folder.
 pub const META_FILE: &str = "session.json";
@@ -76,6 +79,11 @@ pub struct SessionMeta {
     pub calibration: serde_json::Value,
     #[serde(default)]
     pub model_id: Option<String>,
+    /// Horizon of the `{leg}_{sensor}_ahead_*` forecasts (ms): made at a row for `t_s` +
+    /// this; the `_ahead_aligned_*` columns hold the forecast made this long before the row.
+    /// `None` for sessions without forecasts (simulated, imported, format 1).
+    #[serde(default)]
+    pub forecast_horizon_ms: Option<f64>,
     #[serde(default)]
     pub software_version: String,
     /// `live`, `simulate` or `import:<file>`.
@@ -112,6 +120,7 @@ impl SessionMeta {
             devices: Vec::new(),
             calibration: serde_json::Value::Null,
             model_id: None,
+            forecast_horizon_ms: None,
             software_version: env!("CARGO_PKG_VERSION").to_string(),
             source: source.into(),
             started_ms: gaitcast_wire::now_ms(),

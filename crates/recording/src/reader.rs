@@ -5,6 +5,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use gaitcast_method::{Channel, Trial};
+use gaitcast_wire::channels::{column_name, TRIAL_ANGLE, TRIAL_VEL};
 use gaitcast_wire::{Leg, SessionSummary, SHOE_SENSORS};
 
 use crate::error::{io_at, RecordingError, Result};
@@ -21,7 +22,66 @@ const NUMERIC_SUFFIXES: [&str; 10] = [
 
 /// Whether a samples column holds numbers (by its name).
 pub fn is_numeric_column(name: &str) -> bool {
-    name == "seq" || name.ends_with("_phase") || NUMERIC_SUFFIXES.iter().any(|s| name.ends_with(s))
+    name == "seq"
+        || gaitcast_wire::channels::parse_column(name).is_some()
+        || name.ends_with("_phase")
+        || NUMERIC_SUFFIXES.iter().any(|s| name.ends_with(s))
+}
+
+/// Reads a format 1 session under format 2 names: `{leg}_shank_angle_deg` ->
+/// `{leg}_tibia_angle_deg`, `{leg}_shank_sag_gyro_dps` -> `{leg}_tibia_vel_dps`, and drops
+/// `{leg}_gyro_x_dps` where it equals the sagittal velocity sample for sample (the duplicate
+/// live and simulated sessions carried); an imported file's own gyro x is kept.
+/// The format 2 name of format 1 column `name` (the renames of [`upgrade_v1_columns`];
+/// other names unchanged).
+pub fn format1_column_name(name: &str) -> String {
+    if let Some((leg, rest)) = gaitcast_wire::channels::split_leg(name) {
+        let renamed = gaitcast_wire::channels::leg_channels()
+            .iter()
+            .find(|ch| gaitcast_wire::channels::format1_name(&ch.name) == Some(rest));
+        if let Some(ch) = renamed {
+            return gaitcast_wire::channels::column_name(leg, &ch.name);
+        }
+    }
+    name.to_string()
+}
+
+fn upgrade_v1_columns(columns: &mut Vec<Column>, warnings: &mut Vec<String>) {
+    for c in columns.iter_mut() {
+        if let Some((leg, rest)) = gaitcast_wire::channels::split_leg(&c.name) {
+            let renamed = gaitcast_wire::channels::leg_channels()
+                .iter()
+                .find(|ch| gaitcast_wire::channels::format1_name(&ch.name) == Some(rest));
+            if let Some(ch) = renamed {
+                c.name = gaitcast_wire::channels::column_name(leg, &ch.name);
+            }
+        }
+    }
+    for leg in Leg::BOTH {
+        let vel = gaitcast_wire::channels::column_name(leg, "tibia_vel_dps");
+        let gx = gaitcast_wire::channels::column_name(leg, "gyro_x_dps");
+        let values = |name: &str| {
+            columns
+                .iter()
+                .find(|c| c.name == name)
+                .and_then(|c| match &c.data {
+                    ColumnData::Numeric(v) => Some(v.clone()),
+                    ColumnData::Text(_) => None,
+                })
+        };
+        if let (Some(a), Some(b)) = (values(&vel), values(&gx)) {
+            let same = a
+                .iter()
+                .zip(&b)
+                .all(|(x, y)| x == y || (x.is_nan() && y.is_nan()));
+            if same {
+                columns.retain(|c| c.name != gx);
+                warnings.push(format!(
+                    "format 1 session: dropped {gx}, a duplicate of {vel}"
+                ));
+            }
+        }
+    }
 }
 
 /// The values of one samples column.
@@ -90,7 +150,7 @@ impl Recording {
                 }
             }
         }
-        let columns = names
+        let mut columns = names
             .into_iter()
             .enumerate()
             .map(|(i, name)| Column {
@@ -102,7 +162,10 @@ impl Recording {
                 name,
             })
             .collect();
-        let report = samples.finish();
+        let mut report = samples.finish();
+        if meta.format_version < 2 {
+            upgrade_v1_columns(&mut columns, &mut report.warnings);
+        }
         Ok(Recording {
             dir: dir.to_path_buf(),
             meta,
@@ -146,14 +209,11 @@ impl Recording {
                 ColumnData::Numeric(_) => None,
             })
     }
-    /// Legs that have at least a sagittal gyro column.
+    /// Legs that have at least a sagittal angular velocity column (`{leg}_tibia_vel_dps`).
     pub fn legs_present(&self) -> Vec<Leg> {
         Leg::BOTH
             .into_iter()
-            .filter(|l| {
-                self.numeric(&format!("{}_shank_sag_gyro_dps", l.as_str()))
-                    .is_some()
-            })
+            .filter(|l| self.numeric(&column_name(*l, "tibia_vel_dps")).is_some())
             .collect()
     }
 
@@ -169,9 +229,11 @@ impl Recording {
 
     /// One leg as a method [`Trial`] (thesis 4.1: observed = tibia IMU, controlled = forces).
     ///
-    /// - observed, in this order: `shank_angle_deg` (deg, the `{leg}_shank_angle_deg` column,
+    /// - observed, in this order: `shank_angle_deg` (deg, the `{leg}_tibia_angle_deg` column,
     ///   or estimated from the sagittal gyro and the accelerometer when absent, see
-    ///   [`crate::orientation_fallback`]) and `shank_sag_gyro_dps` (deg/s);
+    ///   [`crate::orientation_fallback`]) and `shank_sag_gyro_dps` (deg/s, the
+    ///   `{leg}_tibia_vel_dps` column): the method library's names of these channels
+    ///   ([`gaitcast_wire::channels::LegChannel::trial_name`]);
     /// - controlled: the `{leg}_{heel,toe,met_inner,met_outer}_counts` columns present, in
     ///   [`SHOE_SENSORS`] order, named `heel_counts` etc.; `heel_index` points at heel;
     /// - imu_raw: the raw `gyro_{x,y,z}_dps` and `acc_{x,y,z}_ms2` columns present.
@@ -183,7 +245,7 @@ impl Recording {
             id: self.meta.id.clone(),
             message: what,
         };
-        let gyro_name = format!("{l}_shank_sag_gyro_dps");
+        let gyro_name = column_name(leg, "tibia_vel_dps");
         let gyro = self
             .numeric(&gyro_name)
             .ok_or_else(|| {
@@ -192,10 +254,10 @@ impl Recording {
                 ))
             })?
             .to_vec();
-        let angle = match self.numeric(&format!("{l}_shank_angle_deg")) {
+        let angle = match self.numeric(&column_name(leg, "tibia_angle_deg")) {
             Some(a) => a.to_vec(),
             None => crate::orientation_fallback::estimate_from_recording(self, leg, &gyro)
-                .ok_or_else(|| missing(format!("no `{l}_shank_angle_deg` column and no accelerometer columns to estimate it")))?,
+                .ok_or_else(|| missing(format!("no `{l}_tibia_angle_deg` column and no accelerometer columns to estimate it")))?,
         };
         let mut imu_raw = Vec::new();
         for axis in ["x", "y", "z"] {
@@ -231,11 +293,11 @@ impl Recording {
             imu_raw,
             observed: vec![
                 Channel {
-                    name: "shank_angle_deg".into(),
+                    name: TRIAL_ANGLE.into(),
                     values: angle,
                 },
                 Channel {
-                    name: "shank_sag_gyro_dps".into(),
+                    name: TRIAL_VEL.into(),
                     values: gyro,
                 },
             ],

@@ -7,13 +7,14 @@
 //! very last, which the reader drops for interrupted sessions.
 
 use std::fs::{self, File, OpenOptions};
-use std::io::Write;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use gaitcast_wire::DeviceRole;
 
 use crate::error::{io_at, RecordingError, Result};
+use crate::mcap_sink::{McapSink, MCAP_FILE};
 use crate::meta::{
     session_dir, validate_id, write_meta_atomic, LiveSessions, SessionMeta, SessionStatus,
     FRAMES_FILE, SAMPLES_FILE,
@@ -90,6 +91,8 @@ pub struct SessionWriter {
     rows: u64,
     raw_frames: u64,
     live: Option<LiveSessions>,
+    /// The MCAP copy written alongside samples.csv ([`SessionWriter::write_mcap_too`]).
+    mcap: Option<McapSink<BufWriter<File>>>,
     finished: bool,
 }
 
@@ -148,8 +151,30 @@ impl SessionWriter {
             rows: 0,
             raw_frames: 0,
             live: live.cloned(),
+            mcap: None,
             finished: false,
         })
+    }
+
+    /// Also write every row to `session.mcap` in the folder (see [`crate::mcap_sink`]), from
+    /// the next row on. Its chunks are closed at every flush, so after a crash it holds the
+    /// same rows as samples.csv.
+    pub fn write_mcap_too(&mut self) -> Result<()> {
+        if self.mcap.is_some() {
+            return Ok(());
+        }
+        let path = self.dir.join(MCAP_FILE);
+        let file = OpenOptions::new()
+            .create_new(true)
+            .write(true)
+            .open(&path)
+            .map_err(io_at(&path))?;
+        self.mcap = Some(McapSink::new(
+            BufWriter::new(file),
+            &self.columns,
+            &self.meta,
+        )?);
+        Ok(())
     }
 
     pub fn dir(&self) -> &Path {
@@ -188,6 +213,9 @@ impl SessionWriter {
             write_cell(&mut self.pending_rows, cell);
         }
         self.pending_rows.push(b'\n');
+        if let Some(m) = self.mcap.as_mut() {
+            m.write_row(cells)?;
+        }
         self.rows += 1;
         self.flush_if_due()
     }
@@ -228,6 +256,10 @@ impl SessionWriter {
     /// Write everything pending to the files now.
     pub fn flush(&mut self) -> Result<()> {
         self.last_flush = Instant::now();
+        if let Some(m) = self.mcap.as_mut() {
+            // MCAP first: after a crash it holds at least the rows samples.csv holds.
+            m.flush()?;
+        }
         if !self.pending_rows.is_empty() {
             let path = self.dir.join(SAMPLES_FILE);
             self.samples
@@ -278,6 +310,17 @@ impl SessionWriter {
         self.meta.status = SessionStatus::Complete;
         self.meta.stopped_ms = Some(gaitcast_wire::now_ms().max(self.meta.started_ms));
         self.meta.frames = Some(self.rows);
+        if let Some(m) = self.mcap.take() {
+            let path = self.dir.join(MCAP_FILE);
+            let file =
+                m.finish(Some(&self.meta))?
+                    .into_inner()
+                    .map_err(|e| RecordingError::Io {
+                        path: path.clone(),
+                        source: e.into_error(),
+                    })?;
+            file.sync_all().map_err(io_at(&path))?;
+        }
         write_meta_atomic(&self.dir, &self.meta)?;
         self.finished = true;
         if let Some(l) = self.live.take() {

@@ -25,8 +25,8 @@ fn cols() -> Vec<String> {
     [
         "t_s",
         "seq",
-        "left_shank_angle_deg",
-        "left_shank_sag_gyro_dps",
+        "left_tibia_angle_deg",
+        "left_tibia_vel_dps",
         "left_heel_counts",
         "left_toe_counts",
         "condition",
@@ -98,7 +98,7 @@ fn write_then_read_round_trips_every_value_and_gap() {
     assert_eq!(rec.meta.labels.subject, "s01");
     assert_eq!(rec.len(), 250);
     assert!(rec.warnings.is_empty(), "{:?}", rec.warnings);
-    let angle = rec.numeric("left_shank_angle_deg").expect("angle");
+    let angle = rec.numeric("left_tibia_angle_deg").expect("angle");
     let heel = rec.numeric("left_heel_counts").expect("heel");
     for k in 0..250 {
         let (t, a, _, h, _) = row_values(k);
@@ -323,13 +323,25 @@ fn two_leg_recording(root: &Path) -> Recording {
     let mut m = meta("exp");
     m.legs = vec![Leg::Left, Leg::Right];
     let cols = columns::live_both_legs();
-    let n_cols = cols.len();
     let mut w = SessionWriter::create(root, m, cols.clone(), None).expect("create");
     for k in 0..30 {
-        let mut v: Vec<Option<f64>> = (0..n_cols).map(|c| Some((k * 100 + c) as f64)).collect();
-        v[0] = Some(k as f64 / 100.0);
-        v[5] = None;
-        w.append_values(&v).expect("append");
+        // Every numeric cell holds k * 100 + its column index, except: t_s, a gap in column
+        // 5, heel strikes on rows 0, 10, 20 (left), no toe-offs, and a user event on row 7.
+        let cells: Vec<Cell<'_>> = cols
+            .iter()
+            .enumerate()
+            .map(|(c, name)| match name.as_str() {
+                "t_s" => Cell::Num(k as f64 / 100.0),
+                "condition" => Cell::Text("level"),
+                "event" if k == 7 => Cell::Text("stumble, left"),
+                "event" => Cell::Gap,
+                "left_heel_strike" => Cell::Num(if k % 10 == 0 { 1.0 } else { 0.0 }),
+                n if n.ends_with("_heel_strike") || n.ends_with("_toe_off") => Cell::Num(0.0),
+                _ if c == 5 => Cell::Gap,
+                _ => Cell::Num((k * 100 + c) as f64),
+            })
+            .collect();
+        w.append_row(&cells).expect("append");
     }
     w.append_raw_frame(5, DeviceRole::LeftImu, b"abc")
         .expect("frame");
@@ -346,11 +358,28 @@ fn mcap_export_reads_back_with_the_mcap_reader() {
     let bytes = buf.into_inner();
     let mut per_topic = std::collections::BTreeMap::<String, usize>::new();
     let mut first_left_force = None;
+    let mut events = Vec::new();
     for msg in mcap::MessageStream::new(&bytes).expect("stream") {
         let msg = msg.expect("message");
         assert_eq!(msg.channel.message_encoding, "json");
         let schema = msg.channel.schema.as_ref().expect("schema");
         assert_eq!(schema.encoding, "jsonschema");
+        if msg.channel.topic == "/left/imu" {
+            let schema: serde_json::Value =
+                serde_json::from_slice(&schema.data).expect("schema json");
+            assert_eq!(schema["properties"]["tibia_angle_deg"]["unit"], "deg");
+            assert_eq!(schema["properties"]["tibia_vel_dps"]["unit"], "deg/s");
+            assert_eq!(schema["properties"]["acc_z_ms2"]["unit"], "m/s^2");
+        }
+        if msg.channel.topic == "/events" {
+            let v: serde_json::Value = serde_json::from_slice(&msg.data).expect("json");
+            events.push((
+                v["t_s"].as_f64(),
+                v["kind"].clone(),
+                v["leg"].clone(),
+                v["label"].clone(),
+            ));
+        }
         *per_topic.entry(msg.channel.topic.clone()).or_default() += 1;
         if msg.channel.topic == "/left/force" && first_left_force.is_none() {
             first_left_force = Some((
@@ -363,6 +392,7 @@ fn mcap_export_reads_back_with_the_mcap_reader() {
     assert_eq!(
         topics,
         [
+            "/events",
             "/frame",
             "/left/estimate",
             "/left/force",
@@ -372,7 +402,27 @@ fn mcap_export_reads_back_with_the_mcap_reader() {
             "/right/imu"
         ]
     );
-    assert!(per_topic.values().all(|&n| n == 30), "{per_topic:?}");
+    assert!(
+        per_topic
+            .iter()
+            .all(|(t, &n)| n == if t == "/events" { 4 } else { 30 }),
+        "{per_topic:?}"
+    );
+    use serde_json::json;
+    assert_eq!(
+        events,
+        [
+            (Some(0.0), json!("heel_strike"), json!("left"), json!(null)),
+            (
+                Some(0.07),
+                json!("user"),
+                json!(null),
+                json!("stumble, left")
+            ),
+            (Some(0.1), json!("heel_strike"), json!("left"), json!(null)),
+            (Some(0.2), json!("heel_strike"), json!("left"), json!(null)),
+        ]
+    );
     let (log_time, v) = first_left_force.expect("a left force message");
     let heel_col = rec
         .column_names()
@@ -384,7 +434,8 @@ fn mcap_export_reads_back_with_the_mcap_reader() {
     assert_eq!(log_time, (rec.meta.started_ms * 1e6) as u64);
     // column 5 was a gap in every row
     let gap_name = rec.column_names()[5].to_string();
-    let (topic, field) = gaitcast_recording::export::mcap_topic_of(&gap_name);
+    let (topic, field) =
+        gaitcast_recording::export::mcap_topic_of(&gap_name).expect("a topic column");
     let summary = mcap::Summary::read(&bytes)
         .expect("summary")
         .expect("has summary");
@@ -443,7 +494,7 @@ fn csv_and_zip_exports_hold_the_session() {
         mcap::MessageStream::new(&mcap_bytes)
             .expect("stream")
             .count(),
-        30 * 7
+        30 * 7 + 4
     );
 }
 
@@ -464,10 +515,7 @@ fn trial_conversion_gives_observed_and_controlled_channels() {
     assert_eq!(trial.len(), 40);
     assert!(trial.controlled.iter().all(|c| c.values.len() == 40));
     let err = rec.trial(Leg::Right).expect_err("no right leg");
-    assert!(
-        err.to_string().contains("right_shank_sag_gyro_dps"),
-        "{err}"
-    );
+    assert!(err.to_string().contains("right_tibia_vel_dps"), "{err}");
     assert_eq!(rec.legs_present(), vec![Leg::Left]);
 }
 
@@ -527,11 +575,30 @@ fn import_with_a_map_makes_one_leg_recording_per_file() {
     assert_eq!(rec.meta.legs, vec![Leg::Left]);
     assert_eq!(rec.meta.labels.subject, "subj_3");
     assert_eq!(rec.len(), 300);
-    let sag = rec.numeric("left_shank_sag_gyro_dps").expect("sag");
-    let gz = rec.numeric("left_gyro_z_dps").expect("gz");
-    for k in 0..300 {
-        assert_eq!(sag[k], -gz[k], "left leg: sagittal = -gyro_z");
+    let sag = rec.numeric("left_tibia_vel_dps").expect("sag");
+    for (k, v) in sag.iter().enumerate() {
+        let gz = 100.0 * (k as f64 * 0.01 * 5.0).sin();
+        assert_eq!(*v, -gz, "left leg: sagittal = -gyro_z");
     }
+    let names = rec.column_names();
+    assert!(
+        !names.iter().any(|c| c.contains("gyro_")),
+        "the file's gyro axes are not copied (one is the sagittal velocity): {names:?}"
+    );
+    assert_eq!(
+        names,
+        [
+            "t_s",
+            "seq",
+            "left_tibia_angle_deg",
+            "left_tibia_vel_dps",
+            "left_acc_x_ms2",
+            "left_acc_y_ms2",
+            "left_acc_z_ms2",
+            "left_heel_counts",
+            "left_toe_counts"
+        ]
+    );
     assert_eq!(
         rec.numeric("left_heel_counts").expect("heel")[7],
         3000.0 - 7.0
@@ -689,7 +756,7 @@ fn trial_estimates_the_angle_when_the_recording_has_none() {
     let root = tempfile::tempdir().expect("tmp");
     let cols: Vec<String> = [
         "t_s",
-        "left_shank_sag_gyro_dps",
+        "left_tibia_vel_dps",
         "left_acc_x_ms2",
         "left_acc_y_ms2",
         "left_heel_counts",
@@ -722,4 +789,100 @@ fn trial_estimates_the_angle_when_the_recording_has_none() {
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max);
     assert!(max_err < 3.0, "estimated angle off by {max_err} deg");
+}
+
+/// The bundled format 1 session (written before the channel vocabulary) reads under the
+/// vocabulary names, without the duplicate gyro x, and exports with them.
+#[test]
+fn format1_sample_reads_under_the_vocabulary_names() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../recordings/sample");
+    let rec = Recording::open(&dir).expect("the bundled recordings/sample");
+    assert_eq!(rec.meta.format_version, 1);
+    let raw = std::fs::read_to_string(dir.join("samples.csv")).expect("samples");
+    let header: Vec<&str> = raw.lines().next().expect("header").split(',').collect();
+    assert!(header.contains(&"left_shank_sag_gyro_dps") && header.contains(&"left_gyro_x_dps"));
+    let sag_col = header
+        .iter()
+        .position(|h| *h == "right_shank_sag_gyro_dps")
+        .expect("format 1 column");
+    let first: f64 = raw
+        .lines()
+        .nth(1)
+        .expect("row")
+        .split(',')
+        .nth(sag_col)
+        .expect("cell")
+        .parse()
+        .expect("num");
+    for leg in ["left", "right"] {
+        assert!(
+            rec.numeric(&format!("{leg}_tibia_angle_deg")).is_some(),
+            "{leg}"
+        );
+        assert!(
+            rec.numeric(&format!("{leg}_tibia_vel_dps")).is_some(),
+            "{leg}"
+        );
+        assert!(
+            rec.numeric(&format!("{leg}_gyro_x_dps")).is_none(),
+            "duplicate kept"
+        );
+        assert!(
+            rec.numeric(&format!("{leg}_shank_angle_deg")).is_none(),
+            "old name kept"
+        );
+        assert!(rec.numeric(&format!("{leg}_gyro_y_dps")).is_some(), "{leg}");
+    }
+    assert_eq!(rec.numeric("right_tibia_vel_dps").expect("vel")[0], first);
+    assert_eq!(rec.trials().expect("trials").len(), 2);
+    let mut buf = Cursor::new(Vec::new());
+    export_mcap(&rec, &mut buf).expect("mcap");
+    let bytes = buf.into_inner();
+    let mut imu = 0;
+    for msg in mcap::MessageStream::new(&bytes).expect("stream") {
+        let msg = msg.expect("message");
+        if msg.channel.topic == "/right/imu" {
+            let v: serde_json::Value = serde_json::from_slice(&msg.data).expect("json");
+            assert!(
+                v.get("tibia_vel_dps").is_some() && v.get("gyro_x_dps").is_none(),
+                "{v}"
+            );
+            imu += 1;
+        }
+    }
+    assert_eq!(imu, rec.len());
+}
+
+/// `session.mcap` written while recording holds every flushed row even when the writer never
+/// finishes (a crash): the data section is read without a summary.
+#[test]
+fn live_mcap_keeps_every_flushed_row_without_finish() {
+    let root = tempfile::tempdir().expect("tmp");
+    let mut w = SessionWriter::create(root.path(), meta("crash"), cols(), None).expect("create");
+    w.write_mcap_too().expect("mcap");
+    write_rows(&mut w, 120);
+    w.flush().expect("flush");
+    // A crash: no finish, no drop.
+    std::mem::forget(w);
+    let bytes = std::fs::read(root.path().join("crash/session.mcap")).expect("mcap file");
+    assert!(
+        mcap::Summary::read(&bytes).ok().flatten().is_none(),
+        "no summary yet"
+    );
+    let mut force_rows = Vec::new();
+    for msg in mcap::MessageStream::new(&bytes).expect("stream") {
+        let Ok(msg) = msg else { break };
+        if msg.channel.topic == "/left/force" {
+            let v: serde_json::Value = serde_json::from_slice(&msg.data).expect("json");
+            force_rows.push(v["toe_counts"].as_f64());
+        }
+    }
+    assert_eq!(force_rows.len(), 120);
+    for (k, v) in force_rows.iter().enumerate() {
+        assert_eq!(*v, Some(row_values(k).4), "row {k}");
+    }
+    // The CSV copy has the same rows.
+    let rec = Recording::open(&root.path().join("crash")).expect("open");
+    assert_eq!(rec.meta.status, SessionStatus::Interrupted);
+    assert_eq!(rec.len(), 120);
 }

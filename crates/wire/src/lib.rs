@@ -17,6 +17,8 @@ pub const FRAME_PERIOD_MS: f64 = 1000.0 / FRAME_RATE_HZ;
 
 use serde::{Deserialize, Serialize};
 
+pub mod channels;
+
 /// Version of the websocket and JSON API messages. Bump on any breaking change.
 pub const WIRE_VERSION: u32 = 1;
 
@@ -231,6 +233,23 @@ pub enum ClientMsg {
     Subscribe { v: u32, max_rate_hz: f64 },
     /// Client-measured round trip for latency display.
     Ping { v: u32, client_ms: f64 },
+}
+
+/// `POST /api/events` body: a user event ("mark event"), written to the `event` column of the
+/// frame being recorded when it arrives and to the MCAP `/events` channel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct UserEvent {
+    /// Free text, e.g. "stumble" or "start stairs"; empty = "mark".
+    #[serde(default)]
+    pub label: String,
+}
+
+/// `POST /api/events` answer: the session the event went into.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UserEventRecorded {
+    pub session_id: String,
+    /// The label as recorded ("mark" when the request's was empty).
+    pub label: String,
 }
 
 /// Error body of every 4xx/5xx JSON API answer.
