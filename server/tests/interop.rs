@@ -1,5 +1,10 @@
 //! The real `gaitcast` binary with real third-party readers (Python packages from the venv
 //! that scripts/setup.sh creates): the crash-safe MCAP written while recording.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "tests, benches and examples unwrap"
+)]
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream};

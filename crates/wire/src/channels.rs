@@ -122,21 +122,34 @@ static LEG_CHANNELS: LazyLock<Vec<LegChannel>> = LazyLock::new(build_leg_channel
 
 fn build_leg_channels() -> Vec<LegChannel> {
     let mut v = Vec::with_capacity(48);
-    let mut push = |name: String,
-                    unit: &'static str,
-                    group: Group,
-                    quantity: Quantity,
-                    description: String,
-                    trial_name: Option<&'static str>| {
-        v.push(LegChannel {
-            name,
-            unit,
-            group,
-            quantity,
-            description,
-            trial_name,
-        })
-    };
+    imu_channels(&mut v);
+    force_channels(&mut v);
+    estimate_channels(&mut v);
+    event_channels(&mut v);
+    v
+}
+
+/// Appends one channel.
+fn push(
+    v: &mut Vec<LegChannel>,
+    name: String,
+    unit: &'static str,
+    group: Group,
+    quantity: Quantity,
+    description: String,
+    trial_name: Option<&'static str>,
+) {
+    v.push(LegChannel {
+        name,
+        unit,
+        group,
+        quantity,
+        description,
+        trial_name,
+    });
+}
+
+fn imu_channels(v: &mut Vec<LegChannel>) {
     use Group as G;
     use Quantity as Q;
     let imu: [(&str, &'static str, Quantity, &str, Option<&'static str>); 8] = [
@@ -198,10 +211,16 @@ fn build_leg_channels() -> Vec<LegChannel> {
         ),
     ];
     for (name, unit, q, d, trial) in imu {
-        push(name.into(), unit, G::Imu, q, d.into(), trial);
+        push(v, name.into(), unit, G::Imu, q, d.into(), trial);
     }
+}
+
+fn force_channels(v: &mut Vec<LegChannel>) {
+    use Group as G;
+    use Quantity as Q;
     for (i, s) in SHOE_SENSORS.iter().enumerate() {
         push(
+            v,
             format!("{s}_counts"),
             "counts",
             G::Force,
@@ -212,6 +231,7 @@ fn build_leg_channels() -> Vec<LegChannel> {
     }
     for (i, s) in SHOE_SENSORS.iter().enumerate() {
         push(
+            v,
             format!("{s}_raw_counts"),
             "counts",
             G::Force,
@@ -220,7 +240,13 @@ fn build_leg_channels() -> Vec<LegChannel> {
             None,
         );
     }
+}
+
+fn estimate_channels(v: &mut Vec<LegChannel>) {
+    use Group as G;
+    use Quantity as Q;
     push(
+        v,
         "phase".into(),
         "cycles",
         G::Estimate,
@@ -229,6 +255,7 @@ fn build_leg_channels() -> Vec<LegChannel> {
         None,
     );
     push(
+        v,
         "phase_rate_hz".into(),
         "Hz",
         G::Estimate,
@@ -270,10 +297,16 @@ fn build_leg_channels() -> Vec<LegChannel> {
             ),
         ];
         for (name, q, d) in est {
-            push(name, "counts", G::Estimate, q, d, None);
+            push(v, name, "counts", G::Estimate, q, d, None);
         }
     }
+}
+
+fn event_channels(v: &mut Vec<LegChannel>) {
+    use Group as G;
+    use Quantity as Q;
     push(
+        v,
         "heel_strike".into(),
         "flag",
         G::Event,
@@ -282,6 +315,7 @@ fn build_leg_channels() -> Vec<LegChannel> {
         None,
     );
     push(
+        v,
         "toe_off".into(),
         "flag",
         G::Event,
@@ -289,7 +323,6 @@ fn build_leg_channels() -> Vec<LegChannel> {
         "1 on the frame where the foot leaves the ground (all tared forces below threshold)".into(),
         None,
     );
-    v
 }
 
 /// Every per-leg channel, in column order.
