@@ -137,13 +137,16 @@ fn write_session(recordings: &Path, id: &str, minutes: f64) -> anyhow::Result<u6
         .with_context(|| format!("cannot create the soak session in {}", recordings.display()))?;
     let n = (minutes * 6000.0).round() as u64;
     let mut values = Vec::new();
+    // The live recorder's row builder, at the server's default forecast horizon (100 ms).
+    let mut builder = gaitcast_recording::RowBuilder::new(100.0, 100.0);
     for f in FrameGenerator::new(condition, 1).take(n as usize) {
         let mut f = f;
         f.t_host_ms += t0_ms;
         let row = live_row(&f, t0_ms);
-        row_values(&row, t0_ms, &mut values);
+        row_values(&mut builder, &row, t0_ms, &mut values);
         let mut cells: Vec<Cell<'_>> = values.iter().map(|v| Cell::from(*v)).collect();
         cells.push(row.condition.as_deref().map_or(Cell::Gap, Cell::Text));
+        cells.push(Cell::Gap); // event
         writer.append_row(&cells)?;
     }
     let rows = writer.rows_written();

@@ -436,10 +436,8 @@ fn remove_failed_start(dir: &Path) {
 
 /// ENOSPC or EDQUOT anywhere in the error.
 pub fn is_no_space(e: &RecordingError) -> bool {
-    match e {
-        RecordingError::Io { source, .. } => matches!(source.raw_os_error(), Some(28 | 122)),
-        _ => false,
-    }
+    e.io_error()
+        .is_some_and(|source| matches!(source.raw_os_error(), Some(28 | 122)))
 }
 
 /// What the writer thread does when a write fails.
@@ -629,7 +627,7 @@ mod tests {
         };
         let mut values = Vec::new();
         let mut builder = RowBuilder::new(100.0, 100.0);
-        row_values(builder, &row, 500.0, &mut values);
+        row_values(&mut builder, &row, 500.0, &mut values);
         let names = columns::live_both_legs();
         assert_eq!(values.len(), names.len() - 2, "condition and event follow");
         let at = |name: &str| values[names.iter().position(|n| n == name).expect(name)];

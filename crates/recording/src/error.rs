@@ -58,7 +58,7 @@ pub enum RecordingError {
     #[error("{}: {message}", path.display())]
     Import { path: PathBuf, message: String },
 
-    #[error("MCAP export: {0}")]
+    #[error("MCAP: {0}")]
     Mcap(#[from] mcap::McapError),
 
     #[error("zip export: {0}")]
@@ -71,4 +71,15 @@ pub type Result<T, E = RecordingError> = std::result::Result<T, E>;
 pub(crate) fn io_at(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> RecordingError {
     let path = path.into();
     move |source| RecordingError::Io { path, source }
+}
+
+impl RecordingError {
+    /// The I/O error underneath, if this is one (a file write, or an MCAP write to its file).
+    pub fn io_error(&self) -> Option<&std::io::Error> {
+        match self {
+            RecordingError::Io { source, .. } => Some(source),
+            RecordingError::Mcap(mcap::McapError::Io(e)) => Some(e),
+            _ => None,
+        }
+    }
 }

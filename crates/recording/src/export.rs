@@ -121,15 +121,29 @@ pub fn export_mcap_stream<W: Write>(
             }
         })
         .collect();
-    let mut sink = McapSink::new_streaming(mcap::write::NoSeek::new(out), &names, meta)?;
-    let mut cells: Vec<Cell<'_>> = Vec::with_capacity(names.len());
+    let drop = if meta.format_version < 2 {
+        format1_duplicates(dir, meta, &names)?
+    } else {
+        Vec::new()
+    };
+    let kept: Vec<String> = names
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !drop.contains(i))
+        .map(|(_, n)| n.clone())
+        .collect();
+    let mut sink = McapSink::new_streaming(mcap::write::NoSeek::new(out), &kept, meta)?;
     while let Some(values) = rows.next_row()? {
-        cells.clear();
-        cells.extend(values.iter().map(|v| match v {
-            CellValue::Num(x) => Cell::Num(*x),
-            CellValue::Text(t) if t.is_empty() => Cell::Gap,
-            CellValue::Text(t) => Cell::Text(t),
-        }));
+        let cells: Vec<Cell<'_>> = values
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !drop.contains(i))
+            .map(|(_, v)| match v {
+                CellValue::Num(x) => Cell::Num(*x),
+                CellValue::Text(t) if t.is_empty() => Cell::Gap,
+                CellValue::Text(t) => Cell::Text(t),
+            })
+            .collect();
         sink.write_row(&cells)?;
     }
     let report = rows.finish();
@@ -142,6 +156,37 @@ pub fn export_mcap_stream<W: Write>(
     }
     sink.finish(None)?;
     Ok(report)
+}
+
+/// Columns of a format 1 session (indices into `names`, already under format 2 names) that
+/// the reader drops: `{leg}_gyro_x_dps` where it equals `{leg}_tibia_vel_dps` sample for
+/// sample (see [`Recording::open`]). One extra streaming pass over samples.csv.
+fn format1_duplicates(dir: &Path, meta: &SessionMeta, names: &[String]) -> Result<Vec<usize>> {
+    let pos = |n: &str| names.iter().position(|c| c == n);
+    let mut pairs: Vec<(usize, usize)> = gaitcast_wire::Leg::BOTH
+        .into_iter()
+        .filter_map(|leg| {
+            let vel = pos(&gaitcast_wire::channels::column_name(leg, "tibia_vel_dps"))?;
+            let gx = pos(&gaitcast_wire::channels::column_name(leg, "gyro_x_dps"))?;
+            Some((vel, gx))
+        })
+        .collect();
+    if pairs.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut rows = SampleRows::open(dir, meta.status)?;
+    while let Some(values) = rows.next_row()? {
+        pairs.retain(|(vel, gx)| match (values.get(*vel), values.get(*gx)) {
+            (Some(CellValue::Num(a)), Some(CellValue::Num(b))) => {
+                a == b || (a.is_nan() && b.is_nan())
+            }
+            _ => false,
+        });
+        if pairs.is_empty() {
+            break;
+        }
+    }
+    Ok(pairs.into_iter().map(|(_, gx)| gx).collect())
 }
 
 /// Write a zip holding session.json, samples.csv, frames.bin (if present) and
