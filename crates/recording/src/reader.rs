@@ -28,12 +28,9 @@ pub fn is_numeric_column(name: &str) -> bool {
         || NUMERIC_SUFFIXES.iter().any(|s| name.ends_with(s))
 }
 
-/// Reads a format 1 session under format 2 names: `{leg}_shank_angle_deg` ->
-/// `{leg}_tibia_angle_deg`, `{leg}_shank_sag_gyro_dps` -> `{leg}_tibia_vel_dps`, and drops
-/// `{leg}_gyro_x_dps` where it equals the sagittal velocity sample for sample (the duplicate
-/// live and simulated sessions carried); an imported file's own gyro x is kept.
-/// The format 2 name of format 1 column `name` (the renames of [`upgrade_v1_columns`];
-/// other names unchanged).
+/// The format 2 name of format 1 column `name`: `{leg}_shank_angle_deg` ->
+/// `{leg}_tibia_angle_deg`, `{leg}_shank_sag_gyro_dps` -> `{leg}_tibia_vel_dps`; other names
+/// unchanged.
 pub fn format1_column_name(name: &str) -> String {
     if let Some((leg, rest)) = gaitcast_wire::channels::split_leg(name) {
         let renamed = gaitcast_wire::channels::leg_channels()
@@ -46,6 +43,9 @@ pub fn format1_column_name(name: &str) -> String {
     name.to_string()
 }
 
+/// Reads a format 1 session under format 2 names ([`format1_column_name`]) and drops
+/// `{leg}_gyro_x_dps` where it equals the sagittal velocity sample for sample (the duplicate
+/// live and simulated sessions carried); an imported file's own gyro x is kept.
 fn upgrade_v1_columns(columns: &mut Vec<Column>, warnings: &mut Vec<String>) {
     for c in columns.iter_mut() {
         if let Some((leg, rest)) = gaitcast_wire::channels::split_leg(&c.name) {
