@@ -138,7 +138,7 @@ fn write_session(recordings: &Path, id: &str, minutes: f64) -> anyhow::Result<u6
     let n = (minutes * 6000.0).round() as u64;
     let mut values = Vec::new();
     // The live recorder's row builder, at the server's default forecast horizon (100 ms).
-    let mut builder = gaitcast_recording::RowBuilder::new(100.0, 100.0);
+    let mut builder = gaitcast_recording::RowBuilder::new(100.0, gaitcast_wire::FRAME_RATE_HZ);
     for f in FrameGenerator::new(condition, 1).take(n as usize) {
         let mut f = f;
         f.t_host_ms += t0_ms;

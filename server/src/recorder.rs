@@ -288,7 +288,7 @@ impl Recorder {
                 });
             }
         };
-        let builder = RowBuilder::new(self.horizon_ms, 100.0);
+        let builder = RowBuilder::new(self.horizon_ms, gaitcast_wire::FRAME_RATE_HZ);
         let (tx, rx) = std::sync::mpsc::sync_channel(RECORDER_QUEUE_FRAMES);
         let shared = Arc::new(Shared::default());
         let on_fail = OnFail {

@@ -162,7 +162,7 @@ impl<W: Write + Seek> McapSink<W> {
         let rate = if meta.sample_rate_hz > 0.0 {
             meta.sample_rate_hz
         } else {
-            100.0
+            gaitcast_wire::FRAME_RATE_HZ
         };
         let mut sink = McapSink {
             writer,
