@@ -33,7 +33,9 @@ fn memory_kb() -> (u64, u64) {
 /// GET into a 64 kB buffer that is reused (the client holds nothing); status line and bytes.
 fn download(addr: SocketAddr, path: &str) -> (String, u64) {
     let mut s = TcpStream::connect(addr).expect("connect");
-    s.set_read_timeout(Some(Duration::from_secs(60)))
+    // A zip is built whole before its first byte: on a loaded 2-core machine that took over
+    // 60 s for this session once. A real hang still fails, after 5 minutes.
+    s.set_read_timeout(Some(Duration::from_secs(300)))
         .expect("timeout");
     write!(
         s,
