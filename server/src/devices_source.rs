@@ -65,17 +65,15 @@ impl FrameSource for DevicesFrameSource {
     }
     fn stop(&self) {
         self.stop.store(true, Ordering::Relaxed);
-        {
-            let mut hub = gaitcast_wire::sync::lock(&self.hub, "device hub");
-            let dropped = hub.counters().frames_dropped.load(Ordering::Relaxed);
-            if dropped > 0 {
-                tracing::warn!(
-                    dropped,
-                    "assembled frames the pipeline did not take in time"
-                );
-            }
-            hub.stop();
+        let mut hub = gaitcast_wire::sync::lock(&self.hub, "device hub");
+        let dropped = hub.counters().frames_dropped.load(Ordering::Relaxed);
+        if dropped > 0 {
+            tracing::warn!(
+                dropped,
+                "assembled frames the pipeline did not take in time"
+            );
         }
+        hub.stop();
     }
 }
 

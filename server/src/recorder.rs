@@ -235,9 +235,8 @@ impl Recorder {
                 drop(current);
                 if let Some(failed) = previous {
                     // Its writer thread ended when the session failed: the join is immediate.
-                    if !gaitcast_wire::sync::join(failed.thread) {
-                        tracing::error!(session = %failed.id, "the recorder thread of a failed session panicked");
-                    }
+                    // A panic is logged once, by the join, with the thread's name and message.
+                    let _logged_if_panicked = gaitcast_wire::sync::join(failed.thread);
                 }
                 Ok(id)
             }
@@ -297,7 +296,7 @@ impl Recorder {
             hook: lock(&self.on_failure).clone(),
         };
         let spawned = std::thread::Builder::new()
-            .name("gaitcast-recorder".into())
+            .name(format!("gaitcast-recorder {id}"))
             .spawn(move || write_loop(writer, builder, &rx, &on_fail));
         let thread = match spawned {
             Ok(t) => t,
