@@ -126,7 +126,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let (train, train_ids) = load_trials(&train_dirs)?;
     let (test, test_ids) = load_trials(&test_dirs)?;
-    let mut cfg = load_config(args.config.as_deref(), args.select_basis)?;
+    let mut cfg = load_config(args.config.as_deref(), args.select_basis, &train)?;
     cfg.standing_calibration = args.calibrate_standing;
     let selection = if args.no_select {
         None

@@ -92,10 +92,16 @@ pub fn load_trials(dirs: &[PathBuf]) -> anyhow::Result<(Vec<Trial>, Vec<String>)
     Ok((trials, ids))
 }
 
-/// The training configuration: defaults, or the JSON file's fields over them.
-pub fn load_config(path: Option<&Path>, select_basis: bool) -> anyhow::Result<TrainConfig> {
+/// The training configuration: the shipped defaults for these training trials
+/// ([`TrainConfig::default_for`]: with the accelerometer channels when every trial has raw
+/// IMU axes), or the JSON file's fields over [`TrainConfig::default()`].
+pub fn load_config(
+    path: Option<&Path>,
+    select_basis: bool,
+    trials: &[Trial],
+) -> anyhow::Result<TrainConfig> {
     let mut cfg = match path {
-        None => TrainConfig::default(),
+        None => TrainConfig::default_for(trials),
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .with_context(|| format!("cannot read {}", p.display()))?;
@@ -157,7 +163,7 @@ pub fn select_settings(
 pub fn run(args: Args) -> anyhow::Result<()> {
     let dirs = resolve_recordings(&args.recordings)?;
     let (trials, ids) = load_trials(&dirs)?;
-    let mut cfg = load_config(args.config.as_deref(), args.select_basis)?;
+    let mut cfg = load_config(args.config.as_deref(), args.select_basis, &trials)?;
     let mut chosen = Vec::new();
     if args.select {
         let sel = select_settings(&trials, &cfg, args.folds, 100.0)?;
@@ -227,10 +233,10 @@ mod tests {
         std::fs::write(&p, "{\"ridge\": \"lots\"}").expect("write");
         let err = format!(
             "{:#}",
-            load_config(Some(&p), false).expect_err("bad config")
+            load_config(Some(&p), false, &[]).expect_err("bad config")
         );
         assert!(err.contains("cfg.json"), "{err}");
-        let cfg = load_config(None, true).expect("defaults");
+        let cfg = load_config(None, true, &[]).expect("defaults");
         assert!(cfg.select_basis);
     }
 }

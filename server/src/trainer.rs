@@ -7,9 +7,11 @@ use std::sync::Arc;
 
 use anyhow::Context;
 use gaitcast_library::{AnyModel, ModelLibrary, SelectorConfig};
+use gaitcast_method::orientation::detect_shank_axes;
 use gaitcast_method::{TrainConfig, Trial};
 use gaitcast_recording::Recording;
 
+use crate::live_model::LAB_AXES;
 use crate::models::{Progress, Trainer};
 
 /// Minutes of emulated walking the first model is trained from (per condition).
@@ -20,11 +22,29 @@ pub fn trainer() -> Option<Arc<dyn Trainer>> {
     Some(Arc::new(MethodTrainer))
 }
 
-/// Trains with the method's default configuration.
+/// The configuration the server trains with: the method's shipped configuration
+/// ([`TrainConfig::default_for`]: the settings grouped cross-validation chose on real
+/// recordings, with the accelerometer channels when every training trial has raw IMU axes),
+/// except that the accelerometer channels are left out unless every trial's shank axes, as
+/// `detect_shank_axes` finds them, are the [`LAB_AXES`] the live path maps the IMU with: a
+/// model trained in another frame would be fed other axes live than it was trained on.
+pub fn live_config<'a>(trials: impl IntoIterator<Item = &'a Trial> + Clone) -> TrainConfig {
+    let mut cfg = TrainConfig::default_for(trials.clone());
+    if !cfg.extra_observed.is_empty()
+        && !trials
+            .into_iter()
+            .all(|t| detect_shank_axes(t).is_ok_and(|a| a == LAB_AXES))
+    {
+        cfg.extra_observed.clear();
+    }
+    cfg
+}
+
+/// Trains with [`live_config`].
 pub struct MethodTrainer;
 
 impl MethodTrainer {
-    /// Trains from trials (one per leg and recording) with the default configuration.
+    /// Trains from trials (one per leg and recording) with the shipped configuration.
     pub fn train(trials: &[Trial], progress: Progress<'_>) -> anyhow::Result<Arc<AnyModel>> {
         let steps_hint: usize = trials.iter().map(Trial::len).sum();
         progress(
@@ -32,7 +52,7 @@ impl MethodTrainer {
             &format!("training on {} trials ({steps_hint} samples)", trials.len()),
         );
         let model =
-            gaitcast_method::train(trials, &TrainConfig::default()).context("training failed")?;
+            gaitcast_method::train(trials, &live_config(trials)).context("training failed")?;
         progress(0.95, "saving");
         Ok(Arc::new(AnyModel::Single(Box::new(model))))
     }
@@ -86,13 +106,82 @@ impl Trainer for MethodTrainer {
                 recordings.len()
             ),
         );
-        let lib = ModelLibrary::train_from_recordings(
-            &recordings,
-            &TrainConfig::default(),
+        let labelled = ModelLibrary::labelled_trials(&recordings)
+            .context("training the model library failed")?;
+        let lib = ModelLibrary::train(
+            &labelled,
+            &live_config(labelled.iter().map(|t| &t.trial)),
             SelectorConfig::default(),
         )
         .context("training the model library failed")?;
         progress(0.95, "saving");
         Ok(Arc::new(AnyModel::Library(Box::new(lib))))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gaitcast_devices::emulator::{generate_frames, GaitCondition};
+    use gaitcast_method::orientation::ACC_CHANNELS;
+    use gaitcast_method::Channel;
+
+    /// Emulated walking trials with the emulator's raw IMU axes (docs/protocol.md frame);
+    /// `ap_flip` negates the antero-posterior accelerometer axis (a mount the live path's
+    /// fixed axes would read wrongly).
+    fn trials_with_raw_axes(ap_flip: f64) -> Vec<Trial> {
+        let frames: Vec<crate::source::SourceFrame> =
+            generate_frames(GaitCondition::default(), 0.5, 3)
+                .map(|f| crate::devices_source::to_source_frame(&f))
+                .collect();
+        let base = crate::devices_source::emulated_trials(0.5, 3).expect("emulated trials");
+        base.into_iter()
+            .enumerate()
+            .map(|(leg, mut t)| {
+                let raw = |name: &str, f: &dyn Fn(&crate::source::ImuInput) -> f64| Channel {
+                    name: name.to_string(),
+                    values: frames
+                        .iter()
+                        .map(|fr| fr.legs[leg].imu.as_ref().map_or(f64::NAN, f))
+                        .collect(),
+                };
+                t.imu_raw = vec![
+                    raw("gyro_x_dps", &|m| m.gyro_dps[0]),
+                    raw("gyro_y_dps", &|m| m.gyro_dps[1]),
+                    raw("gyro_z_dps", &|m| m.gyro_dps[2]),
+                    raw("acc_x_ms2", &|m| m.acc_ms2[0]),
+                    raw("acc_y_ms2", &|m| ap_flip * m.acc_ms2[1]),
+                    raw("acc_z_ms2", &|m| m.acc_ms2[2]),
+                ];
+                t
+            })
+            .collect()
+    }
+
+    /// The server trains with the cross-validated defaults; the accelerometer channels only
+    /// when every trial has raw axes in the frame the live path maps (else the live model
+    /// would be fed other axes than it was trained on).
+    #[test]
+    fn the_server_trains_with_the_shipped_settings_and_acc_only_in_the_live_frame() {
+        let plain = crate::devices_source::emulated_trials(0.5, 3).expect("emulated trials");
+        let cfg = live_config(&plain);
+        assert_eq!(cfg, TrainConfig::default());
+        assert_eq!(cfg.carryover_per_cycle, 0.6);
+        assert_eq!(cfg.output_sd_scale, 1.35);
+        assert!(cfg.extra_observed.is_empty());
+
+        let lab = trials_with_raw_axes(1.0);
+        let cfg = live_config(&lab);
+        let want: Vec<String> = ACC_CHANNELS.iter().map(|s| s.to_string()).collect();
+        assert_eq!(cfg.extra_observed, want);
+        assert_eq!(TrainConfig::default_for(&lab).extra_observed, want);
+
+        let mixed: Vec<Trial> = lab.iter().take(1).chain(&plain[1..]).cloned().collect();
+        assert!(live_config(&mixed).extra_observed.is_empty());
+        assert!(TrainConfig::default_for(&mixed).extra_observed.is_empty());
+
+        let flipped = trials_with_raw_axes(-1.0);
+        assert_eq!(TrainConfig::default_for(&flipped).extra_observed, want);
+        assert!(live_config(&flipped).extra_observed.is_empty());
     }
 }

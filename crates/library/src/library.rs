@@ -122,12 +122,21 @@ impl ModelLibrary {
     }
 
     /// Trains from recorded sessions, grouping every leg's trial by the session's
-    /// `labels.condition`.
+    /// `labels.condition` ([`ModelLibrary::labelled_trials`]).
     pub fn train_from_recordings(
         recordings: &[gaitcast_recording::Recording],
         cfg: &TrainConfig,
         selector: SelectorConfig,
     ) -> Result<ModelLibrary, LibraryError> {
+        let labelled = Self::labelled_trials(recordings)?;
+        ModelLibrary::train(&labelled, cfg, selector)
+    }
+
+    /// Every leg's trial of the recorded sessions, labelled with its session's
+    /// `labels.condition` (an unlabelled session is an error naming it).
+    pub fn labelled_trials(
+        recordings: &[gaitcast_recording::Recording],
+    ) -> Result<Vec<LabelledTrial>, LibraryError> {
         let mut labelled = Vec::new();
         for rec in recordings {
             let condition = normalise_label(&rec.meta.labels.condition);
@@ -146,7 +155,7 @@ impl ModelLibrary {
                 trial,
             }));
         }
-        ModelLibrary::train(&labelled, cfg, selector)
+        Ok(labelled)
     }
 
     /// The condition labels, in expert order.

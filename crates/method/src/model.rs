@@ -91,6 +91,15 @@ pub struct TrainConfig {
     pub extra_observed: Vec<String>,
 }
 
+/// The shipped defaults. The settings of the selection grid ([`crate::select::default_grid`])
+/// are what grouped cross-validation chose on all 94 walking-pipino development recordings:
+/// `gaitcast train --select --out model.json <the 94 imported recordings>` (4 grouped folds)
+/// chose `obs_noise_scale=10, n_bases=20, width=1, carryover_per_cycle=0.6,
+/// aid_sd_scale=10 (tracker.meas_sd_scale), observe_acc=true` and the sd recalibration
+/// `output_sd_scale = 1.35` (inner +-2 sd coverage 0.919 -> 0.950). The accelerometer
+/// channels need raw IMU axes that not every trial has, so `default()` leaves
+/// `extra_observed` empty and [`TrainConfig::default_for`] adds them when every training
+/// trial has the axes. Settings outside the grid were set earlier by hand.
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
@@ -117,16 +126,35 @@ impl Default for TrainConfig {
                 ..TrackerConfig::default()
             },
             obs_noise_scale: 10.0,
-            carryover_per_cycle: 0.3,
+            carryover_per_cycle: 0.6,
             standing_calibration: false,
             standing_calibration_per_channel: false,
             bip_phase_accel_var: 0.1,
             enkf_members: 32,
             seed: 7,
             basis_width: 1.0,
-            output_sd_scale: 1.0,
+            output_sd_scale: 1.35,
             extra_observed: Vec::new(),
         }
+    }
+}
+
+impl TrainConfig {
+    /// The shipped configuration for these training trials: [`TrainConfig::default()`] with
+    /// the accelerometer channels ([`crate::orientation::ACC_CHANNELS`]) observed when every
+    /// trial has the raw IMU axes they are found from
+    /// ([`crate::orientation::has_acc_channels`]); without them (or with no trial) the
+    /// default as is. This is what the cross-validated selection chose on real recordings
+    /// (see the `Default` impl).
+    pub fn default_for<'a>(trials: impl IntoIterator<Item = &'a Trial>) -> TrainConfig {
+        let mut cfg = TrainConfig::default();
+        if crate::orientation::all_have_acc_channels(trials) {
+            cfg.extra_observed = crate::orientation::ACC_CHANNELS
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
+        }
+        cfg
     }
 }
 

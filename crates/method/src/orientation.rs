@@ -347,6 +347,24 @@ pub fn detect_shank_axes(trial: &Trial) -> Result<ShankAxes, MethodError> {
     })
 }
 
+/// Whether [`ACC_CHANNELS`] can be derived for this trial: its raw gyro and accelerometer
+/// axes are present and [`detect_shank_axes`] finds the shank frame.
+pub fn has_acc_channels(trial: &Trial) -> bool {
+    detect_shank_axes(trial).is_ok()
+}
+
+/// Whether every trial [`has_acc_channels`] (false for no trial).
+pub fn all_have_acc_channels<'a>(trials: impl IntoIterator<Item = &'a Trial>) -> bool {
+    let mut n = 0usize;
+    for t in trials {
+        if !has_acc_channels(t) {
+            return false;
+        }
+        n += 1;
+    }
+    n > 0
+}
+
 /// Appends the named [`ACC_CHANNELS`] to the trial's observed channels (those already
 /// present are kept as they are), with the axes of [`detect_shank_axes`]. Errors name the
 /// missing raw channel or the unknown name.

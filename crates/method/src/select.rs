@@ -294,9 +294,7 @@ pub fn select(
             folds.len()
         )));
     }
-    let has_acc = trials.iter().all(|t| {
-        crate::orientation::with_extra_observed(t, crate::orientation::ACC_CHANNELS).is_ok()
-    });
+    let has_acc = crate::orientation::all_have_acc_channels(trials);
     let mut cfg = base.clone();
     cfg.output_sd_scale = 1.0;
     let mut cache: Vec<(String, Inner)> = Vec::new();
