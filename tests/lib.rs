@@ -19,7 +19,7 @@ use gaitcast::models::{Progress, Trainer};
 use gaitcast::source::{FrameSource, ImuInput, LegInput, SourceError, SourceFactory, SourceFrame};
 use gaitcast::{RunningServer, ServeConfig, SourceSpec};
 use gaitcast_library::AnyModel;
-use gaitcast_method::{Channel, Trial};
+use gaitcast_method::{SagittalSample, Trial, TrialBuilder};
 use gaitcast_wire::{DeviceHealth, DeviceRole, EmulatorRequest, LinkState, ServerMsg};
 use tokio_tungstenite::tungstenite::{self, Message, WebSocket};
 
@@ -67,50 +67,27 @@ impl SyntheticGait {
         }
     }
 
-    /// Trials (left and right) of `secs` seconds at 100 Hz, for training.
+    /// Trials (left and right) of `secs` seconds at the frame rate, for training; forces
+    /// tared (the 30-count floor removed).
     pub fn trials(&self, secs: f64) -> Vec<Trial> {
-        let n = (secs * 100.0) as usize;
+        let rate_hz = gaitcast_wire::FRAME_RATE_HZ;
+        let n = (secs * rate_hz) as usize;
         [0.0, 0.5]
             .iter()
             .enumerate()
             .map(|(k, offset)| {
-                let legs: Vec<LegInput> = (0..n)
-                    .map(|i| self.leg(i as f64 / 100.0, *offset))
-                    .collect();
-                let imu = |f: fn(&ImuInput) -> f64| {
-                    legs.iter()
-                        .map(|l| l.imu.as_ref().map_or(f64::NAN, f))
-                        .collect()
-                };
-                let force = |s: usize| {
-                    legs.iter()
-                        .map(|l| l.shoe_raw_counts.map_or(f64::NAN, |c| c[s] - 30.0))
-                        .collect()
-                };
-                Trial {
-                    name: format!("synthetic:{k}"),
-                    sample_rate_hz: 100.0,
-                    imu_raw: Vec::new(),
-                    observed: vec![
-                        Channel {
-                            name: "shank_angle_deg".into(),
-                            values: imu(|m| m.angle_deg),
-                        },
-                        Channel {
-                            name: "shank_sag_gyro_dps".into(),
-                            values: imu(|m| m.sag_gyro_dps),
-                        },
-                    ],
-                    controlled: ["heel", "toe", "met_inner", "met_outer"]
-                        .iter()
-                        .enumerate()
-                        .map(|(s, name)| Channel {
-                            name: format!("{name}_counts"),
-                            values: force(s),
-                        })
-                        .collect(),
-                    heel_index: Some(0),
+                let mut trial = TrialBuilder::new(format!("synthetic:{k}"), rate_hz);
+                for i in 0..n {
+                    let leg = self.leg(i as f64 / rate_hz, *offset);
+                    trial.push(
+                        leg.imu.as_ref().map(|m| SagittalSample {
+                            angle_deg: m.angle_deg,
+                            sag_gyro_dps: m.sag_gyro_dps,
+                        }),
+                        leg.shoe_raw_counts.map(|c| c.map(|f| f - 30.0)),
+                    );
                 }
+                trial.build()
             })
             .collect()
     }

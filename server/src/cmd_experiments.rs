@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
-use gaitcast_library::experiments::{markdown, run_all, ExperimentConfig};
+use gaitcast_eval::experiments::{markdown, run_all, ExperimentConfig};
 
 /// Reproduce the thesis' experiments on the emulator and the model-library experiments.
 #[derive(clap::Args, Debug)]

@@ -9,7 +9,9 @@ use gaitcast_devices::emulator::pty::start_pty;
 use gaitcast_devices::emulator::{
     EmulatorControl, EmulatorState, FrameGenerator, GaitCondition, IMU_FIRMWARE, SHOE_FIRMWARE,
 };
-use gaitcast_devices::{frontal_tilt_deg, sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame};
+use gaitcast_devices::{
+    frontal_tilt_deg, fused_sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame,
+};
 use gaitcast_recording::meta::write_meta_atomic;
 use gaitcast_recording::{Cell, DeviceInfo, SessionMeta, SessionWriter};
 use gaitcast_wire::{DeviceRole, EmulatorFaults, EmulatorRequest, Leg, SessionLabels};
@@ -192,7 +194,7 @@ fn leg_cells(f: &AssembledFrame, leg: Leg, out: &mut Vec<Cell<'static>>) {
     let num = |v: Option<f64>| v.map_or(Cell::Gap, Cell::Num);
     for c in leg_channels() {
         let v = match c.quantity {
-            Quantity::TibiaAngle => imu.map(sagittal_angle_deg),
+            Quantity::TibiaAngle => imu.map(fused_sagittal_angle_deg),
             Quantity::TibiaVel => imu.map(sagittal_gyro_dps),
             Quantity::TiltFrontal => imu.map(frontal_tilt_deg),
             Quantity::GyroY => imu.map(|s| s.gyro_dps[1]),

@@ -1,8 +1,8 @@
 //! Frame sources from the devices crate (gaitcast-devices): the in-process emulator and
 //! hardware from a devices file, adapted to [`crate::source::FrameSource`].
 //!
-//! The devices crate's hub runs one reader per device, clock sync and the frame assembler;
-//! the pipeline thread pulls each [`AssembledFrame`] from the hub's bounded queue (the hub
+//! The devices crate's acquisition runs one reader per device, clock sync and the frame assembler;
+//! the pipeline thread pulls each [`AssembledFrame`] from the acquisition's bounded queue (the acquisition
 //! drops and counts frames when it is full) and turns it into a [`SourceFrame`] (sagittal
 //! angle, gyro and tilt by the devices crate's mounting convention) with the raw device frames
 //! received since the previous frame (for frames.bin).
@@ -14,19 +14,18 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::Context;
+use gaitcast_devices::acquisition::{spawn_devices, Acquisition, AcquisitionConfig, DeviceSource};
 use gaitcast_devices::emulator::{generate_frames, EmulatorControl, GaitCondition};
-use gaitcast_devices::hub::{spawn_devices, DeviceHub, DeviceSource, HubConfig};
 use gaitcast_devices::reader::RawFrame;
 use gaitcast_devices::{
-    frontal_tilt_deg, sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame, DevicesConfig,
+    frontal_tilt_deg, fused_sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame, DevicesConfig,
     ImuSample, ShoeSample,
 };
-use gaitcast_method::{Channel, Trial};
-use gaitcast_wire::{DeviceHealth, EmulatorRequest, SHOE_SENSORS};
+use gaitcast_method::{SagittalSample, Trial, TrialBuilder};
+use gaitcast_wire::{DeviceHealth, EmulatorRequest};
 
 use crate::source::{
-    FrameReceiver, FrameSource, ImuInput, LegInput, RawDeviceFrame, SourceError, SourceFrame,
-    StartedSource,
+    FrameReceiver, FrameSource, ImuInput, LegInput, SourceError, SourceFrame, StartedSource,
 };
 
 /// Raw device frames buffered between the readers and the pipeline (4 devices x ~2.5 s).
@@ -34,10 +33,10 @@ const RAW_CAPACITY: usize = 1024;
 /// Assembled frames buffered between the assembler and the pipeline (2.5 s).
 const FRAME_CAPACITY: usize = 256;
 
-/// The devices crate's hub as a [`FrameSource`].
+/// The devices crate's acquisition as a [`FrameSource`].
 struct DevicesFrameSource {
     description: String,
-    hub: Mutex<DeviceHub>,
+    acquisition: Mutex<Acquisition>,
     control: Option<EmulatorControl>,
     stop: Arc<AtomicBool>,
 }
@@ -47,7 +46,7 @@ impl FrameSource for DevicesFrameSource {
         self.description.clone()
     }
     fn health(&self) -> Vec<DeviceHealth> {
-        gaitcast_wire::sync::lock(&self.hub, "device hub")
+        gaitcast_wire::sync::lock(&self.acquisition, "device acquisition")
             .health()
             .into_iter()
             .map(finite_health)
@@ -65,15 +64,18 @@ impl FrameSource for DevicesFrameSource {
     }
     fn stop(&self) {
         self.stop.store(true, Ordering::Relaxed);
-        let mut hub = gaitcast_wire::sync::lock(&self.hub, "device hub");
-        let dropped = hub.counters().frames_dropped.load(Ordering::Relaxed);
+        let mut acquisition = gaitcast_wire::sync::lock(&self.acquisition, "device acquisition");
+        let dropped = acquisition
+            .counters()
+            .frames_dropped
+            .load(Ordering::Relaxed);
         if dropped > 0 {
             tracing::warn!(
                 dropped,
                 "assembled frames the pipeline did not take in time"
             );
         }
-        hub.stop();
+        acquisition.stop();
     }
 }
 
@@ -106,16 +108,16 @@ pub fn start_hardware(path: &Path) -> anyhow::Result<StartedSource> {
 }
 
 fn start(source: DeviceSource, description: String) -> anyhow::Result<StartedSource> {
-    let mut config = HubConfig::new(source);
+    let mut config = AcquisitionConfig::new(source);
     config.raw_capacity = Some(RAW_CAPACITY);
     config.frame_capacity = FRAME_CAPACITY;
-    let mut hub =
+    let mut acquisition =
         spawn_devices(config).with_context(|| format!("could not start {description}"))?;
-    let frames = hub
+    let frames = acquisition
         .take_frames()
-        .context("device hub gave no frame stream")?;
-    let raw = hub.take_raw_frames();
-    let control = hub.emulator();
+        .context("device acquisition gave no frame stream")?;
+    let raw = acquisition.take_raw_frames();
+    let control = acquisition.emulator();
     let stop = Arc::new(AtomicBool::new(false));
     let receiver = DevicesReceiver {
         frames,
@@ -124,7 +126,7 @@ fn start(source: DeviceSource, description: String) -> anyhow::Result<StartedSou
     };
     let handle = Arc::new(DevicesFrameSource {
         description,
-        hub: Mutex::new(hub),
+        acquisition: Mutex::new(acquisition),
         control,
         stop,
     });
@@ -135,7 +137,7 @@ fn start(source: DeviceSource, description: String) -> anyhow::Result<StartedSou
 }
 
 /// Pulls assembled frames (and the raw device frames that came with them) on the pipeline
-/// thread. When the pipeline falls behind, the devices hub drops and counts frames.
+/// thread. When the pipeline falls behind, the device acquisition drops and counts frames.
 struct DevicesReceiver {
     frames: Receiver<AssembledFrame>,
     raw: Option<Receiver<RawFrame>>,
@@ -150,13 +152,7 @@ impl FrameReceiver for DevicesReceiver {
         let frame = self.frames.recv_timeout(timeout)?;
         let mut source_frame = to_source_frame(&frame);
         if let Some(raw) = &self.raw {
-            source_frame
-                .raw
-                .extend(raw.try_iter().map(|r| RawDeviceFrame {
-                    host_time_us: r.host_time_us,
-                    role: r.role,
-                    bytes: r.bytes,
-                }));
+            source_frame.raw.extend(raw.try_iter());
         }
         Ok(source_frame)
     }
@@ -164,7 +160,7 @@ impl FrameReceiver for DevicesReceiver {
 
 fn imu_input(imu: &ImuSample) -> ImuInput {
     ImuInput {
-        angle_deg: sagittal_angle_deg(imu),
+        angle_deg: fused_sagittal_angle_deg(imu),
         sag_gyro_dps: sagittal_gyro_dps(imu),
         tilt_frontal_deg: frontal_tilt_deg(imu),
         gyro_dps: imu.gyro_dps,
@@ -215,42 +211,18 @@ pub fn emulated_trials(minutes: f64, seed: u64) -> anyhow::Result<Vec<Trial>> {
 }
 
 fn trial_of(frames: &[SourceFrame], leg: usize, name: &str) -> Trial {
-    let imu = |f: fn(&ImuInput) -> f64| {
-        frames
-            .iter()
-            .map(|fr| fr.legs[leg].imu.as_ref().map_or(f64::NAN, f))
-            .collect()
-    };
-    let force = |s: usize| {
-        frames
-            .iter()
-            .map(|fr| fr.legs[leg].shoe_raw_counts.map_or(f64::NAN, |c| c[s]))
-            .collect()
-    };
-    Trial {
-        name: name.to_string(),
-        sample_rate_hz: gaitcast_wire::FRAME_RATE_HZ,
-        imu_raw: Vec::new(),
-        observed: vec![
-            Channel {
-                name: "shank_angle_deg".into(),
-                values: imu(|m| m.angle_deg),
-            },
-            Channel {
-                name: "shank_sag_gyro_dps".into(),
-                values: imu(|m| m.sag_gyro_dps),
-            },
-        ],
-        controlled: SHOE_SENSORS
-            .iter()
-            .enumerate()
-            .map(|(s, n)| Channel {
-                name: format!("{n}_counts"),
-                values: force(s),
-            })
-            .collect(),
-        heel_index: Some(0),
+    let mut trial = TrialBuilder::new(name, gaitcast_wire::FRAME_RATE_HZ);
+    for frame in frames {
+        let input = &frame.legs[leg];
+        trial.push(
+            input.imu.as_ref().map(|m| SagittalSample {
+                angle_deg: m.angle_deg,
+                sag_gyro_dps: m.sag_gyro_dps,
+            }),
+            input.shoe_raw_counts,
+        );
     }
+    trial.build()
 }
 
 #[cfg(test)]

@@ -28,7 +28,7 @@ use gaitcast_recording::{
 };
 use gaitcast_wire::{DeviceHealth, Frame, Leg, SessionLabels};
 
-use crate::source::{ImuInput, RawDeviceFrame};
+use crate::source::{ImuInput, RawFrame};
 
 /// Rows queued for the writer thread (10 s at 100 Hz).
 pub const RECORDER_QUEUE_FRAMES: usize = 1000;
@@ -38,7 +38,7 @@ pub struct RecordRow {
     pub frame: Arc<Frame>,
     /// Raw IMU axes, `[left, right]`.
     pub imu: [Option<ImuInput>; 2],
-    pub raw: Vec<RawDeviceFrame>,
+    pub raw: Vec<RawFrame>,
     /// Condition recognised by a model library, if one is live.
     pub condition: Option<String>,
 }

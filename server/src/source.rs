@@ -6,7 +6,7 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender};
 use std::sync::Arc;
 use std::time::Duration;
 
-use gaitcast_wire::{DeviceHealth, DeviceRole, EmulatorRequest};
+use gaitcast_wire::{DeviceHealth, EmulatorRequest};
 
 /// Frames queued between the source and the pipeline thread (2.5 s at 100 Hz). A source
 /// whose queue is full drops the frame and counts it (it never blocks its readers).
@@ -35,13 +35,9 @@ pub struct LegInput {
     pub shoe_raw_counts: Option<[f64; 4]>,
 }
 
-/// One device frame exactly as it came off the wire (for frames.bin).
-#[derive(Debug, Clone, PartialEq)]
-pub struct RawDeviceFrame {
-    pub host_time_us: u64,
-    pub role: DeviceRole,
-    pub bytes: Vec<u8>,
-}
+/// One device frame exactly as it came off the wire (for frames.bin): the devices crate's
+/// type, used as is.
+pub use gaitcast_devices::reader::RawFrame;
 
 /// One 100 Hz frame for both legs, from the source.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -53,7 +49,7 @@ pub struct SourceFrame {
     /// `[left, right]`.
     pub legs: [LegInput; 2],
     /// Raw device frames received for this frame, when the source exposes them.
-    pub raw: Vec<RawDeviceFrame>,
+    pub raw: Vec<RawFrame>,
 }
 
 /// Why a source request failed.

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use anyhow::Context;
-use gaitcast_library::{AnyModel, ModelLibrary, SelectorConfig};
+use gaitcast_library::{normalise_label, AnyModel, LabelledTrial, ModelLibrary, SelectorConfig};
 use gaitcast_method::orientation::detect_shank_axes;
 use gaitcast_method::{TrainConfig, Trial};
 use gaitcast_recording::Recording;
@@ -106,8 +106,7 @@ impl Trainer for MethodTrainer {
                 recordings.len()
             ),
         );
-        let labelled = ModelLibrary::labelled_trials(&recordings)
-            .context("training the model library failed")?;
+        let labelled = labelled_trials(&recordings).context("training the model library failed")?;
         let lib = ModelLibrary::train(
             &labelled,
             &live_config(labelled.iter().map(|t| &t.trial)),
@@ -117,6 +116,28 @@ impl Trainer for MethodTrainer {
         progress(0.95, "saving");
         Ok(Arc::new(AnyModel::Library(Box::new(lib))))
     }
+}
+
+/// Every leg's trial of the recorded sessions, labelled with its session's `labels.condition`;
+/// a session without a condition label is refused by name.
+fn labelled_trials(recordings: &[Recording]) -> anyhow::Result<Vec<LabelledTrial>> {
+    let mut labelled = Vec::new();
+    for rec in recordings {
+        let condition = normalise_label(&rec.meta.labels.condition);
+        anyhow::ensure!(
+            !condition.is_empty(),
+            "session `{}` has no condition label (labels.condition in session.json)",
+            rec.meta.id
+        );
+        let trials = rec
+            .trials()
+            .with_context(|| format!("session `{}`", rec.meta.id))?;
+        labelled.extend(trials.into_iter().map(|trial| LabelledTrial {
+            condition: condition.clone(),
+            trial,
+        }));
+    }
+    Ok(labelled)
 }
 
 #[cfg(test)]

@@ -1,5 +1,5 @@
-//! Device protocol, serial readers, clock sync, the 100 Hz frame assembler and the gait
-//! emulator.
+//! Device protocol, serial readers, clock sync, the frame assembler and the emulated devices
+//! (the gait signals themselves come from the pure `gaitcast_gait` crate).
 //!
 //! - [`protocol`]: the COBS + CRC-16 binary protocol (docs/protocol.md) and its streaming
 //!   decoder; [`text`]: the configured CSV text-line format.
@@ -19,14 +19,14 @@ pub use assembler::{AssemblerConfig, FrameAssembler};
 pub use clock::ClockSync;
 pub use config::{DeviceConfig, DevicesConfig, WireFormat};
 pub use sample::{
-    frontal_tilt_deg, sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame, DeviceSample,
+    frontal_tilt_deg, fused_sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame, DeviceSample,
     ImuSample, SampleData, ShoeSample,
 };
+pub mod acquisition;
 pub mod emulator;
 pub mod events;
-pub mod hub;
 pub mod probe;
 pub mod reader;
 
+pub use acquisition::{spawn_devices, Acquisition, AcquisitionConfig, DeviceSource};
 pub use emulator::{generate_frames, EmulatorControl, EmulatorState, GaitCondition};
-pub use hub::{spawn_devices, DeviceHub, DeviceSource, HubConfig};

@@ -9,8 +9,6 @@
 //! bytes, truncated frames and flipped bits are counted in [`DecoderStats`] and the decoder
 //! resynchronises at the next 0x00; it never panics on any input.
 
-use crate::sample::{ImuSample, ShoeSample};
-
 /// High nibble 0xA = gaitcast magic, low nibble = protocol version 1.
 pub const MAGIC_VERSION: u8 = 0xA1;
 /// `msg_type` of a sample frame.
@@ -31,14 +29,10 @@ pub const IMU_PAYLOAD_LEN: usize = 32;
 pub const SHOE_PAYLOAD_LEN: usize = 8;
 /// Largest body the decoder accepts (a hello frame with a long layout fits easily).
 pub const MAX_BODY_LEN: usize = 1024;
-/// Largest 12-bit shoe reading.
-pub const SHOE_MAX_COUNTS: u16 = 4095;
-
-/// BNO055 scales (datasheet section 3.6.4/3.6.5, default units): raw LSB per unit.
-pub const EULER_LSB_PER_DEG: f64 = 16.0;
-pub const QUAT_LSB_PER_UNIT: f64 = 16384.0; // 2^14
-pub const GYRO_LSB_PER_DPS: f64 = 16.0;
-pub const ACC_LSB_PER_MS2: f64 = 100.0;
+pub use gaitcast_gait::registers::{
+    ImuRaw, ShoeRaw, ACC_LSB_PER_MS2, EULER_LSB_PER_DEG, GYRO_LSB_PER_DPS, QUAT_LSB_PER_UNIT,
+    SHOE_MAX_COUNTS,
+};
 
 const CRC16: crc::Crc<u16> = crc::Crc::<u16>::new(&crc::CRC_16_IBM_3740);
 
@@ -79,125 +73,55 @@ impl DeviceKind {
     }
 }
 
-/// Raw BNO055 registers as sent on the wire (i16, BNO055 default scales).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct ImuRaw {
-    /// heading, roll, pitch; 1/16 deg.
-    pub euler: [i16; 3],
-    /// w, x, y, z; 1/2^14.
-    pub quat: [i16; 4],
-    /// x, y, z; 1/16 deg/s.
-    pub gyro: [i16; 3],
-    /// x, y, z; 1/100 m/s^2, gravity included.
-    pub acc: [i16; 3],
-    /// x, y, z; 1/100 m/s^2, gravity removed.
-    pub lin_acc: [i16; 3],
-}
-
-/// Raw 12-bit shoe readings: heel, toe, met_inner, met_outer (0..=4095 counts).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct ShoeRaw {
-    pub counts: [u16; 4],
-}
-
-fn quantise_i16(value: f64, lsb_per_unit: f64) -> i16 {
-    let raw = (value * lsb_per_unit).round();
-    if raw.is_nan() {
-        0
-    } else {
-        raw.clamp(i16::MIN as f64, i16::MAX as f64) as i16
+/// Appends the IMU payload: the 16 registers in [`IMU_CHANNELS`] order, i16 little endian.
+fn write_imu(raw: &ImuRaw, out: &mut Vec<u8>) {
+    let all = raw
+        .euler
+        .iter()
+        .chain(&raw.quat)
+        .chain(&raw.gyro)
+        .chain(&raw.acc)
+        .chain(&raw.lin_acc);
+    for v in all {
+        out.extend_from_slice(&v.to_le_bytes());
     }
 }
 
-fn quantise3(v: [f64; 3], lsb: f64) -> [i16; 3] {
-    v.map(|x| quantise_i16(x, lsb))
+/// Reads an IMU payload of exactly [`IMU_PAYLOAD_LEN`] bytes.
+fn read_imu(payload: &[u8]) -> Option<ImuRaw> {
+    if payload.len() != IMU_PAYLOAD_LEN {
+        return None;
+    }
+    let mut v = [0i16; 16];
+    for (i, chunk) in payload.chunks_exact(2).enumerate() {
+        v[i] = i16::from_le_bytes([chunk[0], chunk[1]]);
+    }
+    Some(ImuRaw {
+        euler: [v[0], v[1], v[2]],
+        quat: [v[3], v[4], v[5], v[6]],
+        gyro: [v[7], v[8], v[9]],
+        acc: [v[10], v[11], v[12]],
+        lin_acc: [v[13], v[14], v[15]],
+    })
 }
 
-impl ImuRaw {
-    /// Quantise physical values to BNO055 registers (round to nearest, saturate at i16).
-    pub fn from_sample(s: &ImuSample) -> Self {
-        ImuRaw {
-            euler: quantise3(s.euler_deg, EULER_LSB_PER_DEG),
-            quat: s.quat.map(|x| quantise_i16(x, QUAT_LSB_PER_UNIT)),
-            gyro: quantise3(s.gyro_dps, GYRO_LSB_PER_DPS),
-            acc: quantise3(s.acc_ms2, ACC_LSB_PER_MS2),
-            lin_acc: quantise3(s.lin_acc_ms2, ACC_LSB_PER_MS2),
-        }
-    }
-    /// Physical values from registers.
-    pub fn to_sample(&self) -> ImuSample {
-        let f3 = |v: [i16; 3], lsb: f64| v.map(|x| f64::from(x) / lsb);
-        ImuSample {
-            euler_deg: f3(self.euler, EULER_LSB_PER_DEG),
-            quat: self.quat.map(|x| f64::from(x) / QUAT_LSB_PER_UNIT),
-            gyro_dps: f3(self.gyro, GYRO_LSB_PER_DPS),
-            acc_ms2: f3(self.acc, ACC_LSB_PER_MS2),
-            lin_acc_ms2: f3(self.lin_acc, ACC_LSB_PER_MS2),
-        }
-    }
-    fn write(&self, out: &mut Vec<u8>) {
-        let all = self
-            .euler
-            .iter()
-            .chain(&self.quat)
-            .chain(&self.gyro)
-            .chain(&self.acc)
-            .chain(&self.lin_acc);
-        for v in all {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-    }
-    fn read(payload: &[u8]) -> Option<Self> {
-        if payload.len() != IMU_PAYLOAD_LEN {
-            return None;
-        }
-        let mut v = [0i16; 16];
-        for (i, chunk) in payload.chunks_exact(2).enumerate() {
-            v[i] = i16::from_le_bytes([chunk[0], chunk[1]]);
-        }
-        Some(ImuRaw {
-            euler: [v[0], v[1], v[2]],
-            quat: [v[3], v[4], v[5], v[6]],
-            gyro: [v[7], v[8], v[9]],
-            acc: [v[10], v[11], v[12]],
-            lin_acc: [v[13], v[14], v[15]],
-        })
+/// Appends the shoe payload: heel, toe, met_inner, met_outer as u16 little endian.
+fn write_shoe(raw: &ShoeRaw, out: &mut Vec<u8>) {
+    for c in raw.counts {
+        out.extend_from_slice(&c.to_le_bytes());
     }
 }
 
-impl ShoeRaw {
-    /// Quantise counts to 12 bits (round, clamp to 0..=4095).
-    pub fn from_sample(s: &ShoeSample) -> Self {
-        ShoeRaw {
-            counts: s.counts.map(|c| {
-                if c.is_nan() {
-                    0
-                } else {
-                    c.round().clamp(0.0, f64::from(SHOE_MAX_COUNTS)) as u16
-                }
-            }),
-        }
+/// Reads a shoe payload of exactly [`SHOE_PAYLOAD_LEN`] bytes.
+fn read_shoe(payload: &[u8]) -> Option<ShoeRaw> {
+    if payload.len() != SHOE_PAYLOAD_LEN {
+        return None;
     }
-    pub fn to_sample(&self) -> ShoeSample {
-        ShoeSample {
-            counts: self.counts.map(f64::from),
-        }
+    let mut counts = [0u16; 4];
+    for (i, chunk) in payload.chunks_exact(2).enumerate() {
+        counts[i] = u16::from_le_bytes([chunk[0], chunk[1]]);
     }
-    fn write(&self, out: &mut Vec<u8>) {
-        for c in self.counts {
-            out.extend_from_slice(&c.to_le_bytes());
-        }
-    }
-    fn read(payload: &[u8]) -> Option<Self> {
-        if payload.len() != SHOE_PAYLOAD_LEN {
-            return None;
-        }
-        let mut counts = [0u16; 4];
-        for (i, chunk) in payload.chunks_exact(2).enumerate() {
-            counts[i] = u16::from_le_bytes([chunk[0], chunk[1]]);
-        }
-        Some(ShoeRaw { counts })
-    }
+    Some(ShoeRaw { counts })
 }
 
 /// One channel of a hello frame's layout.
@@ -368,8 +292,8 @@ pub fn encode_body(frame: &Frame) -> Vec<u8> {
     body.extend_from_slice(&frame.seq.to_le_bytes());
     body.extend_from_slice(&frame.device_ms.to_le_bytes());
     match &frame.payload {
-        Payload::Imu(raw) => raw.write(&mut body),
-        Payload::Shoe(raw) => raw.write(&mut body),
+        Payload::Imu(raw) => write_imu(raw, &mut body),
+        Payload::Shoe(raw) => write_shoe(raw, &mut body),
         Payload::Hello(h) => h.write(&mut body),
     }
     let crc = crc16(&body);
@@ -654,9 +578,9 @@ pub fn parse_body(body: &[u8], end_offset: u64) -> Result<Frame, FrameError> {
     };
     let kind = DeviceKind::from_code(device_type).ok_or_else(bad)?;
     let payload = match (msg_type, kind) {
-        (MSG_SAMPLE, DeviceKind::Imu) => Payload::Imu(ImuRaw::read(payload_bytes).ok_or_else(bad)?),
+        (MSG_SAMPLE, DeviceKind::Imu) => Payload::Imu(read_imu(payload_bytes).ok_or_else(bad)?),
         (MSG_SAMPLE, DeviceKind::Shoe) => {
-            let raw = ShoeRaw::read(payload_bytes).ok_or_else(bad)?;
+            let raw = read_shoe(payload_bytes).ok_or_else(bad)?;
             if raw.counts.iter().any(|&c| c > SHOE_MAX_COUNTS) {
                 return Err(bad());
             }
@@ -677,6 +601,7 @@ pub fn parse_body(body: &[u8], end_offset: u64) -> Result<Frame, FrameError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sample::ImuSample;
     use rand::{Rng, SeedableRng};
 
     fn imu_frame(seq: u16, device_ms: u32) -> Frame {

@@ -210,7 +210,7 @@ impl HealthCell {
         })
     }
 
-    /// Samples dropped because the hub's channel was full.
+    /// Samples dropped because the acquisition's channel was full.
     pub fn dropped_samples(&self) -> u64 {
         self.with(|h| h.dropped_full)
     }

@@ -12,10 +12,10 @@ use std::sync::mpsc::sync_channel;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use gaitcast_devices::acquisition::{spawn_devices, AcquisitionConfig, DeviceSource};
 use gaitcast_devices::config::{DeviceConfig, DevicesConfig, WireFormat};
 use gaitcast_devices::emulator::pty::start_pty;
 use gaitcast_devices::emulator::{EmulatorControl, EmulatorState};
-use gaitcast_devices::hub::{spawn_devices, DeviceSource, HubConfig};
 use gaitcast_devices::protocol::{encode_frame, DeviceKind, Frame, Payload, ShoeRaw};
 use gaitcast_devices::reader::{spawn_reader, HostClock, ReaderSetup};
 use gaitcast_wire::{DeviceHealth, DeviceRole, EmulatorFaults, EmulatorRequest, LinkState};
@@ -61,13 +61,13 @@ fn process_cpu_secs() -> Option<f64> {
 fn emulated_pty_devices_stream_frames_with_health() {
     let _turn = serial();
     let dir = tempfile::tempdir().expect("tempdir");
-    let mut hub = spawn_devices(HubConfig::new(DeviceSource::EmulatedPty {
+    let mut acquisition = spawn_devices(AcquisitionConfig::new(DeviceSource::EmulatedPty {
         dir: dir.path().to_path_buf(),
         state: EmulatorState::default(),
         seed: 1,
     }))
-    .expect("hub");
-    let frames = hub.take_frames().expect("frames");
+    .expect("acquisition");
+    let frames = acquisition.take_frames().expect("frames");
     let start = Instant::now();
     let mut got = Vec::new();
     while start.elapsed() < Duration::from_millis(2500) {
@@ -87,7 +87,7 @@ fn emulated_pty_devices_stream_frames_with_health() {
         "{complete} of {} frames complete",
         late.len()
     );
-    let health = hub.health();
+    let health = acquisition.health();
     for h in &health {
         assert_eq!(h.state, LinkState::Streaming, "{h:?}");
         assert!(
@@ -105,7 +105,7 @@ fn emulated_pty_devices_stream_frames_with_health() {
         );
     }
     // devices file of the emulated ports round-trips
-    let cfg = hub.emulator_devices().expect("pty devices");
+    let cfg = acquisition.emulator_devices().expect("pty devices");
     let text = cfg.to_toml().expect("toml");
     assert_eq!(DevicesConfig::parse(&text, "emulated").expect("parse"), cfg);
 }
@@ -114,20 +114,20 @@ fn emulated_pty_devices_stream_frames_with_health() {
 fn garbage_and_dropouts_resync_and_are_counted_then_unplug_and_replug() {
     let _turn = serial();
     let dir = tempfile::tempdir().expect("tempdir");
-    let mut hub = spawn_devices(HubConfig::new(DeviceSource::EmulatedPty {
+    let mut acquisition = spawn_devices(AcquisitionConfig::new(DeviceSource::EmulatedPty {
         dir: dir.path().to_path_buf(),
         state: EmulatorState::default(),
         seed: 2,
     }))
-    .expect("hub");
-    let frames = hub.take_frames().expect("frames");
+    .expect("acquisition");
+    let frames = acquisition.take_frames().expect("frames");
     let drain = std::thread::Builder::new()
         .name("test-drain".into())
         .spawn(move || while frames.recv_timeout(Duration::from_secs(3)).is_ok() {})
         .expect("spawn drain");
-    let ctl = hub.emulator().expect("control");
+    let ctl = acquisition.emulator().expect("control");
     assert!(wait_for(Duration::from_secs(2), || health_of(
-        &hub.health(),
+        &acquisition.health(),
         DeviceRole::LeftShoe
     )
     .state
@@ -143,14 +143,14 @@ fn garbage_and_dropouts_resync_and_are_counted_then_unplug_and_replug() {
     })
     .expect("faults");
     std::thread::sleep(Duration::from_millis(1500));
-    let h = health_of(&hub.health(), DeviceRole::LeftShoe);
+    let h = health_of(&acquisition.health(), DeviceRole::LeftShoe);
     assert!(
         h.crc_errors + h.framing_errors > 0,
         "garbage counted: {h:?}"
     );
     assert!(h.seq_gaps > 20, "dropouts counted as sequence gaps: {h:?}");
     assert!(h.rate_hz > 40.0, "still decoding between the faults: {h:?}");
-    let other = health_of(&hub.health(), DeviceRole::RightShoe);
+    let other = health_of(&acquisition.health(), DeviceRole::RightShoe);
     assert_eq!(
         (other.crc_errors, other.framing_errors),
         (0, 0),
@@ -169,13 +169,13 @@ fn garbage_and_dropouts_resync_and_are_counted_then_unplug_and_replug() {
     .expect("unplug");
     assert!(
         wait_for(Duration::from_secs(2), || health_of(
-            &hub.health(),
+            &acquisition.health(),
             DeviceRole::LeftShoe
         )
         .state
             == LinkState::Disconnected),
         "{:?}",
-        health_of(&hub.health(), DeviceRole::LeftShoe)
+        health_of(&acquisition.health(), DeviceRole::LeftShoe)
     );
     let cpu0 = process_cpu_secs();
     std::thread::sleep(Duration::from_millis(1500));
@@ -188,17 +188,17 @@ fn garbage_and_dropouts_resync_and_are_counted_then_unplug_and_replug() {
         );
     }
     assert_ne!(
-        health_of(&hub.health(), DeviceRole::LeftShoe).state,
+        health_of(&acquisition.health(), DeviceRole::LeftShoe).state,
         LinkState::Streaming
     );
     assert_eq!(
-        health_of(&hub.health(), DeviceRole::RightShoe).state,
+        health_of(&acquisition.health(), DeviceRole::RightShoe).state,
         LinkState::Streaming,
         "one unplugged device never stops the others"
     );
 
     // Replug: a new pty behind the same configured path; the reader reconnects.
-    let frames_before = health_of(&hub.health(), DeviceRole::LeftShoe).frames;
+    let frames_before = health_of(&acquisition.health(), DeviceRole::LeftShoe).frames;
     ctl.apply(&EmulatorRequest {
         faults: Some(EmulatorFaults::default()),
         device: Some(DeviceRole::LeftShoe),
@@ -207,13 +207,13 @@ fn garbage_and_dropouts_resync_and_are_counted_then_unplug_and_replug() {
     .expect("replug");
     assert!(
         wait_for(Duration::from_secs(5), || {
-            let h = health_of(&hub.health(), DeviceRole::LeftShoe);
+            let h = health_of(&acquisition.health(), DeviceRole::LeftShoe);
             h.state == LinkState::Streaming && h.frames > frames_before + 50
         }),
         "{:?}",
-        health_of(&hub.health(), DeviceRole::LeftShoe)
+        health_of(&acquisition.health(), DeviceRole::LeftShoe)
     );
-    hub.stop();
+    acquisition.stop();
     drain.join().expect("drain thread");
 }
 
@@ -312,8 +312,9 @@ fn a_dead_device_does_not_stop_a_live_one() {
             },
         ],
     };
-    let mut hub = spawn_devices(HubConfig::new(DeviceSource::Devices(cfg))).expect("hub");
-    let frames = hub.take_frames().expect("frames");
+    let mut acquisition =
+        spawn_devices(AcquisitionConfig::new(DeviceSource::Devices(cfg))).expect("acquisition");
+    let frames = acquisition.take_frames().expect("frames");
     let mut with_left = 0;
     let mut with_right = 0;
     let start = Instant::now();
@@ -325,7 +326,7 @@ fn a_dead_device_does_not_stop_a_live_one() {
     }
     assert!(with_left > 80, "{with_left}");
     assert_eq!(with_right, 0, "the missing device is a gap, never invented");
-    let dead = health_of(&hub.health(), DeviceRole::RightImu);
+    let dead = health_of(&acquisition.health(), DeviceRole::RightImu);
     assert_eq!(dead.state, LinkState::Disconnected);
     assert!(
         dead.last_error
@@ -333,18 +334,18 @@ fn a_dead_device_does_not_stop_a_live_one() {
             .is_some_and(|e| e.contains("nothing-here")),
         "{dead:?}"
     );
-    hub.stop();
+    acquisition.stop();
     drop(emu);
 }
 
 #[test]
 fn in_process_emulator_feeds_the_hub_on_host_time() {
     let _turn = serial();
-    let mut config = HubConfig::new(DeviceSource::emulated_in_process(4));
+    let mut config = AcquisitionConfig::new(DeviceSource::emulated_in_process(4));
     config.raw_capacity = Some(8192);
-    let mut hub = spawn_devices(config).expect("hub");
-    let frames = hub.take_frames().expect("frames");
-    let raw = hub.take_raw_frames().expect("raw frames");
+    let mut acquisition = spawn_devices(config).expect("acquisition");
+    let frames = acquisition.take_frames().expect("frames");
+    let raw = acquisition.take_raw_frames().expect("raw frames");
     let start = Instant::now();
     let mut got = Vec::new();
     while start.elapsed() < Duration::from_millis(2500) {
@@ -361,13 +362,13 @@ fn in_process_emulator_feeds_the_hub_on_host_time() {
         "{complete} of {} complete",
         late.len()
     );
-    let now = hub.now_ms();
+    let now = acquisition.now_ms();
     let last = got.last().map_or(0.0, |f| f.t_host_ms);
     assert!(
         (now - last).abs() < 200.0,
         "frames are on host time: last {last}, now {now}"
     );
-    for h in hub.health() {
+    for h in acquisition.health() {
         assert_eq!(h.state, LinkState::Streaming, "{h:?}");
         assert!(h.clock_offset_ms.is_some(), "{h:?}");
     }

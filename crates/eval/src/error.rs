@@ -6,6 +6,11 @@ use std::path::PathBuf;
 pub enum EvalError {
     #[error(transparent)]
     Method(#[from] gaitcast_method::MethodError),
+    #[error(transparent)]
+    Library(#[from] gaitcast_library::LibraryError),
+    /// The gait generator refused a condition.
+    #[error("emulator: {0}")]
+    Emulator(String),
     #[error("{0}")]
     Input(String),
     #[error("{}: {source}", path.display())]

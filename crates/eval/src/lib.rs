@@ -1,10 +1,14 @@
 //! Offline evaluation of the method on recordings: runs the method library's pure engine
 //! ([`gaitcast_method::evaluate()`]), adds the thesis' analyses ([`analyses`]), measures what
 //! each predictor does while the subject stands, and writes a Markdown + PNG report
-//! ([`report`]).
+//! ([`report`]). [`emulate`] and [`experiments`] reproduce the thesis' condition experiments
+//! (5.5-5.7), the switching experiment and the speed-transfer experiment on emulated walking
+//! (the pure `gaitcast_gait` generator) with the model library (`gaitcast_library`).
 
 pub mod analyses;
+pub mod emulate;
 pub mod error;
+pub mod experiments;
 pub mod plots;
 pub mod predictions;
 pub mod report;

@@ -30,10 +30,4 @@ pub enum LibraryError {
     /// The experts do not agree with each other (channels, rate) or the selector is out of range.
     #[error("model library is inconsistent: {0}")]
     Inconsistent(String),
-    /// A recording could not be read.
-    #[error("recording `{id}`: {message}")]
-    Recording { id: String, message: String },
-    /// The emulator refused a condition.
-    #[error("emulator: {0}")]
-    Emulator(String),
 }

@@ -10,16 +10,13 @@
 //!       --> softmax weights + hysteretic active expert --> active estimate (or blend)
 //! ```
 //!
-//! [`emulate`] and [`experiments`] reproduce the thesis' condition experiments (5.5-5.7), the
-//! switching experiment and the speed-transfer experiment on the emulator.
+//! The condition experiments that exercise it on emulated walking are in `gaitcast-eval`.
 
 // Index loops mirror the equations (observed DOF d, expert k, sample k), as in gaitcast-method.
 #![allow(clippy::needless_range_loop)]
 
-pub mod emulate;
 mod error;
 pub mod estimator;
-pub mod experiments;
 pub mod library;
 pub mod predictive;
 pub mod selector;

@@ -121,43 +121,6 @@ impl ModelLibrary {
         ModelLibrary::from_experts(experts, selector)
     }
 
-    /// Trains from recorded sessions, grouping every leg's trial by the session's
-    /// `labels.condition` ([`ModelLibrary::labelled_trials`]).
-    pub fn train_from_recordings(
-        recordings: &[gaitcast_recording::Recording],
-        cfg: &TrainConfig,
-        selector: SelectorConfig,
-    ) -> Result<ModelLibrary, LibraryError> {
-        let labelled = Self::labelled_trials(recordings)?;
-        ModelLibrary::train(&labelled, cfg, selector)
-    }
-
-    /// Every leg's trial of the recorded sessions, labelled with its session's
-    /// `labels.condition` (an unlabelled session is an error naming it).
-    pub fn labelled_trials(
-        recordings: &[gaitcast_recording::Recording],
-    ) -> Result<Vec<LabelledTrial>, LibraryError> {
-        let mut labelled = Vec::new();
-        for rec in recordings {
-            let condition = normalise_label(&rec.meta.labels.condition);
-            if condition.is_empty() {
-                return Err(LibraryError::BadInput(format!(
-                    "session `{}` has no condition label (labels.condition in session.json)",
-                    rec.meta.id
-                )));
-            }
-            let trials = rec.trials().map_err(|e| LibraryError::Recording {
-                id: rec.meta.id.clone(),
-                message: e.to_string(),
-            })?;
-            labelled.extend(trials.into_iter().map(|trial| LabelledTrial {
-                condition: condition.clone(),
-                trial,
-            }));
-        }
-        Ok(labelled)
-    }
-
     /// The condition labels, in expert order.
     pub fn conditions(&self) -> Vec<&str> {
         self.experts.iter().map(|e| e.condition.as_str()).collect()

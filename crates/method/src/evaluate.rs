@@ -10,11 +10,11 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::calibration::{calibrate_standing, StandingCalibration};
 use crate::estimator::{Gaussian, PhaseMethod};
 use crate::metrics::{self, ChannelScore};
 use crate::model::trial_heel_strikes;
 use crate::phase::circular_mean_sd;
+use crate::standing::{calibrate_standing, StandingCalibration};
 use crate::{train, MethodError, Model, TrainConfig, Trial};
 
 /// Scores of one channel of one method.

@@ -18,7 +18,6 @@ use serde::{Deserialize, Serialize};
 
 pub mod basis;
 pub mod bip;
-pub mod calibration;
 pub mod condition;
 mod error;
 pub mod estimator;
@@ -32,6 +31,8 @@ pub mod prior;
 pub mod regress;
 pub mod segment;
 pub mod select;
+pub mod standing;
+pub mod trial_builder;
 
 pub use error::MethodError;
 pub use estimator::{
@@ -40,6 +41,7 @@ pub use estimator::{
 pub use evaluate::{evaluate, EvalResult};
 pub use model::{train, Model, TrainConfig, MODEL_FORMAT, MODEL_FORMAT_VERSION};
 pub use orientation::with_estimated_angle;
+pub use trial_builder::{trial_from_columns, SagittalSample, TrialBuilder};
 
 /// One named channel of a uniformly sampled time series. `NaN` marks a gap.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

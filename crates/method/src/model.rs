@@ -72,7 +72,7 @@ pub struct TrainConfig {
     /// Normalise every trial's forces by its standing period before the first step (the
     /// calibration the walking-pipino README allows; used by [`crate::evaluate()`]).
     pub standing_calibration: bool,
-    /// Per-channel standing scale (else one scale per foot); see [`crate::calibration`].
+    /// Per-channel standing scale (else one scale per foot); see [`crate::standing`].
     pub standing_calibration_per_channel: bool,
     /// BIP: white phase-acceleration noise (cycles/s^2)^2 per second.
     pub bip_phase_accel_var: f64,

@@ -8,9 +8,9 @@
 
 mod common;
 
-use gaitcast_method::calibration::{standing_scales, StandingCalibration};
 use gaitcast_method::orientation::{sagittal_angle_deg, with_estimated_angle, ComplementaryFilter};
 use gaitcast_method::segment::{imu_heel_strikes, ImuHeelStrikeConfig};
+use gaitcast_method::standing::{standing_scales, StandingCalibration};
 use gaitcast_method::{Channel, Trial};
 
 /// A shank swinging as theta(t) = 20 sin(2 pi t) deg: the filter driven by the exact rate and a

@@ -26,8 +26,8 @@ pub use meta::{
     FORMAT_VERSION, FRAMES_FILE, META_FILE, SAMPLES_FILE,
 };
 pub use reader::{
-    estimate_rows, list_sessions, read_checked_meta, CellValue, Column, ColumnData, RawFrame,
-    Recording, SampleRows, SamplesReport, SessionListing,
+    estimate_rows, list_sessions, read_checked_meta, CellValue, Column, ColumnData,
+    FramesBinRecord, Recording, SampleRows, SamplesReport, SessionListing,
 };
 pub use writer::{Cell, SessionWriter, FLUSH_INTERVAL};
 

@@ -4,8 +4,8 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use gaitcast_method::{Channel, Trial};
-use gaitcast_wire::channels::{column_name, TRIAL_ANGLE, TRIAL_VEL};
+use gaitcast_method::{trial_from_columns, Channel, Trial};
+use gaitcast_wire::channels::column_name;
 use gaitcast_wire::{Leg, SessionSummary, SHOE_SENSORS};
 
 use crate::error::{io_at, RecordingError, Result};
@@ -100,9 +100,12 @@ pub struct Column {
     pub data: ColumnData,
 }
 
-/// One raw device frame from frames.bin.
+/// One record of frames.bin read back: a device frame as it came off the wire, with the
+/// role as the byte stored (0 left_imu, 1 right_imu, 2 left_shoe, 3 right_shoe; another value
+/// is passed through as stored, for the caller to report). The live counterpart, with a typed
+/// role, is `gaitcast_devices::reader::RawFrame`.
 #[derive(Debug, Clone, PartialEq)]
-pub struct RawFrame {
+pub struct FramesBinRecord {
     pub host_time_us: u64,
     /// 0 left_imu, 1 right_imu, 2 left_shoe, 3 right_shoe.
     pub role: u8,
@@ -223,7 +226,7 @@ impl Recording {
     }
 
     /// Read frames.bin (empty if absent). A record cut at the end (crash) is dropped.
-    pub fn raw_frames(&self) -> Result<Vec<RawFrame>> {
+    pub fn raw_frames(&self) -> Result<Vec<FramesBinRecord>> {
         read_raw_frames(&self.dir.join(FRAMES_FILE))
     }
 
@@ -271,39 +274,21 @@ impl Recording {
                 }
             }
         }
-        let mut controlled = Vec::new();
-        let mut heel_index = None;
-        for sensor in SHOE_SENSORS {
-            if let Some(v) = self.numeric(&format!("{l}_{sensor}_counts")) {
-                if sensor == "heel" {
-                    heel_index = Some(controlled.len());
-                }
-                controlled.push(Channel {
-                    name: format!("{sensor}_counts"),
-                    values: v.to_vec(),
-                });
-            }
-        }
-        if controlled.is_empty() {
+        let force_counts = SHOE_SENSORS.map(|sensor| {
+            self.numeric(&format!("{l}_{sensor}_counts"))
+                .map(<[f64]>::to_vec)
+        });
+        if force_counts.iter().all(Option::is_none) {
             return Err(missing(format!("no `{l}_<sensor>_counts` force columns")));
         }
-        Ok(Trial {
-            name: format!("{}:{l}", self.meta.id),
-            sample_rate_hz: self.meta.sample_rate_hz,
+        Ok(trial_from_columns(
+            format!("{}:{l}", self.meta.id),
+            self.meta.sample_rate_hz,
+            angle,
+            gyro,
+            force_counts,
             imu_raw,
-            observed: vec![
-                Channel {
-                    name: TRIAL_ANGLE.into(),
-                    values: angle,
-                },
-                Channel {
-                    name: TRIAL_VEL.into(),
-                    values: gyro,
-                },
-            ],
-            controlled,
-            heel_index,
-        })
+        ))
     }
 
     /// Every leg present as a trial.
@@ -769,7 +754,7 @@ impl SampleRows {
 }
 
 /// Read a frames.bin file; a missing file is empty; a record cut at the end is dropped.
-pub fn read_raw_frames(path: &Path) -> Result<Vec<RawFrame>> {
+pub fn read_raw_frames(path: &Path) -> Result<Vec<FramesBinRecord>> {
     let bytes = match fs::read(path) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
@@ -791,7 +776,7 @@ pub fn read_raw_frames(path: &Path) -> Result<Vec<RawFrame>> {
         if start + len > bytes.len() {
             break;
         }
-        out.push(RawFrame {
+        out.push(FramesBinRecord {
             host_time_us: u64::from_le_bytes(t),
             role,
             bytes: bytes[start..start + len].to_vec(),

@@ -1,14 +1,14 @@
 //! The gait emulator (docs/emulator.md): four emulated devices that speak the real protocol.
 //!
-//! - [`gait::GaitSynth`] synthesises both legs' signals for a [`GaitCondition`].
+//! - [`GaitSynth`] (from the pure `gaitcast_gait` crate) synthesises both legs' signals for a
+//!   [`GaitCondition`].
 //! - [`EmulatorEngine`] turns them into the bytes four devices would send (each with its own
 //!   clock offset and drift, sequence numbers, hello frames, 16/12-bit quantisation) and
 //!   applies link faults (garbage, dropout, unplug). Deterministic for a seed.
 //! - [`EmulatorControl`] is the shared handle the server's `POST /api/emulator` drives.
-//! - [`pty`] runs the engine in real time over pty pairs; [`generate_frames`] produces
-//!   assembled frames offline, faster than real time.
+//! - [`pty`] runs the engine in real time over pty pairs; [`generate_frames`] (re-exported from
+//!   `gaitcast_gait`) produces assembled frames offline, faster than real time.
 
-pub mod gait;
 pub mod pty;
 
 use std::sync::{Arc, Mutex};
@@ -19,8 +19,11 @@ use rand::{Rng, SeedableRng};
 use crate::protocol::{
     encode_frame, standard_layout, DeviceKind, Frame, Hello, ImuRaw, Payload, ShoeRaw,
 };
-use crate::sample::{role_index, role_leg, AssembledFrame};
-pub use gait::{ConditionError, ConditionKind, GaitCondition, GaitSynth, LegFaults};
+use crate::sample::{role_index, role_leg};
+pub use gaitcast_gait::synth::{
+    ConditionError, ConditionKind, GaitCondition, GaitSynth, LegFaults, PRELOAD_COUNTS, SLIP_DEG,
+};
+pub use gaitcast_gait::{generate_frames, FrameGenerator};
 
 /// Sample period of every emulated device, in its own clock (ms).
 pub const SAMPLE_PERIOD_MS: u32 = gaitcast_wire::FRAME_PERIOD_MS as u32;
@@ -58,12 +61,8 @@ impl EmulatorState {
         let fi = self.faults(imu);
         let fs = self.faults(shoe);
         LegFaults {
-            slip_deg: if fi.slip { gait::SLIP_DEG } else { 0.0 },
-            preload_counts: if fs.preload {
-                gait::PRELOAD_COUNTS
-            } else {
-                [0.0; 4]
-            },
+            slip_deg: if fi.slip { SLIP_DEG } else { 0.0 },
+            preload_counts: if fs.preload { PRELOAD_COUNTS } else { [0.0; 4] },
             foot_off_ground: fi.foot_off_ground || fs.foot_off_ground,
         }
     }
@@ -343,67 +342,6 @@ impl EmulatorEngine {
             bytes,
             unplugged: false,
         })
-    }
-}
-
-/// Assembled 100 Hz frames of emulated walking, computed offline (no devices, no clocks):
-/// each frame's samples are taken at the tick time and quantised exactly as the devices would
-/// (16-bit BNO055 registers, 12-bit shoe counts). `t_host_ms` starts at 0. The same
-/// `(condition, seed)` always gives the same frames.
-pub fn generate_frames(
-    condition: GaitCondition,
-    minutes: f64,
-    seed: u64,
-) -> impl Iterator<Item = AssembledFrame> {
-    FrameGenerator::new(condition, seed)
-        .take((minutes.max(0.0) * 60.0 * gaitcast_wire::FRAME_RATE_HZ).round() as usize)
-}
-
-/// Offline frame source behind [`generate_frames`]; its synthesizer can be changed mid-stream
-/// (condition changes, faults).
-#[derive(Debug)]
-pub struct FrameGenerator {
-    synth: GaitSynth,
-    rngs: [rand::rngs::SmallRng; 4],
-    seq: u64,
-}
-
-impl FrameGenerator {
-    pub fn new(condition: GaitCondition, seed: u64) -> Self {
-        FrameGenerator {
-            synth: GaitSynth::new(condition, seed),
-            rngs: std::array::from_fn(|i| {
-                rand::rngs::SmallRng::seed_from_u64(seed ^ (0x5EED_0000 + i as u64))
-            }),
-            seq: 0,
-        }
-    }
-
-    pub fn synth_mut(&mut self) -> &mut GaitSynth {
-        &mut self.synth
-    }
-}
-
-impl Iterator for FrameGenerator {
-    type Item = AssembledFrame;
-
-    fn next(&mut self) -> Option<AssembledFrame> {
-        let t_s = self.seq as f64 * 0.01;
-        let [r0, r1, r2, r3] = &mut self.rngs;
-        let left_imu = ImuRaw::from_sample(&self.synth.imu(Leg::Left, t_s, r0)).to_sample();
-        let right_imu = ImuRaw::from_sample(&self.synth.imu(Leg::Right, t_s, r1)).to_sample();
-        let left_shoe = ShoeRaw::from_sample(&self.synth.shoe(Leg::Left, t_s, r2)).to_sample();
-        let right_shoe = ShoeRaw::from_sample(&self.synth.shoe(Leg::Right, t_s, r3)).to_sample();
-        let frame = AssembledFrame {
-            seq: self.seq,
-            t_host_ms: self.seq as f64 * 10.0,
-            left_imu: Some(left_imu),
-            right_imu: Some(right_imu),
-            left_shoe: Some(left_shoe),
-            right_shoe: Some(right_shoe),
-        };
-        self.seq += 1;
-        Some(frame)
     }
 }
 

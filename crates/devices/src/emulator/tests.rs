@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::protocol::{DecodeEvent, StreamDecoder};
+use crate::sample::AssembledFrame;
 
 fn engine_bytes(seed: u64, steps: usize, state: EmulatorState) -> Vec<u8> {
     let mut e = EmulatorEngine::new(&DeviceRole::ALL, EmulatorControl::new(state), seed);
@@ -126,7 +127,10 @@ fn measure(frames: &[AssembledFrame]) -> Measures {
     }
     let angle: Vec<f64> = frames
         .iter()
-        .filter_map(|f| f.left_imu.map(|s| crate::sample::sagittal_angle_deg(&s)))
+        .filter_map(|f| {
+            f.left_imu
+                .map(|s| crate::sample::fused_sagittal_angle_deg(&s))
+        })
         .collect();
     let amax = angle.iter().cloned().fold(f64::MIN, f64::max);
     let amin = angle.iter().cloned().fold(f64::MAX, f64::min);
@@ -199,7 +203,7 @@ fn physical_faults_show_in_the_signals() {
     let angle = |f: &AssembledFrame| f.left_imu.map_or(0.0, |s| s.euler_deg[2]);
     let shift = mean(&run(slip), &angle) - mean(&base, &angle);
     assert!(
-        (shift - gait::SLIP_DEG).abs() < 1.0,
+        (shift - SLIP_DEG).abs() < 1.0,
         "slip shifts the mean angle by {shift}"
     );
     let min_met = |fr: &[AssembledFrame]| {

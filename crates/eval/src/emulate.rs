@@ -1,5 +1,5 @@
-//! Emulated trials for the experiments, straight from the devices crate's gait emulator
-//! (in process, no pty): frames -> one leg's method [`Trial`] with the same channel names
+//! Emulated trials for the experiments, straight from the pure gait generator
+//! (`gaitcast_gait`: in process, no devices): frames -> one leg's method [`Trial`] with the same channel names
 //! as `gaitcast_recording::Recording::trial` (observed `shank_angle_deg`,
 //! `shank_sag_gyro_dps`; controlled `heel_counts`, `toe_counts`, `met_inner_counts`,
 //! `met_outer_counts`), so models trained here load anywhere.
@@ -7,56 +7,32 @@
 //! Forces are the emulated 12-bit counts as the devices send them (an unloaded sensor reads
 //! the emulator's floor of about 18 counts; no tare is applied).
 
-use gaitcast_devices::emulator::FrameGenerator;
-use gaitcast_devices::{sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame, GaitCondition};
+use gaitcast_gait::{
+    fused_sagittal_angle_deg, sagittal_gyro_dps, AssembledFrame, FrameGenerator, GaitCondition,
+};
 use gaitcast_method::model::trial_heel_strikes;
 use gaitcast_method::segment::ForceSegmentation;
-use gaitcast_method::{Channel, Trial};
-use gaitcast_wire::{Leg, SHOE_SENSORS};
+use gaitcast_method::{Channel, SagittalSample, Trial, TrialBuilder};
+use gaitcast_wire::Leg;
 
-use crate::LibraryError;
+use crate::EvalError;
 
 /// Sample rate of the emulator (Hz).
 pub const SAMPLE_RATE_HZ: f64 = gaitcast_wire::FRAME_RATE_HZ;
 
 /// One leg of assembled frames as a trial; missing samples are NaN.
 pub fn trial_from_frames(name: &str, frames: &[AssembledFrame], leg: Leg) -> Trial {
-    let angle = frames
-        .iter()
-        .map(|f| f.imu(leg).map(sagittal_angle_deg).unwrap_or(f64::NAN))
-        .collect();
-    let gyro = frames
-        .iter()
-        .map(|f| f.imu(leg).map(sagittal_gyro_dps).unwrap_or(f64::NAN))
-        .collect();
-    let controlled = SHOE_SENSORS
-        .iter()
-        .enumerate()
-        .map(|(k, s)| Channel {
-            name: format!("{s}_counts"),
-            values: frames
-                .iter()
-                .map(|f| f.shoe(leg).map(|x| x.counts[k]).unwrap_or(f64::NAN))
-                .collect(),
-        })
-        .collect();
-    Trial {
-        name: name.to_string(),
-        sample_rate_hz: SAMPLE_RATE_HZ,
-        imu_raw: Vec::new(),
-        observed: vec![
-            Channel {
-                name: "shank_angle_deg".into(),
-                values: angle,
-            },
-            Channel {
-                name: "shank_sag_gyro_dps".into(),
-                values: gyro,
-            },
-        ],
-        controlled,
-        heel_index: Some(0),
+    let mut trial = TrialBuilder::new(name, SAMPLE_RATE_HZ);
+    for frame in frames {
+        trial.push(
+            frame.imu(leg).map(|imu| SagittalSample {
+                angle_deg: fused_sagittal_angle_deg(imu),
+                sag_gyro_dps: sagittal_gyro_dps(imu),
+            }),
+            frame.shoe(leg).map(|shoe| shoe.counts),
+        );
     }
+    trial.build()
 }
 
 /// `minutes` of emulated walking in `condition` (left leg), deterministic for `seed`.
@@ -65,12 +41,12 @@ pub fn emulated_trial(
     condition: GaitCondition,
     minutes: f64,
     seed: u64,
-) -> Result<Trial, LibraryError> {
+) -> Result<Trial, EvalError> {
     condition
         .validate()
-        .map_err(|e| LibraryError::Emulator(e.to_string()))?;
+        .map_err(|e| EvalError::Emulator(e.to_string()))?;
     let frames: Vec<AssembledFrame> =
-        gaitcast_devices::generate_frames(condition, minutes, seed).collect();
+        gaitcast_gait::generate_frames(condition, minutes, seed).collect();
     Ok(trial_from_frames(name, &frames, Leg::Left))
 }
 
@@ -93,12 +69,12 @@ pub fn condition_change_trial(
     name: &str,
     plan: &[(GaitCondition, f64)],
     seed: u64,
-) -> Result<(Trial, Vec<Segment>), LibraryError> {
+) -> Result<(Trial, Vec<Segment>), EvalError> {
     let mut frames: Vec<AssembledFrame> = Vec::new();
     let mut segments = Vec::new();
     for (i, &(cond, secs)) in plan.iter().enumerate() {
         cond.validate()
-            .map_err(|e| LibraryError::Emulator(e.to_string()))?;
+            .map_err(|e| EvalError::Emulator(e.to_string()))?;
         let mut gen = FrameGenerator::new(cond, seed.wrapping_add(i as u64));
         let start = frames.len();
         let min_samples = (secs * SAMPLE_RATE_HZ).round() as usize;
@@ -149,10 +125,10 @@ pub fn split_at_heel_strike(
     trial: &Trial,
     train_fraction: f64,
     seg: &ForceSegmentation,
-) -> Result<(Trial, Trial, usize), LibraryError> {
+) -> Result<(Trial, Trial, usize), EvalError> {
     let hs = trial_heel_strikes(trial, seg)?;
     if hs.len() < 5 {
-        return Err(LibraryError::BadInput(format!(
+        return Err(EvalError::Input(format!(
             "trial `{}` has {} heel strikes, need at least 5 to split into train and test steps",
             trial.name,
             hs.len()

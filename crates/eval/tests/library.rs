@@ -8,11 +8,11 @@
 
 use std::sync::OnceLock;
 
-use gaitcast_devices::GaitCondition;
-use gaitcast_library::emulate::{emulated_trial, split_at_heel_strike};
-use gaitcast_library::experiments::{
+use gaitcast_eval::emulate::{emulated_trial, split_at_heel_strike};
+use gaitcast_eval::experiments::{
     quick_train_config, run_all, switching_experiment, ExperimentConfig,
 };
+use gaitcast_gait::GaitCondition;
 use gaitcast_library::{AnyModel, LabelledTrial, LibraryError, ModelLibrary, SelectorConfig};
 use gaitcast_method::{Estimator, PhaseMethod, Trial};
 
@@ -279,7 +279,7 @@ fn quick_experiments_run_and_report() {
     }
     // two speeds, single-speed models only: 4 cells; the diagonal is closer than off-diagonal
     assert_eq!(r.transfer.len(), 4);
-    let md = gaitcast_library::experiments::markdown(&r, "gaitcast experiments --quick", &[]);
+    let md = gaitcast_eval::experiments::markdown(&r, "gaitcast experiments --quick", &[]);
     for needle in [
         "5.5",
         "5.6",

@@ -18,7 +18,7 @@
 
 use std::collections::BTreeMap;
 
-use gaitcast_devices::GaitCondition;
+use gaitcast_gait::GaitCondition;
 use gaitcast_method::metrics::{range_p1_p99, score};
 use gaitcast_method::model::trial_heel_strikes;
 use gaitcast_method::{
@@ -27,9 +27,9 @@ use gaitcast_method::{
 };
 
 use crate::emulate::{condition_change_trial, emulated_trial, split_at_heel_strike, Segment};
-use crate::library::{LabelledTrial, ModelLibrary};
-use crate::selector::{SelectionMode, SelectorConfig};
-use crate::LibraryError;
+use crate::EvalError;
+use gaitcast_library::selector::{SelectionMode, SelectorConfig};
+use gaitcast_library::{LabelledTrial, ModelLibrary};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -187,7 +187,7 @@ pub struct ExperimentsReport {
     pub switch_segment_secs: f64,
 }
 
-fn n_steps(trial: &Trial, cfg: &TrainConfig) -> Result<usize, LibraryError> {
+fn n_steps(trial: &Trial, cfg: &TrainConfig) -> Result<usize, EvalError> {
     Ok(trial_heel_strikes(trial, &cfg.segmentation)?
         .len()
         .saturating_sub(1))
@@ -207,7 +207,7 @@ pub fn thesis_conditions() -> Vec<(&'static str, &'static str, GaitCondition)> {
 }
 
 /// Thesis 5.5-5.7 on emulated trials.
-pub fn condition_experiments(cfg: &ExperimentConfig) -> Result<Vec<ConditionResult>, LibraryError> {
+pub fn condition_experiments(cfg: &ExperimentConfig) -> Result<Vec<ConditionResult>, EvalError> {
     let mut out = Vec::new();
     for (i, (section, label, cond)) in thesis_conditions().into_iter().enumerate() {
         let trial = emulated_trial(
@@ -224,7 +224,7 @@ pub fn condition_experiments(cfg: &ExperimentConfig) -> Result<Vec<ConditionResu
             cfg.horizon_ms,
             &cfg.train,
         )
-        .map_err(|source| LibraryError::Expert {
+        .map_err(|source| gaitcast_library::LibraryError::Expert {
             condition: cond.name().into(),
             source,
         })?;
@@ -329,7 +329,7 @@ fn score_ranges(
 pub fn switching_experiment(
     cfg: &ExperimentConfig,
     experts: &[LabelledTrial],
-) -> Result<SwitchResult, LibraryError> {
+) -> Result<SwitchResult, EvalError> {
     let library = ModelLibrary::train(experts, &cfg.train, cfg.selector.clone())?;
     let blend_library = ModelLibrary {
         selector: SelectorConfig {
@@ -339,10 +339,11 @@ pub fn switching_experiment(
         ..library.clone()
     };
     let all: Vec<Trial> = experts.iter().map(|t| t.trial.clone()).collect();
-    let single: Model = train(&all, &cfg.train).map_err(|source| LibraryError::Expert {
-        condition: "all conditions".into(),
-        source,
-    })?;
+    let single: Model =
+        train(&all, &cfg.train).map_err(|source| gaitcast_library::LibraryError::Expert {
+            condition: "all conditions".into(),
+            source,
+        })?;
     let secs = cfg.switch_segment_secs;
     let plan = [
         (GaitCondition::level(3.0), secs),
@@ -488,7 +489,7 @@ pub fn switching_experiment(
 /// Speed transfer on level walking.
 pub fn transfer_experiment(
     cfg: &ExperimentConfig,
-) -> Result<(Vec<TransferCell>, Vec<PhaseMethod>), LibraryError> {
+) -> Result<(Vec<TransferCell>, Vec<PhaseMethod>), EvalError> {
     let methods = vec![PhaseMethod::Cip, PhaseMethod::Mean];
     let speeds = &cfg.transfer_speeds_mph;
     let mut splits = Vec::new();
@@ -543,7 +544,7 @@ pub fn transfer_experiment(
 }
 
 /// Runs the three experiments.
-pub fn run_all(cfg: &ExperimentConfig) -> Result<ExperimentsReport, LibraryError> {
+pub fn run_all(cfg: &ExperimentConfig) -> Result<ExperimentsReport, EvalError> {
     let conditions = condition_experiments(cfg)?;
     let experts: Vec<LabelledTrial> = conditions
         .iter()
@@ -742,7 +743,7 @@ pub fn markdown(r: &ExperimentsReport, command: &str, figures: &[(String, String
             }
         );
     }
-    let _ = writeln!(o, "\nThe library file: `{{\"format\": \"gaitcast-model-library\", \"format_version\": 1, \"id\", \"selector\", \"experts\": [{{\"condition\", \"model\"}}]}}`, each `model` a complete `gaitcast-model` file (crates/library/src/library.rs). `gaitcast experiments --library-out FILE` writes the library of this experiment; `ModelLibrary::train_from_recordings` builds one from labelled sessions (grouped by `labels.condition`).");
+    let _ = writeln!(o, "\nThe library file: `{{\"format\": \"gaitcast-model-library\", \"format_version\": 1, \"id\", \"selector\", \"experts\": [{{\"condition\", \"model\"}}]}}`, each `model` a complete `gaitcast-model` file (crates/library/src/library.rs). `gaitcast experiments --library-out FILE` writes the library of this experiment; the server trains one from labelled sessions (grouped by `labels.condition`).");
     if !r.transfer.is_empty() {
         let _ = writeln!(o, "\n## Speed transfer (level walking)\n");
         let speeds: Vec<f64> = {

@@ -9,8 +9,8 @@
 
 use std::time::Instant;
 
-use gaitcast_devices::GaitCondition;
-use gaitcast_library::emulate::{condition_change_trial, emulated_trial, split_at_heel_strike};
+use gaitcast_eval::emulate::{condition_change_trial, emulated_trial, split_at_heel_strike};
+use gaitcast_gait::GaitCondition;
 use gaitcast_library::{LabelledTrial, ModelLibrary, SelectorConfig};
 use gaitcast_method::{Estimator, PhaseMethod, TrainConfig};
 

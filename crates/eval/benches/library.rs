@@ -12,8 +12,8 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use gaitcast_devices::GaitCondition;
-use gaitcast_library::emulate::{condition_change_trial, emulated_trial, split_at_heel_strike};
+use gaitcast_eval::emulate::{condition_change_trial, emulated_trial, split_at_heel_strike};
+use gaitcast_gait::GaitCondition;
 use gaitcast_library::predictive::{log_predictive, PredictiveScratch};
 use gaitcast_library::{LabelledTrial, ModelLibrary, SelectionMode, SelectorConfig};
 use gaitcast_method::{Estimator, PhaseMethod, TrainConfig, Trial};

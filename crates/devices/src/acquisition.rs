@@ -1,10 +1,10 @@
-//! The device hub: spawns the readers (real ports or emulated devices), the frame assembler,
+//! The device acquisition: spawns the readers (real ports or emulated devices), the frame assembler,
 //! and hands out a bounded stream of [`AssembledFrame`]s plus health snapshots.
 //!
 //! ```no_run
-//! use gaitcast_devices::hub::{spawn_devices, DeviceSource, HubConfig};
-//! let mut hub = spawn_devices(HubConfig::new(DeviceSource::emulated_in_process(7))).unwrap();
-//! let frames = hub.take_frames().unwrap();
+//! use gaitcast_devices::acquisition::{spawn_devices, DeviceSource, AcquisitionConfig};
+//! let mut acquisition = spawn_devices(AcquisitionConfig::new(DeviceSource::emulated_in_process(7))).unwrap();
+//! let frames = acquisition.take_frames().unwrap();
 //! for frame in frames.iter().take(100) { println!("{} {:?}", frame.seq, frame.left_shoe); }
 //! ```
 
@@ -51,7 +51,7 @@ impl DeviceSource {
 
 /// Hub settings.
 #[derive(Debug, Clone)]
-pub struct HubConfig {
+pub struct AcquisitionConfig {
     pub source: DeviceSource,
     /// Capacity of the frame channel (frames); when full, new frames are dropped and counted.
     pub frame_capacity: usize,
@@ -60,9 +60,9 @@ pub struct HubConfig {
     pub assembler: AssemblerConfig,
 }
 
-impl HubConfig {
+impl AcquisitionConfig {
     pub fn new(source: DeviceSource) -> Self {
-        HubConfig {
+        AcquisitionConfig {
             source,
             frame_capacity: 1024,
             raw_capacity: None,
@@ -71,9 +71,9 @@ impl HubConfig {
     }
 }
 
-/// Why the hub could not start.
+/// Why the acquisition could not start.
 #[derive(Debug, thiserror::Error)]
-pub enum HubError {
+pub enum AcquisitionError {
     #[error(transparent)]
     Emulator(#[from] EmulatorError),
     #[error("cannot start thread {name}: {source}")]
@@ -85,7 +85,7 @@ pub enum HubError {
     NoDevices,
 }
 
-/// Counters of the hub.
+/// Counters of the acquisition.
 #[derive(Debug, Default)]
 pub struct HubCounters {
     pub frames_out: AtomicU64,
@@ -95,7 +95,7 @@ pub struct HubCounters {
 }
 
 /// Running devices. Dropping it stops every thread.
-pub struct DeviceHub {
+pub struct Acquisition {
     frames: Option<Receiver<AssembledFrame>>,
     raw: Option<Receiver<RawFrame>>,
     health: Vec<Arc<HealthCell>>,
@@ -108,7 +108,7 @@ pub struct DeviceHub {
 }
 
 /// Start readers and the assembler for `config`.
-pub fn spawn_devices(config: HubConfig) -> Result<DeviceHub, HubError> {
+pub fn spawn_devices(config: AcquisitionConfig) -> Result<Acquisition, AcquisitionError> {
     let stop = Arc::new(AtomicBool::new(false));
     let clock = HostClock::new();
     let (sample_tx, sample_rx) = sync_channel::<DeviceSample>(1024);
@@ -125,7 +125,7 @@ pub fn spawn_devices(config: HubConfig) -> Result<DeviceHub, HubError> {
     match &config.source {
         DeviceSource::Devices(cfg) => {
             if cfg.device.is_empty() {
-                return Err(HubError::NoDevices);
+                return Err(AcquisitionError::NoDevices);
             }
             for d in &cfg.device {
                 setups.push(ReaderSetup::serial(
@@ -181,7 +181,8 @@ pub fn spawn_devices(config: HubConfig) -> Result<DeviceHub, HubError> {
     let mut health = Vec::new();
     for s in setups {
         let name = format!("gaitcast-dev-{}", s.role.as_str());
-        let (cell, handle) = spawn_reader(s).map_err(|source| HubError::Thread { name, source })?;
+        let (cell, handle) =
+            spawn_reader(s).map_err(|source| AcquisitionError::Thread { name, source })?;
         health.push(cell);
         threads.push(handle);
     }
@@ -198,12 +199,12 @@ pub fn spawn_devices(config: HubConfig) -> Result<DeviceHub, HubError> {
     let handle = std::thread::Builder::new()
         .name("gaitcast-assembler".into())
         .spawn(move || asm.run())
-        .map_err(|source| HubError::Thread {
+        .map_err(|source| AcquisitionError::Thread {
             name: "gaitcast-assembler".into(),
             source,
         })?;
     threads.push(handle);
-    Ok(DeviceHub {
+    Ok(Acquisition {
         frames: Some(frame_rx),
         raw: raw_rx,
         health,
@@ -272,7 +273,7 @@ impl AssemblerThread {
     }
 }
 
-impl DeviceHub {
+impl Acquisition {
     /// The frame stream (once). Frames are dropped and counted when it is not drained.
     pub fn take_frames(&mut self) -> Option<Receiver<AssembledFrame>> {
         self.frames.take()
@@ -325,7 +326,7 @@ impl DeviceHub {
     }
 }
 
-impl Drop for DeviceHub {
+impl Drop for Acquisition {
     fn drop(&mut self) {
         self.stop();
     }
