@@ -49,6 +49,13 @@ pub struct Args {
     /// Websocket batch interval (ms); 0 = send each frame at once.
     #[arg(long, default_value_t = 0)]
     pub batch_ms: u64,
+    /// Also run each server's Foxglove WebSocket server (loopback, any port) with one
+    /// Foxglove client per server subscribed to every channel.
+    #[arg(long)]
+    pub foxglove: bool,
+    /// Also publish each server's LSL outlets (`--lsl`; not in this build yet).
+    #[arg(long)]
+    pub lsl: bool,
 }
 
 impl Default for Args {
@@ -58,6 +65,8 @@ impl Default for Args {
             clients: 8,
             devices: vec![4, 32],
             batch_ms: 0,
+            foxglove: false,
+            lsl: false,
         }
     }
 }
@@ -76,6 +85,10 @@ pub struct BenchResult {
     /// Last byte written to the server's `sent_ms` (wall clock; the part before the socket).
     pub server_p50_ms: f64,
     pub server_p99_ms: f64,
+    /// The live outputs that ran (`foxglove`, `lsl`), and the Foxglove messages its clients
+    /// received.
+    pub outputs: String,
+    pub foxglove_messages: u64,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -148,7 +161,7 @@ fn open_set(
     work: &Path,
     models_dir: &Path,
     index: usize,
-    batch_ms: u64,
+    args: &Args,
 ) -> anyhow::Result<DeviceSet> {
     let mut masters = Vec::new();
     let mut devices = Vec::new();
@@ -173,9 +186,14 @@ fn open_set(
         recordings_dir: dir.join("recordings"),
         models_dir: Some(models_dir.to_path_buf()),
         static_dir: dir.join("static"),
-        batch_ms,
+        batch_ms: args.batch_ms,
         first_model: false,
         source: SourceSpec::DevicesFile(devices_file),
+        foxglove: args.foxglove.then_some(crate::foxglove_out::FoxgloveSpec {
+            bind: std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST),
+            port: 0,
+        }),
+        lsl: args.lsl,
         ..Default::default()
     };
     let server = RunningServer::start(config)?;
@@ -339,7 +357,7 @@ fn measure(
     args: &Args,
 ) -> anyhow::Result<BenchResult> {
     let mut device_sets = (0..sets)
-        .map(|i| open_set(work, models_dir, i, args.batch_ms))
+        .map(|i| open_set(work, models_dir, i, args))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let base = Instant::now();
     let logs: Vec<Arc<WriteLog>> = (0..sets)
@@ -356,6 +374,10 @@ fn measure(
     let latencies = Arc::new(Mutex::new(Latencies::default()));
     let warm_up = Instant::now() + Duration::from_secs(2);
     let addrs: Vec<_> = device_sets.iter().map(|s| s.server.addr).collect();
+    let foxglove_addrs: Vec<_> = device_sets
+        .iter()
+        .filter_map(|s| s.server.foxglove_addr)
+        .collect();
     let result = std::thread::scope(|scope| -> anyhow::Result<BenchResult> {
         let writers: Vec<_> = device_sets
             .iter_mut()
@@ -381,8 +403,24 @@ fn measure(
                     })
             })
             .collect::<Result<_, _>>()?;
+        let foxglove_clients: Vec<_> = foxglove_addrs
+            .iter()
+            .enumerate()
+            .map(|(i, addr)| {
+                let (addr, stop) = (*addr, stop.clone());
+                std::thread::Builder::new()
+                    .name(format!("bench-foxglove-{i}"))
+                    .spawn_scoped(scope, move || foxglove_client(addr, &stop))
+            })
+            .collect::<Result<_, _>>()?;
         std::thread::sleep(Duration::from_secs_f64(2.0 + args.seconds));
         stop.store(true, Ordering::Relaxed);
+        let mut foxglove_messages = 0;
+        for c in foxglove_clients {
+            foxglove_messages += c
+                .join()
+                .map_err(|_| anyhow::anyhow!("Foxglove client thread panicked"))??;
+        }
         let mut written = 0;
         for w in writers {
             written += w
@@ -413,12 +451,76 @@ fn measure(
             max_ms: all.last().copied().unwrap_or(f64::NAN),
             server_p50_ms: percentile(&server_side, 0.50),
             server_p99_ms: percentile(&server_side, 0.99),
+            outputs: outputs_of(args),
+            foxglove_messages,
         })
     });
     for set in device_sets {
         set.server.stop();
     }
     result
+}
+
+/// `foxglove+lsl`, `foxglove`, `lsl` or `none`.
+fn outputs_of(args: &Args) -> String {
+    match (args.foxglove, args.lsl) {
+        (true, true) => "foxglove+lsl".into(),
+        (true, false) => "foxglove".into(),
+        (false, true) => "lsl".into(),
+        (false, false) => "none".into(),
+    }
+}
+
+/// A Foxglove WebSocket protocol client: subscribes to every advertised channel and counts
+/// the binary message-data messages until `stop`.
+fn foxglove_client(addr: std::net::SocketAddr, stop: &AtomicBool) -> anyhow::Result<u64> {
+    use tungstenite::client::IntoClientRequest;
+    let stream = TcpStream::connect(addr)?;
+    stream.set_read_timeout(Some(Duration::from_millis(500)))?;
+    stream.set_nodelay(true)?;
+    let mut request = format!("ws://{addr}")
+        .into_client_request()
+        .map_err(|e| anyhow::anyhow!("Foxglove request: {e}"))?;
+    request.headers_mut().insert(
+        "Sec-WebSocket-Protocol",
+        tungstenite::http::HeaderValue::from_static("foxglove.sdk.v1"),
+    );
+    let (mut ws, _) = tungstenite::client(request, stream)
+        .map_err(|e| anyhow::anyhow!("Foxglove websocket handshake: {e}"))?;
+    let mut subscribed = false;
+    let mut messages = 0;
+    while !stop.load(Ordering::Relaxed) {
+        match ws.read() {
+            Ok(tungstenite::Message::Text(t)) if !subscribed => {
+                let v: serde_json::Value = serde_json::from_str(&t)?;
+                if v["op"] != "advertise" {
+                    continue;
+                }
+                let subs: Vec<serde_json::Value> = v["channels"]
+                    .as_array()
+                    .map(|a| {
+                        a.iter()
+                            .enumerate()
+                            .map(|(i, c)| serde_json::json!({"id": i, "channelId": c["id"]}))
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                let msg = serde_json::json!({"op": "subscribe", "subscriptions": subs});
+                ws.send(tungstenite::Message::Text(msg.to_string().into()))
+                    .map_err(|e| anyhow::anyhow!("Foxglove subscribe: {e}"))?;
+                subscribed = true;
+            }
+            Ok(tungstenite::Message::Binary(b)) if b.first() == Some(&1) => messages += 1,
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
+            Err(e) => return Err(anyhow::anyhow!("Foxglove websocket read: {e}")),
+        }
+    }
+    Ok(messages)
 }
 
 /// Nearest-rank percentile of sorted values.
@@ -432,11 +534,14 @@ pub fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 fn print_table(results: &[BenchResult]) {
     println!();
-    println!("| devices | ws clients | batch ms | ticks written | frames received | p50 ms | p99 ms | max ms | to sent_ms p50 | to sent_ms p99 |");
-    println!("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
+    println!("| live outputs | devices | ws clients | batch ms | ticks written | frames received | p50 ms | p99 ms | max ms | to sent_ms p50 | to sent_ms p99 | Foxglove messages |");
+    println!(
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+    );
     for r in results {
         println!(
-            "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            "| {} | {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
+            r.outputs,
             r.devices,
             r.clients,
             r.batch_ms,
@@ -446,7 +551,8 @@ fn print_table(results: &[BenchResult]) {
             r.p99_ms,
             r.max_ms,
             r.server_p50_ms,
-            r.server_p99_ms
+            r.server_p99_ms,
+            r.foxglove_messages
         );
     }
     if let (Some(first), Some(last)) = (results.first(), results.last()) {

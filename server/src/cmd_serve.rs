@@ -53,6 +53,18 @@ pub struct Args {
     /// The PEM private key of --tls-cert.
     #[arg(long, value_name = "FILE", requires = "tls_cert")]
     pub tls_key: Option<PathBuf>,
+    /// Also run a Foxglove WebSocket server (protocol foxglove.websocket.v1) on this port
+    /// (0 = any free port): Foxglove connects to ws://127.0.0.1:PORT and plots the live
+    /// frames. Read-only and without access control.
+    #[arg(long, value_name = "PORT")]
+    pub foxglove_port: Option<u16>,
+    /// Address of the Foxglove server (default 127.0.0.1). It has no token check: anything
+    /// but loopback lets every machine that reaches it read the live data.
+    #[arg(long, value_name = "ADDR", requires = "foxglove_port")]
+    pub foxglove_bind: Option<IpAddr>,
+    /// Also publish one Lab Streaming Layer stream per leg (not in this build yet).
+    #[arg(long)]
+    pub lsl: bool,
 }
 
 impl Args {
@@ -91,6 +103,15 @@ impl Args {
                 private_key: key.clone(),
             });
         }
+        c.foxglove = self
+            .foxglove_port
+            .map(|port| crate::foxglove_out::FoxgloveSpec {
+                bind: self
+                    .foxglove_bind
+                    .unwrap_or(IpAddr::V4(std::net::Ipv4Addr::LOCALHOST)),
+                port,
+            });
+        c.lsl = self.lsl;
         c.source = match &self.devices {
             Some(path) => SourceSpec::DevicesFile(path.clone()),
             None => SourceSpec::Emulated { seed: self.seed },
@@ -124,6 +145,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "gaitcast: dashboard at {scheme}://{}/{login} (Ctrl-C to stop)",
             handle.addr
         );
+        if let Some(addr) = handle.foxglove_addr() {
+            if !addr.ip().is_loopback() {
+                tracing::warn!(%addr, "the Foxglove server is reachable beyond this machine and has no access control");
+            }
+            println!("gaitcast: Foxglove WebSocket at ws://{addr}");
+        }
+        for stream in handle.lsl_streams() {
+            println!("gaitcast: LSL stream {stream}");
+        }
         let mut terminate =
             tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
                 .context("could not listen for SIGTERM")?;

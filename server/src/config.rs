@@ -65,6 +65,10 @@ pub struct ServeConfig {
     pub request_read_timeout: Duration,
     /// Largest request body accepted (bytes); larger ones get 413.
     pub max_body_bytes: usize,
+    /// The Foxglove WebSocket server (`--foxglove-port`), if wanted.
+    pub foxglove: Option<crate::foxglove_out::FoxgloveSpec>,
+    /// Publish Lab Streaming Layer streams (`--lsl`; needs the `lsl` cargo feature).
+    pub lsl: bool,
 }
 
 /// PEM files for `--tls-cert` / `--tls-key`.
@@ -98,6 +102,8 @@ impl Default for ServeConfig {
             tls: None,
             request_read_timeout: REQUEST_READ_TIMEOUT,
             max_body_bytes: MAX_BODY_BYTES,
+            foxglove: None,
+            lsl: false,
         }
     }
 }
@@ -117,6 +123,8 @@ pub enum ConfigError {
     BadOrigin(String),
     #[error("--allow-host {0:?} must be a host name without scheme, port or path")]
     BadHost(String),
+    #[error("--lsl: this gaitcast has no Lab Streaming Layer output yet")]
+    NoLsl,
 }
 
 impl ServeConfig {
@@ -145,6 +153,9 @@ impl ServeConfig {
             if host.is_empty() || host.contains(['/', ':', ' ']) {
                 return Err(ConfigError::BadHost(host.clone()));
             }
+        }
+        if self.lsl {
+            return Err(ConfigError::NoLsl);
         }
         Ok(())
     }

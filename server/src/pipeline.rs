@@ -1,8 +1,9 @@
 //! The live pipeline thread: source frame -> calibration -> per-leg live estimator ([`crate::live_model`]) -> wire
 //! [`Frame`] -> hub (websocket fan-out) and recorder.
 //!
-//! One named thread (`gaitcast-pipeline`). Neither output can block it: the hub drops
-//! oldest per client, the recorder queue drops and counts when full.
+//! One named thread (`gaitcast-pipeline`). No output can block it: the hub drops
+//! oldest per client, the recorder queue and the live outputs' queues ([`crate::live_out`],
+//! Foxglove and LSL) drop the new frame and count it when full.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::RecvTimeoutError;
@@ -15,6 +16,7 @@ use gaitcast_wire::{Frame, LegCalibration, LegFrame, ServerMsg, WIRE_VERSION};
 use crate::calibration::Calibration;
 use crate::hub::Hub;
 use crate::live_model::{LiveLeg, LiveLegs};
+use crate::live_out::{LiveFrame, LiveTap};
 use crate::models::ModelStore;
 use crate::recorder::{RecordRow, Recorder};
 use crate::source::{FrameReceiver, LegInput, SourceFrame};
@@ -29,6 +31,8 @@ pub struct PipelineDeps {
     pub models: Arc<ModelStore>,
     pub recorder: Arc<Recorder>,
     pub horizon_ms: f64,
+    /// The live outputs' queues (Foxglove, LSL), offered every frame.
+    pub live: Vec<LiveTap>,
 }
 
 /// Starts the pipeline thread. It ends when the source disconnects or `stop` is set.
@@ -59,6 +63,9 @@ fn run(frames: &mut dyn FrameReceiver, deps: &PipelineDeps, stop: &AtomicBool) {
         if let Some(msg) = condition.update(recognised.as_ref()) {
             deps.hub.event(msg);
         }
+        if !deps.live.is_empty() {
+            offer_live(&deps.live, &frame, &source_frame, recognised.as_ref());
+        }
         if deps.recorder.is_recording() {
             let imu = [source_frame.legs[0].imu, source_frame.legs[1].imu];
             let condition = recognised.map(|c| c.condition);
@@ -71,6 +78,24 @@ fn run(frames: &mut dyn FrameReceiver, deps: &PipelineDeps, stop: &AtomicBool) {
         }
     }
     tracing::info!("pipeline thread ends");
+}
+
+/// Offers the frame to every live output (each offer is one `try_send`).
+fn offer_live(
+    taps: &[LiveTap],
+    frame: &Arc<Frame>,
+    source: &SourceFrame,
+    recognised: Option<&ConditionReadout>,
+) {
+    let imu = [source.legs[0].imu, source.legs[1].imu];
+    let condition: Option<Arc<str>> = recognised.map(|c| Arc::from(c.condition.as_str()));
+    for tap in taps {
+        tap.offer(LiveFrame {
+            frame: Arc::clone(frame),
+            imu,
+            condition: condition.clone(),
+        });
+    }
 }
 
 /// Sends `condition` messages: at once when the recognised condition changes, and once a

@@ -17,6 +17,7 @@ use tower_http::services::ServeDir;
 use crate::calibration::Calibration;
 use crate::config::{ServeConfig, SourceSpec};
 use crate::hub::Hub;
+use crate::live_out::LiveOutputs;
 use crate::models::{spawn_training, ModelStore, TrainSource, Trainer};
 use crate::recorder::Recorder;
 use crate::source::{start_custom, StartedSource};
@@ -31,12 +32,29 @@ pub struct ServerHandle {
     serve_task: Option<tokio::task::JoinHandle<std::io::Result<()>>>,
     pipeline_stop: Arc<AtomicBool>,
     pipeline: Option<std::thread::JoinHandle<()>>,
+    live: Option<LiveOutputs>,
 }
 
 impl ServerHandle {
+    /// Where the Foxglove WebSocket server listens (`--foxglove-port`), if it runs.
+    pub fn foxglove_addr(&self) -> Option<SocketAddr> {
+        self.live.as_ref().and_then(LiveOutputs::foxglove_addr)
+    }
+
+    /// The Lab Streaming Layer streams published (`--lsl`), described in words.
+    pub fn lsl_streams(&self) -> Vec<String> {
+        self.live
+            .as_ref()
+            .map(LiveOutputs::lsl_streams)
+            .unwrap_or_default()
+    }
+
     /// Stops accepting, ends the pipeline and the source, finishes a recording session.
     pub async fn shutdown(mut self) -> anyhow::Result<()> {
         self.stop_parts();
+        if let Some(live) = self.live.take() {
+            live.stop().await;
+        }
         if let Some(task) = self.serve_task.take() {
             // Open websockets keep the graceful shutdown waiting; do not wait for them forever.
             match tokio::time::timeout(Duration::from_secs(2), task).await {
@@ -185,6 +203,7 @@ pub async fn serve_with_trainer(
         started: Instant::now(),
         local_addr: addr,
     };
+    let (live, live_taps) = LiveOutputs::start(&state.config, &state.source).await?;
     let pipeline_stop = Arc::new(AtomicBool::new(false));
     let deps = pipeline::PipelineDeps {
         hub,
@@ -192,6 +211,7 @@ pub async fn serve_with_trainer(
         models,
         recorder,
         horizon_ms: state.config.horizon_ms,
+        live: live_taps,
     };
     let pipeline = pipeline::spawn(frames, deps, pipeline_stop.clone())
         .context("could not start the pipeline thread")?;
@@ -212,6 +232,7 @@ pub async fn serve_with_trainer(
         serve_task: Some(serve_task),
         pipeline_stop,
         pipeline: Some(pipeline),
+        live: Some(live),
     })
 }
 
@@ -274,6 +295,8 @@ async fn health_ticker(state: AppState) {
 pub struct RunningServer {
     pub addr: SocketAddr,
     pub state: AppState,
+    /// The Foxglove WebSocket server's address, when the config asks for one.
+    pub foxglove_addr: Option<SocketAddr>,
     stop_tx: Option<std::sync::mpsc::Sender<()>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -319,7 +342,10 @@ impl RunningServer {
                             return;
                         }
                     };
-                    report_ready(&ready_tx, Ok((handle.addr, handle.state.clone())));
+                    report_ready(
+                        &ready_tx,
+                        Ok((handle.addr, handle.state.clone(), handle.foxglove_addr())),
+                    );
                     // A closed stop channel (the RunningServer was dropped) also means stop.
                     if let Err(e) = tokio::task::spawn_blocking(move || stop_rx.recv()).await {
                         tracing::error!(error = %e, "the server's stop waiter panicked");
@@ -329,12 +355,13 @@ impl RunningServer {
                     }
                 });
             })?;
-        let (addr, state) = ready_rx
+        let (addr, state, foxglove_addr) = ready_rx
             .recv()
             .context("server thread ended before listening")??;
         Ok(Self {
             addr,
             state,
+            foxglove_addr,
             stop_tx: Some(stop_tx),
             thread: Some(thread),
         })
@@ -358,7 +385,7 @@ impl RunningServer {
     }
 }
 
-type Ready = anyhow::Result<(SocketAddr, AppState)>;
+type Ready = anyhow::Result<(SocketAddr, AppState, Option<SocketAddr>)>;
 
 /// Sends the start-up result to `start_with`; if it has stopped waiting, says so in the log.
 fn report_ready(tx: &std::sync::mpsc::Sender<Ready>, ready: Ready) {
