@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs what the tests need on a fresh machine (idempotent): the wasm32 target, Debian's
-# chromium (headless browser tests) and the e2e driver (playwright-core from npm). wasm-opt is
+# chromium (headless browser tests), cmake and a C++ compiler (the `lsl` feature builds liblsl
+# from source) and the e2e driver (playwright-core from npm). wasm-opt is
 # optional (server/build.rs uses it when installed: `cargo install wasm-opt --version 0.116.1`,
 # about 7 min of compiling binaryen once), so CI does not spend its time building it.
 set -euo pipefail
@@ -16,6 +17,13 @@ if ! command -v chromium >/dev/null 2>&1; then
     SUDO=""; [ "$(id -u)" = 0 ] || SUDO="sudo"
     $SUDO apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium fonts-dejavu-core >/dev/null
+fi
+
+if ! command -v cmake >/dev/null 2>&1 || ! command -v c++ >/dev/null 2>&1; then
+    echo "setup: installing cmake and g++ (apt), for liblsl (the lsl feature)"
+    SUDO=""; [ "$(id -u)" = 0 ] || SUDO="sudo"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq cmake g++ >/dev/null
 fi
 
 if [ -f tests/e2e/package.json ] && [ ! -d tests/e2e/node_modules/playwright-core ]; then

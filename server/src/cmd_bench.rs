@@ -53,7 +53,7 @@ pub struct Args {
     /// Foxglove client per server subscribed to every channel.
     #[arg(long)]
     pub foxglove: bool,
-    /// Also publish each server's LSL outlets (`--lsl`; not in this build yet).
+    /// Also publish each server's LSL outlets (`--lsl`; needs the `lsl` feature).
     #[arg(long)]
     pub lsl: bool,
 }

@@ -62,7 +62,7 @@ pub struct Args {
     /// but loopback lets every machine that reaches it read the live data.
     #[arg(long, value_name = "ADDR", requires = "foxglove_port")]
     pub foxglove_bind: Option<IpAddr>,
-    /// Also publish one Lab Streaming Layer stream per leg (not in this build yet).
+    /// Also publish one Lab Streaming Layer stream per leg (needs a build with `--features lsl`).
     #[arg(long)]
     pub lsl: bool,
 }

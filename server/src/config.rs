@@ -123,7 +123,7 @@ pub enum ConfigError {
     BadOrigin(String),
     #[error("--allow-host {0:?} must be a host name without scheme, port or path")]
     BadHost(String),
-    #[error("--lsl: this gaitcast has no Lab Streaming Layer output yet")]
+    #[error("--lsl: this gaitcast was built without Lab Streaming Layer (build it with `--features lsl`)")]
     NoLsl,
 }
 
@@ -154,7 +154,7 @@ impl ServeConfig {
                 return Err(ConfigError::BadHost(host.clone()));
             }
         }
-        if self.lsl {
+        if self.lsl && !cfg!(feature = "lsl") {
             return Err(ConfigError::NoLsl);
         }
         Ok(())

@@ -22,6 +22,8 @@ pub mod ids;
 pub mod listen;
 pub mod live_model;
 pub mod live_out;
+#[cfg(feature = "lsl")]
+pub mod lsl_out;
 pub mod models;
 pub mod pipeline;
 pub mod recorder;

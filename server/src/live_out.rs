@@ -1,4 +1,5 @@
-//! Live outputs besides the dashboard (the Foxglove WebSocket server, [`crate::foxglove_out`]): what the pipeline hands them and
+//! Live outputs besides the dashboard (the Foxglove WebSocket server, [`crate::foxglove_out`],
+//! and the Lab Streaming Layer outlet, `crate::lsl_out`): what the pipeline hands them and
 //! how, without ever waiting for them.
 //!
 //! The pipeline thread [`LiveTap::offer`]s every frame to each output's bounded queue of
@@ -107,6 +108,8 @@ pub fn t_s(frame: &Frame, first_ms: f64) -> f64 {
 #[derive(Default)]
 pub struct LiveOutputs {
     pub foxglove: Option<crate::foxglove_out::FoxgloveOutput>,
+    #[cfg(feature = "lsl")]
+    pub lsl: Option<crate::lsl_out::LslOutput>,
 }
 
 impl LiveOutputs {
@@ -124,6 +127,12 @@ impl LiveOutputs {
             outputs.foxglove = Some(fox);
             taps.push(tap);
         }
+        #[cfg(feature = "lsl")]
+        if config.lsl {
+            let (lsl, tap) = crate::lsl_out::start(config.horizon_ms)?;
+            outputs.lsl = Some(lsl);
+            taps.push(tap);
+        }
         Ok((outputs, taps))
     }
 
@@ -134,6 +143,10 @@ impl LiveOutputs {
 
     /// The LSL streams published (`name (type, channels, rate)`), if any.
     pub fn lsl_streams(&self) -> Vec<String> {
+        #[cfg(feature = "lsl")]
+        if let Some(l) = &self.lsl {
+            return l.describe();
+        }
         Vec::new()
     }
 
@@ -141,6 +154,10 @@ impl LiveOutputs {
     pub async fn stop(self) {
         if let Some(f) = self.foxglove {
             f.stop().await;
+        }
+        #[cfg(feature = "lsl")]
+        if let Some(l) = self.lsl {
+            l.stop();
         }
     }
 }

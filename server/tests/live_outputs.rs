@@ -1,8 +1,9 @@
 //! The live outputs of the real `gaitcast serve` binary, read by real third-party clients
 //! from the venv that scripts/setup.sh creates: a Foxglove WebSocket protocol client (the
 //! `websockets` package speaking the protocol, `foxglove.sdk.v1`, formerly
-//! `foxglove.websocket.v1`). The script also reads the dashboard websocket in the same window,
-//! so the values are compared frame by frame (by `seq`).
+//! `foxglove.websocket.v1`) and, with the `lsl` feature, pylsl. Each script also reads the
+//! dashboard websocket in the same window, so the values are compared frame by frame (by
+//! `seq`).
 #![allow(
     clippy::unwrap_used,
     clippy::expect_used,
@@ -328,4 +329,87 @@ fn check_foxglove_values(got: &Value) {
         predicted > 10,
         "the model predicted in only {predicted} compared frames"
     );
+}
+
+#[cfg(feature = "lsl")]
+#[test]
+fn pylsl_resolves_one_stream_per_leg_with_labels_units_and_device_time() {
+    let server = start_server(&["--lsl"]);
+    wait_for_model(server.dashboard);
+    let seconds = 5.0;
+    let got = run_python(
+        "lsl_inlet.py",
+        &[
+            &format!("ws://{}/ws", server.dashboard),
+            &seconds.to_string(),
+        ],
+    );
+    let streams = got["streams"].as_object().expect("streams");
+    let mut names: Vec<&str> = streams.keys().map(|k| k.as_str()).collect();
+    names.sort_unstable();
+    assert_eq!(
+        names,
+        ["gaitcast_left", "gaitcast_right"],
+        "resolved: {}",
+        got["resolved"]
+    );
+    let dash = got["dashboard"].as_object().expect("dashboard frames");
+    let mut compared = 0;
+    for (name, s) in streams {
+        let leg = name.trim_start_matches("gaitcast_");
+        assert_eq!(s["nominal_srate"], 100.0);
+        assert_eq!(s["type"], "Gait");
+        let labels: Vec<&str> = s["labels"]
+            .as_array()
+            .expect("labels")
+            .iter()
+            .map(|l| l.as_str().expect("label"))
+            .collect();
+        let units: Vec<&str> = s["units"]
+            .as_array()
+            .expect("units")
+            .iter()
+            .map(|l| l.as_str().expect("unit"))
+            .collect();
+        let vocab = gaitcast_wire::channels::leg_channels();
+        assert_eq!(labels.len(), vocab.len() + 1);
+        assert_eq!(s["channel_count"].as_u64(), Some(labels.len() as u64));
+        assert_eq!((labels[0], units[0]), ("seq", "frames"));
+        for (k, c) in vocab.iter().enumerate() {
+            assert_eq!(labels[k + 1], format!("{leg}_{}", c.name));
+            assert_eq!(units[k + 1], c.unit, "{}", c.name);
+        }
+        let count = s["count"].as_f64().expect("count");
+        println!("pylsl {name}: {count} samples in {seconds} s");
+        assert!(
+            (450.0..=550.0).contains(&count),
+            "{name}: {count} samples in {seconds} s, expected about 500"
+        );
+        // Timestamps: the frame's device-synchronised host time on the LSL clock.
+        for d in s["stamp_minus_frame_s"].as_array().expect("stamps") {
+            let d = d.as_f64().expect("number");
+            assert!(
+                d.abs() < 0.005,
+                "{name}: LSL stamp off the frame time by {d} s"
+            );
+        }
+        assert!(!s["stamp_minus_frame_s"]
+            .as_array()
+            .expect("stamps")
+            .is_empty());
+        for (seq, sample) in s["samples"].as_object().expect("samples") {
+            let Some(frame) = dash.get(seq) else { continue };
+            for c in vocab {
+                if !on_dashboard(&c.name) {
+                    continue;
+                }
+                let label = format!("{leg}_{}", c.name);
+                let expected = dashboard_value(frame, leg, &c.name);
+                assert_eq!(sample[&label].as_f64(), expected, "{label} at seq {seq}");
+                compared += 1;
+            }
+        }
+    }
+    println!("pylsl vs dashboard: {compared} values equal");
+    assert!(compared > 500, "only {compared} values compared");
 }
