@@ -1,8 +1,9 @@
 """Reads an MCAP file with the MCAP project's Python reader and prints a JSON summary.
 
 Usage: python read_mcap.py FILE
-Reads the data section record by record (NonSeekingReader), so a file cut by a crash (no
-summary, no footer) is read up to its last complete chunk, as MCAP promises. Prints
+Reads the data section record by record (NonSeekingReader, in file order: log_time_order
+would sort, i.e. collect everything first, and a cut file then yields nothing), so a file cut
+by a crash (no summary, no footer) is read up to its last complete chunk, as MCAP promises. Prints
 {"topics": {topic: count}, "units": {topic: {field: unit}}, "events": [...],
  "last": {topic: message}, "metadata": [names], "error": null | text}.
 """
@@ -17,7 +18,7 @@ def main(path):
     with open(path, "rb") as f:
         reader = NonSeekingReader(f, validate_crcs=True)
         try:
-            for schema, channel, message in reader.iter_messages():
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
                 topic = channel.topic
                 out["topics"][topic] = out["topics"].get(topic, 0) + 1
                 data = json.loads(message.data)

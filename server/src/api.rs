@@ -262,9 +262,11 @@ async fn download_session(
         "csv" => Format::Csv,
         "mcap" => Format::Mcap,
         "zip" => Format::Zip,
+        "c3d" => Format::C3d,
+        "sto" => Format::Sto,
         other => {
             return Err(ApiFailure::bad_request(format!(
-                "unknown download format {other:?}; use csv, mcap or zip"
+                "unknown download format {other:?}; use csv, mcap, zip, c3d or sto"
             )))
         }
     };

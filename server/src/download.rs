@@ -5,8 +5,11 @@
 //! away ends it (the next send fails).
 //!
 //! Before the body starts, samples.csv is read through once to count damaged rows (they go in
-//! the `X-Gaitcast-Damaged-Rows` header); a zip is built whole in an unlinked temporary file
-//! under the recordings folder (the zip format needs to seek), then streamed from it.
+//! the `X-Gaitcast-Damaged-Rows` header). A zip, a C3D and an OpenSim .sto are built whole in
+//! an unlinked temporary file under the recordings folder first (the zip format needs to
+//! seek; a C3D or .sto that cannot be written, e.g. too many events for the C3D parameter
+//! section, is then a clear `422` before the body rather than a cut transfer), and streamed
+//! from it.
 
 use std::fs::File;
 use std::io::{Seek, SeekFrom, Write};
@@ -33,6 +36,10 @@ pub enum Format {
     Csv,
     Mcap,
     Zip,
+    /// C3D: analog channels, events, parameters (`gaitcast_recording::c3d`).
+    C3d,
+    /// OpenSim storage of the per-leg forces (`gaitcast_recording::sto`).
+    Sto,
 }
 
 impl Format {
@@ -41,13 +48,21 @@ impl Format {
             Format::Csv => "csv",
             Format::Mcap => "mcap",
             Format::Zip => "zip",
+            Format::C3d => "c3d",
+            Format::Sto => "sto",
         }
+    }
+    /// Whether the export is built in a temporary file before the body starts.
+    fn staged(self) -> bool {
+        matches!(self, Format::Zip | Format::C3d | Format::Sto)
     }
     pub fn content_type(self) -> &'static str {
         match self {
             Format::Csv => "text/csv; charset=utf-8",
             Format::Mcap => "application/octet-stream",
             Format::Zip => "application/zip",
+            Format::C3d => "application/octet-stream",
+            Format::Sto => "text/plain; charset=utf-8",
         }
     }
 }
@@ -118,7 +133,8 @@ impl Write for ChannelWriter {
 }
 
 /// Starts exporting session `meta` (folder `dir`) as `format`; returns the row counts (for
-/// the headers) once the body is about to start, and the body. `tmp_dir` holds the zip.
+/// the headers) once the body is about to start, and the body. `tmp_dir` holds the staged
+/// file of a zip, C3D or .sto.
 pub async fn start(
     dir: PathBuf,
     meta: SessionMeta,
@@ -158,7 +174,7 @@ fn failure_before_body(id: &str, e: &RecordingError) -> ApiFailure {
     if crate::recorder::is_no_space(e) {
         return ApiFailure::new(
             StatusCode::INSUFFICIENT_STORAGE,
-            format!("no space to build the zip of session {id}: {e}"),
+            format!("no space to build the download of session {id}: {e}"),
         );
     }
     match e {
@@ -168,6 +184,10 @@ fn failure_before_body(id: &str, e: &RecordingError) -> ApiFailure {
                 format!("session {id} cannot be read: {e}"),
             )
         }
+        RecordingError::Channel { .. } => ApiFailure::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            format!("session {id} cannot be exported in this format: {e}"),
+        ),
         RecordingError::Io { .. } | RecordingError::Mcap(_) | RecordingError::Zip(_) => {
             ApiFailure::internal(format!("could not export session {id}: {e}"))
         }
@@ -178,7 +198,7 @@ fn failure_before_body(id: &str, e: &RecordingError) -> ApiFailure {
     }
 }
 
-/// Runs on the export thread: counts (or builds the zip), answers `head_tx`, streams.
+/// Runs on the export thread: counts (or builds the staged file), answers `head_tx`, streams.
 fn export(
     dir: &std::path::Path,
     meta: &SessionMeta,
@@ -187,13 +207,12 @@ fn export(
     head_tx: oneshot::Sender<ApiResult<SamplesReport>>,
     out: &mut ChannelWriter,
 ) -> Result<(), RecordingError> {
-    let prepared = match format {
-        Format::Zip => build_zip(dir, meta, tmp_dir).map(|(report, file)| (report, Some(file))),
-        Format::Csv | Format::Mcap => {
-            gaitcast_recording::export::scan_samples(dir, meta).map(|report| (report, None))
-        }
+    let prepared = if format.staged() {
+        build_staged(dir, meta, format, tmp_dir).map(|(report, file)| (report, Some(file)))
+    } else {
+        gaitcast_recording::export::scan_samples(dir, meta).map(|report| (report, None))
     };
-    let (report, zip_file) = match prepared {
+    let (report, staged) = match prepared {
         Ok(p) => p,
         Err(e) => {
             let _request_may_be_gone = head_tx.send(Err(failure_before_body(&meta.id, &e)));
@@ -203,27 +222,32 @@ fn export(
     if head_tx.send(Ok(report)).is_err() {
         return Ok(()); // the request was dropped
     }
-    match (format, zip_file) {
-        (Format::Csv, _) => gaitcast_recording::export_csv_stream(dir, meta, out).map(|_| ()),
-        (Format::Mcap, _) => gaitcast_recording::export_mcap_stream(dir, meta, out).map(|_| ()),
-        (Format::Zip, Some(mut file)) => std::io::copy(&mut file, out)
+    match (format, staged) {
+        (_, Some(mut file)) => std::io::copy(&mut file, out)
             .map(|_| ())
             .map_err(|e| io_err(&meta.id, e)),
-        (Format::Zip, None) => Ok(()),
+        (Format::Csv, None) => gaitcast_recording::export_csv_stream(dir, meta, out).map(|_| ()),
+        (Format::Mcap, None) => gaitcast_recording::export_mcap_stream(dir, meta, out).map(|_| ()),
+        (Format::Zip | Format::C3d | Format::Sto, None) => Ok(()),
     }
 }
 
 static TMP_SEQ: AtomicU64 = AtomicU64::new(0);
 
-/// The zip of the session in a temporary file that is already unlinked (nothing is left
-/// behind whatever happens), rewound.
-fn build_zip(
+/// The zip, C3D or .sto of the session in a temporary file that is already unlinked
+/// (nothing is left behind whatever happens), rewound.
+fn build_staged(
     dir: &std::path::Path,
     meta: &SessionMeta,
+    format: Format,
     tmp_dir: &std::path::Path,
 ) -> Result<(SamplesReport, File), RecordingError> {
     let n = TMP_SEQ.fetch_add(1, Ordering::Relaxed);
-    let path = tmp_dir.join(format!(".download-{}-{n}.zip.tmp", std::process::id()));
+    let path = tmp_dir.join(format!(
+        ".download-{}-{n}.{}.tmp",
+        std::process::id(),
+        format.ext()
+    ));
     let io = |source| RecordingError::Io {
         path: path.clone(),
         source,
@@ -237,7 +261,14 @@ fn build_zip(
     std::fs::remove_file(&path).map_err(io)?;
     let report = {
         let mut buffered = std::io::BufWriter::with_capacity(CHUNK_BYTES, &mut file);
-        let report = gaitcast_recording::export_zip_to(dir, meta, &mut buffered)?;
+        let report = match format {
+            Format::C3d => gaitcast_recording::export_c3d_stream(dir, meta, &mut buffered)?,
+            Format::Sto => gaitcast_recording::export_sto_stream(dir, meta, &mut buffered)?,
+            Format::Zip => gaitcast_recording::export_zip_to(dir, meta, &mut buffered)?,
+            // Not staged by `export`, but correct if they were.
+            Format::Csv => gaitcast_recording::export_csv_stream(dir, meta, &mut buffered)?,
+            Format::Mcap => gaitcast_recording::export_mcap_stream(dir, meta, &mut buffered)?,
+        };
         buffered.flush().map_err(io)?;
         report
     };

@@ -9,6 +9,7 @@ use gaitcast::cmd_bench;
 mod cmd_devices;
 mod cmd_eval;
 mod cmd_experiments;
+mod cmd_export;
 mod cmd_import;
 use gaitcast::cmd_serve;
 use gaitcast::cmd_soak;
@@ -35,6 +36,8 @@ enum Command {
     Import(cmd_import::Args),
     /// Train a model file from recordings.
     Train(cmd_train::Args),
+    /// Write a recorded session as CSV, MCAP, C3D, OpenSim .sto or zip.
+    Export(cmd_export::Args),
     /// Evaluate the phase methods on held-out recordings.
     Eval(cmd_eval::Args),
     /// Reproduce the thesis' condition experiments and the model-library experiments on the emulator.
@@ -55,6 +58,7 @@ fn main() -> std::process::ExitCode {
         Some(Command::Simulate(a)) => cmd_simulate::run(a),
         Some(Command::Import(a)) => cmd_import::run(a),
         Some(Command::Train(a)) => cmd_train::run(a),
+        Some(Command::Export(a)) => cmd_export::run(a),
         Some(Command::Eval(a)) => cmd_eval::run(a),
         Some(Command::Bench(a)) => cmd_bench::run(a),
         Some(Command::Soak(a)) => cmd_soak::run(a),

@@ -3,6 +3,7 @@
 //! [`gaitcast_method::Trial`]s, [`list_sessions`], id validation, exports (CSV, MCAP with JSON
 //! channels, zip) and the import of third-party CSV files through a TOML map ([`mod@import`]).
 
+pub mod c3d;
 pub mod error;
 pub mod export;
 pub mod import;
@@ -11,8 +12,10 @@ pub mod mcap_sink;
 pub mod meta;
 pub mod orientation_fallback;
 pub mod reader;
+pub mod sto;
 pub mod writer;
 
+pub use c3d::export_c3d_stream;
 pub use error::{RecordingError, Result};
 pub use export::{
     export_csv, export_csv_stream, export_mcap, export_mcap_stream, export_zip, export_zip_to,
@@ -29,6 +32,7 @@ pub use reader::{
     estimate_rows, list_sessions, read_checked_meta, CellValue, Column, ColumnData,
     FramesBinRecord, Recording, SampleRows, SamplesReport, SessionListing,
 };
+pub use sto::export_sto_stream;
 pub use writer::{Cell, SessionWriter, FLUSH_INTERVAL};
 
 /// Standard samples column names (docs/recording-format.md), from the channel vocabulary

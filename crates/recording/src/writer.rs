@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use gaitcast_wire::DeviceRole;
+use mcap::write::NoSeek;
 
 use crate::error::{io_at, RecordingError, Result};
 use crate::mcap_sink::{McapSink, MCAP_FILE};
@@ -92,7 +93,9 @@ pub struct SessionWriter {
     raw_frames: u64,
     live: Option<LiveSessions>,
     /// The MCAP copy written alongside samples.csv ([`SessionWriter::write_mcap_too`]).
-    mcap: Option<McapSink<BufWriter<File>>>,
+    /// Buffered chunks (no seeking): a chunk reaches the file only whole, at a flush, so a
+    /// process killed at any point leaves complete chunks and never a placeholder length.
+    mcap: Option<McapSink<NoSeek<BufWriter<File>>>>,
     finished: bool,
 }
 
@@ -169,8 +172,8 @@ impl SessionWriter {
             .write(true)
             .open(&path)
             .map_err(io_at(&path))?;
-        self.mcap = Some(McapSink::new(
-            BufWriter::new(file),
+        self.mcap = Some(McapSink::new_streaming(
+            NoSeek::new(BufWriter::new(file)),
             &self.columns,
             &self.meta,
         )?);
@@ -312,13 +315,14 @@ impl SessionWriter {
         self.meta.frames = Some(self.rows);
         if let Some(m) = self.mcap.take() {
             let path = self.dir.join(MCAP_FILE);
-            let file =
-                m.finish(Some(&self.meta))?
-                    .into_inner()
-                    .map_err(|e| RecordingError::Io {
-                        path: path.clone(),
-                        source: e.into_error(),
-                    })?;
+            let file = m
+                .finish(Some(&self.meta))?
+                .into_inner()
+                .into_inner()
+                .map_err(|e| RecordingError::Io {
+                    path: path.clone(),
+                    source: e.into_error(),
+                })?;
             file.sync_all().map_err(io_at(&path))?;
         }
         write_meta_atomic(&self.dir, &self.meta)?;
