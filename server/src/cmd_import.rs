@@ -20,7 +20,8 @@ pub struct Args {
     /// Skip inputs whose recording already exists in DIR instead of reporting an error.
     #[arg(long)]
     pub skip_existing: bool,
-    /// Input CSV files (a shell glob works).
+    /// Input CSV or C3D files (a shell glob works; a name ending .c3d is read as C3D analog
+    /// channels, see docs/interop.md).
     #[arg(required = true, value_name = "CSV")]
     pub inputs: Vec<PathBuf>,
 }

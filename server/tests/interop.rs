@@ -513,6 +513,60 @@ fn c3d_and_sto_exports_read_back_with_python_readers() {
 
     check_c3d_against_csv("python c3d", &run_python("read_c3d.py", &[c3d_path]), &rec);
 
+    // Import of gaitcast's own C3D through a map naming its channels: the IMU and force
+    // channels come back sample for sample.
+    let own_map = r#"
+time_column = "c3d_time_s"
+sample_rate_hz = 100.0
+[leg]
+fixed = "left"
+[gyro]
+x = "left_tibia_vel_dps"
+y = "left_gyro_y_dps"
+z = "left_gyro_z_dps"
+[acc]
+x = "left_acc_x_ms2"
+y = "left_acc_y_ms2"
+z = "left_acc_z_ms2"
+[sagittal]
+gyro_axis = "x"
+gyro_sign = { left = 1, right = 1 }
+acc_long_axis = "y"
+acc_ap_axis = "x"
+acc_ap_sign = { left = 1, right = 1 }
+[forces]
+heel = "left_heel_counts"
+toe = "left_toe_counts"
+met_inner = "left_met_inner_counts"
+met_outer = "left_met_outer_counts"
+"#;
+    let out_root = tmp.path().join("reimported");
+    import_cli(own_map, &cli_c3d, &out_root);
+    let back = gaitcast_recording::Recording::open(&out_root.join("cli")).expect("import");
+    assert_eq!(back.len(), rec.len());
+    for c in [
+        "left_tibia_vel_dps",
+        "left_acc_x_ms2",
+        "left_acc_y_ms2",
+        "left_acc_z_ms2",
+        "left_heel_counts",
+        "left_toe_counts",
+        "left_met_inner_counts",
+        "left_met_outer_counts",
+    ] {
+        let want: Vec<f64> = rec
+            .numeric(c)
+            .expect(c)
+            .iter()
+            .map(|v| f64::from(*v as f32))
+            .collect();
+        assert_same_series(c, back.numeric(c).expect(c), &want);
+    }
+    eprintln!(
+        "C3D import (gaitcast's own file): {} rows x 8 channels match the CSV",
+        back.len()
+    );
+
     // OpenSim .sto through the CLI (the same bytes as the download), strict reader.
     let sto = tmp.path().join("forces.sto");
     export_cli("sto", &dir, &sto);
@@ -602,4 +656,109 @@ fn a_long_session_keeps_every_user_event_in_c3d() {
     let body = String::from_utf8_lossy(&body);
     assert_eq!(status, 422, "{body}");
     assert!(body.contains("no force column"), "{body}");
+}
+
+/// `gaitcast import --map MAP --out DIR FILE.c3d`, which must succeed.
+fn import_cli(map_toml: &str, file: &Path, out_root: &Path) {
+    let map = out_root.with_extension("toml");
+    std::fs::write(&map, map_toml).expect("map");
+    let out = Command::new(env!("CARGO_BIN_EXE_gaitcast"))
+        .args(["import", "--map"])
+        .arg(&map)
+        .arg("--out")
+        .arg(out_root)
+        .arg(file)
+        .output()
+        .expect("gaitcast import");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Asserts that `got` equals `want` sample for sample (NaN = gap on both sides).
+fn assert_same_series(what: &str, got: &[f64], want: &[f64]) {
+    assert_eq!(got.len(), want.len(), "{what}: sample count");
+    for (k, (a, b)) in got.iter().zip(want).enumerate() {
+        assert!(
+            (a.is_nan() && b.is_nan()) || (a - b).abs() <= 1e-9 * b.abs().max(1.0),
+            "{what}[{k}]: imported {a}, expected {b}"
+        );
+    }
+}
+
+/// The map for the lab file write_c3d.py makes: its analog labels as a lab names them.
+const LAB_C3D_MAP: &str = r#"
+description = "lab C3D: shank IMU and insole cells as analog channels"
+time_column = "c3d_time_s"
+sample_rate_hz = 100.0
+condition = "level"
+
+[leg]
+from_suffix = { "_R" = "right", "_L" = "left" }
+
+[gyro]
+x = "Shank Gyro X"
+y = "Shank Gyro Y"
+z = "Shank Gyro Z"
+
+[acc]
+x = "Shank Acc X"
+y = "Shank Acc Y"
+z = "Shank Acc Z"
+
+[sagittal]
+gyro_axis = "z"
+gyro_sign = { right = 1, left = -1 }
+acc_long_axis = "x"
+acc_ap_axis = "y"
+acc_ap_sign = { right = -1, left = 1 }
+
+[forces]
+heel = "Insole Heel"
+toe = "Insole Toe"
+"#;
+
+/// A C3D written by the Python `c3d` package (integer data with scales, offsets and a general
+/// scale, 2 markers, 2 analog samples per frame) imports through a map: every value is what
+/// the Python reader reads.
+#[test]
+fn import_reads_the_analog_channels_of_a_c3d_written_by_python() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let lab = tmp.path().join("Lab_walk_R.c3d");
+    let want = run_python("write_c3d.py", &[lab.to_str().expect("utf8")]);
+    assert_eq!(want["point_rate"], 50.0);
+    assert_eq!(want["analog_rate"], 100.0);
+    let out_root = tmp.path().join("imported");
+    import_cli(LAB_C3D_MAP, &lab, &out_root);
+    let rec = gaitcast_recording::Recording::open(&out_root.join("Lab_walk_R")).expect("import");
+    assert_eq!(rec.meta.legs, vec![gaitcast_wire::Leg::Right]);
+    assert_eq!(rec.meta.sample_rate_hz, 100.0);
+    assert_eq!(rec.meta.labels.subject, "Lab_walk");
+    let series = |label: &str| -> Vec<f64> {
+        serde_json::from_value(want["values"][label].clone()).expect(label)
+    };
+    let n = series("Insole Heel").len();
+    assert_eq!(n, 600, "6 s at 100 Hz");
+    let t: Vec<f64> = (0..n).map(|k| k as f64 / 100.0).collect();
+    assert_same_series("t_s", rec.numeric("t_s").expect("t_s"), &t);
+    for (column, label) in [
+        ("right_tibia_vel_dps", "Shank Gyro Z"),
+        ("right_acc_x_ms2", "Shank Acc X"),
+        ("right_acc_y_ms2", "Shank Acc Y"),
+        ("right_acc_z_ms2", "Shank Acc Z"),
+        ("right_heel_counts", "Insole Heel"),
+        ("right_toe_counts", "Insole Toe"),
+    ] {
+        assert_same_series(column, rec.numeric(column).expect(column), &series(label));
+    }
+    assert!(rec.numeric("right_tibia_angle_deg").is_some());
+    assert!(
+        rec.column_names().iter().all(|c| !c.contains("EMG")),
+        "a channel the map does not name is not imported"
+    );
+    eprintln!(
+        "C3D import (Python-written file): {n} samples x 6 mapped channels match the Python reader"
+    );
 }

@@ -1,6 +1,9 @@
-//! Import of third-party CSV recordings through a TOML map (docs/import/*.toml).
+//! Import of third-party CSV recordings, or the analog channels of C3D files
+//! ([`crate::c3d_read`]), through a TOML map (docs/import/*.toml).
 //!
-//! One input file becomes one session folder named after the file stem. The whole input is
+//! A C3D file (name ending `.c3d`) is read as a table whose columns are its analog channel
+//! labels, in real units, plus the time column [`crate::c3d_read::TIME_COLUMN`]; the map names
+//! them as it names CSV header columns. One input file becomes one session folder named after the file stem. The whole input is
 //! read and checked before anything is written, so a bad file leaves no half recording.
 
 use std::collections::BTreeMap;
@@ -210,6 +213,28 @@ impl Table {
     }
 }
 
+/// A CSV table, or a C3D file's analog channels and their time column.
+fn read_input(path: &Path, needed: &[&str]) -> Result<Table> {
+    let is_c3d = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("c3d"));
+    if !is_c3d {
+        return read_table(path, needed);
+    }
+    let analog = crate::c3d_read::read_c3d_analog(path, &|label| needed.contains(&label))?;
+    let time = if needed.contains(&crate::c3d_read::TIME_COLUMN) {
+        analog.times_s()
+    } else {
+        Vec::new()
+    };
+    let mut header = analog.labels;
+    header.push(crate::c3d_read::TIME_COLUMN.to_string());
+    let mut cols = analog.values;
+    cols.push(time);
+    Ok(Table { header, cols })
+}
+
 fn read_table(path: &Path, needed: &[&str]) -> Result<Table> {
     let bytes = fs::read(path).map_err(io_at(path))?;
     let mut rdr = csv::ReaderBuilder::new()
@@ -325,7 +350,7 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
         &map.acc.z,
     ];
     needed.extend(map.forces.values().map(String::as_str));
-    let table = read_table(csv_path, &needed)?;
+    let table = read_input(csv_path, &needed)?;
 
     let time = table.col(&map.time_column, "time", csv_path)?;
     let n = time.len();

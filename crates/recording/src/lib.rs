@@ -4,6 +4,7 @@
 //! channels, zip) and the import of third-party CSV files through a TOML map ([`mod@import`]).
 
 pub mod c3d;
+pub mod c3d_read;
 pub mod error;
 pub mod export;
 pub mod import;
