@@ -59,6 +59,15 @@ pub struct Args {
     /// Number of grouped folds of the inner cross-validation.
     #[arg(long, default_value_t = 4, value_name = "K")]
     pub folds: usize,
+    /// Also evaluate the online adaptation mode: its setting is chosen by grouped
+    /// cross-validation inside the training recordings, then on every test recording the
+    /// prior adapts on the first --adapt-steps steps and the rest is scored, for the adapted
+    /// and the plain `cip` on the same samples (JSON `"adaptation"`).
+    #[arg(long)]
+    pub adapt: bool,
+    /// Steps of each test recording the adaptation may learn from (not scored).
+    #[arg(long, default_value_t = 5, value_name = "N")]
+    pub adapt_steps: usize,
 }
 
 impl Default for Args {
@@ -77,6 +86,8 @@ impl Default for Args {
             predictions: None,
             external: Vec::new(),
             folds: 4,
+            adapt: false,
+            adapt_steps: 5,
         }
     }
 }
@@ -149,6 +160,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .collect::<anyhow::Result<Vec<_>>>()?;
     let mut out = gaitcast_eval::run(&train, &test, &methods, args.horizon_ms, &cfg)?;
     out.selection = selection;
+    if args.adapt {
+        out.adaptation = Some(run_adaptation(&train, &test, &cfg, &args)?);
+    }
     if let Some(dir) = &args.predictions {
         let files = gaitcast_eval::predictions::write_predictions(
             dir,
@@ -222,6 +236,55 @@ fn print_table(out: &gaitcast_eval::EvalOutput) {
         r.phase.push_off_mean_pct,
         r.phase.push_off_sd_pct
     );
+}
+
+/// `--adapt`: the adaptation setting by grouped CV inside `train`, then adapted vs plain on
+/// `test` (same scored samples), with a summary on stderr.
+fn run_adaptation(
+    train: &[gaitcast_method::Trial],
+    test: &[gaitcast_method::Trial],
+    cfg: &gaitcast_method::TrainConfig,
+    args: &Args,
+) -> anyhow::Result<gaitcast_eval::Adaptation> {
+    use gaitcast_method::adapt::{
+        default_adapt_grid, evaluate_adaptation, select_adaptation, AdaptEval,
+    };
+    let ev = AdaptEval {
+        adapt_steps: args.adapt_steps,
+        method: PhaseMethod::Cip,
+        horizon_ms: args.horizon_ms,
+    };
+    let t0 = std::time::Instant::now();
+    let selection = select_adaptation(train, cfg, &default_adapt_grid(), args.folds, &ev)
+        .context("choosing the adaptation setting inside the training recordings failed")?;
+    for r in &selection.rows {
+        eprintln!(
+            "  adapt {:<48} score {:.4}  cov {:.3}",
+            r.setting, r.inner_score, r.inner_coverage
+        );
+    }
+    let comparison = evaluate_adaptation(train, test, cfg, selection.chosen, &ev)
+        .context("evaluating the adaptation on the test recordings failed")?;
+    eprintln!(
+        "adaptation: chose {} in {} grouped folds; on {} test legs after their first {} steps: plain {} NRMSE {:.3} / {:.3} cov {:.3}, adapted {:.3} / {:.3} cov {:.3} ({:.1} steps used per leg; {:.1} s)",
+        selection.chosen.map_or_else(|| "off".to_string(), |c| c.label()),
+        selection.folds,
+        comparison.trials_scored,
+        ev.adapt_steps,
+        ev.method,
+        comparison.plain.nrmse_now,
+        comparison.plain.nrmse_ahead,
+        comparison.plain.coverage_2sigma,
+        comparison.adapted.nrmse_now,
+        comparison.adapted.nrmse_ahead,
+        comparison.adapted.coverage_2sigma,
+        comparison.mean_steps_used,
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(gaitcast_eval::Adaptation {
+        selection,
+        comparison,
+    })
 }
 
 #[cfg(test)]

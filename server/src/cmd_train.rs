@@ -157,6 +157,11 @@ pub fn select_settings(
         sel.evaluations,
         t0.elapsed().as_secs_f64()
     );
+    eprintln!(
+        "selection: sd recalibrated on {} folds of recording stems {:?}",
+        sel.sd_fold_groups.len(),
+        sel.sd_fold_groups
+    );
     Ok(sel)
 }
 

@@ -109,6 +109,17 @@ pub struct EvalOutput {
     pub standing: Vec<StandingBehaviour>,
     /// The grouped cross-validation inside the training trials that chose the settings.
     pub selection: Option<gaitcast_method::select::Selection>,
+    /// The online-adaptation comparison (`gaitcast eval --adapt`), when it ran.
+    pub adaptation: Option<Adaptation>,
+}
+
+/// The adaptation mode's evaluation: its settings chosen by grouped cross-validation inside
+/// the training trials, then the adapted and the plain estimator on the same scored test
+/// samples (`gaitcast_method::adapt`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Adaptation {
+    pub selection: gaitcast_method::adapt::AdaptSelection,
+    pub comparison: gaitcast_method::adapt::AdaptComparison,
 }
 
 impl EvalOutput {
@@ -131,6 +142,11 @@ impl EvalOutput {
             obj.insert(
                 "selection".into(),
                 serde_json::to_value(&self.selection)
+                    .map_err(|e| EvalError::Input(e.to_string()))?,
+            );
+            obj.insert(
+                "adaptation".into(),
+                serde_json::to_value(&self.adaptation)
                     .map_err(|e| EvalError::Input(e.to_string()))?,
             );
         }
@@ -169,5 +185,6 @@ pub fn run(
         analyses,
         standing,
         selection: None,
+        adaptation: None,
     })
 }

@@ -1,6 +1,9 @@
 //! Criterion benches: one filter step per leg at 16 von Mises bases x 8 DOFs (4 observed:
 //! sagittal angle, sagittal velocity, frontal and transverse angle; 4 controlled: heel, toe,
-//! inner and outer metatarsal), and a training fit of 300 steps.
+//! inner and outer metatarsal), a training fit of 300 steps, and the joint filter's Kalman
+//! update alone (state 130, 4 channel rows + 2 phase rows) against the previous
+//! implementation kept here as a reference (`update_130x6_reference`), so the two are compared
+//! within one run on the same state.
 //!
 //! `cargo bench -p gaitcast-method --bench method`
 #![allow(
@@ -16,6 +19,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gaitcast_method::basis::Basis;
+use gaitcast_method::condition::{Belief, ObsRow};
 use gaitcast_method::{train, Channel, PhaseMethod, TrainConfig, Trial};
 use std::f64::consts::TAU;
 use std::hint::black_box;
@@ -140,5 +144,188 @@ fn bench_fit(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_step, bench_fit);
+/// The Kalman update as it was before the symmetric, row-wise version (full `n^2 m`
+/// downdate in `m` passes, `P` from column dots, one sequential chain per dot), for the A/B
+/// comparison. Same algebra as `Belief::update`.
+struct Reference {
+    p: Vec<f64>,
+    s: Vec<f64>,
+    e: Vec<f64>,
+    u: Vec<f64>,
+}
+
+fn dot_seq(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+impl Reference {
+    fn update(&mut self, bel: &mut Belief, obs: &[ObsRow<'_>]) -> bool {
+        let n = bel.n;
+        let m = obs.len();
+        self.p.resize(n * m, 0.0);
+        self.s.resize(m * m, 0.0);
+        self.e.resize(m, 0.0);
+        for (j, o) in obs.iter().enumerate() {
+            let b = o.row.len();
+            for i in 0..n {
+                let r = &bel.cov[i * n + o.offset..i * n + o.offset + b];
+                self.p[j * n + i] = dot_seq(r, o.row);
+            }
+            if let (Some(pi), true) = (bel.phase_index, o.phase_coef != 0.0) {
+                for i in 0..n {
+                    self.p[j * n + i] += bel.cov[i * n + pi] * o.phase_coef;
+                }
+            }
+            let h = o
+                .predicted
+                .unwrap_or_else(|| dot_seq(&bel.mean[o.offset..o.offset + b], o.row));
+            self.e[j] = o.value - h;
+        }
+        for (j, oj) in obs.iter().enumerate() {
+            for k in 0..m {
+                let pk = &self.p[k * n + oj.offset..k * n + oj.offset + oj.row.len()];
+                self.s[j * m + k] = dot_seq(oj.row, pk);
+                if let Some(pi) = bel.phase_index {
+                    self.s[j * m + k] += oj.phase_coef * self.p[k * n + pi];
+                }
+            }
+            self.s[j * m + j] += oj.noise_var;
+        }
+        for j in 0..m {
+            for k in (j + 1)..m {
+                let v = 0.5 * (self.s[j * m + k] + self.s[k * m + j]);
+                self.s[j * m + k] = v;
+                self.s[k * m + j] = v;
+            }
+        }
+        if !gaitcast_method::linalg::cholesky_in_place(&mut self.s, m) {
+            return false;
+        }
+        gaitcast_method::linalg::forward_subst(&self.s, m, &mut self.e);
+        gaitcast_method::linalg::backward_subst_t(&self.s, m, &mut self.e);
+        for j in 0..m {
+            let a = self.e[j];
+            for i in 0..n {
+                bel.mean[i] += self.p[j * n + i] * a;
+            }
+        }
+        self.u.resize(n * m, 0.0);
+        let mut tmp = [0.0f64; 32];
+        for i in 0..n {
+            for j in 0..m {
+                tmp[j] = self.p[j * n + i];
+            }
+            gaitcast_method::linalg::forward_subst(&self.s, m, &mut tmp[..m]);
+            for j in 0..m {
+                self.u[j * n + i] = tmp[j];
+            }
+        }
+        for j in 0..m {
+            let col = &self.u[j * n..(j + 1) * n];
+            for i in 0..n {
+                let ui = col[i];
+                if ui == 0.0 {
+                    continue;
+                }
+                let row = &mut bel.cov[i * n..(i + 1) * n];
+                for (c, &uk) in row.iter_mut().zip(col) {
+                    *c -= ui * uk;
+                }
+            }
+        }
+        true
+    }
+}
+
+/// State 130 = phase, rate and 8 DOFs x 16 bases (the trained prior, phase sd 0.02, rate sd
+/// 0.1), 4 channel rows at phase 0.3 with EKF phase coefficients, 2 direct phase rows. The
+/// update is applied to a fresh copy of the state each iteration (the copy is timed too, in
+/// both variants alike).
+fn bench_update(c: &mut Criterion) {
+    let trials: Vec<Trial> = (0..3).map(|i| trial(&format!("t{i}"), 30, i)).collect();
+    let model = train(&trials, &cfg()).expect("bench model");
+    let n = model.prior.dim();
+    let nn = n + 2;
+    let mut mean = vec![0.0; nn];
+    mean[0] = 0.3;
+    mean[1] = 1.0;
+    mean[2..].copy_from_slice(&model.prior.mean);
+    let mut cov = vec![0.0; nn * nn];
+    cov[0] = 0.02 * 0.02;
+    cov[nn + 1] = 0.01;
+    for i in 0..n {
+        cov[(i + 2) * nn + 2..(i + 2) * nn + 2 + n]
+            .copy_from_slice(&model.prior.cov[i * n..(i + 1) * n]);
+    }
+    let mut start = Belief::new(mean, cov);
+    start.phase_index = Some(0);
+    let b = model.basis.len();
+    let row = model.basis.row(0.3);
+    let mut drow = vec![0.0; b];
+    model.basis.d_row_into(0.3, &mut drow);
+    let mut obs: Vec<ObsRow<'_>> = (0..4)
+        .map(|d| {
+            let off = 2 + d * b;
+            let w = &start.mean[off..off + b];
+            ObsRow {
+                offset: off,
+                row: &row,
+                value: dot_seq(&row, w) + 0.5,
+                noise_var: 4.0 * model.residual_var[d],
+                phase_coef: dot_seq(&drow, w),
+                predicted: Some(dot_seq(&row, w)),
+            }
+        })
+        .collect();
+    for (z, sd) in [(0.31, 0.03), (0.29, 0.05)] {
+        obs.push(ObsRow {
+            offset: 0,
+            row: &[],
+            value: z,
+            noise_var: sd * sd,
+            phase_coef: 1.0,
+            predicted: Some(0.3),
+        });
+    }
+    // the two implementations agree on this state
+    let mut a = start.clone();
+    let mut r = start.clone();
+    let mut reference = Reference {
+        p: Vec::new(),
+        s: Vec::new(),
+        e: Vec::new(),
+        u: Vec::new(),
+    };
+    assert!(a.update(&obs) && reference.update(&mut r, &obs));
+    let scale = a.cov.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    for (x, y) in a.mean.iter().zip(&r.mean).chain(a.cov.iter().zip(&r.cov)) {
+        assert!((x - y).abs() <= 1e-9 * scale.max(1.0), "{x} vs {y}");
+    }
+    let mut work = start.clone();
+    c.bench_function("update_130x6", |bch| {
+        bch.iter(|| {
+            work.mean.copy_from_slice(&start.mean);
+            work.cov.copy_from_slice(&start.cov);
+            black_box(work.update(black_box(&obs)))
+        })
+    });
+    let mut work = start.clone();
+    c.bench_function("update_130x6_copy_only", |bch| {
+        bch.iter(|| {
+            work.mean.copy_from_slice(&start.mean);
+            work.cov.copy_from_slice(&start.cov);
+            black_box(&work.cov);
+        })
+    });
+    let mut work = start.clone();
+    c.bench_function("update_130x6_reference", |bch| {
+        bch.iter(|| {
+            work.mean.copy_from_slice(&start.mean);
+            work.cov.copy_from_slice(&start.cov);
+            black_box(reference.update(&mut work, black_box(&obs)))
+        })
+    });
+}
+
+criterion_group!(benches, bench_step, bench_fit, bench_update);
 criterion_main!(benches);

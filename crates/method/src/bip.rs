@@ -271,6 +271,20 @@ impl Estimator for BipEstimator {
         out
     }
 
+    fn adapt_prior(&mut self, prior: &crate::prior::Prior) -> bool {
+        let n = self.model.prior.dim();
+        if prior.dim() != n || prior.cov.len() != n * n {
+            return false;
+        }
+        if let Some(s) = self.state.as_mut() {
+            for ((m, new), old) in s.mean[2..].iter_mut().zip(&prior.mean).zip(&self.model.prior.mean) {
+                *m += new - old;
+            }
+        }
+        self.model.prior.clone_from(prior);
+        true
+    }
+
     fn reset(&mut self) {
         self.state = None;
         self.pending_dphase = 0.0;

@@ -92,21 +92,30 @@ impl Belief {
         self.s.resize(m * m, 0.0);
         self.e.resize(m, 0.0);
         // P[:, j] = Sigma[:, off_j .. off_j + B] * row_j, stored column-major (p[j*n + i]).
+        // Sigma is exactly symmetric (kept so below), so its columns are its rows: P[:, j] is
+        // a sum of B contiguous rows scaled by row_j (axpy, vectorises; no reduction chain).
         for j in 0..m {
             let o = valid(j);
-            let b = o.row.len();
-            for i in 0..n {
-                let r = &self.cov[i * n + o.offset..i * n + o.offset + b];
-                self.p[j * n + i] = linalg::dot(r, o.row);
+            let pj = &mut self.p[j * n..(j + 1) * n];
+            pj.fill(0.0);
+            for (b, &phi) in o.row.iter().enumerate() {
+                if phi == 0.0 {
+                    continue;
+                }
+                let r = &self.cov[(o.offset + b) * n..(o.offset + b + 1) * n];
+                for (x, &c) in pj.iter_mut().zip(r) {
+                    *x += phi * c;
+                }
             }
             if let (Some(pi), true) = (self.phase_index, o.phase_coef != 0.0) {
-                for i in 0..n {
-                    self.p[j * n + i] += self.cov[i * n + pi] * o.phase_coef;
+                let r = &self.cov[pi * n..(pi + 1) * n];
+                for (x, &c) in pj.iter_mut().zip(r) {
+                    *x += o.phase_coef * c;
                 }
             }
             let h = o
                 .predicted
-                .unwrap_or_else(|| linalg::dot(&self.mean[o.offset..o.offset + b], o.row));
+                .unwrap_or_else(|| linalg::dot(&self.mean[o.offset..o.offset + o.row.len()], o.row));
             self.e[j] = o.value - h;
         }
         for j in 0..m {
@@ -159,21 +168,32 @@ impl Belief {
                 self.u[j * n + i] = tmp[j];
             }
         }
-        // Sigma -= U U^T as m rank-1 downdates over contiguous rows (vectorises); the products
-        // u_i u_k and u_k u_i are bitwise equal, so the result stays exactly symmetric.
-        for j in 0..m {
-            let col = &self.u[j * n..(j + 1) * n];
-            for i in 0..n {
-                let ui = col[i];
-                if ui == 0.0 {
-                    continue;
+        // Sigma -= U U^T on the upper triangle only, row by row with the row's m rank-1
+        // terms while it is in cache (contiguous, vectorises), then the lower
+        // triangle is copied from the upper in tiles: half the multiply-adds of the full
+        // downdate, and Sigma stays exactly symmetric.
+        for i in 0..n {
+            let row = &mut self.cov[i * n + i..(i + 1) * n];
+            let mut j = 0;
+            // two rank-1 terms per pass over the row (half the loads and stores of the row)
+            while j + 1 < m {
+                let (a0, a1) = (self.u[j * n + i], self.u[(j + 1) * n + i]);
+                let c0 = &self.u[j * n + i..(j + 1) * n];
+                let c1 = &self.u[(j + 1) * n + i..(j + 2) * n];
+                for ((c, &x0), &x1) in row.iter_mut().zip(c0).zip(c1) {
+                    *c -= a0 * x0 + a1 * x1;
                 }
-                let row = &mut self.cov[i * n..(i + 1) * n];
-                for (c, &uk) in row.iter_mut().zip(col) {
-                    *c -= ui * uk;
+                j += 2;
+            }
+            if j < m {
+                let a0 = self.u[j * n + i];
+                let c0 = &self.u[j * n + i..(j + 1) * n];
+                for (c, &x0) in row.iter_mut().zip(c0) {
+                    *c -= a0 * x0;
                 }
             }
         }
+        linalg::mirror_upper(&mut self.cov, n);
         true
     }
 

@@ -186,6 +186,13 @@ pub trait Estimator: Send {
     fn condition(&self) -> Option<ConditionReadout> {
         None
     }
+    /// Takes a new weight prior (same size as the model's; [`crate::adapt`]): the belief's
+    /// weight mean moves by the change of the prior mean and the carry-over relaxation
+    /// then pulls toward the new prior. Returns false (the default) if this estimator
+    /// cannot adapt.
+    fn adapt_prior(&mut self, _prior: &crate::prior::Prior) -> bool {
+        false
+    }
 }
 
 impl Model {

@@ -298,6 +298,23 @@ pub fn score_traces(
     controlled_names: &[String],
     cfg: &TrainConfig,
 ) -> Result<(MethodResult, PhaseCoherence), MethodError> {
+    score_traces_after(test, traces, controlled_names, cfg, 0)
+}
+
+/// [`score_traces`] with the scored window of every trial starting at its
+/// `skip_steps`-th heel strike instead of the first (the adaptation protocol of
+/// [`crate::adapt`]); a trial with fewer than `skip_steps + 2` heel strikes is not scored.
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
+pub fn score_traces_after(
+    test: &[Trial],
+    traces: &[Trace],
+    controlled_names: &[String],
+    cfg: &TrainConfig,
+    skip_steps: usize,
+) -> Result<(MethodResult, PhaseCoherence), MethodError> {
     let nc = controlled_names.len();
     let toe = controlled_names.iter().position(|n| n.contains("toe"));
     if traces.len() != test.len() {
@@ -314,7 +331,11 @@ pub fn score_traces(
     let (mut hs_ph, mut po_ph) = (Vec::new(), Vec::new());
     let (mut per_trial_now, mut per_trial_ahead) = (Vec::new(), Vec::new());
     for (t, tr) in test.iter().zip(traces) {
-        let hs = trial_heel_strikes(t, &cfg.segmentation)?;
+        let hs_all = trial_heel_strikes(t, &cfg.segmentation)?;
+        let hs: &[usize] = match hs_all.get(skip_steps..) {
+            Some(h) if skip_steps == 0 || h.len() >= 2 => h,
+            _ => &[],
+        };
         if tr.phase.len() != t.len()
             || tr.now.len() != nc
             || tr.ahead.len() != nc

@@ -16,6 +16,7 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod adapt;
 pub mod basis;
 pub mod bip;
 pub mod condition;

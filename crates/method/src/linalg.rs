@@ -87,10 +87,38 @@ pub fn cholesky_jittered(a: &[f64], m: usize) -> Option<(Vec<f64>, f64)> {
     None
 }
 
-/// Dot product.
+/// Dot product over the common length, with four partial sums (so the compiler can keep
+/// them in vector lanes instead of one sequential chain of additions).
 #[inline]
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
+}
+
+/// Copies the upper triangle of the `n x n` row-major `a` onto its lower triangle, in
+/// 8 x 8 tiles so that the transposed reads stay in cache.
+pub fn mirror_upper(a: &mut [f64], n: usize) {
+    const T: usize = 8;
+    for bi in (0..n).step_by(T) {
+        for bk in (0..=bi).step_by(T) {
+            for i in bi..(bi + T).min(n) {
+                for k in bk..(bk + T).min(i) {
+                    a[i * n + k] = a[k * n + i];
+                }
+            }
+        }
+    }
 }
 
 /// `x^T A x` for a symmetric `k x k` block of the `n x n` matrix `a` starting at `(off, off)`.

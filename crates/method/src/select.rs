@@ -19,7 +19,13 @@
 //! `|measured - mean| / sd` over every held-out sample of the chosen configuration (now and
 //! ahead pooled), so that the +-2 sd band of the inner folds holds that fraction of samples.
 //! This is a split-conformal style recalibration (Vovk, Gammerman & Shafer 2005) done on
-//! held-out groups, so it calibrates for people (or trials) the model has not seen.
+//! held-out groups, so it calibrates for people (or trials) the model has not seen. By default
+//! ([`Grouping::Stem`]) those folds are coarser than the search's: numbered recordings of one
+//! stem stay together ([`stem_of`]; on walking-pipino one person's trials, or one day's
+//! subjects), so the band is calibrated on people outside the fold's training set rather than
+//! on other trials of a person it has seen (with recording folds, a training set dominated by
+//! one person's many trials calibrates the band for that person). With fewer than 2 stems the
+//! recording folds are used.
 
 use serde::{Deserialize, Serialize};
 
@@ -38,6 +44,21 @@ pub struct SelectConfig {
     pub horizon_ms: f64,
     /// Fraction of held-out samples the +-2 sd band should hold.
     pub target_coverage: f64,
+    /// The groups of the folds the sd recalibration is computed on.
+    pub sd_grouping: Grouping,
+}
+
+/// How trials are grouped into folds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Grouping {
+    /// [`group_of`]: the recording without its leg.
+    #[serde(rename = "recording")]
+    Recording,
+    /// [`stem_of`]: also without a trailing trial number, so numbered recordings of one stem
+    /// (one subject's trials, or one day's subjects) stay together. Falls back to
+    /// [`Grouping::Recording`] when that leaves fewer than 2 groups.
+    #[serde(rename = "stem")]
+    Stem,
 }
 
 impl Default for SelectConfig {
@@ -47,6 +68,7 @@ impl Default for SelectConfig {
             method: PhaseMethod::Cip,
             horizon_ms: 100.0,
             target_coverage: 0.95,
+            sd_grouping: Grouping::Stem,
         }
     }
 }
@@ -170,6 +192,10 @@ pub struct Selection {
     pub output_sd_scale: f64,
     /// Number of trainings + inner evaluations run.
     pub evaluations: usize,
+    /// The groups of each fold the sd recalibration was computed on
+    /// ([`SelectConfig::sd_grouping`]); the coverages above are on those folds.
+    #[serde(default)]
+    pub sd_fold_groups: Vec<Vec<String>>,
 }
 
 /// The group of a trial: its name without a `:leg` suffix and without a trailing `_L`/`_R`.
@@ -183,10 +209,41 @@ pub fn group_of(trial_name: &str) -> String {
     base.to_string()
 }
 
+/// The stem of a trial: [`group_of`] without a trailing `_<digits>` (a trial number) and
+/// trailing underscores: `Marzia__12_L` -> `Marzia`, `Young__20180518_1_L` ->
+/// `Young__20180518`. On walking-pipino that puts the one adult's 28 trials in one group and
+/// the young subjects recorded on one day in another, so no person is on both sides.
+pub fn stem_of(trial_name: &str) -> String {
+    let g = group_of(trial_name);
+    let stem = match g.rsplit_once('_') {
+        Some((head, tail))
+            if !head.is_empty() && !tail.is_empty() && tail.bytes().all(|b| b.is_ascii_digit()) =>
+        {
+            head
+        }
+        _ => g.as_str(),
+    };
+    let stem = stem.trim_end_matches('_');
+    if stem.is_empty() {
+        g
+    } else {
+        stem.to_string()
+    }
+}
+
 /// Grouped folds: group names sorted and dealt round-robin. Returns per fold the indices of
 /// its trials and its group names.
 pub fn grouped_folds(trials: &[Trial], folds: usize) -> Vec<(Vec<usize>, Vec<String>)> {
-    let mut groups: Vec<String> = trials.iter().map(|t| group_of(&t.name)).collect();
+    grouped_folds_by(trials, folds, group_of)
+}
+
+/// [`grouped_folds`] with another group function.
+pub fn grouped_folds_by(
+    trials: &[Trial],
+    folds: usize,
+    group: fn(&str) -> String,
+) -> Vec<(Vec<usize>, Vec<String>)> {
+    let mut groups: Vec<String> = trials.iter().map(|t| group(&t.name)).collect();
     groups.sort();
     groups.dedup();
     let k = folds.clamp(2, groups.len().max(2));
@@ -195,7 +252,7 @@ pub fn grouped_folds(trials: &[Trial], folds: usize) -> Vec<(Vec<usize>, Vec<Str
         out[gi % k].1.push(g.clone());
     }
     for (i, t) in trials.iter().enumerate() {
-        let g = group_of(&t.name);
+        let g = group(&t.name);
         if let Some(f) = out.iter_mut().find(|f| f.1.contains(&g)) {
             f.0.push(i);
         }
@@ -347,16 +404,22 @@ pub fn select(
         }
     };
     let best = &cache[pos].1;
-    let z = &best.z;
+    let stem_folds = grouped_folds_by(trials, sel.folds, stem_of);
+    let (sd_inner, sd_folds) = if sel.sd_grouping == Grouping::Stem && stem_folds.len() >= 2 {
+        evals += 1;
+        (Some(inner_cv(trials, &stem_folds, &cfg, sel)?), stem_folds)
+    } else {
+        (None, folds.clone())
+    };
+    let z = &sd_inner.as_ref().unwrap_or(best).z;
     let q = crate::segment::percentile(z, 100.0 * sel.target_coverage);
     let scale = if q.is_finite() && q > 0.0 {
         q / 2.0
     } else {
         1.0
     };
-    let after =
-        best.z.iter().filter(|&&v| v <= 2.0 * scale).count() as f64 / best.z.len().max(1) as f64;
-    let before = best.z.iter().filter(|&&v| v <= 2.0).count() as f64 / best.z.len().max(1) as f64;
+    let after = z.iter().filter(|&&v| v <= 2.0 * scale).count() as f64 / z.len().max(1) as f64;
+    let before = z.iter().filter(|&&v| v <= 2.0).count() as f64 / z.len().max(1) as f64;
     cfg.output_sd_scale = scale;
     Ok(Selection {
         config: cfg,
@@ -370,5 +433,6 @@ pub fn select(
         inner_coverage_after: after,
         output_sd_scale: scale,
         evaluations: evals,
+        sd_fold_groups: sd_folds.iter().map(|f| f.1.clone()).collect(),
     })
 }
