@@ -436,3 +436,49 @@ pub fn select(
         sd_fold_groups: sd_folds.iter().map(|f| f.1.clone()).collect(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, reason = "tests unwrap")]
+    use super::*;
+
+    fn named(name: &str) -> Trial {
+        Trial {
+            name: name.to_string(),
+            sample_rate_hz: 100.0,
+            imu_raw: Vec::new(),
+            observed: Vec::new(),
+            controlled: Vec::new(),
+            heel_index: None,
+        }
+    }
+
+    #[test]
+    fn stems_keep_one_persons_or_one_days_numbered_recordings_together() {
+        assert_eq!(stem_of("Marzia__12_L"), "Marzia");
+        assert_eq!(stem_of("Marzia__12_R:right"), "Marzia");
+        assert_eq!(stem_of("Young__20180518_1_L"), "Young__20180518");
+        assert_eq!(stem_of("emulated-seed11:left"), "emulated-seed11");
+        assert_eq!(stem_of("_12"), "_12");
+        let trials: Vec<Trial> = [
+            "Marzia__1_L",
+            "Marzia__1_R",
+            "Marzia__2_L",
+            "Young__a_1_L",
+            "Young__a_2_L",
+            "Young__b_1_L",
+        ]
+        .map(named)
+        .to_vec();
+        let by_stem = grouped_folds_by(&trials, 4, stem_of);
+        assert_eq!(by_stem.len(), 3, "{by_stem:?}");
+        assert_eq!(by_stem[0], (vec![0, 1, 2], vec!["Marzia".to_string()]));
+        assert_eq!(by_stem[1].0, vec![3, 4]);
+        let by_recording = grouped_folds(&trials, 4);
+        assert_eq!(by_recording.len(), 4);
+        assert!(
+            by_recording[0].0.contains(&0) && by_recording[0].0.contains(&1),
+            "both legs of a recording stay together: {by_recording:?}"
+        );
+    }
+}
