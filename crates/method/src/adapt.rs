@@ -429,8 +429,9 @@ pub fn select_adaptation(
         ));
     }
     let prepared = prepare_eval_trials(trials, cfg)?;
-    let cands: Vec<Option<AdaptConfig>> =
-        std::iter::once(None).chain(grid.iter().copied().map(Some)).collect();
+    let cands: Vec<Option<AdaptConfig>> = std::iter::once(None)
+        .chain(grid.iter().copied().map(Some))
+        .collect();
     let mut sums = vec![(0.0, 0.0, 0usize); cands.len()];
     for (k, (test_idx, _)) in folds.iter().enumerate() {
         let train_t: Vec<Trial> = folds

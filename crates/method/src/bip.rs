@@ -277,7 +277,11 @@ impl Estimator for BipEstimator {
             return false;
         }
         if let Some(s) = self.state.as_mut() {
-            for ((m, new), old) in s.mean[2..].iter_mut().zip(&prior.mean).zip(&self.model.prior.mean) {
+            for ((m, new), old) in s.mean[2..]
+                .iter_mut()
+                .zip(&prior.mean)
+                .zip(&self.model.prior.mean)
+            {
                 *m += new - old;
             }
         }

@@ -113,9 +113,9 @@ impl Belief {
                     *x += o.phase_coef * c;
                 }
             }
-            let h = o
-                .predicted
-                .unwrap_or_else(|| linalg::dot(&self.mean[o.offset..o.offset + o.row.len()], o.row));
+            let h = o.predicted.unwrap_or_else(|| {
+                linalg::dot(&self.mean[o.offset..o.offset + o.row.len()], o.row)
+            });
             self.e[j] = o.value - h;
         }
         for j in 0..m {

@@ -63,7 +63,10 @@ fn the_prior_update_is_the_stated_recursion_and_partial_steps_are_dropped() {
             }
         }
         for (d, y) in cols.iter().enumerate() {
-            let w = model.basis.fit(&phases, y, model.config.ridge).expect("fit");
+            let w = model
+                .basis
+                .fit(&phases, y, model.config.ridge)
+                .expect("fit");
             for (i, wi) in w.iter().enumerate() {
                 sum_w[d * model.basis.len() + i] += wi;
             }
@@ -76,11 +79,17 @@ fn the_prior_update_is_the_stated_recursion_and_partial_steps_are_dropped() {
             updates += 1;
         }
     }
-    assert_eq!(updates, 3, "three full steps update the prior, the half step does not");
+    assert_eq!(
+        updates, 3,
+        "three full steps update the prior, the half step does not"
+    );
     // the wrap after the half step: it is dropped
     let v = step_values(1.0, 0.0);
     assert!(ad.push(0.95, &v[..2], &v[2..]).is_none());
-    assert!(ad.push(0.01, &v[..2], &v[2..]).is_none(), "a half step is dropped");
+    assert!(
+        ad.push(0.01, &v[..2], &v[2..]).is_none(),
+        "a half step is dropped"
+    );
     assert_eq!(ad.steps_used(), 3);
     let k = 3.0;
     for (i, m) in ad.prior().mean.iter().enumerate() {
@@ -124,7 +133,10 @@ fn adaptation_learns_a_persons_force_scale_from_the_first_steps() {
     let r = evaluate_adaptation(&training(), &test, &cfg(), Some(acfg), &ev).expect("adapt");
     println!(
         "plain {:.4}/{:.4} adapted {:.4}/{:.4}, {} steps used",
-        r.plain.nrmse_now, r.plain.nrmse_ahead, r.adapted.nrmse_now, r.adapted.nrmse_ahead,
+        r.plain.nrmse_now,
+        r.plain.nrmse_ahead,
+        r.adapted.nrmse_now,
+        r.adapted.nrmse_ahead,
         r.mean_steps_used
     );
     assert_eq!(r.trials_scored, 1);
