@@ -8,39 +8,14 @@ use std::path::PathBuf;
 use anyhow::Context;
 use gaitcast_recording::{read_checked_meta, SamplesReport};
 
-/// Export formats (see docs/interop.md).
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ExportFormat {
-    /// samples.csv (readable rows)
-    Csv,
-    /// MCAP with JSON channels and units (Foxglove, PlotJuggler, Python `mcap`)
-    Mcap,
-    /// C3D: analog channels with units, events, subject and labels as parameters
-    C3d,
-    /// OpenSim storage: per-leg forces measured and predicted, with a time column
-    Sto,
-    /// zip of the folder plus the MCAP
-    Zip,
-}
-
-impl ExportFormat {
-    fn ext(self) -> &'static str {
-        match self {
-            ExportFormat::Csv => "csv",
-            ExportFormat::Mcap => "mcap",
-            ExportFormat::C3d => "c3d",
-            ExportFormat::Sto => "sto",
-            ExportFormat::Zip => "zip",
-        }
-    }
-}
+use gaitcast::download::Format;
 
 /// Write a session folder as CSV, MCAP, C3D, OpenSim .sto or zip.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Output format.
     #[arg(long, value_enum)]
-    pub format: ExportFormat,
+    pub format: Format,
     /// Output file (default: `<session id>.<format>` in the current folder).
     #[arg(long, short, value_name = "FILE")]
     pub out: Option<PathBuf>,
@@ -84,19 +59,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 fn write(
-    format: ExportFormat,
+    format: Format,
     dir: &std::path::Path,
     meta: &gaitcast_recording::SessionMeta,
     file: File,
 ) -> anyhow::Result<SamplesReport> {
     let mut out = BufWriter::new(file);
-    let report = match format {
-        ExportFormat::Csv => gaitcast_recording::export_csv_stream(dir, meta, &mut out)?,
-        ExportFormat::Mcap => gaitcast_recording::export_mcap_stream(dir, meta, &mut out)?,
-        ExportFormat::C3d => gaitcast_recording::export_c3d_stream(dir, meta, &mut out)?,
-        ExportFormat::Sto => gaitcast_recording::export_sto_stream(dir, meta, &mut out)?,
-        ExportFormat::Zip => gaitcast_recording::export_zip_to(dir, meta, &mut out)?,
-    };
+    let report = format.write_to(dir, meta, &mut out)?;
     out.flush().context("flush the output file")?;
     let file = out.into_inner().map_err(|e| e.into_error())?;
     file.sync_all().context("sync the output file")?;

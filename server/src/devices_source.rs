@@ -225,6 +225,45 @@ fn trial_of(frames: &[SourceFrame], leg: usize, name: &str) -> Trial {
     trial.build()
 }
 
+/// Test fixture: `minutes` of emulated walking as its frames and both legs' training trials
+/// carrying the emulator's raw gyro and accelerometer axes (docs/protocol.md frame) as
+/// `imu_raw`; `ap_sign` multiplies the antero-posterior accelerometer axis (-1: a mount the
+/// live path's fixed axes would read wrongly).
+#[cfg(test)]
+pub(crate) fn emulated_trials_with_raw_axes(
+    minutes: f64,
+    seed: u64,
+    ap_sign: f64,
+) -> (Vec<SourceFrame>, Vec<Trial>) {
+    let frames: Vec<SourceFrame> = generate_frames(GaitCondition::default(), minutes, seed)
+        .map(|f| to_source_frame(&f))
+        .collect();
+    let trials = emulated_trials(minutes, seed)
+        .expect("emulated trials")
+        .into_iter()
+        .enumerate()
+        .map(|(leg, mut t)| {
+            let raw = |name: &str, f: &dyn Fn(&ImuInput) -> f64| gaitcast_method::Channel {
+                name: name.to_string(),
+                values: frames
+                    .iter()
+                    .map(|fr| fr.legs[leg].imu.as_ref().map_or(f64::NAN, f))
+                    .collect(),
+            };
+            t.imu_raw = vec![
+                raw("gyro_x_dps", &|m| m.gyro_dps[0]),
+                raw("gyro_y_dps", &|m| m.gyro_dps[1]),
+                raw("gyro_z_dps", &|m| m.gyro_dps[2]),
+                raw("acc_x_ms2", &|m| m.acc_ms2[0]),
+                raw("acc_y_ms2", &|m| ap_sign * m.acc_ms2[1]),
+                raw("acc_z_ms2", &|m| m.acc_ms2[2]),
+            ];
+            t
+        })
+        .collect();
+    (frames, trials)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -30,15 +30,18 @@ pub const CHUNK_BYTES: usize = 64 * 1024;
 /// Chunks waiting for the connection at most.
 pub const QUEUED_CHUNKS: usize = 8;
 
-/// A download format.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// A download and `gaitcast export` format (docs/interop.md).
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
+    /// samples.csv (readable rows)
     Csv,
+    /// MCAP with JSON channels and units (Foxglove, PlotJuggler, Python `mcap`)
     Mcap,
+    /// zip of the folder plus the MCAP
     Zip,
-    /// C3D: analog channels, events, parameters (`gaitcast_recording::c3d`).
+    /// C3D: analog channels with units, events, subject and labels as parameters
     C3d,
-    /// OpenSim storage of the per-leg forces (`gaitcast_recording::sto`).
+    /// OpenSim storage: per-leg forces measured and predicted, with a time column
     Sto,
 }
 
@@ -55,6 +58,25 @@ impl Format {
     /// Whether the export is built in a temporary file before the body starts.
     fn staged(self) -> bool {
         matches!(self, Format::Zip | Format::C3d | Format::Sto)
+    }
+    /// Writes `dir`'s session in this format to `out` (the one dispatch behind the download
+    /// and `gaitcast export`).
+    pub fn write_to<W: std::io::Write + std::io::Seek>(
+        self,
+        dir: &std::path::Path,
+        meta: &SessionMeta,
+        out: W,
+    ) -> Result<SamplesReport, RecordingError> {
+        match self {
+            Format::Csv => {
+                let mut out = out;
+                gaitcast_recording::export_csv_stream(dir, meta, &mut out)
+            }
+            Format::Mcap => gaitcast_recording::export_mcap_stream(dir, meta, out),
+            Format::Zip => gaitcast_recording::export_zip_to(dir, meta, out),
+            Format::C3d => gaitcast_recording::export_c3d_stream(dir, meta, out),
+            Format::Sto => gaitcast_recording::export_sto_stream(dir, meta, out),
+        }
     }
     pub fn content_type(self) -> &'static str {
         match self {
@@ -261,14 +283,7 @@ fn build_staged(
     std::fs::remove_file(&path).map_err(io)?;
     let report = {
         let mut buffered = std::io::BufWriter::with_capacity(CHUNK_BYTES, &mut file);
-        let report = match format {
-            Format::C3d => gaitcast_recording::export_c3d_stream(dir, meta, &mut buffered)?,
-            Format::Sto => gaitcast_recording::export_sto_stream(dir, meta, &mut buffered)?,
-            Format::Zip => gaitcast_recording::export_zip_to(dir, meta, &mut buffered)?,
-            // Not staged by `export`, but correct if they were.
-            Format::Csv => gaitcast_recording::export_csv_stream(dir, meta, &mut buffered)?,
-            Format::Mcap => gaitcast_recording::export_mcap_stream(dir, meta, &mut buffered)?,
-        };
+        let report = format.write_to(dir, meta, &mut buffered)?;
         buffered.flush().map_err(io)?;
         report
     };

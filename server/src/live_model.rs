@@ -347,36 +347,8 @@ mod tests {
     /// the prepared trial.
     #[test]
     fn accelerometer_models_run_live_with_the_channels_they_were_trained_on() {
-        use gaitcast_devices::emulator::{generate_frames, GaitCondition};
         use gaitcast_method::orientation::{detect_shank_axes, ACC_CHANNELS};
-        use gaitcast_method::{Channel, Trial};
-        let frames: Vec<crate::source::SourceFrame> =
-            generate_frames(GaitCondition::default(), 0.5, 3)
-                .map(|f| crate::devices_source::to_source_frame(&f))
-                .collect();
-        let base = crate::devices_source::emulated_trials(0.5, 3).expect("emulated trials");
-        let trials: Vec<Trial> = base
-            .into_iter()
-            .enumerate()
-            .map(|(leg, mut t)| {
-                let raw = |name: &str, f: &dyn Fn(&ImuInput) -> f64| Channel {
-                    name: name.to_string(),
-                    values: frames
-                        .iter()
-                        .map(|fr| fr.legs[leg].imu.as_ref().map_or(f64::NAN, f))
-                        .collect(),
-                };
-                t.imu_raw = vec![
-                    raw("gyro_x_dps", &|m| m.gyro_dps[0]),
-                    raw("gyro_y_dps", &|m| m.gyro_dps[1]),
-                    raw("gyro_z_dps", &|m| m.gyro_dps[2]),
-                    raw("acc_x_ms2", &|m| m.acc_ms2[0]),
-                    raw("acc_y_ms2", &|m| m.acc_ms2[1]),
-                    raw("acc_z_ms2", &|m| m.acc_ms2[2]),
-                ];
-                t
-            })
-            .collect();
+        let (frames, trials) = crate::devices_source::emulated_trials_with_raw_axes(0.5, 3, 1.0);
         assert_eq!(trials[0].len(), frames.len());
         for t in &trials {
             assert_eq!(detect_shank_axes(t).expect("axes"), LAB_AXES, "{}", t.name);

@@ -143,40 +143,13 @@ fn labelled_trials(recordings: &[Recording]) -> anyhow::Result<Vec<LabelledTrial
 #[cfg(test)]
 mod tests {
     use super::*;
-    use gaitcast_devices::emulator::{generate_frames, GaitCondition};
     use gaitcast_method::orientation::ACC_CHANNELS;
-    use gaitcast_method::Channel;
 
     /// Emulated walking trials with the emulator's raw IMU axes (docs/protocol.md frame);
     /// `ap_flip` negates the antero-posterior accelerometer axis (a mount the live path's
     /// fixed axes would read wrongly).
     fn trials_with_raw_axes(ap_flip: f64) -> Vec<Trial> {
-        let frames: Vec<crate::source::SourceFrame> =
-            generate_frames(GaitCondition::default(), 0.5, 3)
-                .map(|f| crate::devices_source::to_source_frame(&f))
-                .collect();
-        let base = crate::devices_source::emulated_trials(0.5, 3).expect("emulated trials");
-        base.into_iter()
-            .enumerate()
-            .map(|(leg, mut t)| {
-                let raw = |name: &str, f: &dyn Fn(&crate::source::ImuInput) -> f64| Channel {
-                    name: name.to_string(),
-                    values: frames
-                        .iter()
-                        .map(|fr| fr.legs[leg].imu.as_ref().map_or(f64::NAN, f))
-                        .collect(),
-                };
-                t.imu_raw = vec![
-                    raw("gyro_x_dps", &|m| m.gyro_dps[0]),
-                    raw("gyro_y_dps", &|m| m.gyro_dps[1]),
-                    raw("gyro_z_dps", &|m| m.gyro_dps[2]),
-                    raw("acc_x_ms2", &|m| m.acc_ms2[0]),
-                    raw("acc_y_ms2", &|m| ap_flip * m.acc_ms2[1]),
-                    raw("acc_z_ms2", &|m| m.acc_ms2[2]),
-                ];
-                t
-            })
-            .collect()
+        crate::devices_source::emulated_trials_with_raw_axes(0.5, 3, ap_flip).1
     }
 
     /// The server trains with the cross-validated defaults; the accelerometer channels only

@@ -12,49 +12,13 @@
 
 use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-/// The venv's Python (scripts/setup.sh), or `GAITCAST_PYTHON`. Fails loudly when absent.
-fn python() -> PathBuf {
-    if let Some(p) = std::env::var_os("GAITCAST_PYTHON") {
-        return p.into();
-    }
-    let p = repo().join("target/pyenv/bin/python");
-    assert!(
-        p.exists(),
-        "{} is missing: run scripts/setup.sh (it creates the Python venv with websockets and pylsl)",
-        p.display()
-    );
-    p
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-/// Runs a script from scripts/interop with the venv's Python and parses its JSON output.
-fn run_python(script: &str, args: &[&str]) -> Value {
-    let out = Command::new(python())
-        .arg(repo().join("scripts/interop").join(script))
-        .args(args)
-        .output()
-        .expect("run python");
-    assert!(
-        out.status.success(),
-        "{script} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "{script} printed no JSON ({e}): {}",
-            String::from_utf8_lossy(&out.stdout)
-        )
-    })
-}
+mod common;
+use common::run_python;
 
 /// A `gaitcast serve` child, killed on drop.
 struct Server {

@@ -37,7 +37,7 @@ use gaitcast_wire::channels::{parse_column, split_leg, unit_of_column};
 
 use crate::error::{io_at, RecordingError, Result};
 use crate::meta::SessionMeta;
-use crate::reader::{format1_column_name, CellValue, SampleRows, SamplesReport};
+use crate::reader::{CellValue, SampleRows, SamplesReport};
 
 /// C3D block size (bytes).
 pub const BLOCK_BYTES: usize = 512;
@@ -158,17 +158,7 @@ fn flag_event(column: &str) -> Option<(&'static str, &'static str)> {
 
 fn plan(dir: &Path, meta: &SessionMeta) -> Result<Plan> {
     let mut rows = SampleRows::open(dir, meta.status)?;
-    let names: Vec<String> = rows
-        .names()
-        .iter()
-        .map(|n| {
-            if meta.format_version < 2 {
-                format1_column_name(n)
-            } else {
-                n.clone()
-            }
-        })
-        .collect();
+    let names = rows.format2_names(meta.format_version);
     let numeric = rows.numeric().to_vec();
     let mut analog = Vec::new();
     let mut flags = Vec::new();

@@ -16,7 +16,7 @@ use std::path::Path;
 use crate::error::{io_at, RecordingError, Result};
 use crate::mcap_sink::McapSink;
 use crate::meta::{SessionMeta, FRAMES_FILE, META_FILE, SAMPLES_FILE};
-use crate::reader::{format1_column_name, CellValue, Recording, SampleRows, SamplesReport};
+use crate::reader::{CellValue, Recording, SampleRows, SamplesReport};
 use crate::writer::Cell;
 
 /// Name of the note on damaged rows inside a zip export.
@@ -110,17 +110,7 @@ pub fn export_mcap_stream<W: Write>(
     out: W,
 ) -> Result<SamplesReport> {
     let mut rows = SampleRows::open(dir, meta.status)?;
-    let names: Vec<String> = rows
-        .names()
-        .iter()
-        .map(|n| {
-            if meta.format_version < 2 {
-                format1_column_name(n)
-            } else {
-                n.clone()
-            }
-        })
-        .collect();
+    let names = rows.format2_names(meta.format_version);
     let drop = if meta.format_version < 2 {
         format1_duplicates(dir, meta, &names)?
     } else {

@@ -48,14 +48,7 @@ pub fn format1_column_name(name: &str) -> String {
 /// live and simulated sessions carried); an imported file's own gyro x is kept.
 fn upgrade_v1_columns(columns: &mut Vec<Column>, warnings: &mut Vec<String>) {
     for c in columns.iter_mut() {
-        if let Some((leg, rest)) = gaitcast_wire::channels::split_leg(&c.name) {
-            let renamed = gaitcast_wire::channels::leg_channels()
-                .iter()
-                .find(|ch| gaitcast_wire::channels::format1_name(&ch.name) == Some(rest));
-            if let Some(ch) = renamed {
-                c.name = gaitcast_wire::channels::column_name(leg, &ch.name);
-            }
-        }
+        c.name = format1_column_name(&c.name);
     }
     for leg in Leg::BOTH {
         let vel = gaitcast_wire::channels::column_name(leg, "tibia_vel_dps");
@@ -625,6 +618,15 @@ impl SampleRows {
 
     pub fn names(&self) -> &[String] {
         &self.names
+    }
+    /// The column names under their format 2 names ([`format1_column_name`] for a session of
+    /// `format_version` 1; unchanged otherwise), in column order.
+    pub fn format2_names(&self, format_version: u32) -> Vec<String> {
+        if format_version < 2 {
+            self.names.iter().map(|n| format1_column_name(n)).collect()
+        } else {
+            self.names.clone()
+        }
     }
     /// Per column: holds numbers (by its name).
     pub fn numeric(&self) -> &[bool] {

@@ -21,7 +21,7 @@ use gaitcast_wire::{Leg, SHOE_SENSORS};
 
 use crate::error::{io_at, RecordingError, Result};
 use crate::meta::SessionMeta;
-use crate::reader::{format1_column_name, CellValue, SampleRows, SamplesReport};
+use crate::reader::{CellValue, SampleRows, SamplesReport};
 
 /// The force columns an `.sto` export carries for `leg`, in order.
 pub fn sto_force_columns(leg: Leg) -> Vec<String> {
@@ -68,17 +68,7 @@ fn row_time(values: &[CellValue], time: usize) -> Option<f64> {
 
 fn plan(dir: &Path, meta: &SessionMeta) -> Result<StoPlan> {
     let mut rows = SampleRows::open(dir, meta.status)?;
-    let names: Vec<String> = rows
-        .names()
-        .iter()
-        .map(|n| {
-            if meta.format_version < 2 {
-                format1_column_name(n)
-            } else {
-                n.clone()
-            }
-        })
-        .collect();
+    let names = rows.format2_names(meta.format_version);
     let time = names
         .iter()
         .position(|n| n == "t_s")
