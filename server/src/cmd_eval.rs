@@ -239,52 +239,67 @@ fn print_table(out: &gaitcast_eval::EvalOutput) {
 }
 
 /// `--adapt`: the adaptation setting by grouped CV inside `train`, then adapted vs plain on
-/// `test` (same scored samples), with a summary on stderr.
+/// `test` (same scored samples), with a summary on stderr. Legs too short for the protocol
+/// are counted as skipped; when nothing is scorable the outcome says so (not an error).
 fn run_adaptation(
     train: &[gaitcast_method::Trial],
     test: &[gaitcast_method::Trial],
     cfg: &gaitcast_method::TrainConfig,
     args: &Args,
 ) -> anyhow::Result<gaitcast_eval::Adaptation> {
-    use gaitcast_method::adapt::{
-        default_adapt_grid, evaluate_adaptation, select_adaptation, AdaptEval,
-    };
+    use gaitcast_method::adapt::{default_adapt_grid, evaluate_adaptation_mode, AdaptEval};
     let ev = AdaptEval {
         adapt_steps: args.adapt_steps,
         method: PhaseMethod::Cip,
         horizon_ms: args.horizon_ms,
     };
     let t0 = std::time::Instant::now();
-    let selection = select_adaptation(train, cfg, &default_adapt_grid(), args.folds, &ev)
-        .context("choosing the adaptation setting inside the training recordings failed")?;
-    for r in &selection.rows {
+    let out = evaluate_adaptation_mode(train, test, cfg, &default_adapt_grid(), args.folds, &ev)
+        .context("evaluating the adaptation mode failed")?;
+    let sel = &out.selection;
+    for r in &sel.rows {
         eprintln!(
             "  adapt {:<48} score {:.4}  cov {:.3}",
             r.setting, r.inner_score, r.inner_coverage
         );
     }
-    let comparison = evaluate_adaptation(train, test, cfg, selection.chosen, &ev)
-        .context("evaluating the adaptation on the test recordings failed")?;
     eprintln!(
-        "adaptation: chose {} in {} grouped folds; on {} test legs after their first {} steps: plain {} NRMSE {:.3} / {:.3} cov {:.3}, adapted {:.3} / {:.3} cov {:.3} ({:.1} steps used per leg; {:.1} s)",
-        selection.chosen.map_or_else(|| "off".to_string(), |c| c.label()),
-        selection.folds,
-        comparison.trials_scored,
+        "adaptation selection: {} of {} grouped folds scored ({} held-out legs scored, {} too short for {} steps + 1); chose {}",
+        sel.folds_scored,
+        sel.folds,
+        sel.legs_scored,
+        sel.legs_skipped,
         ev.adapt_steps,
-        ev.method,
-        comparison.plain.nrmse_now,
-        comparison.plain.nrmse_ahead,
-        comparison.plain.coverage_2sigma,
-        comparison.adapted.nrmse_now,
-        comparison.adapted.nrmse_ahead,
-        comparison.adapted.coverage_2sigma,
-        comparison.mean_steps_used,
-        t0.elapsed().as_secs_f64()
+        if sel.scorable() {
+            sel.chosen.map_or_else(|| "off".to_string(), |c| c.label())
+        } else {
+            "nothing (not scorable)".to_string()
+        }
     );
-    Ok(gaitcast_eval::Adaptation {
-        selection,
-        comparison,
-    })
+    match (&out.comparison, &out.not_scorable) {
+        (Some(c), _) => eprintln!(
+            "adaptation: on {} test legs after their first {} steps ({} legs skipped): plain {} NRMSE {:.3} / {:.3} cov {:.3}, adapted {:.3} / {:.3} cov {:.3} ({:.1} steps used per leg; {:.1} s)",
+            c.legs_scored,
+            ev.adapt_steps,
+            out.legs_skipped.len(),
+            ev.method,
+            c.plain.nrmse_now,
+            c.plain.nrmse_ahead,
+            c.plain.coverage_2sigma,
+            c.adapted.nrmse_now,
+            c.adapted.nrmse_ahead,
+            c.adapted.coverage_2sigma,
+            c.mean_steps_used,
+            t0.elapsed().as_secs_f64()
+        ),
+        (None, reason) => eprintln!(
+            "adaptation: not scorable ({}); {} test legs skipped; {:.1} s",
+            reason.as_deref().unwrap_or("no reason given"),
+            out.legs_skipped.len(),
+            t0.elapsed().as_secs_f64()
+        ),
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

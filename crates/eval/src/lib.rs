@@ -115,12 +115,9 @@ pub struct EvalOutput {
 
 /// The adaptation mode's evaluation: its settings chosen by grouped cross-validation inside
 /// the training trials, then the adapted and the plain estimator on the same scored test
-/// samples (`gaitcast_method::adapt`).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Adaptation {
-    pub selection: gaitcast_method::adapt::AdaptSelection,
-    pub comparison: gaitcast_method::adapt::AdaptComparison,
-}
+/// samples, with the legs (and inner folds) that could not be scored counted
+/// (`gaitcast_method::adapt`).
+pub type Adaptation = gaitcast_method::adapt::AdaptOutcome;
 
 impl EvalOutput {
     /// The `--json` object: the engine's `methods`, `phase` and context fields, plus

@@ -31,6 +31,14 @@
 //! forces of the first [`AdaptEval::adapt_steps`] steps only (before that force heel strike);
 //! then it is frozen, and both the adapted and the plain estimator are scored on the rest of
 //! the trial (from that heel strike to the last), the same samples for both.
+//!
+//! A leg with fewer than `adapt_steps + 2` force heel strikes ([`AdaptEval::min_heel_strikes`]:
+//! the adaptation steps plus one complete scored step) cannot be scored under this protocol.
+//! It is skipped and listed with the reason ([`SkippedLeg`]), in the test legs and in the
+//! held-out legs of the inner folds alike; the step count stays the protocol's constant (it is
+//! not lowered per leg nor chosen from the test legs). When no inner fold or no test leg is
+//! scorable, [`evaluate_adaptation_mode`] reports the adaptation as not scorable instead of
+//! failing.
 
 use serde::{Deserialize, Serialize};
 
@@ -246,7 +254,8 @@ impl AdaptiveEstimator {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct AdaptEval {
     /// The adapter reads the measured forces of this many first steps of each test trial
-    /// (force heel strikes 0..=adapt_steps); both estimators are scored after them.
+    /// (force heel strikes 0..=adapt_steps); both estimators are scored after them. A
+    /// protocol constant (`gaitcast eval --adapt-steps`), never chosen from the test legs.
     pub adapt_steps: usize,
     pub method: PhaseMethod,
     pub horizon_ms: f64,
@@ -260,6 +269,55 @@ impl Default for AdaptEval {
             horizon_ms: 100.0,
         }
     }
+}
+
+impl AdaptEval {
+    /// Fewest force heel strikes a leg needs to be scored: `adapt_steps` complete steps to
+    /// adapt on (heel strikes `0..=adapt_steps`), then one more complete step to score.
+    pub fn min_heel_strikes(&self) -> usize {
+        self.adapt_steps + 2
+    }
+}
+
+/// A leg the adaptation did not score, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkippedLeg {
+    /// The trial (leg) name.
+    pub leg: String,
+    /// Force heel strikes found in it (0 when they could not be found).
+    pub heel_strikes: usize,
+    pub reason: String,
+}
+
+/// Splits prepared trials into the indices of those the protocol can score (at least
+/// [`AdaptEval::min_heel_strikes`] force heel strikes) and the skipped ones with the reason.
+pub fn scorable_legs(
+    trials: &[Trial],
+    ev: &AdaptEval,
+    cfg: &TrainConfig,
+) -> (Vec<usize>, Vec<SkippedLeg>) {
+    let need = ev.min_heel_strikes();
+    let (mut kept, mut skipped) = (Vec::new(), Vec::new());
+    for (i, t) in trials.iter().enumerate() {
+        match trial_heel_strikes(t, &cfg.segmentation) {
+            Ok(hs) if hs.len() >= need => kept.push(i),
+            Ok(hs) => skipped.push(SkippedLeg {
+                leg: t.name.clone(),
+                heel_strikes: hs.len(),
+                reason: format!(
+                    "{} force heel strikes, fewer than the {need} needed to adapt on {} steps and score one more",
+                    hs.len(),
+                    ev.adapt_steps
+                ),
+            }),
+            Err(e) => skipped.push(SkippedLeg {
+                leg: t.name.clone(),
+                heel_strikes: 0,
+                reason: format!("its heel strikes could not be found: {e}"),
+            }),
+        }
+    }
+    (kept, skipped)
 }
 
 /// Runs `method` over a prepared trial, adapting (with `adapt`) on the samples before the
@@ -313,43 +371,37 @@ pub struct AdaptComparison {
     pub adapted: MethodResult,
     pub plain_phase: PhaseCoherence,
     pub adapted_phase: PhaseCoherence,
-    /// Test trials scored (those with more than `adapt_steps + 1` heel strikes).
-    pub trials_scored: usize,
-    /// Mean number of steps per trial that updated the prior.
+    /// Test legs scored (those with at least [`AdaptEval::min_heel_strikes`] heel strikes).
+    pub legs_scored: usize,
+    /// Test legs left out of both scores, with the reason.
+    pub legs_skipped: Vec<SkippedLeg>,
+    /// Mean number of steps per scored leg that updated the prior.
     pub mean_steps_used: f64,
 }
 
-/// Scores `adapt` against the plain estimator on prepared test trials with a trained model.
+/// Scores `adapt` against the plain estimator on the scorable prepared legs `kept` (a
+/// caller's [`scorable_legs`]) with a trained model.
 fn compare(
     model: &Model,
-    test: &[Trial],
+    kept: &[Trial],
+    skipped: &[SkippedLeg],
     adapt: Option<AdaptConfig>,
     ev: &AdaptEval,
     cfg: &TrainConfig,
 ) -> Result<AdaptComparison, MethodError> {
-    let kept: Vec<Trial> = test
-        .iter()
-        .filter(|t| {
-            trial_heel_strikes(t, &cfg.segmentation).is_ok_and(|hs| hs.len() > ev.adapt_steps + 1)
-        })
-        .cloned()
-        .collect();
     if kept.is_empty() {
-        return Err(MethodError::BadConfig(format!(
-            "no test trial has more than {} heel strikes to adapt on and score",
-            ev.adapt_steps + 1
-        )));
+        return Err(not_scorable_error(ev));
     }
     let (mut plain, mut adapted, mut used) = (Vec::new(), Vec::new(), 0usize);
-    for t in &kept {
+    for t in kept {
         plain.push(run_adaptive_trial(model, t, None, ev, cfg)?.0);
         let (tr, u) = run_adaptive_trial(model, t, adapt, ev, cfg)?;
         adapted.push(tr);
         used += u;
     }
     let names = &model.controlled_names;
-    let (p, pp) = score_traces_after(&kept, &plain, names, cfg, ev.adapt_steps)?;
-    let (a, ap) = score_traces_after(&kept, &adapted, names, cfg, ev.adapt_steps)?;
+    let (p, pp) = score_traces_after(kept, &plain, names, cfg, ev.adapt_steps)?;
+    let (a, ap) = score_traces_after(kept, &adapted, names, cfg, ev.adapt_steps)?;
     Ok(AdaptComparison {
         config: adapt,
         protocol: *ev,
@@ -357,13 +409,37 @@ fn compare(
         adapted: a,
         plain_phase: pp,
         adapted_phase: ap,
-        trials_scored: kept.len(),
+        legs_scored: kept.len(),
+        legs_skipped: skipped.to_vec(),
         mean_steps_used: used as f64 / kept.len() as f64,
     })
 }
 
-/// Trains on `train` and compares the adapted with the plain estimator on `test` (module
-/// doc). `adapt = None` compares the plain estimator with itself (adaptation off).
+fn not_scorable_error(ev: &AdaptEval) -> MethodError {
+    MethodError::BadConfig(no_test_leg_message(ev))
+}
+
+fn no_test_leg_message(ev: &AdaptEval) -> String {
+    format!(
+        "no test leg has the {} force heel strikes needed to adapt on {} steps and score one more",
+        ev.min_heel_strikes(),
+        ev.adapt_steps
+    )
+}
+
+/// The scorable legs of prepared `test` (cloned) and the skipped ones.
+fn split_scorable(
+    test: &[Trial],
+    ev: &AdaptEval,
+    cfg: &TrainConfig,
+) -> (Vec<Trial>, Vec<SkippedLeg>) {
+    let (idx, skipped) = scorable_legs(test, ev, cfg);
+    (idx.iter().map(|&i| test[i].clone()).collect(), skipped)
+}
+
+/// Trains on `train` and compares the adapted with the plain estimator on the scorable legs
+/// of `test` (module doc); the others are listed in `legs_skipped`. `adapt = None` compares
+/// the plain estimator with itself (adaptation off). An error when no leg is scorable.
 pub fn evaluate_adaptation(
     train_trials: &[Trial],
     test: &[Trial],
@@ -371,10 +447,14 @@ pub fn evaluate_adaptation(
     adapt: Option<AdaptConfig>,
     ev: &AdaptEval,
 ) -> Result<AdaptComparison, MethodError> {
-    let train_t = prepare_eval_trials(train_trials, cfg)?;
     let test_t = prepare_eval_trials(test, cfg)?;
+    let (kept, skipped) = split_scorable(&test_t, ev, cfg);
+    if kept.is_empty() {
+        return Err(not_scorable_error(ev));
+    }
+    let train_t = prepare_eval_trials(train_trials, cfg)?;
     let model = train(&train_t, cfg)?;
-    compare(&model, &test_t, adapt, ev, cfg)
+    compare(&model, &kept, &skipped, adapt, ev, cfg)
 }
 
 /// The candidate adaptation settings searched by [`select_adaptation`].
@@ -397,24 +477,51 @@ pub fn default_adapt_grid() -> Vec<AdaptConfig> {
 pub struct AdaptSelectionRow {
     /// `off` or [`AdaptConfig::label`].
     pub setting: String,
-    /// Mean over folds of (NRMSE now + NRMSE ahead) / 2 after the adaptation steps.
+    /// Mean over scored folds of (NRMSE now + NRMSE ahead) / 2 after the adaptation steps
+    /// (NaN, `null` in JSON, when no fold scored it).
     pub inner_score: f64,
     pub inner_coverage: f64,
+}
+
+/// An inner fold the adaptation selection could not score.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SkippedFold {
+    /// The fold's groups (see [`crate::select::grouped_folds`]).
+    pub groups: Vec<String>,
+    /// Its held-out legs, none of them scorable.
+    pub legs: Vec<SkippedLeg>,
 }
 
 /// What the adaptation selection chose.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AdaptSelection {
-    /// `None`: no candidate beat the plain estimator in the inner folds (adaptation off).
+    /// `None`: adaptation off, because no candidate beat the plain estimator in the inner
+    /// folds or because no fold could be scored (`folds_scored == 0`).
     pub chosen: Option<AdaptConfig>,
     pub rows: Vec<AdaptSelectionRow>,
     pub folds: usize,
+    /// Folds with at least one scorable held-out leg (only those legs are scored).
+    pub folds_scored: usize,
+    /// Folds without a scorable held-out leg (no model is trained for them).
+    pub folds_skipped: Vec<SkippedFold>,
+    /// Held-out legs scored and skipped over all folds.
+    pub legs_scored: usize,
+    pub legs_skipped: usize,
+}
+
+impl AdaptSelection {
+    /// Whether any inner fold was scored (else the choice is no choice).
+    pub fn scorable(&self) -> bool {
+        self.folds_scored > 0
+    }
 }
 
 /// Chooses the adaptation setting (or none) by grouped cross-validation inside `trials`
-/// with the protocol `ev` (groups as [`crate::select`]); every fold trains one model with
-/// `cfg`, on which every candidate and the plain estimator are scored on the same held-out
-/// samples.
+/// with the protocol `ev` (groups as [`crate::select`]); every fold with a scorable
+/// held-out leg trains one model with `cfg`, on which every candidate and the plain
+/// estimator are scored on the same held-out samples of its scorable legs. Folds without a
+/// scorable leg are skipped and listed; when none is left the selection is returned with
+/// `folds_scored == 0` and nothing chosen.
 pub fn select_adaptation(
     trials: &[Trial],
     cfg: &TrainConfig,
@@ -433,19 +540,28 @@ pub fn select_adaptation(
         .chain(grid.iter().copied().map(Some))
         .collect();
     let mut sums = vec![(0.0, 0.0, 0usize); cands.len()];
-    for (k, (test_idx, _)) in folds.iter().enumerate() {
+    let (mut folds_skipped, mut legs_scored, mut legs_skipped) = (Vec::new(), 0, 0);
+    for (k, (test_idx, groups)) in folds.iter().enumerate() {
+        let held_out: Vec<Trial> = test_idx.iter().map(|&i| prepared[i].clone()).collect();
+        let (kept, skipped) = split_scorable(&held_out, ev, cfg);
+        legs_scored += kept.len();
+        legs_skipped += skipped.len();
+        if kept.is_empty() {
+            folds_skipped.push(SkippedFold {
+                groups: groups.clone(),
+                legs: skipped,
+            });
+            continue;
+        }
         let train_t: Vec<Trial> = folds
             .iter()
             .enumerate()
             .filter(|(j, _)| *j != k)
             .flat_map(|(_, f)| f.0.iter().map(|&i| prepared[i].clone()))
             .collect();
-        let test_t: Vec<Trial> = test_idx.iter().map(|&i| prepared[i].clone()).collect();
         let model = train(&train_t, cfg)?;
         for (ci, c) in cands.iter().enumerate() {
-            let Ok(r) = compare(&model, &test_t, *c, ev, cfg) else {
-                continue;
-            };
+            let r = compare(&model, &kept, &skipped, *c, ev, cfg)?;
             let m = &r.adapted;
             if m.nrmse_now.is_finite() && m.nrmse_ahead.is_finite() {
                 sums[ci].0 += 0.5 * (m.nrmse_now + m.nrmse_ahead);
@@ -454,25 +570,97 @@ pub fn select_adaptation(
             }
         }
     }
+    let mean = |x: f64, n: usize| if n == 0 { f64::NAN } else { x / n as f64 };
     let rows: Vec<AdaptSelectionRow> = cands
         .iter()
         .zip(&sums)
         .map(|(c, s)| AdaptSelectionRow {
             setting: c.map_or_else(|| "off".to_string(), |c| c.label()),
-            inner_score: s.0 / s.2.max(1) as f64,
-            inner_coverage: s.1 / s.2.max(1) as f64,
+            inner_score: mean(s.0, s.2),
+            inner_coverage: mean(s.1, s.2),
         })
         .collect();
     let best = rows
         .iter()
         .enumerate()
-        .filter(|(i, r)| sums[*i].2 > 0 && r.inner_score.is_finite())
+        .filter(|(_, r)| r.inner_score.is_finite())
         .min_by(|a, b| a.1.inner_score.total_cmp(&b.1.inner_score))
-        .map(|(i, _)| i)
-        .ok_or_else(|| MethodError::BadConfig("adaptation selection scored no fold".into()))?;
+        .map(|(i, _)| i);
     Ok(AdaptSelection {
-        chosen: cands[best],
+        chosen: best.and_then(|i| cands[i]),
         rows,
+        folds_scored: folds.len() - folds_skipped.len(),
         folds: folds.len(),
+        folds_skipped,
+        legs_scored,
+        legs_skipped,
+    })
+}
+
+/// The whole adaptation evaluation of `gaitcast eval --adapt` (JSON `"adaptation"`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdaptOutcome {
+    pub protocol: AdaptEval,
+    /// Fewest force heel strikes of a scored leg ([`AdaptEval::min_heel_strikes`]).
+    pub min_heel_strikes: usize,
+    pub selection: AdaptSelection,
+    /// The test comparison; `None` when it was not scorable (see `not_scorable`).
+    pub comparison: Option<AdaptComparison>,
+    /// Test legs scored for the adaptation.
+    pub legs_scored: usize,
+    /// Test legs not scored for the adaptation, with the reason.
+    pub legs_skipped: Vec<SkippedLeg>,
+    /// Why the adaptation could not be scored on the test legs at all, if so.
+    pub not_scorable: Option<String>,
+}
+
+/// [`select_adaptation`] inside `train`, then [`evaluate_adaptation`] of the chosen setting
+/// on the scorable legs of `test`. Not fatal when nothing is scorable: legs (and inner
+/// folds) without enough steps are counted as skipped, and when no inner fold or no test
+/// leg can be scored the outcome says so in `not_scorable` and has no comparison.
+pub fn evaluate_adaptation_mode(
+    train_trials: &[Trial],
+    test: &[Trial],
+    cfg: &TrainConfig,
+    grid: &[AdaptConfig],
+    folds: usize,
+    ev: &AdaptEval,
+) -> Result<AdaptOutcome, MethodError> {
+    let test_t = prepare_eval_trials(test, cfg)?;
+    let (kept, mut skipped) = split_scorable(&test_t, ev, cfg);
+    let selection = select_adaptation(train_trials, cfg, grid, folds, ev)?;
+    let not_scorable = if !selection.scorable() {
+        Some(format!(
+            "no inner fold of the training recordings has a leg with the {} force heel strikes needed (adapt on {} steps, score one more), so no setting could be chosen",
+            ev.min_heel_strikes(),
+            ev.adapt_steps
+        ))
+    } else if kept.is_empty() {
+        Some(no_test_leg_message(ev))
+    } else {
+        None
+    };
+    let comparison = if not_scorable.is_none() {
+        let train_t = prepare_eval_trials(train_trials, cfg)?;
+        let model = train(&train_t, cfg)?;
+        Some(compare(&model, &kept, &skipped, selection.chosen, ev, cfg)?)
+    } else {
+        for t in &kept {
+            skipped.push(SkippedLeg {
+                leg: t.name.clone(),
+                heel_strikes: trial_heel_strikes(t, &cfg.segmentation).map_or(0, |h| h.len()),
+                reason: "long enough, but no adaptation setting could be chosen".into(),
+            });
+        }
+        None
+    };
+    Ok(AdaptOutcome {
+        protocol: *ev,
+        min_heel_strikes: ev.min_heel_strikes(),
+        selection,
+        legs_scored: comparison.as_ref().map_or(0, |c| c.legs_scored),
+        legs_skipped: skipped,
+        comparison,
+        not_scorable,
     })
 }

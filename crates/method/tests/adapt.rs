@@ -1,12 +1,15 @@
 //! The online adaptation of the prior (`gaitcast_method::adapt`): its update is the stated
 //! recursion, partial steps are not used, and on a "person" whose forces are 1.3x the
 //! training subject's it learns the scale from the first steps; the evaluation scores the
-//! plain and the adapted estimator on the same samples after those steps.
+//! plain and the adapted estimator on the same samples after those steps; a leg too short to
+//! adapt on and score is skipped and counted, not fatal.
 #![allow(clippy::unwrap_used, clippy::expect_used, reason = "tests unwrap")]
 
 mod common;
 
-use gaitcast_method::adapt::{evaluate_adaptation, AdaptConfig, AdaptEval, PriorAdapter};
+use gaitcast_method::adapt::{
+    evaluate_adaptation, evaluate_adaptation_mode, AdaptConfig, AdaptEval, PriorAdapter,
+};
 use gaitcast_method::basis::Basis;
 use gaitcast_method::{train, TrainConfig, Trial};
 
@@ -139,7 +142,8 @@ fn adaptation_learns_a_persons_force_scale_from_the_first_steps() {
         r.adapted.nrmse_ahead,
         r.mean_steps_used
     );
-    assert_eq!(r.trials_scored, 1);
+    assert_eq!(r.legs_scored, 1);
+    assert!(r.legs_skipped.is_empty());
     assert!(
         (3.0..=5.0).contains(&r.mean_steps_used),
         "steps used {}",
@@ -157,4 +161,78 @@ fn adaptation_learns_a_persons_force_scale_from_the_first_steps() {
     assert_eq!(off.adapted.nrmse_now, off.plain.nrmse_now);
     assert_eq!(off.plain.nrmse_now, r.plain.nrmse_now);
     assert_eq!(off.adapted.coverage_2sigma, off.plain.coverage_2sigma);
+}
+
+/// A leg with too few steps for the protocol (5 to adapt on and one to score need 7 heel
+/// strikes): it is skipped with its reason and the long leg is still scored; with only short
+/// test legs, or only short training legs (no inner fold scorable), the outcome says "not
+/// scorable" instead of failing.
+#[test]
+fn legs_too_short_to_adapt_and_score_are_skipped_not_fatal() {
+    let ev = AdaptEval::default();
+    assert_eq!(ev.min_heel_strikes(), 7);
+    let grid = [AdaptConfig {
+        prior_steps: 1.0,
+        ..AdaptConfig::default()
+    }];
+    let (long, _) = common::synthetic_trial("long_L", &DURS, 16, 100.0);
+    let (short, _) = common::synthetic_trial("short_L", &DURS, 5, 100.0);
+    let mixed = vec![long, short.clone()];
+    let out = evaluate_adaptation_mode(&training(), &mixed, &cfg(), &grid, 3, &ev)
+        .expect("a short leg is not fatal");
+    assert!(out.not_scorable.is_none(), "{:?}", out.not_scorable);
+    assert_eq!(out.selection.folds, 3);
+    assert_eq!(
+        out.selection.folds_scored, 3,
+        "the 12-step training legs are scorable"
+    );
+    assert_eq!(out.legs_scored, 1);
+    assert_eq!(out.legs_skipped.len(), 1);
+    let skip = &out.legs_skipped[0];
+    assert_eq!(skip.leg, "short_L");
+    assert!(
+        skip.heel_strikes > 0 && skip.heel_strikes < 7,
+        "{} heel strikes",
+        skip.heel_strikes
+    );
+    assert!(skip.reason.contains("fewer than the 7"), "{}", skip.reason);
+    let c = out.comparison.as_ref().expect("the long leg is compared");
+    assert_eq!(c.legs_scored, 1);
+    assert!(c.plain.nrmse_now.is_finite() && c.adapted.nrmse_now.is_finite());
+
+    // only short test legs: the selection ran, the test comparison is not scorable
+    let out = evaluate_adaptation_mode(&training(), &[short.clone()], &cfg(), &grid, 3, &ev)
+        .expect("only short test legs are not fatal");
+    assert!(out.selection.scorable());
+    assert!(out.comparison.is_none());
+    assert_eq!(out.legs_scored, 0);
+    assert_eq!(out.legs_skipped.len(), 1);
+    let why = out.not_scorable.as_deref().expect("a reason");
+    assert!(why.starts_with("no test leg has the 7"), "{why}");
+
+    // only short training legs: no inner fold can be scored, nothing is chosen
+    let short_train: Vec<Trial> = (0..3)
+        .map(|i| common::synthetic_trial(&format!("shorttrain_{i}_L"), &DURS[i..], 5, 100.0).0)
+        .collect();
+    let mixed = vec![common::synthetic_trial("long_L", &DURS, 16, 100.0).0, short];
+    let out = evaluate_adaptation_mode(&short_train, &mixed, &cfg(), &grid, 3, &ev)
+        .expect("short training legs are not fatal");
+    assert!(!out.selection.scorable());
+    assert_eq!(out.selection.folds_skipped.len(), 3);
+    assert_eq!(out.selection.legs_scored, 0);
+    assert_eq!(out.selection.legs_skipped, 3);
+    assert!(out.selection.chosen.is_none());
+    assert!(out.selection.rows.iter().all(|r| r.inner_score.is_nan()));
+    assert!(out.comparison.is_none());
+    assert_eq!(out.legs_scored, 0);
+    assert_eq!(out.legs_skipped.len(), 2, "both test legs are listed");
+    assert!(out
+        .legs_skipped
+        .iter()
+        .any(|l| l.leg == "long_L" && l.reason.contains("no adaptation setting could be chosen")));
+    let why = out.not_scorable.as_deref().expect("a reason");
+    assert!(why.contains("no inner fold"), "{why}");
+    let json = serde_json::to_value(&out).expect("json");
+    assert!(json["not_scorable"].is_string());
+    assert_eq!(json["legs_skipped"].as_array().map(Vec::len), Some(2));
 }
