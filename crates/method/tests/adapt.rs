@@ -201,8 +201,15 @@ fn legs_too_short_to_adapt_and_score_are_skipped_not_fatal() {
     assert!(c.plain.nrmse_now.is_finite() && c.adapted.nrmse_now.is_finite());
 
     // only short test legs: the selection ran, the test comparison is not scorable
-    let out = evaluate_adaptation_mode(&training(), &[short.clone()], &cfg(), &grid, 3, &ev)
-        .expect("only short test legs are not fatal");
+    let out = evaluate_adaptation_mode(
+        &training(),
+        std::slice::from_ref(&short),
+        &cfg(),
+        &grid,
+        3,
+        &ev,
+    )
+    .expect("only short test legs are not fatal");
     assert!(out.selection.scorable());
     assert!(out.comparison.is_none());
     assert_eq!(out.legs_scored, 0);
