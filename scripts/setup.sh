@@ -34,8 +34,8 @@ fi
 # Python readers the interop tests run against (MCAP, C3D, LSL): a venv under target/ so
 # that it is cached with the build and never touches the system Python.
 PY_VENV=target/pyenv
-PY_PACKAGES="mcap==1.6.0 c3d==0.6.0 pylsl==1.18.6 websockets==17.4"
-if ! "$PY_VENV/bin/python" -c "import mcap, c3d, pylsl, websockets" >/dev/null 2>&1; then
+PY_PACKAGES="mcap==1.6.0 c3d==0.6.0 ezc3d==1.7.2 pylsl==1.18.6 websockets==17.4"
+if ! "$PY_VENV/bin/python" -c "import mcap, c3d, ezc3d, pylsl, websockets" >/dev/null 2>&1; then
     echo "setup: creating the Python venv $PY_VENV ($PY_PACKAGES)"
     if ! python3 -m venv "$PY_VENV" >/dev/null 2>&1; then
         SUDO=""; [ "$(id -u)" = 0 ] || SUDO="sudo"

@@ -49,13 +49,54 @@ pub struct Args {
     /// Websocket batch interval (ms); 0 = send each frame at once.
     #[arg(long, default_value_t = 0)]
     pub batch_ms: u64,
-    /// Also run each server's Foxglove WebSocket server (loopback, any port) with one
-    /// Foxglove client per server subscribed to every channel.
-    #[arg(long)]
-    pub foxglove: bool,
-    /// Also publish each server's LSL outlets (`--lsl`; needs the `lsl` feature).
-    #[arg(long)]
-    pub lsl: bool,
+    /// Live outputs to measure, comma separated; each device count runs once per entry, in
+    /// this order. `foxglove` runs each server's Foxglove WebSocket server (loopback, any
+    /// port) with one Foxglove client per server subscribed to every channel; `lsl` publishes
+    /// each server's LSL outlets (`serve --lsl`; needs the `lsl` feature).
+    #[arg(long, value_delimiter = ',', default_values_t = vec![BenchOutputs::None])]
+    pub outputs: Vec<BenchOutputs>,
+    /// Repeat the whole list of configurations this many times, interleaved, so that a change
+    /// of the machine's load during the run reaches every configuration alike.
+    #[arg(long, default_value_t = 1)]
+    pub rounds: usize,
+}
+
+/// Which live outputs a measured server runs besides its websocket clients.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BenchOutputs {
+    #[value(name = "none")]
+    None,
+    #[value(name = "foxglove")]
+    Foxglove,
+    #[value(name = "lsl")]
+    Lsl,
+    #[value(name = "foxglove+lsl")]
+    FoxgloveLsl,
+}
+
+impl BenchOutputs {
+    fn foxglove(self) -> bool {
+        matches!(self, Self::Foxglove | Self::FoxgloveLsl)
+    }
+
+    fn lsl(self) -> bool {
+        matches!(self, Self::Lsl | Self::FoxgloveLsl)
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Foxglove => "foxglove",
+            Self::Lsl => "lsl",
+            Self::FoxgloveLsl => "foxglove+lsl",
+        }
+    }
+}
+
+impl std::fmt::Display for BenchOutputs {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 impl Default for Args {
@@ -65,8 +106,8 @@ impl Default for Args {
             clients: 8,
             devices: vec![4, 32],
             batch_ms: 0,
-            foxglove: false,
-            lsl: false,
+            outputs: vec![BenchOutputs::None],
+            rounds: 1,
         }
     }
 }
@@ -85,9 +126,10 @@ pub struct BenchResult {
     /// Last byte written to the server's `sent_ms` (wall clock; the part before the socket).
     pub server_p50_ms: f64,
     pub server_p99_ms: f64,
-    /// The live outputs that ran (`foxglove`, `lsl`), and the Foxglove messages its clients
-    /// received.
-    pub outputs: String,
+    /// The live outputs that ran, and the Foxglove messages its clients received.
+    pub outputs: BenchOutputs,
+    /// Which pass over the configurations (1-based, see `--rounds`).
+    pub round: usize,
     pub foxglove_messages: u64,
 }
 
@@ -98,6 +140,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "--seconds must be positive"
     );
     anyhow::ensure!(args.clients > 0, "--clients must be at least 1");
+    anyhow::ensure!(args.rounds > 0, "--rounds must be at least 1");
+    anyhow::ensure!(
+        !args.outputs.is_empty(),
+        "--outputs needs at least one entry"
+    );
+    if args.outputs.iter().any(|o| o.lsl()) && !cfg!(feature = "lsl") {
+        anyhow::bail!(
+            "--outputs lsl: this binary was built without the `lsl` feature \
+             (cargo build --release -p gaitcast --features lsl)"
+        );
+    }
+    for &devices in &args.devices {
+        anyhow::ensure!(
+            devices >= 4 && devices % 4 == 0,
+            "--devices {devices}: give multiples of 4"
+        );
+    }
     let work = std::env::temp_dir().join(format!("gaitcast-bench-{}", std::process::id()));
     std::fs::create_dir_all(&work).with_context(|| format!("cannot create {}", work.display()))?;
     let result = (|| {
@@ -105,16 +164,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("training the benchmark model from emulated walking ...");
         prepare_model(&models_dir)?;
         let mut results = Vec::new();
-        for &devices in &args.devices {
-            anyhow::ensure!(
-                devices >= 4 && devices % 4 == 0,
-                "--devices {devices}: give multiples of 4"
-            );
-            println!(
-                "measuring {devices} devices, {} clients, {:.0} s ...",
-                args.clients, args.seconds
-            );
-            results.push(measure(&work, &models_dir, devices / 4, &args)?);
+        for round in 1..=args.rounds {
+            for &devices in &args.devices {
+                for &outputs in &args.outputs {
+                    println!(
+                        "round {round}: measuring {devices} devices, {} clients, live outputs \
+                         {outputs}, {:.0} s ...",
+                        args.clients, args.seconds
+                    );
+                    results.push(measure(
+                        &work,
+                        &models_dir,
+                        devices / 4,
+                        outputs,
+                        round,
+                        &args,
+                    )?);
+                }
+            }
         }
         print_table(&results);
         Ok(())
@@ -161,6 +228,7 @@ fn open_set(
     work: &Path,
     models_dir: &Path,
     index: usize,
+    outputs: BenchOutputs,
     args: &Args,
 ) -> anyhow::Result<DeviceSet> {
     let mut masters = Vec::new();
@@ -189,11 +257,13 @@ fn open_set(
         batch_ms: args.batch_ms,
         first_model: false,
         source: SourceSpec::DevicesFile(devices_file),
-        foxglove: args.foxglove.then_some(crate::foxglove_out::FoxgloveSpec {
-            bind: std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST),
-            port: 0,
-        }),
-        lsl: args.lsl,
+        foxglove: outputs
+            .foxglove()
+            .then_some(crate::foxglove_out::FoxgloveSpec {
+                bind: std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST),
+                port: 0,
+            }),
+        lsl: outputs.lsl(),
         ..Default::default()
     };
     let server = RunningServer::start(config)?;
@@ -354,10 +424,12 @@ fn measure(
     work: &Path,
     models_dir: &Path,
     sets: usize,
+    outputs: BenchOutputs,
+    round: usize,
     args: &Args,
 ) -> anyhow::Result<BenchResult> {
     let mut device_sets = (0..sets)
-        .map(|i| open_set(work, models_dir, i, args))
+        .map(|i| open_set(work, models_dir, i, outputs, args))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let base = Instant::now();
     let logs: Vec<Arc<WriteLog>> = (0..sets)
@@ -451,7 +523,8 @@ fn measure(
             max_ms: all.last().copied().unwrap_or(f64::NAN),
             server_p50_ms: percentile(&server_side, 0.50),
             server_p99_ms: percentile(&server_side, 0.99),
-            outputs: outputs_of(args),
+            outputs,
+            round,
             foxglove_messages,
         })
     });
@@ -459,16 +532,6 @@ fn measure(
         set.server.stop();
     }
     result
-}
-
-/// `foxglove+lsl`, `foxglove`, `lsl` or `none`.
-fn outputs_of(args: &Args) -> String {
-    match (args.foxglove, args.lsl) {
-        (true, true) => "foxglove+lsl".into(),
-        (true, false) => "foxglove".into(),
-        (false, true) => "lsl".into(),
-        (false, false) => "none".into(),
-    }
 }
 
 /// A Foxglove WebSocket protocol client: subscribes to every advertised channel and counts
@@ -534,13 +597,14 @@ pub fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 fn print_table(results: &[BenchResult]) {
     println!();
-    println!("| live outputs | devices | ws clients | batch ms | ticks written | frames received | p50 ms | p99 ms | max ms | to sent_ms p50 | to sent_ms p99 | Foxglove messages |");
+    println!("| round | live outputs | devices | ws clients | batch ms | ticks written | frames received | p50 ms | p99 ms | max ms | to sent_ms p50 | to sent_ms p99 | Foxglove messages |");
     println!(
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+        "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
     );
     for r in results {
         println!(
-            "| {} | {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {} |",
+            r.round,
             r.outputs,
             r.devices,
             r.clients,
@@ -555,16 +619,82 @@ fn print_table(results: &[BenchResult]) {
             r.foxglove_messages
         );
     }
-    if let (Some(first), Some(last)) = (results.first(), results.last()) {
-        if results.len() > 1 && first.p99_ms > 0.0 {
-            println!(
-                "\np99 ratio {} devices / {} devices: {:.2}",
-                last.devices,
-                first.devices,
-                last.p99_ms / first.p99_ms
-            );
+    let summary = ratio_summary(results);
+    if !summary.is_empty() {
+        println!();
+        for line in summary {
+            println!("{line}");
         }
     }
+}
+
+/// Median over rounds of a configuration's p99 and p50 (ms), and its ratio to the
+/// configuration without live outputs at the same device count; and the ratio of the largest
+/// to the smallest device count without live outputs. Empty with only one configuration.
+fn ratio_summary(results: &[BenchResult]) -> Vec<String> {
+    let median_of = |outputs: BenchOutputs, devices: usize, pick: fn(&BenchResult) -> f64| {
+        let mut v: Vec<f64> = results
+            .iter()
+            .filter(|r| r.outputs == outputs && r.devices == devices)
+            .map(pick)
+            .collect();
+        v.sort_by(f64::total_cmp);
+        match v.len() {
+            0 => None,
+            n if n % 2 == 1 => Some(v[n / 2]),
+            n => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
+        }
+    };
+    let mut configs: Vec<(BenchOutputs, usize)> = Vec::new();
+    for r in results {
+        if !configs.contains(&(r.outputs, r.devices)) {
+            configs.push((r.outputs, r.devices));
+        }
+    }
+    if configs.len() < 2 {
+        return Vec::new();
+    }
+    let mut lines = Vec::new();
+    for &(outputs, devices) in &configs {
+        let (Some(p50), Some(p99)) = (
+            median_of(outputs, devices, |r| r.p50_ms),
+            median_of(outputs, devices, |r| r.p99_ms),
+        ) else {
+            continue;
+        };
+        let mut line = format!(
+            "{outputs}, {devices} devices: median over rounds p50 {p50:.3} ms, p99 {p99:.3} ms"
+        );
+        if outputs != BenchOutputs::None {
+            if let Some(base) = median_of(BenchOutputs::None, devices, |r| r.p99_ms) {
+                if base > 0.0 {
+                    line.push_str(&format!("; p99 ratio to none: {:.2}", p99 / base));
+                }
+            }
+        }
+        lines.push(line);
+    }
+    let counts: Vec<usize> = configs
+        .iter()
+        .filter(|c| c.0 == BenchOutputs::None)
+        .map(|c| c.1)
+        .collect();
+    if let (Some(&small), Some(&large)) = (counts.iter().min(), counts.iter().max()) {
+        if small != large {
+            if let (Some(a), Some(b)) = (
+                median_of(BenchOutputs::None, small, |r| r.p99_ms),
+                median_of(BenchOutputs::None, large, |r| r.p99_ms),
+            ) {
+                if a > 0.0 {
+                    lines.push(format!(
+                        "p99 ratio {large} devices / {small} devices (no live outputs): {:.2}",
+                        b / a
+                    ));
+                }
+            }
+        }
+    }
+    lines
 }
 
 #[cfg(test)]
@@ -579,5 +709,54 @@ mod tests {
         assert_eq!(percentile(&v, 1.0), 100.0);
         assert_eq!(percentile(&[3.0], 0.99), 3.0);
         assert!(percentile(&[], 0.5).is_nan());
+    }
+
+    fn result(outputs: BenchOutputs, devices: usize, round: usize, p99_ms: f64) -> BenchResult {
+        BenchResult {
+            devices,
+            clients: 8,
+            batch_ms: 0,
+            frames_written: 0,
+            frames_received: 0,
+            p50_ms: p99_ms / 2.0,
+            p99_ms,
+            max_ms: p99_ms,
+            server_p50_ms: 0.0,
+            server_p99_ms: 0.0,
+            outputs,
+            round,
+            foxglove_messages: 0,
+        }
+    }
+
+    #[test]
+    fn ratios_use_the_median_over_rounds_at_the_same_device_count() {
+        let results = [
+            result(BenchOutputs::None, 4, 1, 2.0),
+            result(BenchOutputs::Foxglove, 4, 1, 3.0),
+            result(BenchOutputs::None, 4, 2, 4.0),
+            result(BenchOutputs::Foxglove, 4, 2, 9.0),
+            result(BenchOutputs::None, 4, 3, 3.0),
+            result(BenchOutputs::Foxglove, 4, 3, 4.5),
+            result(BenchOutputs::None, 32, 1, 6.0),
+        ];
+        let lines = ratio_summary(&results);
+        assert_eq!(lines.len(), 4, "{lines:?}");
+        assert!(
+            lines[0].starts_with("none, 4 devices: median over rounds p50 1.500 ms, p99 3.000 ms"),
+            "{}",
+            lines[0]
+        );
+        assert!(
+            lines[1].ends_with("p99 4.500 ms; p99 ratio to none: 1.50"),
+            "{}",
+            lines[1]
+        );
+        assert!(
+            lines[3].ends_with("(no live outputs): 2.00"),
+            "{}",
+            lines[3]
+        );
+        assert!(ratio_summary(&results[..1]).is_empty());
     }
 }

@@ -477,6 +477,13 @@ fn c3d_and_sto_exports_read_back_with_python_readers() {
     let c3d_path = cli_c3d.to_str().expect("utf8");
 
     check_c3d_against_csv("python c3d", &run_python("read_c3d.py", &[c3d_path]), &rec);
+    // ezc3d in its default strict mode refuses a file whose parameter records do not chain
+    // exactly (a description length past 127 reads as negative there).
+    check_c3d_against_csv(
+        "ezc3d (strict)",
+        &run_python("read_c3d_ezc3d.py", &[c3d_path]),
+        &rec,
+    );
 
     // Import of gaitcast's own C3D through a map naming its channels: the IMU and force
     // channels come back sample for sample.

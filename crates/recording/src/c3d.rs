@@ -401,8 +401,8 @@ fn gaitcast_params(meta: &SessionMeta, plan: &Plan) -> Vec<Param> {
         ),
         Param::f32(
             "EVENTS_LEFT_OUT",
-            "heel strikes and toe-offs past what the parameter section holds (they are \
-             still in the _heel_strike and _toe_off analog channels)",
+            "gait events past what the parameter section holds (still in the \
+             _heel_strike and _toe_off analog channels)",
             plan.events_left_out as f32,
         ),
     ];
@@ -702,8 +702,13 @@ fn encode_parameters(meta: &SessionMeta, groups: &[Group]) -> Result<Vec<u8>> {
     Ok(out)
 }
 
+/// A group's or parameter's description length is one signed byte (C3D User Guide, "The
+/// parameter section"): readers such as ezc3d read 128-255 as negative and then refuse the
+/// file, so descriptions are clipped to 127 bytes.
+const MAX_DESC_BYTES: usize = 127;
+
 fn push_desc(body: &mut Vec<u8>, desc: &str) {
-    let d = clip(desc, 255);
+    let d = clip(desc, MAX_DESC_BYTES);
     body.push(d.len() as u8);
     body.extend_from_slice(d.as_bytes());
 }
@@ -711,6 +716,97 @@ fn push_desc(body: &mut Vec<u8>, desc: &str) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Walks an encoded parameter section the way a strict reader does (ezc3d: each
+    /// record's offset must land exactly where the record's description ends) and returns
+    /// `(group or parameter name, description)` of every record.
+    fn walk_strictly(section: &[u8]) -> Vec<(String, String)> {
+        let mut records = Vec::new();
+        let mut p = 4;
+        loop {
+            let name_len = section[p] as i8;
+            if name_len == 0 {
+                break;
+            }
+            let id = section[p + 1] as i8;
+            let n = name_len.unsigned_abs() as usize;
+            let name = String::from_utf8(section[p + 2..p + 2 + n].to_vec()).expect("name");
+            let q = p + 2 + n;
+            let offset = u16::from_le_bytes([section[q], section[q + 1]]) as usize;
+            let desc_at = if id < 0 {
+                q + 2
+            } else {
+                let kind = section[q + 2] as i8;
+                let dims = section[q + 3] as usize;
+                let count: usize = section[q + 4..q + 4 + dims]
+                    .iter()
+                    .map(|d| *d as usize)
+                    .product();
+                q + 4 + dims + kind.unsigned_abs() as usize * count
+            };
+            let desc_len = section[desc_at] as i8;
+            assert!(
+                desc_len >= 0,
+                "{name}: description length {desc_len} (signed byte)"
+            );
+            let end = desc_at + 1 + desc_len as usize;
+            let desc = String::from_utf8(section[desc_at + 1..end].to_vec()).expect("desc");
+            records.push((name.clone(), desc));
+            if offset == 0 {
+                break;
+            }
+            assert_eq!(
+                q + offset,
+                end,
+                "{name}: the offset does not point at the next record"
+            );
+            p = end;
+        }
+        records
+    }
+
+    #[test]
+    fn every_record_reads_strictly_with_a_description_of_at_most_127_bytes() {
+        let mut meta = SessionMeta::new("strict", 100.0, vec![gaitcast_wire::Leg::Left], "test");
+        meta.labels.subject = "Ada L".into();
+        meta.labels.notes = "n".repeat(400);
+        let analog = vec![Analog {
+            column: 0,
+            label: "left_heel_counts".into(),
+            unit: "counts".into(),
+            description: "d".repeat(300),
+        }];
+        let mut plan = Plan {
+            names: vec!["left_heel_counts".into(), "left_phase_text".into()],
+            analog,
+            events: vec![C3dEvent {
+                frame: 10,
+                context: "Left",
+                label: "Foot Strike".into(),
+            }],
+            events_left_out: 3,
+            frames: 100,
+        };
+        let params = parameters(&meta, &mut plan).expect("parameters");
+        let records = walk_strictly(&params);
+        let names: Vec<&str> = records.iter().map(|r| r.0.as_str()).collect();
+        for want in [
+            "POINT",
+            "ANALOG",
+            "DESCRIPTIONS",
+            "EVENT",
+            "GAITCAST",
+            "EVENTS_LEFT_OUT",
+        ] {
+            assert!(names.contains(&want), "no {want} record in {names:?}");
+        }
+        assert!(records.iter().all(|r| r.1.len() <= 127));
+        let left_out = records
+            .iter()
+            .find(|r| r.0 == "EVENTS_LEFT_OUT")
+            .expect("record");
+        assert!(left_out.1.starts_with("gait events past"), "{}", left_out.1);
+    }
 
     #[test]
     fn events_past_the_parameter_section_are_left_out_and_counted() {
