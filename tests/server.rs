@@ -360,9 +360,19 @@ fn bad_requests_get_4xx_json_errors() {
 #[test]
 fn calibration_tare_and_mount() {
     let t = start_synthetic(false, |_| {});
-    std::thread::sleep(Duration::from_millis(700));
+    std::thread::sleep(Duration::from_millis(1200));
+    // The synthetic subject walks: the guards refuse (foot not off the ground, shank moving)
+    // until the request overrides them, and the override is listed.
     let r = post(t.addr(), "/api/calibration/tare", r#"{"leg": "left"}"#);
+    assert_eq!(r.status, 409, "{}", r.text());
+    assert!(r.text().contains("not off the ground"), "{}", r.text());
+    let r = post(
+        t.addr(),
+        "/api/calibration/tare",
+        r#"{"leg": "left", "override_off_ground": true}"#,
+    );
     assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.json()["overrides"][0]["action"], "tare", "{}", r.text());
     let tare = r.json()["left"]["tare_counts"]
         .as_array()
         .expect("tare")
@@ -377,6 +387,14 @@ fn calibration_tare_and_mount() {
         t.addr(),
         "/api/calibration/mount",
         r#"{"subject": "s07", "left_distance_above_ankle_cm": 14}"#,
+    );
+    assert_eq!(r.status, 409, "{}", r.text());
+    assert!(r.text().contains("not still"), "{}", r.text());
+    assert!(!t.recordings().join("subjects/s07.json").exists());
+    let r = post(
+        t.addr(),
+        "/api/calibration/mount",
+        r#"{"subject": "s07", "left_distance_above_ankle_cm": 14, "override_still": true}"#,
     );
     assert_eq!(r.status, 200, "{}", r.text());
     assert_eq!(r.json()["left"]["mount"]["distance_above_ankle_cm"], 14.0);
@@ -642,7 +660,12 @@ fn a_model_trains_from_recorded_sessions_and_goes_live() {
         .to_string();
     // Tare while recording: the session's metadata gets the calibration too.
     std::thread::sleep(Duration::from_millis(700));
-    assert_eq!(post(t.addr(), "/api/calibration/tare", "{}").status, 200);
+    let tare = post(
+        t.addr(),
+        "/api/calibration/tare",
+        r#"{"override_off_ground": true}"#,
+    );
+    assert_eq!(tare.status, 200, "{}", tare.text());
     std::thread::sleep(Duration::from_millis(5800));
     assert_eq!(
         post(t.addr(), &format!("/api/sessions/{id}/stop"), "").status,
@@ -677,6 +700,551 @@ fn a_model_trains_from_recorded_sessions_and_goes_live() {
         }
     }
     let model_id = model_id.expect("a train message naming the new model");
+    let models = get(t.addr(), "/api/models").json();
+    assert_eq!(models.as_array().map(|a| a.len()), Some(1), "{models}");
+    assert_eq!(models[0]["active"], true);
+}
+
+#[test]
+fn recording_round_trips_through_download() {
+    let t = start_synthetic(false, |_| {});
+    let start = post(
+        t.addr(),
+        "/api/sessions",
+        r#"{"subject":"s01","condition":"level","speed_mph":2.5}"#,
+    );
+    assert_eq!(start.status, 201, "{}", start.text());
+    let id = start.json()["id"].as_str().expect("id").to_string();
+    assert!(id.ends_with("_s01"), "{id}");
+    let again = post(t.addr(), "/api/sessions", "{}");
+    assert_eq!(
+        again.status,
+        409,
+        "second start while recording: {}",
+        again.text()
+    );
+    std::thread::sleep(Duration::from_secs(2));
+    let listed: Vec<SessionSummary> =
+        serde_json::from_value(get(t.addr(), "/api/sessions").json()).expect("summaries");
+    assert_eq!(
+        listed
+            .iter()
+            .find(|s| s.id == id)
+            .map(|s| s.status.as_str()),
+        Some("recording")
+    );
+    let stop = post(t.addr(), &format!("/api/sessions/{id}/stop"), "");
+    assert_eq!(stop.status, 200, "{}", stop.text());
+    let summary: SessionSummary = serde_json::from_value(stop.json()).expect("summary");
+    assert_eq!(summary.status, "complete");
+    assert_eq!(summary.labels.speed_mph, Some(2.5));
+    assert!(
+        (150..=260).contains(&summary.frames),
+        "{} frames in ~2 s",
+        summary.frames
+    );
+
+    let csv = get(t.addr(), &format!("/api/sessions/{id}/download?format=csv"));
+    assert_eq!(csv.status, 200);
+    assert!(csv
+        .header("content-type")
+        .unwrap_or("")
+        .starts_with("text/csv"));
+    let text = csv.text();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    assert!(
+        header.contains(&"left_heel_counts") && header.contains(&"right_phase"),
+        "{header:?}"
+    );
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len() as u64, summary.frames);
+    let seq_col = header.iter().position(|h| *h == "seq").expect("seq column");
+    let seqs: Vec<u64> = rows
+        .iter()
+        .map(|r| {
+            r.split(',')
+                .nth(seq_col)
+                .and_then(|v| v.parse().ok())
+                .expect("seq")
+        })
+        .collect();
+    assert!(
+        seqs.windows(2).all(|w| w[1] == w[0] + 1),
+        "recorded rows skip frames"
+    );
+
+    let mcap_bytes = get(
+        t.addr(),
+        &format!("/api/sessions/{id}/download?format=mcap"),
+    )
+    .body;
+    let mut messages = 0;
+    for message in mcap::MessageStream::new(&mcap_bytes).expect("mcap") {
+        let message = message.expect("mcap message");
+        assert_eq!(
+            message.channel.message_encoding, "json",
+            "topic {}",
+            message.channel.topic
+        );
+        serde_json::from_slice::<serde_json::Value>(&message.data).expect("JSON message body");
+        messages += 1;
+    }
+    assert!(
+        messages as u64 >= summary.frames,
+        "{messages} MCAP messages for {} frames",
+        summary.frames
+    );
+
+    let zip_bytes = get(t.addr(), &format!("/api/sessions/{id}/download?format=zip")).body;
+    let mut archive = zip::ZipArchive::new(Cursor::new(zip_bytes)).expect("zip");
+    let names: Vec<String> = archive.file_names().map(str::to_string).collect();
+    assert!(
+        names.iter().any(|n| n.ends_with("samples.csv"))
+            && names.iter().any(|n| n.ends_with("session.json")),
+        "{names:?}"
+    );
+    let meta_name = names
+        .iter()
+        .find(|n| n.ends_with("session.json"))
+        .cloned()
+        .expect("meta");
+    let mut meta = String::new();
+    archive
+        .by_name(&meta_name)
+        .expect("entry")
+        .read_to_string(&mut meta)
+        .expect("read");
+    assert!(meta.contains("\"s01\""), "{meta}");
+
+    let del = http(t.addr(), "DELETE", &format!("/api/sessions/{id}"), &[], b"").expect("delete");
+    assert_eq!(del.status, 204, "{}", del.text());
+    assert!(!t.recordings().join(&id).exists());
+    assert_eq!(
+        get(t.addr(), &format!("/api/sessions/{id}/download")).status,
+        404
+    );
+}
+
+#[test]
+fn bad_requests_get_4xx_json_errors() {
+    let t = start_synthetic(false, |_| {});
+    let cases: &[(&str, &str, &str, u16)] = &[
+        ("GET", "/api/nope", "", 404),
+        (
+            "GET",
+            "/api/sessions/..%2F..%2Fetc%2Fpasswd/download",
+            "",
+            400,
+        ),
+        (
+            "GET",
+            "/api/sessions/..%2F..%2Fetc/download?format=csv",
+            "",
+            400,
+        ),
+        ("DELETE", "/api/sessions/..", "", 400),
+        ("GET", "/api/sessions/no-such-session/download", "", 404),
+        ("POST", "/api/sessions", "{\"subject\": ", 400),
+        ("POST", "/api/sessions", "[1,2]", 400),
+        ("POST", "/api/models/no-such-model/activate", "", 404),
+        ("POST", "/api/models/%2E%2E/activate", "", 400),
+        ("POST", "/api/models", "{\"sessions\": []}", 400),
+        ("POST", "/api/models", "{\"sessions\": [\"missing\"]}", 404),
+        (
+            "POST",
+            "/api/calibration/tare",
+            "{\"leg\": \"middle\"}",
+            400,
+        ),
+        (
+            "POST",
+            "/api/calibration/mount",
+            "{\"subject\": \"../x\"}",
+            400,
+        ),
+        ("POST", "/api/emulator", "{}", 409),
+        ("POST", "/api/sessions/not-recording/stop", "", 409),
+        ("DELETE", "/api/status", "", 405),
+    ];
+    for (method, path, body, status) in cases {
+        let r = http(
+            t.addr(),
+            method,
+            path,
+            &[("Content-Type", "application/json")],
+            body.as_bytes(),
+        )
+        .expect("request");
+        assert_eq!(r.status, *status, "{method} {path}: {}", r.text());
+        let err = r.json();
+        assert!(
+            err["error"].as_str().is_some_and(|e| !e.is_empty()),
+            "{method} {path}: {err}"
+        );
+    }
+    let bad_format = post(t.addr(), "/api/sessions", "{}");
+    let id = bad_format.json()["id"].as_str().expect("id").to_string();
+    let r = get(t.addr(), &format!("/api/sessions/{id}/download?format=xls"));
+    assert_eq!(r.status, 400);
+    assert!(r.json()["error"].as_str().unwrap_or("").contains("xls"));
+    let malformed = post(t.addr(), "/api/calibration/tare", "{\"leg\": \"left\"");
+    assert!(
+        malformed.json()["error"]
+            .as_str()
+            .unwrap_or("")
+            .contains("line 1, column"),
+        "{}",
+        malformed.text()
+    );
+}
+
+#[test]
+fn calibration_tare_and_mount() {
+    let t = start_synthetic(false, |_| {});
+    std::thread::sleep(Duration::from_millis(1200));
+    // The synthetic subject walks: the guards refuse (foot not off the ground, shank moving)
+    // until the request overrides them, and the override is listed.
+    let r = post(t.addr(), "/api/calibration/tare", r#"{"leg": "left"}"#);
+    assert_eq!(r.status, 409, "{}", r.text());
+    assert!(r.text().contains("not off the ground"), "{}", r.text());
+    let r = post(
+        t.addr(),
+        "/api/calibration/tare",
+        r#"{"leg": "left", "override_off_ground": true}"#,
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.json()["overrides"][0]["action"], "tare", "{}", r.text());
+    let tare = r.json()["left"]["tare_counts"]
+        .as_array()
+        .expect("tare")
+        .clone();
+    // Synthetic shoes read 30 counts of preload plus the load; the mean over 0.5 s is >= 30.
+    assert!(
+        tare.iter().all(|v| v.as_f64().unwrap_or(0.0) >= 30.0),
+        "{tare:?}"
+    );
+    assert_eq!(r.json()["right"]["tare_taken_ms"], serde_json::Value::Null);
+    let r = post(
+        t.addr(),
+        "/api/calibration/mount",
+        r#"{"subject": "s07", "left_distance_above_ankle_cm": 14}"#,
+    );
+    assert_eq!(r.status, 409, "{}", r.text());
+    assert!(r.text().contains("not still"), "{}", r.text());
+    assert!(!t.recordings().join("subjects/s07.json").exists());
+    let r = post(
+        t.addr(),
+        "/api/calibration/mount",
+        r#"{"subject": "s07", "left_distance_above_ankle_cm": 14, "override_still": true}"#,
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.json()["left"]["mount"]["distance_above_ankle_cm"], 14.0);
+    assert!(t.recordings().join("subjects/s07.json").is_file());
+    let r = get(t.addr(), "/api/calibration?subject=s07");
+    assert_eq!(
+        r.json()["subject_reference"]["left"]["tilt_reference_deg"],
+        2.0,
+        "{}",
+        r.text()
+    );
+    // The tared force now reads the load above the stored zero.
+    let mut ws = ws_connect(t.addr(), "").expect("connect");
+    let got = collect_for(&mut ws, Duration::from_millis(500));
+    let f = got.frames.last().expect("frame");
+    let raw = f.left.force_raw_counts[0].expect("raw");
+    let tared = f.left.force_counts[0].expect("tared");
+    assert!((raw - tared - tare[0].as_f64().unwrap_or(0.0)).abs() < 1e-9);
+}
+
+#[test]
+fn token_is_required_on_api_and_ws_when_set() {
+    let t = start_synthetic(false, |c| c.token = Some("lab-secret".into()));
+    let r = get(t.addr(), "/api/status");
+    assert_eq!(r.status, 401);
+    assert!(r.json()["error"].as_str().unwrap_or("").contains("token"));
+    let wrong = http(
+        t.addr(),
+        "GET",
+        "/api/status",
+        &[("Authorization", "Bearer nope")],
+        b"",
+    )
+    .expect("get");
+    assert_eq!(wrong.status, 401);
+    let ok = http(
+        t.addr(),
+        "GET",
+        "/api/status",
+        &[("Authorization", "Bearer lab-secret")],
+        b"",
+    )
+    .expect("get");
+    assert_eq!(ok.status, 200, "{}", ok.text());
+    assert_eq!(get(t.addr(), "/api/devices?token=lab-secret").status, 200);
+    assert!(
+        ws_connect(t.addr(), "").is_err(),
+        "ws without token accepted"
+    );
+    let mut ws = ws_connect(t.addr(), "?token=lab-secret").expect("ws with token");
+    assert!(matches!(ws_next(&mut ws), Ok(ServerMsg::Hello { .. })));
+}
+
+#[test]
+fn binding_beyond_loopback_without_token_is_refused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut config = test_config(&dir, gaitcast::SourceSpec::Emulated { seed: 1 });
+    config.bind = "0.0.0.0".parse().expect("addr");
+    let err = gaitcast::RunningServer::start(config)
+        .err()
+        .expect("must refuse");
+    assert!(format!("{err:#}").contains("--token"), "{err:#}");
+}
+
+#[test]
+fn index_page_explains_how_to_build_the_frontend() {
+    let t = start_synthetic(false, |_| {});
+    let r = get(t.addr(), "/");
+    assert_eq!(r.status, 200);
+    assert!(r.text().contains("cargo build --release"), "{}", r.text());
+    // With a built bundle, index.html and .wasm are served from static/.
+    let static_dir = t.dir.path().join("static");
+    std::fs::create_dir_all(static_dir.join("pkg")).expect("mkdir");
+    std::fs::write(static_dir.join("index.html"), "<html>gaitcast-index</html>").expect("write");
+    std::fs::write(static_dir.join("pkg/app_bg.wasm"), b"\0asm\x01\0\0\0").expect("write");
+    assert!(get(t.addr(), "/").text().contains("gaitcast-index"));
+    let wasm = get(t.addr(), "/pkg/app_bg.wasm");
+    assert_eq!(wasm.status, 200);
+    assert_eq!(wasm.header("content-type"), Some("application/wasm"));
+    assert_eq!(get(t.addr(), "/pkg/missing.js").status, 404);
+    // Nothing outside static/ is served, however the path is spelled.
+    let secret = t.dir.path().join("secret.txt");
+    std::fs::write(&secret, "do-not-serve").expect("write");
+    for path in [
+        "/../secret.txt",
+        "/%2e%2e/secret.txt",
+        "/..%2fsecret.txt",
+        "/pkg/..%2f..%2fsecret.txt",
+        "/%2e%2e%5csecret.txt",
+    ] {
+        let r = get(t.addr(), path);
+        assert!(
+            !r.text().contains("do-not-serve"),
+            "{path} served a file outside static/"
+        );
+        assert!((400..500).contains(&r.status), "{path}: {}", r.status);
+    }
+}
+
+/// The default `serve` setup: in-process emulated devices (real protocol, real readers) and a
+/// first model trained from emulated walking with the real method.
+#[test]
+#[allow(
+    clippy::too_many_lines,
+    reason = "one linear scenario or table; to be split"
+)]
+fn emulated_devices_stream_predictions_and_obey_emulator_controls() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let config = test_config(&dir, gaitcast::SourceSpec::Emulated { seed: 5 });
+    let server = gaitcast::RunningServer::start(config).expect("server");
+    let addr = server.addr;
+    let trained = wait_until(Duration::from_secs(25), || {
+        get(addr, "/api/status").json()["active_model_id"].is_string()
+    });
+    assert!(
+        trained,
+        "no first model after 25 s: {}",
+        get(addr, "/api/status").text()
+    );
+    let mut ws = ws_connect(addr, "").expect("connect");
+    let both_predicted = |f: &gaitcast_wire::Frame| {
+        f.left.predicted_now[0].is_some() && f.right.predicted_now[0].is_some()
+    };
+    // Clock sync needs prompt samples from every device before frames are complete: the
+    // devices crate documents a start-up transient of a few seconds on a loaded machine.
+    let started = std::time::Instant::now();
+    assert!(
+        settle(&mut ws, Duration::from_secs(15), both_predicted).is_some(),
+        "predictions never settled in 15 s"
+    );
+    if started.elapsed() < Duration::from_secs(3) {
+        std::thread::sleep(Duration::from_secs(3) - started.elapsed());
+        let _ = collect_for(&mut ws, Duration::from_millis(100));
+    }
+    let got = collect_for(&mut ws, Duration::from_secs(2));
+    assert_rate(got.frames.len(), 2.0, "emulated devices");
+    let with_pred = got
+        .frames
+        .iter()
+        .filter(|f| f.left.predicted_now[0].is_some() && f.right.predicted_now[0].is_some())
+        .count();
+    let missing: Vec<(u64, bool, bool, bool)> = got
+        .frames
+        .iter()
+        .filter(|f| f.left.predicted_now[0].is_none() || f.right.predicted_now[0].is_none())
+        .map(|f| {
+            (
+                f.seq,
+                f.left.tibia_angle_deg.is_some(),
+                f.right.tibia_angle_deg.is_some(),
+                f.left.phase.is_some(),
+            )
+        })
+        .take(12)
+        .collect();
+    assert!(with_pred * 10 >= got.frames.len() * 9, "{with_pred} of {} frames have predictions; first without (seq, left imu, right imu, left phase): {missing:?}", got.frames.len());
+    let devices = get(addr, "/api/devices").json();
+    assert_eq!(devices.as_array().map(Vec::len), Some(4), "{devices}");
+    assert!(
+        devices
+            .as_array()
+            .into_iter()
+            .flatten()
+            .all(|d| d["state"] == "streaming"),
+        "{devices}"
+    );
+
+    // Foot off the ground on the left shoe: its tared forces fall to about zero.
+    let r = post(
+        addr,
+        "/api/emulator",
+        r#"{"faults": {"foot_off_ground": true}, "device": "left_shoe"}"#,
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    if settle(&mut ws, Duration::from_secs(5), |f| f.left.foot_off_ground).is_none() {
+        let last = collect_for(&mut ws, Duration::from_millis(200))
+            .frames
+            .pop();
+        panic!(
+            "foot-off-ground fault never showed; last left leg: {:?}",
+            last.map(|f| f.left)
+        );
+    }
+    let got = collect_for(&mut ws, Duration::from_secs(1));
+    let off = got.frames.iter().filter(|f| f.left.foot_off_ground).count();
+    assert!(
+        off * 10 >= got.frames.len() * 9,
+        "{off} of {} frames off the ground",
+        got.frames.len()
+    );
+    // IMU dropouts: the measured angle has gaps, the prediction goes on through them.
+    let r = post(
+        addr,
+        "/api/emulator",
+        r#"{"faults": {"dropout": true}, "device": "left_imu"}"#,
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    let _ = collect_for(&mut ws, Duration::from_millis(300));
+    let got = collect_for(&mut ws, Duration::from_secs(1));
+    let gaps: Vec<_> = got
+        .frames
+        .iter()
+        .filter(|f| f.left.tibia_angle_deg.is_none())
+        .collect();
+    assert!(
+        gaps.len() >= 5,
+        "dropout fault gave only {} IMU gaps in 1 s",
+        gaps.len()
+    );
+    let predicted = gaps
+        .iter()
+        .filter(|f| f.left.predicted_now[0].is_some() && f.left.phase.is_some())
+        .count();
+    assert!(
+        predicted * 10 >= gaps.len() * 9,
+        "{predicted} of {} IMU gaps have a prediction",
+        gaps.len()
+    );
+    let refused = post(addr, "/api/emulator", r#"{"speed_mph": 9.0}"#);
+    assert_eq!(refused.status, 400, "{}", refused.text());
+    assert!(
+        refused.json()["error"].as_str().unwrap_or("").contains("9"),
+        "{}",
+        refused.text()
+    );
+
+    // A session records the raw device frames too.
+    let id = post(addr, "/api/sessions", "{}").json()["id"]
+        .as_str()
+        .expect("id")
+        .to_string();
+    std::thread::sleep(Duration::from_millis(1000));
+    assert_eq!(
+        post(addr, &format!("/api/sessions/{id}/stop"), "").status,
+        200
+    );
+    let raw = std::fs::metadata(dir.path().join("recordings").join(&id).join("frames.bin"))
+        .map(|m| m.len())
+        .unwrap_or(0);
+    assert!(
+        raw > 4 * 50 * 20,
+        "frames.bin has {raw} bytes for ~1 s of 4 devices"
+    );
+}
+
+#[test]
+fn a_model_trains_from_recorded_sessions_and_goes_live() {
+    let t = start_synthetic(false, |_| {});
+    let mut ws = ws_connect(t.addr(), "").expect("connect");
+    let id = post(t.addr(), "/api/sessions", r#"{"subject":"s02"}"#).json()["id"]
+        .as_str()
+        .expect("id")
+        .to_string();
+    // Tare while recording: the session's metadata gets the calibration too.
+    std::thread::sleep(Duration::from_millis(700));
+    let tare = post(
+        t.addr(),
+        "/api/calibration/tare",
+        r#"{"override_off_ground": true}"#,
+    );
+    assert_eq!(tare.status, 200, "{}", tare.text());
+    std::thread::sleep(Duration::from_millis(5800));
+    assert_eq!(
+        post(t.addr(), &format!("/api/sessions/{id}/stop"), "").status,
+        200
+    );
+    let meta: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(t.recordings().join(&id).join("session.json")).expect("session.json"),
+    )
+    .expect("json");
+    assert!(
+        meta["calibration"]["left"]["tare_taken_ms"].is_number(),
+        "tare not in session.json: {}",
+        meta["calibration"]
+    );
+
+    let r = post(
+        t.addr(),
+        "/api/models",
+        &format!(r#"{{"sessions": ["{id}"]}}"#),
+    );
+    assert_eq!(r.status, 202, "{}", r.text());
+    let job = r.json()["job_id"].as_str().expect("job id").to_string();
+    let mut model_id = None;
+    let mut fractions = Vec::new();
+    let end = std::time::Instant::now() + Duration::from_secs(20);
+    while model_id.is_none() && std::time::Instant::now() < end {
+        for m in collect_for(&mut ws, Duration::from_millis(200)).others {
+            if let ServerMsg::Train { progress, .. } = m {
+                assert_eq!(progress.job_id, job);
+                assert_eq!(progress.error, None, "training failed");
+                fractions.push((progress.fraction, progress.stage.clone()));
+                model_id = progress.model_id.or(model_id);
+            }
+        }
+    }
+    let model_id = model_id.expect("a train message naming the new model");
+    // Progress only moves forward and passes through the held-out evaluation.
+    assert!(
+        fractions.windows(2).all(|w| w[1].0 >= w[0].0),
+        "{fractions:?}"
+    );
+    assert!(
+        fractions
+            .iter()
+            .any(|(_, s)| s.starts_with("evaluating on held-out data")),
+        "{fractions:?}"
+    );
     let models = get(t.addr(), "/api/models").json();
     let row = models
         .as_array()

@@ -9,9 +9,9 @@ use axum::routing::{get, post};
 use axum::{Json, Router};
 use gaitcast_recording::{Recording, SessionMeta};
 use gaitcast_wire::{
-    CalibrationState, CreatedId, DeviceHealth, EmulatorRequest, ModelSummary, MountRequest,
-    ServerMsg, ServerStatus, SessionLabels, SessionSummary, TareRequest, TrainRequest, UserEvent,
-    UserEventRecorded, WIRE_VERSION,
+    CalibrationState, ClearMountRequest, CreatedId, DeviceHealth, EmulatorRequest, ModelSummary,
+    MountRequest, ServerMsg, ServerStatus, SessionLabels, SessionSummary, TareRequest,
+    TrainRequest, UserEvent, UserEventRecorded, WIRE_VERSION,
 };
 use serde::Deserialize;
 
@@ -39,6 +39,7 @@ pub fn router() -> Router<AppState> {
         .route("/calibration", get(calibration))
         .route("/calibration/tare", post(tare))
         .route("/calibration/mount", post(mount))
+        .route("/calibration/mount/clear", post(clear_mount))
         .fallback(unknown_route)
         .method_not_allowed_fallback(method_not_allowed)
 }
@@ -432,7 +433,9 @@ async fn activate_model(
 
 fn calibration_failure(e: CalibrationError) -> ApiFailure {
     match e {
-        CalibrationError::NotEnoughData { .. } => ApiFailure::conflict(e.to_string()),
+        CalibrationError::NotEnoughData { .. }
+        | CalibrationError::NotStill { .. }
+        | CalibrationError::NotOffGround { .. } => ApiFailure::conflict(e.to_string()),
         CalibrationError::BadSubject(_) => ApiFailure::bad_request(e.to_string()),
         other => ApiFailure::internal(other),
     }
@@ -486,7 +489,7 @@ async fn tare(
     let cal = s.calibration.clone();
     let state = blocking(move || {
         let state = cal
-            .tare(req.leg, gaitcast_wire::now_ms())
+            .tare(&req, gaitcast_wire::now_ms())
             .map_err(calibration_failure)?;
         persist_calibration(&cal);
         Ok(state)
@@ -505,6 +508,23 @@ async fn mount(
         let state = cal
             .mount(&req, gaitcast_wire::now_ms())
             .map_err(calibration_failure)?;
+        persist_calibration(&cal);
+        Ok(state)
+    })
+    .await?;
+    calibration_changed(&s, &state);
+    Ok(Json(state))
+}
+
+/// `POST /api/calibration/mount/clear`: forgets a leg's mount reference (and, with a
+/// subject, that subject's saved one).
+async fn clear_mount(
+    State(s): State<AppState>,
+    JsonBody(req): JsonBody<ClearMountRequest>,
+) -> ApiResult<Json<CalibrationState>> {
+    let cal = s.calibration.clone();
+    let state = blocking(move || {
+        let state = cal.clear_mount(&req).map_err(calibration_failure)?;
         persist_calibration(&cal);
         Ok(state)
     })

@@ -3,13 +3,20 @@
 //! The pipeline calls [`Calibration::observe`] once per frame: it remembers the last
 //! [`WINDOW_FRAMES`] raw readings per leg and returns the offsets to apply. Tare and mount
 //! average that window (gaps skipped) so one noisy sample does not set the zero.
+//!
+//! Both are guarded (thesis 3.3, [`gaitcast_wire::guards`]): a mount reference needs the
+//! shank still over the last second, a tare needs the foot off the ground (shank still, heel
+//! unloaded). A request may override its guard explicitly; the override is logged and listed
+//! in [`CalibrationState::overrides`] (so it lands in the session metadata too).
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
+use gaitcast_wire::guards::{self, FootState};
 use gaitcast_wire::{
-    CalibrationState, Leg, LegCalibration, MountReference, MountRequest, SubjectMount,
+    CalibrationOverride, CalibrationState, ClearMountRequest, Leg, LegCalibration, MountReference,
+    MountRequest, SubjectMount, TareRequest,
 };
 
 use crate::source::LegInput;
@@ -18,6 +25,11 @@ use crate::source::LegInput;
 pub const WINDOW_FRAMES: usize = 50;
 /// Fewest valid samples in the window for a tare or mount to be taken.
 pub const MIN_SAMPLES: usize = 10;
+/// Frames over which the guards judge stillness and load: [`guards::STILL_WINDOW_SECS`] at
+/// 100 Hz.
+pub const GUARD_WINDOW_FRAMES: usize = 100;
+/// Most overrides kept in the state (oldest dropped).
+pub const MAX_OVERRIDES: usize = 50;
 
 /// Why a calibration request failed.
 #[derive(Debug, thiserror::Error)]
@@ -28,6 +40,10 @@ pub enum CalibrationError {
         what: &'static str,
         got: usize,
     },
+    #[error("the {leg} shank is not still ({detail}): have the subject stand still for {secs:.0} s (|angular velocity| <= {max:.0} deg/s), or save with the override", secs = guards::STILL_WINDOW_SECS, max = guards::STILL_MAX_VEL_DPS)]
+    NotStill { leg: &'static str, detail: String },
+    #[error("the {leg} foot is not off the ground ({detail}): lift the foot and hold it still, or tare with the override")]
+    NotOffGround { leg: &'static str, detail: String },
     #[error("subject {0:?} is not a valid id (letters, digits, _ . -)")]
     BadSubject(String),
     #[error("could not read subject reference {path}: {source}")]
@@ -57,24 +73,93 @@ struct LegWindow {
     shoe_raw_counts: VecDeque<[f64; 4]>,
     /// (angle_deg, tilt_frontal_deg)
     imu_deg: VecDeque<(f64, f64)>,
+    /// Sagittal angular velocity (deg/s), last [`GUARD_WINDOW_FRAMES`].
+    vel_dps: VecDeque<f64>,
+    /// Raw heel reading (counts), last [`GUARD_WINDOW_FRAMES`].
+    heel_raw_counts: VecDeque<f64>,
 }
 
 impl LegWindow {
     fn push(&mut self, input: &LegInput) {
         if let Some(shoe) = input.shoe_raw_counts {
-            push_bounded(&mut self.shoe_raw_counts, shoe);
+            push_bounded(&mut self.shoe_raw_counts, shoe, WINDOW_FRAMES);
+            push_bounded(
+                &mut self.heel_raw_counts,
+                shoe[guards::HEEL],
+                GUARD_WINDOW_FRAMES,
+            );
         }
         if let Some(imu) = input.imu {
-            push_bounded(&mut self.imu_deg, (imu.angle_deg, imu.tilt_frontal_deg));
+            push_bounded(
+                &mut self.imu_deg,
+                (imu.angle_deg, imu.tilt_frontal_deg),
+                WINDOW_FRAMES,
+            );
+            push_bounded(&mut self.vel_dps, imu.sag_gyro_dps, GUARD_WINDOW_FRAMES);
+        }
+    }
+
+    /// The stand-still guard: `Err(what is wrong)` unless the shank is still.
+    fn still(&self) -> Result<(), String> {
+        match guards::is_still(self.vel_dps.iter().copied()) {
+            Some(true) => Ok(()),
+            Some(false) => {
+                let max = self.vel_dps.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+                Err(format!("|angular velocity| up to {max:.0} deg/s"))
+            }
+            None => Err(format!(
+                "{} of {} velocity samples in the last second",
+                self.vel_dps.len(),
+                guards::STILL_MIN_SAMPLES
+            )),
+        }
+    }
+
+    /// The off-the-ground guard: `Err(what is wrong)` unless the foot is off the ground.
+    fn off_ground(&self) -> Result<(), String> {
+        match guards::foot_state(
+            self.vel_dps.iter().copied(),
+            self.heel_raw_counts.iter().copied(),
+        ) {
+            FootState::OffGround => Ok(()),
+            FootState::NoData => Err("not enough IMU and shoe data in the last second".into()),
+            FootState::Moving => Err(format!(
+                "the shank moves: {}",
+                self.still().err().unwrap_or_default()
+            )),
+            FootState::OnGround { heel_counts } => Err(format!(
+                "heel loaded, {heel_counts:.0} raw counts > {:.0}",
+                guards::OFF_GROUND_MAX_HEEL_COUNTS
+            )),
         }
     }
 }
 
-fn push_bounded<T>(q: &mut VecDeque<T>, value: T) {
-    if q.len() >= WINDOW_FRAMES {
+fn push_bounded<T>(q: &mut VecDeque<T>, value: T, capacity: usize) {
+    if q.len() >= capacity {
         q.pop_front();
     }
     q.push_back(value);
+}
+
+/// Records an override (bounded list) and logs it.
+fn note_override(
+    state: &mut CalibrationState,
+    action: &str,
+    leg: Leg,
+    condition: String,
+    now_ms: f64,
+) {
+    tracing::warn!(action, leg = leg.as_str(), %condition, "calibration guard overridden");
+    if state.overrides.len() >= MAX_OVERRIDES {
+        state.overrides.remove(0);
+    }
+    state.overrides.push(CalibrationOverride {
+        action: action.to_string(),
+        leg,
+        condition,
+        taken_ms: now_ms,
+    });
 }
 
 struct Inner {
@@ -181,17 +266,20 @@ impl Calibration {
         self.lock().state.clone()
     }
 
-    /// Sets the tare of `leg` (None = both) to the mean raw shoe reading of the last 0.5 s.
-    /// All requested legs must have data, else nothing changes.
+    /// Sets the tare of `req.leg` (None = both) to the mean raw shoe reading of the last
+    /// 0.5 s. Every requested foot must be off the ground ([`guards::foot_state`]) unless
+    /// `req.override_off_ground`, and must have data; else nothing changes.
     pub fn tare(
         &self,
-        leg: Option<Leg>,
+        req: &TareRequest,
         now_ms: f64,
     ) -> Result<CalibrationState, CalibrationError> {
         let mut inner = self.lock();
         let mut offsets = Vec::new();
-        for leg in legs_of(leg) {
-            let window = &inner.windows[leg_index(leg)].shoe_raw_counts;
+        let mut overridden = Vec::new();
+        for leg in legs_of(req.leg) {
+            let leg_window = &inner.windows[leg_index(leg)];
+            let window = &leg_window.shoe_raw_counts;
             if window.len() < MIN_SAMPLES {
                 return Err(CalibrationError::NotEnoughData {
                     leg: leg.as_str(),
@@ -199,7 +287,25 @@ impl Calibration {
                     got: window.len(),
                 });
             }
+            if let Err(detail) = leg_window.off_ground() {
+                if !req.override_off_ground {
+                    return Err(CalibrationError::NotOffGround {
+                        leg: leg.as_str(),
+                        detail,
+                    });
+                }
+                overridden.push((leg, detail));
+            }
             offsets.push((leg, mean4(window.iter())));
+        }
+        for (leg, detail) in overridden {
+            note_override(
+                &mut inner.state,
+                "tare",
+                leg,
+                format!("foot not off the ground: {detail}"),
+                now_ms,
+            );
         }
         for (leg, tare) in offsets {
             let cal = leg_cal_mut(&mut inner.state, leg);
@@ -223,14 +329,25 @@ impl Calibration {
         }
         let mut inner = self.lock();
         let mut refs = Vec::new();
+        let mut overridden = Vec::new();
         for leg in legs_of(req.leg) {
-            let window = &inner.windows[leg_index(leg)].imu_deg;
+            let leg_window = &inner.windows[leg_index(leg)];
+            let window = &leg_window.imu_deg;
             if window.len() < MIN_SAMPLES {
                 return Err(CalibrationError::NotEnoughData {
                     leg: leg.as_str(),
                     what: "IMU",
                     got: window.len(),
                 });
+            }
+            if let Err(detail) = leg_window.still() {
+                if !req.override_still {
+                    return Err(CalibrationError::NotStill {
+                        leg: leg.as_str(),
+                        detail,
+                    });
+                }
+                overridden.push((leg, detail));
             }
             let n = window.len() as f64;
             let distance = match leg {
@@ -246,6 +363,10 @@ impl Calibration {
                     taken_ms: now_ms,
                 },
             ));
+        }
+        for (leg, detail) in overridden {
+            let condition = format!("shank not still: {detail}");
+            note_override(&mut inner.state, "mount", leg, condition, now_ms);
         }
         for (leg, mount) in &refs {
             leg_cal_mut(&mut inner.state, *leg).mount = Some(mount.clone());
@@ -266,6 +387,39 @@ impl Calibration {
             inner.state.subject = Some(subject.clone());
             inner.state.subject_reference = previous;
         }
+        Ok(inner.state.clone())
+    }
+
+    /// Forgets the mount reference of `req.leg` (None = both): the live angle is no longer
+    /// offset. With a subject, that leg is also deleted from the subject's saved reference.
+    pub fn clear_mount(
+        &self,
+        req: &ClearMountRequest,
+    ) -> Result<CalibrationState, CalibrationError> {
+        if let Some(subject) = &req.subject {
+            crate::ids::validate_id("subject", subject)
+                .map_err(|_| CalibrationError::BadSubject(subject.clone()))?;
+        }
+        let mut inner = self.lock();
+        let legs = legs_of(req.leg);
+        for &leg in &legs {
+            leg_cal_mut(&mut inner.state, leg).mount = None;
+        }
+        if let Some(subject) = &req.subject {
+            if let Some(mut saved) = self.load_subject(subject)? {
+                for &leg in &legs {
+                    match leg {
+                        Leg::Left => saved.left = None,
+                        Leg::Right => saved.right = None,
+                    }
+                }
+                self.save_subject(&saved)?;
+                if inner.state.subject.as_deref() == Some(subject.as_str()) {
+                    inner.state.subject_reference = Some(saved);
+                }
+            }
+        }
+        tracing::info!(legs = ?legs, subject = ?req.subject, "mount reference cleared");
         Ok(inner.state.clone())
     }
 
@@ -352,10 +506,15 @@ mod tests {
     use crate::source::ImuInput;
 
     fn input(shoe: [f64; 4], angle: f64, tilt: f64) -> [LegInput; 2] {
+        moving_input(shoe, angle, tilt, 0.0)
+    }
+
+    fn moving_input(shoe: [f64; 4], angle: f64, tilt: f64, vel_dps: f64) -> [LegInput; 2] {
         let leg = LegInput {
             imu: Some(ImuInput {
                 angle_deg: angle,
                 tilt_frontal_deg: tilt,
+                sag_gyro_dps: vel_dps,
                 ..Default::default()
             }),
             shoe_raw_counts: Some(shoe),
@@ -376,22 +535,140 @@ mod tests {
         for i in 0..200 {
             // Old readings (far from the last 50) must not count.
             let v = if i < 150 {
-                1000.0
+                250.0
             } else {
                 100.0 + (i % 2) as f64 * 10.0
             };
             cal.observe(&input([v, v * 2.0, 0.0, 3.0], 0.0, 0.0));
         }
-        let state = cal.tare(Some(Leg::Left), 5.0).expect("tare");
+        let state = cal
+            .tare(&tare_req(Some(Leg::Left), false), 5.0)
+            .expect("tare");
         assert_eq!(state.left.tare_counts, [105.0, 210.0, 0.0, 3.0]);
         assert_eq!(state.left.tare_taken_ms, Some(5.0));
         assert_eq!(state.right.tare_counts, [0.0; 4]);
         // Both legs: the right has no data, so nothing changes.
         assert!(matches!(
-            cal.tare(None, 6.0),
+            cal.tare(&tare_req(None, false), 6.0),
             Err(CalibrationError::NotEnoughData { leg: "right", .. })
         ));
         assert_eq!(cal.state().left.tare_taken_ms, Some(5.0));
+    }
+
+    fn tare_req(leg: Option<Leg>, override_off_ground: bool) -> TareRequest {
+        TareRequest {
+            leg,
+            override_off_ground,
+        }
+    }
+
+    #[test]
+    fn tare_needs_the_foot_off_the_ground_unless_overridden() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let cal = Calibration::new(dir.path().join("subjects"));
+        // Walking: the shank swings.
+        for i in 0..120 {
+            let vel = if i % 20 < 10 { 250.0 } else { -250.0 };
+            cal.observe(&moving_input([60.0, 60.0, 300.0, 300.0], 0.0, 0.0, vel));
+        }
+        let err = cal
+            .tare(&tare_req(Some(Leg::Left), false), 1.0)
+            .expect_err("walking");
+        assert!(
+            matches!(err, CalibrationError::NotOffGround { leg: "left", .. }),
+            "{err}"
+        );
+        assert!(err.to_string().contains("moves"), "{err}");
+        // Standing still: heel loaded.
+        for _ in 0..120 {
+            cal.observe(&input([900.0, 200.0, 400.0, 400.0], 0.0, 0.0));
+        }
+        let err = cal
+            .tare(&tare_req(Some(Leg::Left), false), 2.0)
+            .expect_err("standing");
+        assert!(err.to_string().contains("heel loaded, 900"), "{err}");
+        assert_eq!(
+            cal.state().left.tare_taken_ms,
+            None,
+            "refused: nothing stored"
+        );
+        // The override tares anyway and is recorded.
+        let state = cal
+            .tare(&tare_req(Some(Leg::Left), true), 3.0)
+            .expect("override");
+        assert_eq!(state.left.tare_counts, [900.0, 200.0, 400.0, 400.0]);
+        assert_eq!(state.overrides.len(), 1);
+        assert_eq!(state.overrides[0].action, "tare");
+        assert!(
+            state.overrides[0].condition.contains("heel loaded"),
+            "{:?}",
+            state.overrides
+        );
+        // Foot lifted (laces preload the metatarsals, not the heel): accepted, no override.
+        for _ in 0..120 {
+            cal.observe(&moving_input([58.0, 78.0, 368.0, 318.0], 0.0, 0.0, 4.0));
+        }
+        let state = cal
+            .tare(&tare_req(Some(Leg::Left), false), 4.0)
+            .expect("off the ground");
+        assert_eq!(state.left.tare_counts, [58.0, 78.0, 368.0, 318.0]);
+        assert_eq!(state.overrides.len(), 1);
+    }
+
+    #[test]
+    fn mount_needs_the_shank_still_unless_overridden_and_can_be_cleared() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let cal = Calibration::new(dir.path().join("subjects"));
+        for i in 0..120 {
+            let vel = if i % 20 < 10 { 200.0 } else { -200.0 };
+            cal.observe(&moving_input([0.0; 4], -25.0, 1.0, vel));
+        }
+        let mut req = MountRequest {
+            leg: Some(Leg::Left),
+            subject: Some("s02".into()),
+            left_distance_above_ankle_cm: Some(12.0),
+            ..Default::default()
+        };
+        let err = cal.mount(&req, 1.0).expect_err("walking");
+        assert!(
+            matches!(err, CalibrationError::NotStill { leg: "left", .. }),
+            "{err}"
+        );
+        assert!(err.to_string().contains("200 deg/s"), "{err}");
+        assert!(cal.state().left.mount.is_none());
+        assert!(
+            !dir.path().join("subjects/s02.json").exists(),
+            "nothing saved"
+        );
+        req.override_still = true;
+        let state = cal.mount(&req, 2.0).expect("override");
+        assert_eq!(
+            state.left.mount.as_ref().map(|m| m.angle_offset_deg),
+            Some(-25.0)
+        );
+        assert_eq!(state.overrides.len(), 1);
+        assert_eq!(state.overrides[0].action, "mount");
+        // Clear the bad reference: session and subject file.
+        let cleared = cal
+            .clear_mount(&ClearMountRequest {
+                leg: Some(Leg::Left),
+                subject: Some("s02".into()),
+            })
+            .expect("clear");
+        assert!(cleared.left.mount.is_none());
+        let saved: SubjectMount = serde_json::from_slice(
+            &std::fs::read(dir.path().join("subjects/s02.json")).expect("subject file"),
+        )
+        .expect("json");
+        assert!(saved.left.is_none(), "{saved:?}");
+        // Still now: saved without override.
+        for _ in 0..120 {
+            cal.observe(&input([0.0; 4], 3.0, 1.0));
+        }
+        req.override_still = false;
+        let state = cal.mount(&req, 3.0).expect("still");
+        assert_eq!(state.left.mount.map(|m| m.angle_offset_deg), Some(3.0));
+        assert_eq!(state.overrides.len(), 1, "no new override");
     }
 
     #[test]

@@ -3,7 +3,9 @@
 //! Each [`ApiCall`] knows its method, path and body, so a transport can perform it and the
 //! app can tell what an answer is for.
 
-use gaitcast_wire::{EmulatorRequest, Leg, MountRequest, SessionLabels, TareRequest, TrainRequest};
+use gaitcast_wire::{
+    ClearMountRequest, EmulatorRequest, Leg, MountRequest, SessionLabels, TareRequest, TrainRequest,
+};
 
 /// HTTP method of a call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -58,20 +60,39 @@ pub enum ApiCall {
     /// Fetch a session's CSV to replay it in the live views.
     FetchReplayCsv(String),
     ListModels,
-    /// Train a model from these session ids.
-    Train(Vec<String>),
+    /// Train a model from these session ids; with `library`, one expert per condition label.
+    Train {
+        sessions: Vec<String>,
+        library: bool,
+    },
     ActivateModel(String),
-    Tare(Leg),
-    /// Save the IMU mount reference of `leg` for `subject` (distance in cm, as the wire has it).
+    /// Tare a shoe; `override_guard` tares although the foot is not judged off the ground
+    /// (the server logs it).
+    Tare {
+        leg: Leg,
+        override_guard: bool,
+    },
+    /// Save the IMU mount reference of `leg` for `subject` (distance in cm, as the wire has it);
+    /// `override_guard` saves although the shank is not still (the server logs it).
     Mount {
         leg: Leg,
         distance_above_ankle_cm: f64,
         subject: String,
+        override_guard: bool,
+    },
+    /// Forget the mount reference of `leg`, and the subject's saved one when given.
+    ClearMount {
+        leg: Leg,
+        subject: Option<String>,
     },
     /// Current calibration; with a subject, also that subject's saved reference.
     Calibration(Option<String>),
     /// Change the emulated devices (faults), only when the server runs on the emulator.
     Emulator(EmulatorRequest),
+    /// Record a user event ("mark event") in the session being recorded.
+    MarkEvent {
+        label: String,
+    },
 }
 
 impl ApiCall {
@@ -86,10 +107,12 @@ impl ApiCall {
             ApiCall::DeleteSession(_) => Method::Delete,
             ApiCall::StartSession(_)
             | ApiCall::StopSession(_)
-            | ApiCall::Train(_)
+            | ApiCall::Train { .. }
             | ApiCall::ActivateModel(_)
-            | ApiCall::Tare(_)
+            | ApiCall::Tare { .. }
             | ApiCall::Mount { .. }
+            | ApiCall::ClearMount { .. }
+            | ApiCall::MarkEvent { .. }
             | ApiCall::Emulator(_) => Method::Post,
         }
     }
@@ -103,11 +126,13 @@ impl ApiCall {
             ApiCall::StopSession(id) => format!("/api/sessions/{}/stop", encode(id)),
             ApiCall::DeleteSession(id) => format!("/api/sessions/{}", encode(id)),
             ApiCall::FetchReplayCsv(id) => download_path(id, DownloadFormat::Csv),
-            ApiCall::ListModels | ApiCall::Train(_) => "/api/models".into(),
+            ApiCall::ListModels | ApiCall::Train { .. } => "/api/models".into(),
             ApiCall::ActivateModel(id) => format!("/api/models/{}/activate", encode(id)),
-            ApiCall::Tare(_) => "/api/calibration/tare".into(),
+            ApiCall::Tare { .. } => "/api/calibration/tare".into(),
             ApiCall::Mount { .. } => "/api/calibration/mount".into(),
+            ApiCall::ClearMount { .. } => "/api/calibration/mount/clear".into(),
             ApiCall::Emulator(_) => "/api/emulator".into(),
+            ApiCall::MarkEvent { .. } => "/api/events".into(),
             ApiCall::Calibration(None) => "/api/calibration".into(),
             ApiCall::Calibration(Some(subject)) => {
                 format!("/api/calibration?subject={}", encode(subject))
@@ -122,20 +147,34 @@ impl ApiCall {
     pub fn body(&self) -> Option<String> {
         let text = match self {
             ApiCall::StartSession(labels) => serde_json::to_string(labels),
-            ApiCall::Train(sessions) => serde_json::to_string(&TrainRequest {
+            ApiCall::Train { sessions, library } => serde_json::to_string(&TrainRequest {
                 sessions: sessions.clone(),
                 activate: Some(true),
+                library: Some(*library),
                 ..Default::default()
             }),
             ApiCall::Emulator(request) => serde_json::to_string(request),
-            ApiCall::Tare(leg) => serde_json::to_string(&TareRequest {
+            ApiCall::MarkEvent { label } => {
+                serde_json::to_string(&serde_json::json!({ "label": label }))
+            }
+            ApiCall::Tare {
+                leg,
+                override_guard,
+            } => serde_json::to_string(&TareRequest {
                 leg: Some(*leg),
+                override_off_ground: *override_guard,
+                ..Default::default()
+            }),
+            ApiCall::ClearMount { leg, subject } => serde_json::to_string(&ClearMountRequest {
+                leg: Some(*leg),
+                subject: subject.clone(),
                 ..Default::default()
             }),
             ApiCall::Mount {
                 leg,
                 distance_above_ankle_cm,
                 subject,
+                override_guard,
             } => {
                 let distance = Some(*distance_above_ankle_cm);
                 serde_json::to_string(&MountRequest {
@@ -143,6 +182,7 @@ impl ApiCall {
                     subject: Some(subject.clone()),
                     left_distance_above_ankle_cm: distance.filter(|_| *leg == Leg::Left),
                     right_distance_above_ankle_cm: distance.filter(|_| *leg == Leg::Right),
+                    override_still: *override_guard,
                     ..Default::default()
                 })
             }
@@ -194,12 +234,27 @@ mod tests {
 
     #[test]
     fn tare_posts_the_leg() {
-        let call = ApiCall::Tare(Leg::Right);
+        let call = ApiCall::Tare {
+            leg: Leg::Right,
+            override_guard: false,
+        };
         assert_eq!(call.method(), Method::Post);
         assert_eq!(call.path(), "/api/calibration/tare");
         let body: serde_json::Value =
             serde_json::from_str(&call.body().unwrap_or_default()).unwrap();
         assert_eq!(body["leg"], "right");
+        assert_eq!(body["override_off_ground"], false);
+        let clear = ApiCall::ClearMount {
+            leg: Leg::Left,
+            subject: Some("s01".into()),
+        };
+        assert_eq!(clear.path(), "/api/calibration/mount/clear");
+        let body: ClearMountRequest =
+            serde_json::from_str(&clear.body().unwrap_or_default()).unwrap();
+        assert_eq!(
+            (body.leg, body.subject.as_deref()),
+            (Some(Leg::Left), Some("s01"))
+        );
     }
 
     #[test]
@@ -208,8 +263,10 @@ mod tests {
             leg: Leg::Left,
             distance_above_ankle_cm: 14.5,
             subject: "s01".into(),
+            override_guard: true,
         };
         let body: MountRequest = serde_json::from_str(&call.body().unwrap_or_default()).unwrap();
+        assert!(body.override_still);
         assert_eq!(body.left_distance_above_ankle_cm, Some(14.5));
         assert_eq!(body.right_distance_above_ankle_cm, None);
         assert_eq!(body.subject.as_deref(), Some("s01"));

@@ -81,6 +81,12 @@ pub struct Actions {
     pub calls: Vec<ApiCall>,
     pub downloads: Vec<String>,
     pub stop_replay: bool,
+    /// Take a PNG screenshot of the next frame and download it.
+    pub screenshot: bool,
+    /// Mark a user event now (button or key M).
+    pub mark_event: bool,
+    /// Replay controls.
+    pub replay: Option<ReplayControl>,
     /// Screen rectangles (egui points = CSS px) of named controls, published in the test
     /// hook so a browser test can click them without guessing coordinates.
     pub targets: Vec<(String, egui::Rect)>,
@@ -94,6 +100,14 @@ impl Actions {
     }
 }
 
+/// A change to the running replay asked for by its controls.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ReplayControl {
+    TogglePause,
+    Speed(f64),
+    Seek { position_secs: f64 },
+}
+
 /// Everything a view may read (and the live state it may change: pause, history length).
 pub struct ViewCtx<'a> {
     pub live: &'a mut LiveState,
@@ -104,6 +118,8 @@ pub struct ViewCtx<'a> {
     /// Fault switches of the emulated devices; `Some` only when the server runs on the
     /// emulator (views then offer them to rehearse fitting and lacing).
     pub emulator: Option<&'a mut gaitcast_wire::EmulatorFaults>,
+    /// User-marked events (frame time, ms since the Unix epoch), newest last.
+    pub event_marks_ms: &'a [f64],
     pub actions: &'a mut Actions,
 }
 
@@ -150,6 +166,8 @@ fn parse_calibration(body: &str) -> Result<CalibrationState, String> {
 
 /// Most errors kept for display and the test hook.
 const MAX_ERRORS: usize = 20;
+/// Most user event marks kept for the plots.
+pub const MAX_EVENT_MARKS: usize = 200;
 
 /// The whole app state.
 pub struct Dashboard {
@@ -163,6 +181,18 @@ pub struct Dashboard {
     pub lacing: lacing::LacingState,
     pub sessions: sessions::SessionsState,
     pub models: models::ModelsState,
+    pub live_view: live::LiveView,
+    /// User-marked events (frame time of the newest frame when marked, ms since the Unix
+    /// epoch), newest last, bounded by [`MAX_EVENT_MARKS`].
+    pub event_marks_ms: Vec<f64>,
+    /// Why the last replay ended, shown until dismissed.
+    pub replay_notice: Option<String>,
+    /// Screenshot handed over by egui's callback, encoded and downloaded next frame.
+    screenshot_slot: std::sync::Arc<std::sync::Mutex<Option<std::sync::Arc<egui::ColorImage>>>>,
+    /// PNG exports made (for the test hook).
+    pub exports: u32,
+    /// What happened to the last marked event, shown in the status line.
+    pub event_notice: Option<String>,
     /// Fault switches last sent to the emulator.
     pub emulator_faults: gaitcast_wire::EmulatorFaults,
     pub replay: Option<ReplayPlayer>,
@@ -176,6 +206,8 @@ pub struct Dashboard {
     pub frames_drawn: u64,
     /// Click targets of the last frame (see [`Actions::targets`]).
     pub targets: Vec<(String, egui::Rect)>,
+    /// The fitting subject last copied into the session form.
+    fitting_subject_seen: String,
 }
 
 impl Dashboard {
@@ -191,6 +223,12 @@ impl Dashboard {
             lacing: lacing::LacingState::default(),
             sessions: sessions::SessionsState::default(),
             models: models::ModelsState::default(),
+            live_view: live::LiveView::default(),
+            event_marks_ms: Vec::new(),
+            replay_notice: None,
+            screenshot_slot: Default::default(),
+            exports: 0,
+            event_notice: None,
             emulator_faults: gaitcast_wire::EmulatorFaults::default(),
             replay: None,
             errors: Vec::new(),
@@ -200,6 +238,7 @@ impl Dashboard {
             now_ms: 0.0,
             frames_drawn: 0,
             targets: Vec::new(),
+            fitting_subject_seen: String::new(),
         }
     }
 
@@ -214,15 +253,92 @@ impl Dashboard {
         self.fps.tick(now_ms);
         self.pump_transport();
         self.advance_replay();
-        self.handle_keys(ui.ctx());
+        self.save_screenshot();
         let mut actions = Actions::default();
+        self.handle_keys(ui.ctx(), &mut actions);
         egui::Panel::top("gaitcast_header").show(ui, |ui| self.header_ui(ui, &mut actions));
         egui::Panel::top("gaitcast_devices").show(ui, |ui| {
-            device_strip_ui(ui, &self.live, now_ms, self.connection.connected);
+            let replaying = self.replay.as_ref().map(|r| r.session_id.as_str());
+            device_strip_ui(ui, &self.live, now_ms, self.connection.connected, replaying);
         });
         egui::Panel::bottom("gaitcast_status").show(ui, |ui| self.status_line_ui(ui));
         egui::CentralPanel::default().show(ui, |ui| self.view_ui(ui, &mut actions));
+        self.carry_subject_over();
+        if actions.screenshot {
+            let slot = self.screenshot_slot.clone();
+            let ctx = ui.ctx().clone();
+            ui.ctx().request_screenshot(move |image| {
+                if let Ok(mut slot) = slot.lock() {
+                    *slot = Some(image);
+                }
+                ctx.request_repaint();
+            });
+        }
         self.perform(actions);
+    }
+
+    /// Hands a screenshot taken for "Export PNG" to the transport as a PNG download.
+    pub fn save_screenshot(&mut self) {
+        let image = self.screenshot_slot.lock().ok().and_then(|mut s| s.take());
+        if let Some(image) = image {
+            self.export_png(&image);
+        }
+    }
+
+    /// Encodes `image` as PNG and downloads it as `gaitcast-<view>-<seq>.png`.
+    pub fn export_png(&mut self, image: &egui::ColorImage) {
+        match crate::png_export::encode_png(image) {
+            Ok(bytes) => {
+                let seq = self
+                    .live
+                    .latest(gaitcast_wire::Leg::Left)
+                    .map_or(0, |s| s.seq);
+                let name = format!("gaitcast-{}-{seq}.png", self.view.label().to_lowercase());
+                self.transport.save_file(name, "image/png", bytes);
+                self.exports += 1;
+            }
+            Err(error) => self.push_error(format!("PNG export: {error}")),
+        }
+    }
+
+    /// Sends a mark to the server while recording (it lands in the session's `event` column);
+    /// otherwise the mark is only drawn.
+    fn send_event_mark(&mut self, _t_ms: f64) {
+        if self.recording.session_id.is_some() {
+            self.transport.request(ApiCall::MarkEvent {
+                label: "mark".into(),
+            });
+        } else {
+            self.event_notice = Some("event marked on the plots (not recording: not saved)".into());
+        }
+    }
+
+    /// Marks a user event at the newest frame's time (and sends it to the server).
+    pub fn mark_event(&mut self) {
+        let Some(t_ms) = self.live.latest(gaitcast_wire::Leg::Left).map(|s| s.t_ms) else {
+            return self.push_error("mark event: no frames yet".to_string());
+        };
+        if self.event_marks_ms.len() >= MAX_EVENT_MARKS {
+            self.event_marks_ms.remove(0);
+        }
+        self.event_marks_ms.push(t_ms);
+        if self.replay.is_none() {
+            self.send_event_mark(t_ms);
+        }
+    }
+
+    /// The subject entered in Fitting fills the session form's subject, unless the user typed
+    /// another one there.
+    fn carry_subject_over(&mut self) {
+        let subject = self.fitting.subject.trim();
+        if subject == self.fitting_subject_seen {
+            return;
+        }
+        let form = self.sessions.labels.subject.trim();
+        if form.is_empty() || form == self.fitting_subject_seen {
+            self.sessions.labels.subject = subject.to_string();
+        }
+        self.fitting_subject_seen = subject.to_string();
     }
 
     fn view_ui(&mut self, ui: &mut egui::Ui, actions: &mut Actions) {
@@ -234,10 +350,11 @@ impl Dashboard {
             recording: &self.recording,
             emulator: (self.connection.source.as_deref() == Some("emulator"))
                 .then_some(&mut self.emulator_faults),
+            event_marks_ms: &self.event_marks_ms,
             actions,
         };
         match self.view {
-            View::Live => live::live_ui(ui, &mut ctx),
+            View::Live => live::live_ui(ui, &mut ctx, &mut self.live_view),
             View::Fitting => fitting::fitting_ui(ui, &mut ctx, &mut self.fitting),
             View::Lacing => lacing::lacing_ui(ui, &mut ctx, &mut self.lacing),
             View::Sessions => sessions::sessions_ui(ui, &mut ctx, &mut self.sessions),
@@ -272,7 +389,7 @@ impl Dashboard {
         ApiCall::Calibration((!subject.is_empty()).then(|| subject.to_string()))
     }
 
-    fn handle_keys(&mut self, ctx: &egui::Context) {
+    fn handle_keys(&mut self, ctx: &egui::Context, actions: &mut Actions) {
         if ctx.egui_wants_keyboard_input() {
             return;
         }
@@ -281,12 +398,25 @@ impl Dashboard {
             self.set_view(view);
         }
         if pressed(Key::Space) {
-            self.live.paused = !self.live.paused;
+            if self.replay.is_some() {
+                actions.replay = Some(ReplayControl::TogglePause);
+            } else {
+                self.live.paused = !self.live.paused;
+            }
+        }
+        if pressed(Key::M) {
+            actions.mark_event = true;
         }
     }
 
     fn perform(&mut self, actions: Actions) {
         self.targets = actions.targets;
+        if actions.mark_event {
+            self.mark_event();
+        }
+        if let Some(control) = actions.replay {
+            self.control_replay(control);
+        }
         for call in actions.calls {
             self.transport.request(call);
         }
@@ -325,10 +455,12 @@ impl Dashboard {
             v: WIRE_VERSION,
             max_rate_hz: gaitcast_wire::FRAME_RATE_HZ,
         });
+        // Everything a view shows is fetched again: the server may have restarted.
         for call in [
             ApiCall::Status,
             self.calibration_call(),
             ApiCall::ListSessions,
+            ApiCall::ListModels,
         ] {
             self.transport.request(call);
         }
@@ -373,7 +505,9 @@ impl Dashboard {
                 }
                 self.models.progress = Some(progress);
                 if done {
+                    // The new model may be live now: the list, the footer and the status follow.
                     self.transport.request(ApiCall::ListModels);
+                    self.transport.request(ApiCall::Status);
                 }
             }
             ServerMsg::Recording {
@@ -382,6 +516,10 @@ impl Dashboard {
                 ..
             } => {
                 let changed = session_id != self.recording.session_id;
+                if changed && session_id.is_none() {
+                    // A recording ended: its labels stay in the form until kept or reset.
+                    self.sessions.labels_from = self.recording.session_id.clone();
+                }
                 self.recording = Recording {
                     session_id,
                     frames_written,
@@ -422,9 +560,11 @@ impl Dashboard {
     /// Tells the view that started `call` that it failed (for inline feedback).
     fn note_failure(&mut self, call: &ApiCall, message: &str) {
         match call {
-            ApiCall::Tare(leg) => self.lacing.set_result(*leg, Err(message.to_string())),
-            ApiCall::Mount { leg, .. } => self.fitting.set_result(*leg, Err(message.to_string())),
-            ApiCall::Train(_) => self.models.train_error = Some(message.to_string()),
+            ApiCall::Tare { leg, .. } => self.lacing.set_result(*leg, Err(message.to_string())),
+            ApiCall::Mount { leg, .. } | ApiCall::ClearMount { leg, .. } => {
+                self.fitting.set_result(*leg, Err(message.to_string()))
+            }
+            ApiCall::Train { .. } => self.models.train_error = Some(message.to_string()),
             _ => {}
         }
     }
@@ -475,8 +615,11 @@ impl Dashboard {
             ApiCall::ListModels => {
                 self.models.list =
                     serde_json::from_str(body).map_err(|e| format!("bad model list: {e}"))?;
+                if let Some(active) = self.models.list.iter().find(|m| m.active) {
+                    self.live.active_model_id = Some(active.id.clone());
+                }
             }
-            ApiCall::Train(_) => {
+            ApiCall::Train { .. } => {
                 let value = parse_value()?;
                 self.models.train_error = None;
                 self.models.last_job_id = value
@@ -484,19 +627,56 @@ impl Dashboard {
                     .and_then(|v| v.as_str())
                     .map(str::to_string);
             }
-            ApiCall::ActivateModel(_) => self.transport.request(ApiCall::ListModels),
-            ApiCall::Emulator(_) => {}
-            ApiCall::Tare(leg) => {
-                self.calibration = Calibration::from_state(parse_calibration(body)?);
-                self.lacing
-                    .set_result(*leg, Ok("tared: zero offsets stored".to_string()));
+            ApiCall::ActivateModel(_) => {
+                let summary: gaitcast_wire::ModelSummary =
+                    serde_json::from_str(body).map_err(|e| format!("bad model: {e}"))?;
+                self.live.active_model_id = Some(summary.id);
+                self.transport.request(ApiCall::ListModels);
             }
-            ApiCall::Mount { leg, subject, .. } => {
+            ApiCall::Emulator(_) => {}
+            ApiCall::MarkEvent { label } => {
+                let value = parse_value()?;
+                let session = value
+                    .get("session_id")
+                    .and_then(|v| v.as_str())
+                    .unwrap_or("the session");
+                self.event_notice = Some(format!("event \"{label}\" recorded in {session}"));
+            }
+            ApiCall::Tare {
+                leg,
+                override_guard,
+            } => {
+                self.calibration = Calibration::from_state(parse_calibration(body)?);
+                let text = if *override_guard {
+                    "tared by override (logged): zero offsets stored"
+                } else {
+                    "tared: zero offsets stored"
+                };
+                self.lacing.set_result(*leg, Ok(text.to_string()));
+                self.lacing.override_off_ground[crate::calibration::leg_index(*leg)] = false;
+            }
+            ApiCall::ClearMount { leg, .. } => {
+                self.calibration = Calibration::from_state(parse_calibration(body)?);
+                self.fitting
+                    .set_result(*leg, Ok(format!("{} mount cleared", leg.as_str())));
+            }
+            ApiCall::Mount {
+                leg,
+                subject,
+                override_guard,
+                ..
+            } => {
                 // The answer carries the subject's PREVIOUS saved reference (for comparison);
                 // the new one is saved in its place.
                 self.calibration = Calibration::from_state(parse_calibration(body)?);
+                let how = if *override_guard {
+                    " by override (logged)"
+                } else {
+                    ""
+                };
                 self.fitting
-                    .set_result(*leg, Ok(format!("reference saved for {subject}")));
+                    .set_result(*leg, Ok(format!("reference saved for {subject}{how}")));
+                self.fitting.override_still[crate::calibration::leg_index(*leg)] = false;
             }
             ApiCall::Calibration(_) => {
                 self.calibration = Calibration::from_state(parse_calibration(body)?)
@@ -510,6 +690,9 @@ impl Dashboard {
             return self.push_error(format!("session {id} has no samples to replay"));
         }
         self.live.clear_history();
+        self.live.paused = false;
+        self.replay_notice = None;
+        self.event_marks_ms.clear();
         self.replay = Some(ReplayPlayer::new(id, frames, self.now_ms));
         self.set_view(View::Live);
     }
@@ -517,6 +700,31 @@ impl Dashboard {
     pub fn stop_replay(&mut self) {
         if self.replay.take().is_some() {
             self.live.clear_history();
+            self.live.paused = false;
+            self.event_marks_ms.clear();
+        }
+    }
+
+    /// Applies a replay control: pause freezes the replay clock and the plots together.
+    pub fn control_replay(&mut self, control: ReplayControl) {
+        let history_secs = self.live.history_secs;
+        let Some(player) = self.replay.as_mut() else {
+            return;
+        };
+        match control {
+            ReplayControl::TogglePause => {
+                // The plots' pause drives the replay clock (see `advance_replay`).
+                self.live.paused = !self.live.paused;
+                player.paused = self.live.paused;
+            }
+            ReplayControl::Speed(speed) => player.set_speed(speed),
+            ReplayControl::Seek { position_secs } => {
+                let frames = player.seek(position_secs, history_secs);
+                self.live.clear_history();
+                for frame in &frames {
+                    self.live.push_frame(frame);
+                }
+            }
         }
     }
 
@@ -524,12 +732,17 @@ impl Dashboard {
         let Some(player) = self.replay.as_mut() else {
             return;
         };
+        // Pausing the plots (button or space) pauses the replay clock too.
+        player.paused = self.live.paused;
         for frame in player.due(self.now_ms) {
-            if !self.live.paused {
-                self.live.push_frame(&frame);
-            }
+            self.live.push_frame(&frame);
         }
-        if player.finished() {
+        if player.finished() && !player.paused {
+            let (_, total) = player.progress_secs();
+            self.replay_notice = Some(format!(
+                "replay of {} ended ({total:.1} s played)",
+                player.session_id
+            ));
             self.replay = None;
         }
     }
@@ -543,7 +756,7 @@ impl Dashboard {
     }
 
     fn header_ui(&mut self, ui: &mut egui::Ui, actions: &mut Actions) {
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.heading("gaitcast");
             ui.separator();
             for (i, view) in View::ALL.into_iter().enumerate() {
@@ -566,21 +779,70 @@ impl Dashboard {
                         .strong(),
                 );
             }
-            if let Some(player) = &self.replay {
-                ui.separator();
+        });
+        self.replay_bar_ui(ui, actions);
+    }
+
+    /// The replay controls (pause, scrub, speed, stop) or the notice that a replay ended.
+    fn replay_bar_ui(&mut self, ui: &mut egui::Ui, actions: &mut Actions) {
+        if let Some(player) = &self.replay {
+            ui.horizontal_wrapped(|ui| {
                 let (played, total) = player.progress_secs();
-                ui.label(format!(
-                    "replaying {} {played:.1}/{total:.1} s",
-                    player.session_id
-                ));
+                ui.label(
+                    RichText::new(format!("REPLAY {}", player.session_id))
+                        .color(crate::widgets::colors::REPLAY)
+                        .strong(),
+                );
+                let label = if player.paused {
+                    "Play"
+                } else {
+                    "Pause replay"
+                };
+                if actions
+                    .target("Pause replay", ui.button(label).on_hover_text("space"))
+                    .clicked()
+                {
+                    actions.replay = Some(ReplayControl::TogglePause);
+                }
+                let mut position = played;
+                ui.spacing_mut().slider_width = 260.0;
+                let slider =
+                    egui::Slider::new(&mut position, 0.0..=total.max(0.01)).show_value(false);
+                let slider = actions.target("Replay position", ui.add(slider));
+                ui.label(format!("{played:.1} / {total:.1} s"));
+                if slider.changed() {
+                    actions.replay = Some(ReplayControl::Seek {
+                        position_secs: position,
+                    });
+                }
+                ui.label("speed");
+                for speed in crate::replay::SPEEDS {
+                    let text = format!("{speed}x");
+                    let button = ui.selectable_label(player.speed == speed, &text);
+                    if actions.target(&format!("speed {text}"), button).clicked() {
+                        actions.replay = Some(ReplayControl::Speed(speed));
+                    }
+                }
                 if actions
                     .target("Stop replay", ui.button("Stop replay"))
                     .clicked()
                 {
                     actions.stop_replay = true;
                 }
-            }
-        });
+            });
+        } else if let Some(notice) = self.replay_notice.clone() {
+            ui.horizontal_wrapped(|ui| {
+                ui.label(
+                    RichText::new(format!("{notice}: the plots show its last frames"))
+                        .color(crate::widgets::colors::REPLAY)
+                        .strong(),
+                );
+                if actions.target("Dismiss", ui.button("Dismiss")).clicked() {
+                    self.replay_notice = None;
+                    self.live.clear_history();
+                }
+            });
+        }
     }
 
     fn connection_ui(&self, ui: &mut egui::Ui) {
@@ -605,7 +867,7 @@ impl Dashboard {
     }
 
     fn status_line_ui(&self, ui: &mut egui::Ui) {
-        ui.horizontal(|ui| {
+        ui.horizontal_wrapped(|ui| {
             ui.label(format!(
                 "frames {} · gaps {} · dropped for this client {}",
                 self.live.frames_received, self.live.seq_gaps, self.live.frames_dropped_by_server
@@ -613,6 +875,10 @@ impl Dashboard {
             if let Some(model) = &self.live.active_model_id {
                 ui.separator();
                 ui.label(format!("model {model}"));
+            }
+            if let Some(notice) = &self.event_notice {
+                ui.separator();
+                ui.label(notice);
             }
             if let Some(version) = &self.connection.server_version {
                 ui.separator();
@@ -629,20 +895,50 @@ impl Dashboard {
 
     /// The state summary for the browser test hook (`window.__gaitcast`).
     pub fn hook_summary(&self) -> serde_json::Value {
+        use gaitcast_wire::Leg;
         let phase = |leg| self.live.latest(leg).and_then(|s| s.leg.phase);
+        let predicting = |leg| {
+            self.live
+                .latest(leg)
+                .is_some_and(|s| s.leg.predicted_now.iter().any(Option::is_some))
+        };
+        let foot = |leg| format!("{:?}", lacing::foot_state(self.live.leg(leg)));
+        let still = |leg| fitting::is_still(self.live.leg(leg));
+        let model_evals: std::collections::BTreeMap<&str, Option<f64>> = self
+            .models
+            .list
+            .iter()
+            .filter_map(|m| {
+                let eval = m.eval.clone()?;
+                let eval: gaitcast_wire::ModelEval = serde_json::from_value(eval).ok()?;
+                Some((m.id.as_str(), eval.mean.nrmse))
+            })
+            .collect();
         json!({
             "connected": self.connection.connected,
             "opens": self.connection.opens,
             "view": self.view.label(),
             "frames_received": self.live.frames_received,
             "frames_drawn": self.frames_drawn,
-            "last_phase": { "left": phase(gaitcast_wire::Leg::Left), "right": phase(gaitcast_wire::Leg::Right) },
+            "last_phase": { "left": phase(Leg::Left), "right": phase(Leg::Right) },
+            "predicting": { "left": predicting(Leg::Left), "right": predicting(Leg::Right) },
+            "foot_state": { "left": foot(Leg::Left), "right": foot(Leg::Right) },
+            "still": { "left": still(Leg::Left), "right": still(Leg::Right) },
+            "model_evals": model_evals,
+            "active_model_id": self.live.active_model_id,
             "recording": self.recording.session_id.is_some(),
             "session_id": self.recording.session_id,
             "paused": self.live.paused,
             "history_secs": self.live.history_secs,
             "history_len": self.live.left.len(),
             "replaying": self.replay.as_ref().map(|r| r.session_id.clone()),
+            "replay_paused": self.replay.as_ref().map(|r| r.paused),
+            "replay_speed": self.replay.as_ref().map(|r| r.speed),
+            "replay_position_secs": self.replay.as_ref().map(|r| r.progress_secs().0),
+            "replay_notice": self.replay_notice,
+            "event_marks": self.event_marks_ms.len(),
+            "exports": self.exports,
+            "readout": self.live_view.readout,
             "devices": self.live.devices.iter().map(|d| (d.role.as_str(), format!("{:?}", d.state))).collect::<std::collections::BTreeMap<_, _>>(),
             "sessions": self.sessions.list.len(),
             "models": self.models.list.len(),

@@ -2,7 +2,7 @@
 //! lacing views.
 
 use gaitcast_wire::Leg;
-use gaitcast_wire::{CalibrationState, LegCalibration, MountReference};
+use gaitcast_wire::{CalibrationOverride, CalibrationState, LegCalibration, MountReference};
 
 /// Both legs' calibration as the views use it.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -26,6 +26,31 @@ impl Calibration {
     pub fn tare(&self, leg: Leg) -> Option<[f64; 4]> {
         let leg = self.leg(leg);
         leg.tare_taken_ms.map(|_| leg.tare_counts)
+    }
+
+    /// This session's mount reference (the one subtracted from the live angle).
+    pub fn session_mount(&self, leg: Leg) -> Option<&MountReference> {
+        self.leg(leg).mount.as_ref()
+    }
+
+    /// The override under which this session's mount of `leg` was saved, if it was.
+    pub fn mount_override(&self, leg: Leg) -> Option<&CalibrationOverride> {
+        let taken_ms = self.session_mount(leg)?.taken_ms;
+        self.state
+            .overrides
+            .iter()
+            .rev()
+            .find(|o| o.action == "mount" && o.leg == leg && o.taken_ms == taken_ms)
+    }
+
+    /// The override under which the current tare of `leg` was taken, if it was.
+    pub fn tare_override(&self, leg: Leg) -> Option<&CalibrationOverride> {
+        let taken_ms = self.leg(leg).tare_taken_ms?;
+        self.state
+            .overrides
+            .iter()
+            .rev()
+            .find(|o| o.action == "tare" && o.leg == leg && o.taken_ms == taken_ms)
     }
 
     /// The reference the live mount is compared with: the subject's saved reference from an

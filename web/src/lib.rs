@@ -9,6 +9,7 @@ pub mod api;
 pub mod app;
 pub mod calibration;
 pub mod live_state;
+pub mod png_export;
 pub mod replay;
 pub mod ring;
 pub mod transport;

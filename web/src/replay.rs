@@ -1,5 +1,5 @@
 //! Client-side replay of a recorded session (docs/recording-format.md, `samples.csv`) into the
-//! live views at 1x speed.
+//! live views, with pause, seek and speed (0.25-4x).
 
 use std::collections::HashMap;
 
@@ -153,16 +153,28 @@ fn leg_frame(row: &Row<'_>, channels: &[(Quantity, String)]) -> Result<LegFrame,
     Ok(out)
 }
 
-/// Plays parsed frames at 1x: each call to [`ReplayPlayer::due`] returns the frames whose
-/// session time has come, with `t_ms` rebased onto browser time.
+/// Slowest and fastest replay speeds.
+pub const SPEED_RANGE: std::ops::RangeInclusive<f64> = 0.25..=4.0;
+/// Speeds offered as buttons.
+pub const SPEEDS: [f64; 5] = [0.25, 0.5, 1.0, 2.0, 4.0];
+
+/// Plays parsed frames at `speed` (0.25-4x of session time), with pause and seek. Each call
+/// to [`ReplayPlayer::due`] returns the frames whose session time has come, with `t_ms`
+/// rebased onto the browser time at which the replay started (so plots read session time).
 #[derive(Debug, Clone)]
 pub struct ReplayPlayer {
     pub session_id: String,
     frames: Vec<Frame>,
     next: usize,
-    /// Browser time (ms) at which the first frame plays.
+    /// Browser time (ms) the replay started; rebased frame times count from it.
     started_ms: f64,
     first_t_ms: f64,
+    /// Session time played so far (ms from the first frame).
+    position_ms: f64,
+    /// Browser time of the previous [`ReplayPlayer::due`].
+    last_now_ms: f64,
+    pub speed: f64,
+    pub paused: bool,
 }
 
 impl ReplayPlayer {
@@ -174,24 +186,57 @@ impl ReplayPlayer {
             next: 0,
             started_ms: now_ms,
             first_t_ms,
+            position_ms: 0.0,
+            last_now_ms: now_ms,
+            speed: 1.0,
+            paused: false,
         }
     }
 
-    /// Frames due at browser time `now_ms`, in order.
+    fn rebased(&self, i: usize) -> Option<Frame> {
+        let mut frame = self.frames.get(i)?.clone();
+        frame.t_ms = self.started_ms + (frame.t_ms - self.first_t_ms);
+        Some(frame)
+    }
+
+    /// Sets the speed, clamped to [`SPEED_RANGE`].
+    pub fn set_speed(&mut self, speed: f64) {
+        if speed.is_finite() {
+            self.speed = speed.clamp(*SPEED_RANGE.start(), *SPEED_RANGE.end());
+        }
+    }
+
+    /// Frames due at browser time `now_ms`, in order (none while paused).
     pub fn due(&mut self, now_ms: f64) -> Vec<Frame> {
-        let elapsed_ms = now_ms - self.started_ms;
+        if !self.paused {
+            self.position_ms += (now_ms - self.last_now_ms).max(0.0) * self.speed;
+        }
+        self.last_now_ms = now_ms;
         let mut out = Vec::new();
         while let Some(frame) = self.frames.get(self.next) {
-            let offset_ms = frame.t_ms - self.first_t_ms;
-            if offset_ms > elapsed_ms {
+            if frame.t_ms - self.first_t_ms > self.position_ms {
                 break;
             }
-            let mut frame = frame.clone();
-            frame.t_ms = self.started_ms + offset_ms;
-            out.push(frame);
+            out.extend(self.rebased(self.next));
             self.next += 1;
         }
         out
+    }
+
+    /// Jumps to `position_secs` of session time (clamped to the session) and returns the
+    /// frames of the `history_secs` before it, rebased, to refill the plots.
+    pub fn seek(&mut self, position_secs: f64, history_secs: f64) -> Vec<Frame> {
+        let (_, total) = self.progress_secs();
+        let position_ms = (position_secs.clamp(0.0, total)) * 1000.0;
+        self.position_ms = position_ms;
+        self.next = self
+            .frames
+            .partition_point(|f| f.t_ms - self.first_t_ms <= position_ms);
+        let from_ms = position_ms - history_secs * 1000.0;
+        let first = self
+            .frames
+            .partition_point(|f| f.t_ms - self.first_t_ms < from_ms);
+        (first..self.next).filter_map(|i| self.rebased(i)).collect()
     }
 
     pub fn finished(&self) -> bool {
@@ -200,18 +245,11 @@ impl ReplayPlayer {
 
     /// (played, total) in seconds of session time.
     pub fn progress_secs(&self) -> (f64, f64) {
-        let t = |i: usize| {
-            self.frames
-                .get(i)
-                .map_or(0.0, |f| (f.t_ms - self.first_t_ms) / 1000.0)
-        };
-        let total = t(self.frames.len().saturating_sub(1));
-        let played = if self.next == 0 {
-            0.0
-        } else {
-            t(self.next - 1)
-        };
-        (played, total)
+        let total = self
+            .frames
+            .last()
+            .map_or(0.0, |f| (f.t_ms - self.first_t_ms) / 1000.0);
+        ((self.position_ms / 1000.0).min(total), total)
     }
 }
 
@@ -270,6 +308,45 @@ mod tests {
         let later = player.due(1020.0);
         assert_eq!(later.len(), 2);
         assert_eq!(later[1].t_ms, 1020.0, "rebased onto browser time");
+        assert!(player.finished());
+    }
+
+    #[test]
+    fn player_pauses_changes_speed_and_seeks() {
+        let frames: Vec<Frame> = (0..1000)
+            .map(|i| Frame {
+                seq: i,
+                t_ms: 5_000.0 + i as f64 * 10.0,
+                ..Default::default()
+            })
+            .collect();
+        let mut player = ReplayPlayer::new("s".into(), frames, 0.0);
+        assert_eq!(player.due(0.0).len(), 1);
+        assert_eq!(player.due(100.0).len(), 10, "1x: 100 ms");
+        player.set_speed(4.0);
+        assert_eq!(
+            player.due(200.0).len(),
+            40,
+            "4x: 400 ms of session in 100 ms"
+        );
+        player.set_speed(9.0);
+        assert_eq!(player.speed, 4.0, "clamped");
+        player.set_speed(0.25);
+        assert_eq!(player.due(600.0).len(), 10, "0.25x");
+        player.paused = true;
+        assert!(
+            player.due(5_000.0).is_empty(),
+            "paused: the clock stands still"
+        );
+        assert_eq!(player.progress_secs().0, 0.6);
+        player.paused = false;
+        let history = player.seek(8.0, 2.0);
+        assert_eq!(history.len(), 201, "6.0 s .. 8.0 s");
+        assert_eq!(history.last().map(|f| f.t_ms), Some(8_000.0), "rebased");
+        assert_eq!(player.progress_secs(), (8.0, 9.99));
+        player.set_speed(1.0);
+        assert_eq!(player.due(5_010.0).len(), 1);
+        player.seek(100.0, 1.0);
         assert!(player.finished());
     }
 }

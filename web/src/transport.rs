@@ -50,6 +50,8 @@ pub trait Transport {
     fn request(&mut self, call: ApiCall);
     /// Starts a browser download of `path` (a plain link to a server URL).
     fn download(&mut self, path: String);
+    /// Offers `bytes` to the user as a file download named `name` (e.g. a PNG export).
+    fn save_file(&mut self, name: String, mime: &str, bytes: Vec<u8>);
     /// Everything that arrived since the last poll.
     fn poll(&mut self) -> Vec<Incoming>;
 }
@@ -60,6 +62,8 @@ pub struct FakeLog {
     pub sent: Vec<ClientMsg>,
     pub requests: Vec<ApiCall>,
     pub downloads: Vec<String>,
+    /// Files offered for download: (name, mime type, bytes).
+    pub saved: Vec<(String, String, Vec<u8>)>,
     pub inbox: Vec<Incoming>,
 }
 
@@ -100,6 +104,13 @@ impl Transport for FakeTransport {
 
     fn download(&mut self, path: String) {
         self.log.borrow_mut().downloads.push(path);
+    }
+
+    fn save_file(&mut self, name: String, mime: &str, bytes: Vec<u8>) {
+        self.log
+            .borrow_mut()
+            .saved
+            .push((name, mime.to_string(), bytes));
     }
 
     fn poll(&mut self) -> Vec<Incoming> {

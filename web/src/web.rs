@@ -210,6 +210,12 @@ impl Transport for WebTransport {
         }
     }
 
+    fn save_file(&mut self, name: String, mime: &str, bytes: Vec<u8>) {
+        if let Err(e) = save_blob(&name, mime, &bytes) {
+            log::warn!("save {name}: {}", js_error(e));
+        }
+    }
+
     fn poll(&mut self) -> Vec<Incoming> {
         let now_ms = js_sys::Date::now();
         let events: Vec<Incoming> = self.inbox.borrow_mut().drain(..).collect();
@@ -262,6 +268,29 @@ fn click_download_link(path: &str) -> Result<(), JsValue> {
     body.append_child(&anchor)?;
     anchor.click();
     anchor.remove();
+    Ok(())
+}
+
+/// Offers `bytes` as a download named `name` through a Blob object URL.
+fn save_blob(name: &str, mime: &str, bytes: &[u8]) -> Result<(), JsValue> {
+    let parts = js_sys::Array::new();
+    parts.push(&js_sys::Uint8Array::from(bytes));
+    let options = web_sys::BlobPropertyBag::new();
+    options.set_type(mime);
+    let blob = web_sys::Blob::new_with_u8_array_sequence_and_options(&parts, &options)?;
+    let url = web_sys::Url::create_object_url_with_blob(&blob)?;
+    let document = web_sys::window()
+        .and_then(|w| w.document())
+        .ok_or("no document")?;
+    let anchor: web_sys::HtmlAnchorElement = document.create_element("a")?.dyn_into()?;
+    anchor.set_href(&url);
+    anchor.set_download(name);
+    let body = document.body().ok_or("no body")?;
+    body.append_child(&anchor)?;
+    anchor.click();
+    anchor.remove();
+    // The URL is not revoked at once: the download may still be reading it. One image per
+    // export stays referenced until the page closes.
     Ok(())
 }
 

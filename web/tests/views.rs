@@ -13,9 +13,10 @@ use gaitcast_web::live_state::DeviceStatus;
 use gaitcast_web::transport::{ApiReply, FakeTransport, Incoming};
 use gaitcast_web::{Dashboard, View};
 use gaitcast_wire::{
-    CalibrationState, ClientMsg, DeviceHealth, DeviceRole, Estimate, Frame, Leg, LegCalibration,
-    LegFrame, LinkState, ModelSummary, MountReference, ServerMsg, SessionLabels, SessionSummary,
-    SubjectMount, TrainProgress, WIRE_VERSION,
+    CalibrationOverride, CalibrationState, ChannelEval, ClientMsg, DeviceHealth, DeviceRole,
+    Estimate, Frame, Leg, LegCalibration, LegFrame, LinkState, ModelEval, ModelSummary,
+    MountReference, ServerMsg, SessionLabels, SessionSummary, SubjectMount, TrainProgress,
+    WIRE_VERSION,
 };
 
 /// The dashboard plus a browser clock the test controls.
@@ -89,6 +90,46 @@ fn frames(seq0: u64, n: u64, end_ms: f64, tilt_deg: f64) -> Vec<Frame> {
         })
         .collect()
 }
+
+/// `n` frames of a still shank (|velocity| 3 deg/s) with the given raw shoe readings, 10 ms
+/// apart, ending at `end_ms`: standing (heel loaded) or a lifted foot (heel unloaded).
+fn still_frames(seq0: u64, n: u64, end_ms: f64, raw_counts: [f64; 4], tilt_deg: f64) -> Vec<Frame> {
+    (0..n)
+        .map(|k| {
+            let leg = LegFrame {
+                tibia_angle_deg: Some(1.0),
+                tibia_vel_dps: Some(if k % 2 == 0 { 3.0 } else { -3.0 }),
+                tilt_frontal_deg: Some(tilt_deg),
+                force_counts: raw_counts.map(Some),
+                force_raw_counts: raw_counts.map(Some),
+                ..Default::default()
+            };
+            Frame {
+                seq: seq0 + k,
+                t_ms: end_ms - (n - 1 - k) as f64 * 10.0,
+                left: leg.clone(),
+                right: leg,
+                horizon_ms: 100.0,
+                sent_ms: end_ms - 20.0,
+            }
+        })
+        .collect()
+}
+
+fn push_frames(fake: &FakeTransport, frames: Vec<Frame>) {
+    fake.push_server(ServerMsg::Frames {
+        v: WIRE_VERSION,
+        frames,
+        dropped: 0,
+    });
+}
+
+/// A lifted foot with laces preloading the metatarsals (raw counts).
+const LIFTED_PRELOADED: [f64; 4] = [58.0, 78.0, 368.0, 318.0];
+/// A lifted foot, laces in the target band.
+const LIFTED: [f64; 4] = [58.0, 60.0, 90.0, 80.0];
+/// Standing: heel loaded.
+const STANDING: [f64; 4] = [900.0, 300.0, 500.0, 450.0];
 
 fn health(role: DeviceRole, state: LinkState, last_seen_ms_ago: f64) -> DeviceHealth {
     DeviceHealth {
@@ -267,6 +308,9 @@ fn tare_button_posts_the_leg_and_shows_the_result() {
     harness.key_press(egui::Key::Num3);
     harness.run();
     assert_eq!(harness.state().dash.view, View::Lacing);
+    let now = harness.state().now_ms;
+    push_frames(&fake, still_frames(0, 150, now, LIFTED, 0.0));
+    harness.run();
     let button_rect = harness.get_by_label("Tare left").rect();
     let hook = harness.state().dash.hook_summary();
     let target = &hook["targets"]["Tare left"];
@@ -278,12 +322,16 @@ fn tare_button_posts_the_leg_and_shows_the_result() {
     assert_eq!(target[2].as_f64(), Some(f64::from(button_rect.width())));
     harness.get_by_label("Tare left").click();
     harness.run();
+    let tare_left = ApiCall::Tare {
+        leg: Leg::Left,
+        override_guard: false,
+    };
     assert!(
-        fake.requests().contains(&ApiCall::Tare(Leg::Left)),
+        fake.requests().contains(&tare_left),
         "{:?}",
         fake.requests()
     );
-    assert!(!fake.requests().contains(&ApiCall::Tare(Leg::Right)));
+    assert_eq!(tare_calls(&fake), vec![(Leg::Left, false)]);
     let tared = CalibrationState {
         left: LegCalibration {
             tare_counts: [31.0, 29.0, 30.0, 28.0],
@@ -293,7 +341,7 @@ fn tare_button_posts_the_leg_and_shows_the_result() {
         ..Default::default()
     };
     fake.push(Incoming::Api {
-        call: ApiCall::Tare(Leg::Left),
+        call: tare_left,
         result: ok(200, &serde_json::to_string(&tared).unwrap()),
     });
     harness.run();
@@ -302,8 +350,14 @@ fn tare_button_posts_the_leg_and_shows_the_result() {
         Some(Ok(_))
     ));
     harness.get_by_label("offsets 31 / 29 / 30 / 28");
+    // The bars show the tared value next to the raw one: heel 58 raw - 31 = 27.
+    assert_eq!(harness.get_all_by_label("raw 58").count(), 2);
+    harness.get_by_label("tared 27");
     fake.push(Incoming::Api {
-        call: ApiCall::Tare(Leg::Right),
+        call: ApiCall::Tare {
+            leg: Leg::Right,
+            override_guard: false,
+        },
         result: ok(409, r#"{"error":"right shoe not streaming"}"#),
     });
     harness.run();
@@ -311,18 +365,70 @@ fn tare_button_posts_the_leg_and_shows_the_result() {
     assert_eq!(harness.state().dash.error_count, 1);
 }
 
+fn tare_calls(fake: &FakeTransport) -> Vec<(Leg, bool)> {
+    fake.requests()
+        .into_iter()
+        .filter_map(|c| match c {
+            ApiCall::Tare {
+                leg,
+                override_guard,
+            } => Some((leg, override_guard)),
+            _ => None,
+        })
+        .collect()
+}
+
 #[test]
-fn lacing_shows_off_ground_and_preloaded_sensors() {
+fn lacing_status_is_one_verdict_and_tare_needs_the_foot_off_the_ground() {
     let (mut harness, fake) = harness();
     connect(&mut harness, &fake);
     harness.state_mut().dash.set_view(View::Lacing);
     let now = harness.state().now_ms;
-    // Last frame: phase 0.99 -> foot off the ground, raw = 0 + 50 counts (in band).
-    fake.push_server(ServerMsg::Frames {
-        v: WIRE_VERSION,
-        frames: frames(0, 100, now, 0.0),
-        dropped: 0,
-    });
+    // Walking: moving, preload not judged, tare disabled.
+    push_frames(&fake, frames(0, 150, now, 0.0));
+    harness.run();
+    assert_eq!(
+        harness
+            .get_all_by_label("leg moving: lift the foot and hold it still to lace")
+            .count(),
+        2
+    );
+    assert!(harness.query_by_label_contains("pre-loaded").is_none());
+    assert!(harness
+        .query_by_label("foot off the ground: lace now")
+        .is_none());
+    harness.get_by_label("Tare left").click();
+    harness.run();
+    assert!(tare_calls(&fake).is_empty(), "disabled while walking");
+    // Standing (heel loaded) with laces tight: "on the ground", never "pre-loaded" with it.
+    push_frames(&fake, still_frames(150, 150, now + 1_500.0, STANDING, 0.0));
+    harness.run();
+    assert_eq!(
+        harness
+            .get_all_by_label("foot on the ground (heel 900 counts): lift it to lace")
+            .count(),
+        2
+    );
+    assert!(harness.query_by_label_contains("pre-loaded").is_none());
+    assert_eq!(
+        harness
+            .get_all_by_label("preload is judged with the foot off the ground")
+            .count(),
+        2
+    );
+    // The logged override enables the tare anyway.
+    harness
+        .get_by_label("tare left although not off the ground (logged)")
+        .click();
+    harness.run();
+    harness.get_by_label("Tare left").click();
+    harness.run();
+    assert_eq!(tare_calls(&fake), vec![(Leg::Left, true)]);
+    // Feet lifted, laces preloading the metatarsals: off the ground AND pre-loaded.
+    push_frames(
+        &fake,
+        still_frames(300, 150, now + 3_000.0, LIFTED_PRELOADED, 0.0),
+    );
     harness.run();
     assert_eq!(
         harness
@@ -330,27 +436,33 @@ fn lacing_shows_off_ground_and_preloaded_sensors() {
             .count(),
         2
     );
-    harness
-        .get_all_by_label("all sensors in the target band")
-        .next()
-        .expect("band message");
-    // A frame on the ground with a heavy load: pre-loaded.
-    fake.push_server(ServerMsg::Frames {
-        v: WIRE_VERSION,
-        frames: frames(130, 1, now + 300.0, 0.0),
-        dropped: 0,
-    });
-    harness.run();
+    assert!(harness
+        .query_by_label_contains("foot on the ground")
+        .is_none());
     assert_eq!(
         harness
-            .get_all_by_label("foot on the ground: lift it to lace")
+            .get_all_by_label("pre-loaded: inner met., outer met. (loosen the laces)")
             .count(),
         2
     );
-    harness
-        .get_all_by_label_contains("pre-loaded: heel, toe, inner met., outer met.")
-        .next()
-        .expect("preload warning");
+    harness.get_by_label("Tare right").click();
+    harness.run();
+    assert_eq!(
+        tare_calls(&fake),
+        vec![(Leg::Left, true), (Leg::Right, false)],
+        "off the ground: no override needed"
+    );
+    // Laces loosened: in band.
+    push_frames(&fake, still_frames(450, 150, now + 4_500.0, LIFTED, 0.0));
+    harness.run();
+    assert_eq!(
+        harness
+            .get_all_by_label("all sensors in the target band")
+            .count(),
+        2
+    );
+    // The bars have a scale.
+    assert_eq!(harness.get_all_by_label("raw counts").count(), 2);
 }
 
 #[test]
@@ -380,23 +492,20 @@ fn fitting_warns_when_the_sensor_slipped_and_saves_a_reference() {
         result: ok(200, &body),
     });
     let now = harness.state().now_ms;
-    fake.push_server(ServerMsg::Frames {
-        v: WIRE_VERSION,
-        frames: frames(0, 200, now, 7.0),
-        dropped: 0,
-    });
+    push_frames(&fake, still_frames(0, 200, now, STANDING, 7.0));
     harness.run();
     harness.get_by_label_contains("SENSOR SHIFTED OR SLIPPED: tilt differs by +6.5°");
     assert!(harness.query_by_label("Save left reference").is_some());
     harness.get_by_label("Save left reference").click();
     harness.run();
     assert!(
-        !fake
-            .requests()
-            .iter()
-            .any(|c| matches!(c, ApiCall::Mount { .. })),
+        mount_calls(&fake).is_empty(),
         "disabled without subject and distance"
     );
+    harness
+        .get_all_by_label_contains("to save: enter the subject; enter the measured distance")
+        .next()
+        .expect("reason");
     {
         let fitting = &mut harness.state_mut().dash.fitting;
         fitting.subject = "s01".into();
@@ -409,8 +518,149 @@ fn fitting_warns_when_the_sensor_slipped_and_saves_a_reference() {
         leg: Leg::Left,
         distance_above_ankle_cm: 11.0,
         subject: "s01".into(),
+        override_guard: false,
     };
     assert!(fake.requests().contains(&mount), "{:?}", fake.requests());
+}
+
+fn mount_calls(fake: &FakeTransport) -> Vec<(Leg, bool)> {
+    fake.requests()
+        .into_iter()
+        .filter_map(|c| match c {
+            ApiCall::Mount {
+                leg,
+                override_guard,
+                ..
+            } => Some((leg, override_guard)),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn fitting_saves_only_standing_still_unless_overridden_and_clears_a_mount() {
+    let (mut harness, fake) = harness();
+    connect(&mut harness, &fake);
+    harness.state_mut().dash.set_view(View::Fitting);
+    {
+        let fitting = &mut harness.state_mut().dash.fitting;
+        fitting.subject = "s03".into();
+        fitting.distance_above_ankle_cm = [12.0, 12.0];
+    }
+    let now = harness.state().now_ms;
+    push_frames(&fake, frames(0, 200, now, 0.0));
+    harness.run();
+    // Walking: the save button is disabled and says why.
+    assert_eq!(
+        harness
+            .get_all_by_label_contains("to save: have the subject stand still")
+            .count(),
+        2
+    );
+    harness.get_by_label("Save left reference").click();
+    harness.run();
+    assert!(mount_calls(&fake).is_empty(), "not while walking");
+    // The logged override saves anyway, and says so.
+    harness
+        .get_by_label("save left although not still (logged)")
+        .click();
+    harness.run();
+    harness.get_by_label("Save left reference").click();
+    harness.run();
+    assert_eq!(mount_calls(&fake), vec![(Leg::Left, true)]);
+    assert!(!harness.state().dash.fitting.override_still[1], "per leg");
+    let reference = MountReference {
+        angle_offset_deg: -25.0,
+        tilt_reference_deg: 0.0,
+        distance_above_ankle_cm: Some(12.0),
+        taken_ms: 77.0,
+    };
+    let saved = CalibrationState {
+        left: LegCalibration {
+            mount: Some(reference),
+            ..Default::default()
+        },
+        overrides: vec![CalibrationOverride {
+            action: "mount".into(),
+            leg: Leg::Left,
+            condition: "shank not still: |angular velocity| up to 120 deg/s".into(),
+            taken_ms: 77.0,
+        }],
+        ..Default::default()
+    };
+    fake.push(Incoming::Api {
+        call: ApiCall::Mount {
+            leg: Leg::Left,
+            distance_above_ankle_cm: 12.0,
+            subject: "s03".into(),
+            override_guard: true,
+        },
+        result: ok(200, &serde_json::to_string(&saved).unwrap()),
+    });
+    harness.run();
+    harness.get_by_label("reference saved for s03 by override (logged)");
+    harness.get_by_label_contains("this reference was saved by override (shank not still");
+    assert!(
+        !harness.state().dash.fitting.override_still[0],
+        "the override is one-shot"
+    );
+    // Clear it: session and subject.
+    harness.get_by_label("Clear left mount").click();
+    harness.run();
+    assert!(
+        fake.requests().contains(&ApiCall::ClearMount {
+            leg: Leg::Left,
+            subject: Some("s03".into())
+        }),
+        "{:?}",
+        fake.requests()
+    );
+    harness.get_by_label("Clear right mount").click();
+    harness.run();
+    assert!(
+        !fake.requests().iter().any(|c| matches!(
+            c,
+            ApiCall::ClearMount {
+                leg: Leg::Right,
+                ..
+            }
+        )),
+        "nothing to clear on the right"
+    );
+    // Standing still: saved without override.
+    push_frames(&fake, still_frames(200, 150, now + 1_500.0, STANDING, 0.0));
+    harness.run();
+    harness.get_by_label("Save right reference").click();
+    harness.run();
+    assert_eq!(
+        mount_calls(&fake),
+        vec![(Leg::Left, true), (Leg::Right, false)]
+    );
+}
+
+#[test]
+fn the_fitting_subject_carries_over_to_the_session_form() {
+    let (mut harness, fake) = harness();
+    connect(&mut harness, &fake);
+    harness.state_mut().dash.set_view(View::Fitting);
+    harness.state_mut().dash.fitting.subject = "s09".into();
+    harness.run();
+    assert_eq!(harness.state().dash.sessions.labels.subject, "s09");
+    harness.state_mut().dash.fitting.subject = "s10".into();
+    harness.run();
+    assert_eq!(
+        harness.state().dash.sessions.labels.subject,
+        "s10",
+        "follows while untouched"
+    );
+    harness.state_mut().dash.sessions.labels.subject = "other".into();
+    harness.state_mut().dash.fitting.subject = "s11".into();
+    harness.run();
+    assert_eq!(
+        harness.state().dash.sessions.labels.subject,
+        "other",
+        "a subject typed in Sessions is kept"
+    );
 }
 
 #[test]
@@ -513,6 +763,28 @@ fn start_and_stop_recording_send_labels_and_follow_the_server() {
         .contains(&ApiCall::StopSession("rec1".into())));
 }
 
+fn held_out_eval() -> ModelEval {
+    let heel = ChannelEval {
+        nrmse: Some(0.0812),
+        rmse_counts: Some(97.4),
+        coverage_2sigma: Some(0.931),
+        nrmse_ahead: Some(0.105),
+        rmse_ahead_counts: Some(126.0),
+        coverage_2sigma_ahead: Some(0.9),
+        n: 1200,
+    };
+    ModelEval {
+        held_out: "last 20 % of each of 2 trials (24 s), not used in training".into(),
+        holdout_fraction: 0.2,
+        warmup_secs: 3.0,
+        horizon_ms: 100.0,
+        test_trials: 2,
+        test_secs: 24.0,
+        channels: [("heel_counts".to_string(), heel.clone())].into(),
+        mean: heel,
+    }
+}
+
 #[test]
 fn models_train_from_chosen_sessions_show_progress_and_activate() {
     let (mut harness, fake) = harness();
@@ -525,9 +797,10 @@ fn models_train_from_chosen_sessions_show_progress_and_activate() {
         ModelSummary {
             id: "m-old".into(),
             created_ms: 1.0,
-            sessions: vec!["x".into()],
+            sessions: Vec::new(),
             active: true,
-            eval: None,
+            eval: Some(serde_json::json!({"cip": {"nrmse_now": 0.0812}})),
+            trained_on: "emulated level walking, 1 min (no recordings)".into(),
             error: None,
         },
         ModelSummary {
@@ -535,7 +808,8 @@ fn models_train_from_chosen_sessions_show_progress_and_activate() {
             created_ms: 2.0,
             sessions: vec!["walk1".into()],
             active: false,
-            eval: Some(serde_json::json!({"cip": {"nrmse_now": 0.0812}})),
+            eval: Some(serde_json::to_value(held_out_eval()).unwrap()),
+            trained_on: "1 recorded session(s): walk1".into(),
             error: None,
         },
     ])
@@ -549,18 +823,30 @@ fn models_train_from_chosen_sessions_show_progress_and_activate() {
         result: ok(200, &models),
     });
     harness.run();
+    // The first model says what it was trained on (not "0 sessions").
+    harness.get_by_label("trained on emulated level walking, 1 min (no recordings)");
+    // Older evaluation shapes are still shown, flattened.
     harness.get_by_label("cip.nrmse_now");
-    harness.get_by_label("0.0812");
+    // Held-out figures per channel: NRMSE, RMSE in counts, +-2 sigma coverage.
+    harness.get_by_label_contains("held-out evaluation: last 20 % of each of 2 trials");
+    harness.get_by_label("RMSE (counts)");
+    harness.get_by_label("heel_counts");
+    assert_eq!(
+        harness.get_all_by_label("0.081").count(),
+        2,
+        "heel and mean"
+    );
+    assert_eq!(harness.get_all_by_label("97").count(), 2);
+    assert_eq!(harness.get_all_by_label("93 %").count(), 2);
     harness.get_by_label_contains("walk1 (s01, level").click();
     harness.run();
     harness.get_by_label("Train model").click();
     harness.run();
-    assert!(
-        fake.requests()
-            .contains(&ApiCall::Train(vec!["walk1".into()])),
-        "{:?}",
-        fake.requests()
-    );
+    let train = ApiCall::Train {
+        sessions: vec!["walk1".into()],
+        library: false,
+    };
+    assert!(fake.requests().contains(&train), "{:?}", fake.requests());
     let progress = TrainProgress {
         job_id: "j1".into(),
         fraction: 0.4,
@@ -579,6 +865,103 @@ fn models_train_from_chosen_sessions_show_progress_and_activate() {
     assert!(fake
         .requests()
         .contains(&ApiCall::ActivateModel("m-new".into())));
+    // The activation answer updates the footer at once.
+    let mut activated: Vec<ModelSummary> = serde_json::from_str(&models).unwrap();
+    activated[1].active = true;
+    fake.push(Incoming::Api {
+        call: ApiCall::ActivateModel("m-new".into()),
+        result: ok(200, &serde_json::to_string(&activated[1]).unwrap()),
+    });
+    harness.run();
+    harness.get_by_label("model m-new");
+    assert!(harness.query_by_label("model m-old").is_none());
+}
+
+#[test]
+fn library_training_from_the_ui_and_refresh_after_training_and_reconnect() {
+    let (mut harness, fake) = harness();
+    connect(&mut harness, &fake);
+    harness.state_mut().dash.set_view(View::Models);
+    let mut stairs = session("stairs1", "complete");
+    stairs.labels.condition = "stairs".into();
+    let mut unlabelled = session("x1", "complete");
+    unlabelled.labels.condition = String::new();
+    let sessions =
+        serde_json::to_string(&vec![session("walk1", "complete"), stairs, unlabelled]).unwrap();
+    fake.push(Incoming::Api {
+        call: ApiCall::ListSessions,
+        result: ok(200, &sessions),
+    });
+    harness.run();
+    harness
+        .get_by_label("model library: one expert per condition label")
+        .click();
+    harness.run();
+    harness.get_by_label_contains("walk1 (s01, level").click();
+    harness
+        .get_by_label_contains("stairs1 (s01, stairs")
+        .click();
+    harness.run();
+    harness.get_by_label("Train library").click();
+    harness.run();
+    let train = ApiCall::Train {
+        sessions: vec!["stairs1".into(), "walk1".into()],
+        library: true,
+    };
+    assert!(fake.requests().contains(&train), "{:?}", fake.requests());
+    // An unlabelled session cannot go into a library.
+    harness.get_by_label_contains("x1 (s01").click();
+    harness.run();
+    harness.get_by_label("a library needs a condition label on every chosen session");
+    // Training done: the list and the status (footer) are fetched again.
+    let before = fake.requests().len();
+    fake.push_server(ServerMsg::Train {
+        v: WIRE_VERSION,
+        progress: TrainProgress {
+            job_id: "j2".into(),
+            fraction: 1.0,
+            stage: "done".into(),
+            model_id: Some("lib-1".into()),
+            error: None,
+        },
+    });
+    harness.run();
+    let after: Vec<ApiCall> = fake.requests()[before..].to_vec();
+    assert!(
+        after.contains(&ApiCall::ListModels) && after.contains(&ApiCall::Status),
+        "{after:?}"
+    );
+    // A model list naming the live model updates the footer too.
+    let list = serde_json::to_string(&vec![ModelSummary {
+        id: "lib-1".into(),
+        created_ms: 3.0,
+        sessions: vec!["stairs1".into(), "walk1".into()],
+        active: true,
+        eval: None,
+        trained_on: String::new(),
+    }])
+    .unwrap();
+    fake.push(Incoming::Api {
+        call: ApiCall::ListModels,
+        result: ok(200, &list),
+    });
+    harness.run();
+    harness.get_by_label("model lib-1");
+    // Reconnect: every view's data is fetched again.
+    fake.push(Incoming::Disconnected {
+        reason: "restart".into(),
+    });
+    harness.run();
+    let before = fake.requests().len();
+    connect(&mut harness, &fake);
+    let after: Vec<ApiCall> = fake.requests()[before..].to_vec();
+    for call in [ApiCall::Status, ApiCall::ListSessions, ApiCall::ListModels] {
+        assert!(after.contains(&call), "{call:?} not refetched: {after:?}");
+    }
+    assert!(
+        after.iter().any(|c| matches!(c, ApiCall::Calibration(_))),
+        "{after:?}"
+    );
 }
 
 #[test]
@@ -696,4 +1079,281 @@ fn live_view_shows_the_recognised_condition_and_expert_weights() {
     });
     harness.run();
     assert!(harness.query_by_label("condition: stairs").is_none());
+}
+
+#[test]
+fn sessions_show_notes_and_labels_are_kept_or_reset_per_session() {
+    let (mut harness, fake) = harness();
+    connect(&mut harness, &fake);
+    harness.state_mut().dash.set_view(View::Sessions);
+    let mut noted = session("s-notes", "complete");
+    noted.labels.notes = "left shoe re-laced after 2 min\nsecond line".into();
+    fake.push(Incoming::Api {
+        call: ApiCall::ListSessions,
+        result: ok(200, &serde_json::to_string(&vec![noted]).unwrap()),
+    });
+    {
+        let sessions = &mut harness.state_mut().dash.sessions;
+        sessions.labels.subject = "s05".into();
+        sessions.labels.condition = "stairs".into();
+        sessions.labels.notes = "first".into();
+    }
+    harness.run();
+    harness.get_by_label("left shoe re-laced after 2 min…");
+    // A recording runs and stops: its labels stay but must be confirmed.
+    fake.push_server(ServerMsg::Recording {
+        v: WIRE_VERSION,
+        session_id: Some("rec-a".into()),
+        frames_written: 10,
+    });
+    harness.run();
+    fake.push_server(ServerMsg::Recording {
+        v: WIRE_VERSION,
+        session_id: None,
+        frames_written: 0,
+    });
+    harness.run();
+    harness.get_by_label_contains("the labels above are those of rec-a");
+    harness.get_by_label("Start recording").click();
+    harness.run();
+    let starts = |fake: &FakeTransport| {
+        fake.requests()
+            .into_iter()
+            .filter_map(|c| match c {
+                ApiCall::StartSession(labels) => Some(labels),
+                _ => None,
+            })
+            .collect::<Vec<_>>()
+    };
+    assert!(
+        starts(&fake).is_empty(),
+        "not before the labels are confirmed"
+    );
+    harness.get_by_label("Reset labels").click();
+    harness.run();
+    harness.get_by_label("Start recording").click();
+    harness.run();
+    let sent = starts(&fake);
+    assert_eq!(sent.len(), 1);
+    assert_eq!(sent[0].subject, "s05", "the subject stays");
+    assert_eq!(
+        (sent[0].condition.as_str(), sent[0].notes.as_str()),
+        ("", "")
+    );
+    // Keep: the same labels go into the next session.
+    fake.push_server(ServerMsg::Recording {
+        v: WIRE_VERSION,
+        session_id: Some("rec-b".into()),
+        frames_written: 10,
+    });
+    harness.run();
+    harness.state_mut().dash.sessions.labels.condition = "level".into();
+    fake.push_server(ServerMsg::Recording {
+        v: WIRE_VERSION,
+        session_id: None,
+        frames_written: 0,
+    });
+    harness.run();
+    harness.get_by_label("Keep labels").click();
+    harness.run();
+    harness.get_by_label("Start recording").click();
+    harness.run();
+    let sent = starts(&fake);
+    assert_eq!(sent.len(), 2);
+    assert_eq!(sent[1].condition, "level");
+}
+
+fn replay_csv(seconds: u64) -> String {
+    let mut csv = String::from("t_s,seq,left_phase,left_heel_counts\n");
+    for i in 0..seconds * 100 {
+        csv.push_str(&format!(
+            "{:.2},{i},{:.2},{}\n",
+            i as f64 / 100.0,
+            (i % 100) as f64 / 100.0,
+            i
+        ));
+    }
+    csv
+}
+
+#[test]
+fn replay_pauses_scrubs_changes_speed_and_says_when_it_ends() {
+    let (mut harness, fake) = harness();
+    connect(&mut harness, &fake);
+    fake.push(Incoming::Api {
+        call: ApiCall::FetchReplayCsv("s1".into()),
+        result: ok(200, &replay_csv(20)),
+    });
+    harness.run();
+    assert_eq!(harness.state().dash.view, View::Live);
+    harness.get_by_label_contains("REPLAY of s1: recorded data");
+    assert!(
+        harness.query_by_label_contains("left_imu:").is_none(),
+        "no live device badges"
+    );
+    harness.state_mut().now_ms += 1_000.0;
+    harness.run();
+    assert_eq!(harness.state().dash.live.left.len(), 101);
+    // Space pauses the replay clock AND the plots.
+    harness.key_press(egui::Key::Space);
+    harness.run();
+    assert!(harness.state().dash.live.paused);
+    harness.state_mut().now_ms += 5_000.0;
+    harness.run();
+    assert_eq!(
+        harness.state().dash.live.left.len(),
+        101,
+        "paused: nothing more plays"
+    );
+    let hook = harness.state().dash.hook_summary();
+    assert_eq!(hook["replay_paused"], true);
+    assert_eq!(hook["replay_position_secs"], 1.0);
+    harness.get_by_label("Play").click();
+    harness.run();
+    assert!(!harness.state().dash.live.paused);
+    // 4x speed: 500 ms of browser time plays 2 s of session.
+    harness.get_by_label("4x").click();
+    harness.run();
+    harness.state_mut().now_ms += 500.0;
+    harness.run();
+    assert_eq!(
+        harness.state().dash.hook_summary()["replay_position_secs"],
+        3.0
+    );
+    // Scrub to 15 s: the history is refilled up to there.
+    harness
+        .state_mut()
+        .dash
+        .control_replay(gaitcast_web::app::ReplayControl::Seek {
+            position_secs: 15.0,
+        });
+    harness.run();
+    let last_phase = harness.state().dash.hook_summary()["last_phase"]["left"].clone();
+    assert_eq!(last_phase, 0.0, "the frame at 15.00 s");
+    assert_eq!(
+        harness.state().dash.live.left.len(),
+        1000,
+        "10 s of history before it"
+    );
+    // The end is announced.
+    harness.state_mut().now_ms += 2_000.0;
+    harness.run();
+    assert!(harness.state().dash.replay.is_none());
+    harness.get_by_label_contains("replay of s1 ended (20.0 s played)");
+    assert!(harness.state().dash.hook_summary()["replay_notice"]
+        .as_str()
+        .is_some_and(|n| n.contains("ended")));
+    harness.get_by_label("Dismiss").click();
+    harness.run();
+    assert!(harness.state().dash.replay_notice.is_none());
+}
+
+#[test]
+fn live_plots_have_a_legend_units_a_cursor_readout_events_and_png_export() {
+    let (mut harness, fake) = harness();
+    connect(&mut harness, &fake);
+    let now = harness.state().now_ms;
+    push_frames(&fake, frames(0, 600, now, 0.0));
+    harness.run();
+    harness.run();
+    for entry in [
+        "measured (sensor colour)",
+        "predicted now",
+        "±2σ",
+        "heel strike",
+        "marked event",
+    ] {
+        harness.get_by_label(entry);
+    }
+    harness.get_by_label("forecast (+100 ms, with ±2σ)");
+    assert_eq!(
+        harness.get_all_by_label("time relative to now (s)").count(),
+        2
+    );
+    // Cursor readout: hover the left heel plot.
+    let rect = {
+        let hook = harness.state().dash.hook_summary();
+        let r = hook["targets"]["plot left heel"].clone();
+        egui::Rect::from_min_size(
+            egui::pos2(r[0].as_f64().unwrap() as f32, r[1].as_f64().unwrap() as f32),
+            egui::vec2(r[2].as_f64().unwrap() as f32, r[3].as_f64().unwrap() as f32),
+        )
+    };
+    harness
+        .input_mut()
+        .events
+        .push(egui::Event::PointerMoved(rect.center()));
+    harness.run();
+    harness.run();
+    let readout = harness
+        .state()
+        .dash
+        .live_view
+        .readout
+        .clone()
+        .expect("a readout while hovering");
+    for part in [
+        "t -",
+        "phase",
+        "heel",
+        "toe",
+        "inner met.",
+        "outer met.",
+        "pred",
+    ] {
+        assert!(readout.contains(part), "{part} missing in {readout}");
+    }
+    harness.get_by_label(&readout);
+    // Mark event (key M): drawn, and sent only while recording.
+    harness.key_press(egui::Key::M);
+    harness.run();
+    assert_eq!(harness.state().dash.event_marks_ms, vec![now]);
+    assert!(!fake
+        .requests()
+        .iter()
+        .any(|c| matches!(c, ApiCall::MarkEvent { .. })));
+    harness.get_by_label("event marked on the plots (not recording: not saved)");
+    fake.push_server(ServerMsg::Recording {
+        v: WIRE_VERSION,
+        session_id: Some("rec-e".into()),
+        frames_written: 5,
+    });
+    harness.run();
+    harness.get_by_label("Mark event").click();
+    harness.run();
+    let mark = ApiCall::MarkEvent {
+        label: "mark".into(),
+    };
+    assert!(fake.requests().contains(&mark), "{:?}", fake.requests());
+    fake.push(Incoming::Api {
+        call: mark,
+        result: ok(200, r#"{"session_id":"rec-e","label":"mark"}"#),
+    });
+    harness.run();
+    harness.get_by_label("event \"mark\" recorded in rec-e");
+    // PNG export: the screenshot egui hands back is encoded and offered as a download.
+    let image = egui::ColorImage::filled([4, 3], egui::Color32::from_rgb(1, 2, 3));
+    harness.state_mut().dash.export_png(&image);
+    let saved = fake.log.borrow().saved.clone();
+    assert_eq!(saved.len(), 1);
+    assert_eq!(saved[0].0, "gaitcast-live-599.png");
+    assert_eq!(saved[0].1, "image/png");
+    assert_eq!(&saved[0].2[..4], b"\x89PNG");
+}
+
+#[test]
+fn paused_plots_zoom_and_pan_and_return_to_now_on_resume() {
+    let (mut harness, fake) = harness();
+    connect(&mut harness, &fake);
+    let now = harness.state().now_ms;
+    push_frames(&fake, frames(0, 600, now, 0.0));
+    harness.run();
+    harness.get_by_label("Pause").click();
+    harness.run();
+    harness.get_by_label_contains("paused: drag to pan, scroll to zoom");
+    harness.get_by_label("Reset zoom");
+    harness.get_by_label("Resume").click();
+    harness.run();
+    assert!(harness.query_by_label("Reset zoom").is_none());
+    assert!(!harness.state().dash.live.paused);
 }

@@ -18,6 +18,7 @@ pub const FRAME_PERIOD_MS: f64 = 1000.0 / FRAME_RATE_HZ;
 use serde::{Deserialize, Serialize};
 
 pub mod channels;
+pub mod guards;
 
 /// Version of the websocket and JSON API messages. Bump on any breaking change.
 pub const WIRE_VERSION: u32 = 1;
@@ -297,13 +298,56 @@ pub struct ModelSummary {
     pub created_ms: f64,
     pub sessions: Vec<String>,
     pub active: bool,
-    /// Held-out evaluation figures, when available (method name -> nrmse now).
+    /// Held-out evaluation figures, when available: a [`ModelEval`] for models trained by
+    /// this server (older model files may carry other shapes).
     #[serde(default)]
     pub eval: Option<serde_json::Value>,
     /// Why the model file cannot be used (not JSON, truncated), when it cannot; such a model
     /// is listed but cannot be activated.
     #[serde(default)]
     pub error: Option<String>,
+    /// What the model was trained on, in words (e.g. "emulated walking, 1 min"); empty when
+    /// unknown.
+    #[serde(default)]
+    pub trained_on: String,
+}
+
+/// Held-out evaluation stored with a model at training: the last `holdout_fraction` of each
+/// training trial (leg of a session) was kept out of training and predicted causally by the
+/// trained model (as live: a fresh estimator per trial, warmed up on the preceding
+/// `warmup_secs` of training data, which are not scored).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct ModelEval {
+    /// How the data were split, in words.
+    pub held_out: String,
+    pub holdout_fraction: f64,
+    pub warmup_secs: f64,
+    /// Forecast horizon of the `*_ahead` figures (ms).
+    pub horizon_ms: f64,
+    pub test_trials: usize,
+    /// Held-out time scored, summed over trials (s).
+    pub test_secs: f64,
+    /// Per controlled channel (e.g. `heel_counts`).
+    pub channels: std::collections::BTreeMap<String, ChannelEval>,
+    /// Mean over the channels.
+    pub mean: ChannelEval,
+}
+
+/// Held-out figures of one channel. `None` where nothing could be scored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct ChannelEval {
+    /// RMSE / (p99 - p1 of the measured held-out samples), immediate estimate.
+    pub nrmse: Option<f64>,
+    /// RMSE of the immediate estimate (counts).
+    pub rmse_counts: Option<f64>,
+    /// Fraction of held-out samples with |measured - mean| <= 2 sd (0..1; 0.95 expected).
+    pub coverage_2sigma: Option<f64>,
+    /// The same for the forecast made `horizon_ms` earlier, scored at the time it is for.
+    pub nrmse_ahead: Option<f64>,
+    pub rmse_ahead_counts: Option<f64>,
+    pub coverage_2sigma_ahead: Option<f64>,
+    /// Scored samples (immediate estimate).
+    pub n: usize,
 }
 
 /// `GET /api/status` answer.
@@ -353,6 +397,21 @@ pub struct TrainRequest {
 pub struct TareRequest {
     #[serde(default)]
     pub leg: Option<Leg>,
+    /// Tare even though the foot is not judged off the ground ([`guards::foot_state`]); the
+    /// server logs it and lists it in [`CalibrationState::overrides`].
+    #[serde(default)]
+    pub override_off_ground: bool,
+}
+
+/// `POST /api/calibration/mount/clear` body: forget the mount reference of `leg` (null or
+/// absent = both legs) for this session; with `subject`, also delete that leg from the
+/// subject's saved reference.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct ClearMountRequest {
+    #[serde(default)]
+    pub leg: Option<Leg>,
+    #[serde(default)]
+    pub subject: Option<String>,
 }
 
 /// `POST /api/calibration/mount` body. Stores each IMU's current angle and tilt (averaged
@@ -370,6 +429,10 @@ pub struct MountRequest {
     pub left_distance_above_ankle_cm: Option<f64>,
     #[serde(default)]
     pub right_distance_above_ankle_cm: Option<f64>,
+    /// Save even though the shank is not still ([`guards::is_still`]); the server logs it and
+    /// lists it in [`CalibrationState::overrides`].
+    #[serde(default)]
+    pub override_still: bool,
 }
 
 /// An IMU's mount reference, from fitting.
@@ -409,6 +472,22 @@ pub struct CalibrationState {
     /// restored from the recordings folder, or lost (then tare and mount again).
     #[serde(default)]
     pub notice: Option<String>,
+    /// Calibration steps taken against a guard ([`guards`]) by explicit override, oldest
+    /// first (kept in the session metadata with the rest of the calibration).
+    #[serde(default)]
+    pub overrides: Vec<CalibrationOverride>,
+}
+
+/// A calibration step taken although its condition did not hold.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationOverride {
+    /// "mount" or "tare".
+    pub action: String,
+    pub leg: Leg,
+    /// What did not hold, in words (e.g. "shank not still").
+    pub condition: String,
+    /// When (ms since the Unix epoch).
+    pub taken_ms: f64,
 }
 
 /// `recordings/subjects/<subject>.json`: a subject's saved mount references.

@@ -1,7 +1,10 @@
 //! Fitting view (thesis 3.3): each IMU's live frontal-plane tilt against a tolerance band,
 //! the mounting steps (measured distance above the ankle; stand still; align), comparison
 //! with the subject's saved reference mount with a warning when the sensor has shifted or
-//! slipped, and a button that saves the reference.
+//! slipped, a button that saves the reference, and one that clears it.
+//!
+//! Saving is guarded like on the server ([`gaitcast_wire::guards`]): the button is enabled
+//! only while the shank stands still, unless the user ticks the logged override.
 
 use egui::{Color32, RichText, Sense, Stroke, Vec2};
 use egui_plot::{HLine, Line, Plot};
@@ -15,10 +18,10 @@ use crate::ring::Ring;
 use crate::widgets::colors;
 use gaitcast_wire::MountReference;
 
-/// Window over which stillness and the mean tilt are judged (s).
-pub const STILL_WINDOW_SECS: f64 = 1.0;
-/// Stillness threshold on the sagittal angular velocity (deg/s).
-pub const STILL_MAX_VEL_DPS: f64 = 10.0;
+/// Window over which stillness and the mean tilt are judged (s), as on the server.
+pub const STILL_WINDOW_SECS: f64 = gaitcast_wire::guards::STILL_WINDOW_SECS;
+/// Stillness threshold on the sagittal angular velocity (deg/s), as on the server.
+pub const STILL_MAX_VEL_DPS: f64 = gaitcast_wire::guards::STILL_MAX_VEL_DPS;
 /// A measured distance that differs from the reference by more than this is a different
 /// mount position (cm).
 pub const DISTANCE_TOLERANCE_CM: f64 = 1.0;
@@ -36,8 +39,10 @@ pub struct FittingState {
     pub distance_above_ankle_cm: [f64; 2],
     /// Allowed frontal tilt either side of the target (deg).
     pub tolerance_deg: f64,
-    /// Outcome of the last "save reference" per leg.
+    /// Outcome of the last "save reference" / "clear" per leg.
     pub result: [Option<Result<String, String>>; 2],
+    /// Per leg: save even though the shank is not still (the server logs the override).
+    pub override_still: [bool; 2],
 }
 
 impl Default for FittingState {
@@ -47,6 +52,7 @@ impl Default for FittingState {
             distance_above_ankle_cm: [0.0; 2],
             tolerance_deg: 3.0,
             result: [None, None],
+            override_still: [false; 2],
         }
     }
 }
@@ -65,16 +71,15 @@ pub fn mean_tilt_deg(ring: &Ring<LegSample>, window_secs: f64) -> Option<f64> {
     (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
 }
 
-/// Whether the shank is still: every angular velocity in the window under the threshold.
-/// `None` without velocity data.
-pub fn is_still(ring: &Ring<LegSample>, window_secs: f64, max_vel_dps: f64) -> Option<bool> {
-    let values: Vec<f64> = recent(ring, window_secs)
-        .filter_map(|s| s.leg.tibia_vel_dps)
-        .collect();
-    (!values.is_empty()).then(|| values.iter().all(|v| v.abs() <= max_vel_dps))
+/// Whether the shank is still over the last [`STILL_WINDOW_SECS`] (the server's rule,
+/// [`gaitcast_wire::guards::is_still`]). `None` without enough velocity data.
+pub fn is_still(ring: &Ring<LegSample>) -> Option<bool> {
+    gaitcast_wire::guards::is_still(
+        recent(ring, STILL_WINDOW_SECS).filter_map(|s| s.leg.tibia_vel_dps),
+    )
 }
 
-fn recent(ring: &Ring<LegSample>, window_secs: f64) -> impl Iterator<Item = &LegSample> {
+pub(crate) fn recent(ring: &Ring<LegSample>, window_secs: f64) -> impl Iterator<Item = &LegSample> {
     let since_ms = ring
         .last()
         .map_or(f64::INFINITY, |s| s.t_ms - window_secs * 1000.0);
@@ -125,6 +130,7 @@ pub fn fitting_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, state: &mut FittingS
                     .desired_width(120.0),
             )
             .labelled_by(label.id);
+        let edit = ctx.actions.target("Subject", edit);
         let load = ui.add_enabled(
             !state.subject.trim().is_empty(),
             egui::Button::new("Load saved reference"),
@@ -153,7 +159,7 @@ fn imu_ui(ui: &mut egui::Ui, leg: Leg, ctx: &mut ViewCtx<'_>, state: &mut Fittin
     let i = leg_index(leg);
     let ring = ctx.live.leg(leg);
     let tilt = mean_tilt_deg(ring, STILL_WINDOW_SECS);
-    let still = is_still(ring, STILL_WINDOW_SECS, STILL_MAX_VEL_DPS);
+    let still = is_still(ring);
     let aligned = tilt.map(|t| t.abs() <= state.tolerance_deg);
     ui.heading(format!(
         "{} IMU",
@@ -173,12 +179,15 @@ fn imu_ui(ui: &mut egui::Ui, leg: Leg, ctx: &mut ViewCtx<'_>, state: &mut Fittin
     ui.horizontal(|ui| {
         ui.label(step_mark(Some(state.distance_above_ankle_cm[i] > 0.0)));
         let label = ui.label("1. distance above ankle (cm)");
-        ui.add(
-            egui::DragValue::new(&mut state.distance_above_ankle_cm[i])
-                .range(0.0..=40.0)
-                .speed(0.1),
-        )
-        .labelled_by(label.id);
+        let drag = ui
+            .add(
+                egui::DragValue::new(&mut state.distance_above_ankle_cm[i])
+                    .range(0.0..=40.0)
+                    .speed(0.1),
+            )
+            .labelled_by(label.id);
+        ctx.actions
+            .target(&format!("distance {}", leg.as_str()), drag);
     });
     ui.horizontal(|ui| {
         ui.label(step_mark(still));
@@ -195,21 +204,73 @@ fn imu_ui(ui: &mut egui::Ui, leg: Leg, ctx: &mut ViewCtx<'_>, state: &mut Fittin
     });
 
     reference_ui(ui, leg, ctx, state, tilt);
+    save_ui(ui, leg, ctx, state, still);
+}
 
-    let can_save =
-        state.distance_above_ankle_cm[i] > 0.0 && !state.subject.trim().is_empty() && ctx.connected;
-    let name = format!("Save {} reference", leg.as_str());
-    let button = ui.add_enabled(can_save, egui::Button::new(&name));
-    let button = ctx.actions.target(&name, button);
-    if button.clicked() {
-        ctx.actions.calls.push(ApiCall::Mount {
-            leg,
-            distance_above_ankle_cm: state.distance_above_ankle_cm[i],
-            subject: state.subject.trim().to_string(),
-        });
+/// The save button with its guard, the logged override, the clear button and the outcome.
+fn save_ui(
+    ui: &mut egui::Ui,
+    leg: Leg,
+    ctx: &mut ViewCtx<'_>,
+    state: &mut FittingState,
+    still: Option<bool>,
+) {
+    let i = leg_index(leg);
+    let subject = state.subject.trim().to_string();
+    let mut missing = Vec::new();
+    if subject.is_empty() {
+        missing.push("enter the subject".to_string());
+    }
+    if state.distance_above_ankle_cm[i] <= 0.0 {
+        missing.push("enter the measured distance".to_string());
+    }
+    let still_ok = still == Some(true);
+    if !still_ok && !state.override_still[i] {
+        missing.push(format!(
+            "have the subject stand still ({STILL_WINDOW_SECS:.0} s within ±{STILL_MAX_VEL_DPS:.0}°/s)"
+        ));
+    }
+    if !ctx.connected {
+        missing.push("wait for the server connection".to_string());
+    }
+    let can_save = missing.is_empty();
+    ui.horizontal(|ui| {
+        let name = format!("Save {} reference", leg.as_str());
+        let button = ui.add_enabled(can_save, egui::Button::new(&name));
+        if ctx.actions.target(&name, button).clicked() {
+            ctx.actions.calls.push(ApiCall::Mount {
+                leg,
+                distance_above_ankle_cm: state.distance_above_ankle_cm[i],
+                subject: subject.clone(),
+                override_guard: !still_ok,
+            });
+        }
+        let has_mount = ctx.calibration.mount_reference(leg).is_some();
+        let name = format!("Clear {} mount", leg.as_str());
+        let clear = ui.add_enabled(has_mount && ctx.connected, egui::Button::new(&name));
+        let clear = ctx.actions.target(&name, clear).on_hover_text(
+            "forget this leg's mount reference (and the subject's saved one): the live angle is no longer offset",
+        );
+        if clear.clicked() {
+            ctx.actions.calls.push(ApiCall::ClearMount {
+                leg,
+                subject: (!subject.is_empty()).then(|| subject.clone()),
+            });
+        }
+    });
+    if !still_ok {
+        let name = format!("save {} although not still (logged)", leg.as_str());
+        let check = ui.checkbox(&mut state.override_still[i], &name);
+        ctx.actions.target(&name, check);
     }
     if !can_save {
-        ui.small("enter the subject and the measured distance to save a reference");
+        ui.small(format!("to save: {}", missing.join("; ")));
+    }
+    if let Some(o) = ctx.calibration.mount_override(leg) {
+        ui.colored_label(
+            colors::WARN,
+            format!("this reference was saved by override ({})", o.condition),
+        );
     }
     match &state.result[i] {
         Some(Ok(message)) => ui.colored_label(colors::OK, message),
@@ -379,8 +440,9 @@ mod tests {
 
     #[test]
     fn stillness_and_tilt() {
-        assert_eq!(is_still(&ring_with(1.0, 2.0), 1.0, 10.0), Some(true));
-        assert_eq!(is_still(&ring_with(1.0, 50.0), 1.0, 10.0), Some(false));
+        assert_eq!(is_still(&ring_with(1.0, 2.0)), Some(true));
+        assert_eq!(is_still(&ring_with(1.0, 50.0)), Some(false));
+        assert_eq!(is_still(&Ring::with_capacity(3)), None);
         assert_eq!(mean_tilt_deg(&ring_with(2.5, 0.0), 1.0), Some(2.5));
         assert_eq!(mean_tilt_deg(&Ring::with_capacity(3), 1.0), None);
     }

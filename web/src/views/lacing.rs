@@ -2,9 +2,16 @@
 //! target band, foot-off-ground detection, the inner and outer metatarsal called out (lacing
 //! loads them most), a tare button (zero offsets stored by the server, in the active session
 //! too), and a short history so tightening can be seen.
+//!
+//! One status per shoe, from the server's rule ([`gaitcast_wire::guards::foot_state`]):
+//! moving, on the ground, or off the ground. Preload is judged only off the ground (on the
+//! ground the sensors carry body weight), so the view never says "on the ground" and
+//! "pre-loaded" at once; tare is enabled only off the ground unless the logged override is
+//! ticked.
 
 use egui::{Color32, RichText, Sense, Stroke, Vec2};
 use egui_plot::{HLine, Line, Plot};
+use gaitcast_wire::guards::{self, FootState};
 use gaitcast_wire::Leg;
 
 use crate::api::ApiCall;
@@ -28,6 +35,8 @@ pub struct LacingState {
     pub target_max_counts: f64,
     /// Outcome of the last tare per leg.
     pub result: [Option<Result<String, String>>; 2],
+    /// Per leg: tare although the foot is not off the ground (the server logs it).
+    pub override_off_ground: [bool; 2],
 }
 
 impl Default for LacingState {
@@ -35,7 +44,35 @@ impl Default for LacingState {
         Self {
             target_max_counts: 200.0,
             result: [None, None],
+            override_off_ground: [false; 2],
         }
+    }
+}
+
+/// The foot's state over the last [`guards::STILL_WINDOW_SECS`] of `ring`, by the server's rule.
+pub fn foot_state(ring: &Ring<LegSample>) -> FootState {
+    let recent: Vec<&LegSample> = super::fitting::recent(ring, guards::STILL_WINDOW_SECS).collect();
+    guards::foot_state(
+        recent.iter().filter_map(|s| s.leg.tibia_vel_dps),
+        recent
+            .iter()
+            .filter_map(|s| s.leg.force_raw_counts[guards::HEEL]),
+    )
+}
+
+/// The one status line of a shoe and its colour.
+pub fn foot_status_text(state: FootState) -> (String, Color32) {
+    match state {
+        FootState::OffGround => ("foot off the ground: lace now".into(), colors::OK),
+        FootState::OnGround { heel_counts } => (
+            format!("foot on the ground (heel {heel_counts:.0} counts): lift it to lace"),
+            colors::WARN,
+        ),
+        FootState::Moving => (
+            "leg moving: lift the foot and hold it still to lace".into(),
+            colors::WARN,
+        ),
+        FootState::NoData => ("no shoe or IMU data".into(), colors::UNKNOWN),
     }
 }
 
@@ -85,66 +122,121 @@ pub fn lacing_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, state: &mut LacingSta
 }
 
 fn shoe_ui(ui: &mut egui::Ui, leg: Leg, ctx: &mut ViewCtx<'_>, state: &mut LacingState) {
+    let i = leg_index(leg);
     let ring = ctx.live.leg(leg);
     let latest = ring.last();
     ui.heading(format!(
         "{} shoe",
         if leg == Leg::Left { "Left" } else { "Right" }
     ));
-    match latest.map(|s| s.leg.foot_off_ground) {
-        Some(true) => ui.label(
-            RichText::new("foot off the ground: lace now")
-                .color(colors::OK)
-                .strong(),
-        ),
-        Some(false) => ui.label(
-            RichText::new("foot on the ground: lift it to lace")
-                .color(colors::WARN)
-                .strong(),
-        ),
-        None => ui.label(RichText::new("no shoe data").color(colors::UNKNOWN)),
-    };
+    let foot = foot_state(ring);
+    let (text, color) = foot_status_text(foot);
+    ui.label(RichText::new(text).color(color).strong());
     let raw = latest.map_or([None; 4], |s| s.leg.force_raw_counts);
+    let tare = ctx.calibration.tare(leg);
     ui.horizontal(|ui| {
+        bar_scale_ui(ui);
         for (sensor, value) in raw.iter().enumerate() {
-            preload_bar_ui(ui, sensor, *value, state.target_max_counts);
+            let tared = value.zip(tare).map(|(v, t)| v - t[sensor]);
+            preload_bar_ui(ui, sensor, *value, tared, state.target_max_counts);
         }
     });
-    let tight: Vec<&str> = (0..4)
-        .filter(|&s| classify_preload(raw[s], state.target_max_counts) == Preload::TooTight)
-        .map(|s| SENSOR_NAMES[s])
-        .collect();
-    if tight.is_empty() {
-        ui.label("all sensors in the target band");
+    if foot == FootState::OffGround {
+        let tight: Vec<&str> = (0..4)
+            .filter(|&s| classify_preload(raw[s], state.target_max_counts) == Preload::TooTight)
+            .map(|s| SENSOR_NAMES[s])
+            .collect();
+        if tight.is_empty() {
+            ui.label("all sensors in the target band");
+        } else {
+            ui.colored_label(
+                colors::ALARM,
+                format!("pre-loaded: {} (loosen the laces)", tight.join(", ")),
+            );
+        }
     } else {
-        ui.colored_label(
-            colors::ALARM,
-            format!("pre-loaded: {} (loosen the laces)", tight.join(", ")),
-        );
+        ui.label(RichText::new("preload is judged with the foot off the ground").weak());
     }
     preload_history_ui(ui, leg, ring, state.target_max_counts);
+    let off_ground = foot == FootState::OffGround;
     ui.horizontal(|ui| {
         let name = format!("Tare {}", leg.as_str());
-        let button = ui.add_enabled(ctx.connected, egui::Button::new(&name));
+        let enabled = ctx.connected && (off_ground || state.override_off_ground[i]);
+        let button = ui.add_enabled(enabled, egui::Button::new(&name));
         let button = ctx.actions.target(&name, button);
         if button
             .on_hover_text("store the current readings as zero offsets")
             .clicked()
         {
-            ctx.actions.calls.push(ApiCall::Tare(leg));
+            ctx.actions.calls.push(ApiCall::Tare {
+                leg,
+                override_guard: !off_ground,
+            });
         }
-        if let Some(offsets) = ctx.calibration.tare(leg) {
+        if let Some(offsets) = tare {
             ui.label(format!(
                 "offsets {:.0} / {:.0} / {:.0} / {:.0}",
                 offsets[0], offsets[1], offsets[2], offsets[3]
             ));
         }
     });
-    match &state.result[leg_index(leg)] {
+    if !off_ground {
+        let name = format!("tare {} although not off the ground (logged)", leg.as_str());
+        let check = ui.checkbox(&mut state.override_off_ground[i], &name);
+        ctx.actions.target(&name, check);
+        if !state.override_off_ground[i] {
+            ui.small("to tare: lift the foot and hold it still");
+        }
+    }
+    if let Some(o) = ctx.calibration.tare_override(leg) {
+        ui.colored_label(
+            colors::WARN,
+            format!("this tare was taken by override ({})", o.condition),
+        );
+    }
+    match &state.result[i] {
         Some(Ok(message)) => ui.colored_label(colors::OK, message),
         Some(Err(message)) => ui.colored_label(colors::ALARM, format!("tare failed: {message}")),
         None => ui.label(""),
     };
+}
+
+/// Tick values of the bars' log scale (raw counts).
+pub const BAR_TICKS_COUNTS: [f64; 5] = [10.0, 100.0, 300.0, 1000.0, 4095.0];
+/// Bar height (points).
+const BAR_HEIGHT: f32 = 150.0;
+
+/// Height fraction of `counts` on the bars' log scale.
+fn bar_fraction(counts: f64) -> f32 {
+    ((counts.max(0.0) + 1.0).ln() / (BAR_FULL_SCALE_COUNTS + 1.0).ln()).clamp(0.0, 1.0) as f32
+}
+
+/// The bars' axis: tick labels in raw counts on the log scale.
+fn bar_scale_ui(ui: &mut egui::Ui) {
+    ui.vertical(|ui| {
+        let (rect, _) = ui.allocate_exact_size(Vec2::new(40.0, BAR_HEIGHT), Sense::hover());
+        let painter = ui.painter_at(rect.expand(6.0));
+        let color = ui.visuals().text_color();
+        for tick in BAR_TICKS_COUNTS {
+            let y = rect.bottom() - bar_fraction(tick) * rect.height();
+            painter.line_segment(
+                [
+                    egui::pos2(rect.right() - 4.0, y),
+                    egui::pos2(rect.right(), y),
+                ],
+                Stroke::new(1.0, color),
+            );
+            painter.text(
+                egui::pos2(rect.right() - 6.0, y),
+                egui::Align2::RIGHT_CENTER,
+                format!("{tick:.0}"),
+                egui::FontId::proportional(10.0),
+                color,
+            );
+        }
+        ui.small("raw counts");
+        ui.small("(log)");
+    });
 }
 
 /// One vertical bar: raw preload with the target band; metatarsals framed and labelled.
@@ -152,19 +244,23 @@ fn preload_bar_ui(
     ui: &mut egui::Ui,
     sensor: usize,
     raw_counts: Option<f64>,
+    tared_counts: Option<f64>,
     target_max_counts: f64,
 ) {
     let metatarsal = METATARSALS.contains(&sensor);
     ui.vertical(|ui| {
-        let (rect, _) = ui.allocate_exact_size(Vec2::new(56.0, 150.0), Sense::hover());
+        let (rect, _) = ui.allocate_exact_size(Vec2::new(56.0, BAR_HEIGHT), Sense::hover());
         let painter = ui.painter_at(rect);
-        // Log-like scale so the small target band is visible next to full scale.
-        let y_of = |counts: f64| {
-            let f = ((counts.max(0.0) + 1.0).ln() / (BAR_FULL_SCALE_COUNTS + 1.0).ln())
-                .clamp(0.0, 1.0) as f32;
-            rect.bottom() - f * rect.height()
-        };
+        // Log scale so the small target band is visible next to full scale (ticks at the left).
+        let y_of = |counts: f64| rect.bottom() - bar_fraction(counts) * rect.height();
         painter.rect_filled(rect, 2.0, ui.visuals().extreme_bg_color);
+        for tick in BAR_TICKS_COUNTS {
+            let y = y_of(tick);
+            painter.line_segment(
+                [egui::pos2(rect.left(), y), egui::pos2(rect.right(), y)],
+                Stroke::new(0.5, ui.visuals().weak_text_color().gamma_multiply(0.5)),
+            );
+        }
         let band =
             egui::Rect::from_x_y_ranges(rect.x_range(), y_of(target_max_counts)..=rect.bottom());
         painter.rect_filled(band, 0.0, colors::OK.gamma_multiply(0.3));
@@ -193,7 +289,8 @@ fn preload_bar_ui(
         } else {
             name
         });
-        ui.label(raw_counts.map_or("–".to_string(), |v| format!("{v:.0}")));
+        ui.label(raw_counts.map_or("raw –".to_string(), |v| format!("raw {v:.0}")));
+        ui.label(tared_counts.map_or("tared –".to_string(), |v| format!("tared {v:.0}")));
         if metatarsal {
             ui.small("laces load");
         }

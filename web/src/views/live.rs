@@ -1,16 +1,25 @@
-//! Live view: per leg a phase dial, the limit cycle with trail and iso-phase lines, the foot
-//! with the centre of force, and the four forces measured vs predicted (+-2 sd) with the
-//! forecast drawn ahead of now.
+//! Live view: per leg a phase dial, the foot pressure map with the centre of force, the limit
+//! cycle with trail and iso-phase lines, and the four forces measured vs predicted (+-2 sd)
+//! with the forecast drawn ahead of now and heel strikes marked.
+//!
+//! A legend names the series; every axis carries its unit; hovering a force plot reads out
+//! every series of that leg at the pointer. While paused the force plots can be panned (drag)
+//! and zoomed (scroll, pinch, box with the right button); resuming returns them to following
+//! now.
 
-use egui::{Color32, Vec2};
-use egui_plot::{FilledArea, Line, LineStyle, Plot, PlotPoint, Points, Text, VLine};
+use egui::{Color32, RichText, Stroke, Vec2};
+use egui_plot::{
+    uniform_grid_spacer, FilledArea, GridInput, GridMark, Line, LineStyle, Plot, PlotPoint, Points,
+    Text, VLine,
+};
 use gaitcast_wire::Leg;
 
 use crate::app::ViewCtx;
 use crate::live_state::{LegSample, HISTORY_RANGE_SECS};
 use crate::ring::{decimate_min_max, Ring};
 use crate::views::series::{
-    self, centroid, force_series, iso_phase_markers, limit_cycle_points, thin_band,
+    self, centroid, force_series, heel_strike_times, iso_phase_markers, limit_cycle_points,
+    readout_at, thin_band,
 };
 use crate::widgets::colors::{self, SENSOR, SENSOR_NAMES};
 use crate::widgets::foot::{center_of_force, foot_ui};
@@ -22,25 +31,67 @@ const TRAIL_SECS: f64 = 3.0;
 const COF_TRAIL_SECS: f64 = 1.0;
 /// Number of iso-phase lines drawn on the limit cycle.
 const ISO_PHASE_LINES: usize = 10;
-/// Load drawn at full size on the foot (12-bit ADC after tare).
-const FOOT_FULL_SCALE_COUNTS: f64 = 2500.0;
+/// Load drawn at full scale on the foot map (12-bit ADC after tare).
+pub const FOOT_FULL_SCALE_COUNTS: f64 = 2500.0;
 
-pub fn live_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>) {
-    controls_ui(ui, ctx);
+/// Series styles, shared by the plots and the legend.
+pub const PREDICTED_COLOR: Color32 = Color32::from_rgb(235, 235, 235);
+pub const FORECAST_COLOR: Color32 = Color32::from_rgb(250, 210, 60);
+pub const HEEL_STRIKE_COLOR: Color32 = Color32::from_rgb(150, 150, 170);
+pub const EVENT_COLOR: Color32 = Color32::from_rgb(255, 90, 200);
+const BAND_ALPHA: f32 = 0.30;
+
+/// What the Live view keeps between frames.
+#[derive(Debug, Clone, Default)]
+pub struct LiveView {
+    /// Readout of the series under the pointer (last frame), if a force plot is hovered.
+    pub readout: Option<String>,
+    /// Pause state of the previous frame (to reset the zoom on resume).
+    was_paused: bool,
+    /// Zoom/pan reset requested for the next frame.
+    reset_zoom: bool,
+}
+
+pub fn live_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, view: &mut LiveView) {
+    if view.was_paused && !ctx.live.paused {
+        view.reset_zoom = true;
+    }
+    view.was_paused = ctx.live.paused;
+    controls_ui(ui, ctx, view);
+    legend_ui(ui, ctx.live.latest(Leg::Left).map_or(0.0, |s| s.horizon_ms));
     ui.separator();
     let live = &*ctx.live;
     let history_secs = live.history_secs;
+    let paused = live.paused;
+    let reset = std::mem::take(&mut view.reset_zoom);
+    let mut readout = None;
+    let events = ctx.event_marks_ms;
+    let mut targets = Vec::new();
     ui.columns(2, |columns| {
         for (column, leg) in columns.iter_mut().zip(Leg::BOTH) {
-            leg_ui(column, leg, live.leg(leg), history_secs);
+            let opts = PlotOptions {
+                history_secs,
+                paused,
+                reset,
+                events,
+            };
+            if let Some(text) = leg_ui(column, leg, live.leg(leg), &opts, &mut targets) {
+                readout = Some(text);
+            }
         }
     });
+    ctx.actions.targets.extend(targets);
+    view.readout = readout;
 }
 
-fn controls_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>) {
-    ui.horizontal(|ui| {
+fn controls_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, view: &mut LiveView) {
+    ui.horizontal_wrapped(|ui| {
         let label = if ctx.live.paused { "Resume" } else { "Pause" };
-        if ui.button(label).on_hover_text("space").clicked() {
+        if ctx
+            .actions
+            .target(label, ui.button(label).on_hover_text("space"))
+            .clicked()
+        {
             ctx.live.paused = !ctx.live.paused;
         }
         let mut history_secs = ctx.live.history_secs;
@@ -50,13 +101,104 @@ fn controls_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>) {
         if ui.add(slider).changed() {
             ctx.live.set_history_secs(history_secs);
         }
+        let mark = ui
+            .button("Mark event")
+            .on_hover_text("key M: mark this moment (recorded with the session)");
+        if ctx.actions.target("Mark event", mark).clicked() {
+            ctx.actions.mark_event = true;
+        }
+        let export = ui
+            .button("Export PNG")
+            .on_hover_text("save a picture of the current view");
+        if ctx.actions.target("Export PNG", export).clicked() {
+            ctx.actions.screenshot = true;
+        }
         if ctx.live.paused {
-            ui.colored_label(colors::WARN, "paused");
+            ui.colored_label(
+                colors::WARN,
+                "paused: drag to pan, scroll to zoom, double-click to fit",
+            );
+            if ui.button("Reset zoom").clicked() {
+                view.reset_zoom = true;
+            }
         }
         if ctx.live.left.is_empty() {
             ui.label("waiting for frames…");
         }
         condition_ui(ui, &ctx.live.condition, &ctx.live.condition_weights);
+    });
+}
+
+/// One legend row for every force plot: what each line style means.
+fn legend_ui(ui: &mut egui::Ui, horizon_ms: f64) {
+    ui.horizontal_wrapped(|ui| {
+        let swatch = |ui: &mut egui::Ui, draw: &dyn Fn(&egui::Painter, egui::Rect)| {
+            let (rect, _) = ui.allocate_exact_size(Vec2::new(26.0, 12.0), egui::Sense::hover());
+            draw(ui.painter(), rect);
+        };
+        let y_mid = |r: egui::Rect| r.center().y;
+        swatch(ui, &|p, r| {
+            p.line_segment(
+                [
+                    egui::pos2(r.left(), y_mid(r)),
+                    egui::pos2(r.right(), y_mid(r)),
+                ],
+                Stroke::new(2.0, SENSOR[0]),
+            );
+        });
+        ui.label("measured (sensor colour)");
+        swatch(ui, &|p, r| {
+            p.extend(egui::Shape::dashed_line(
+                &[
+                    egui::pos2(r.left(), y_mid(r)),
+                    egui::pos2(r.right(), y_mid(r)),
+                ],
+                Stroke::new(1.5, PREDICTED_COLOR),
+                4.0,
+                3.0,
+            ));
+        });
+        ui.label("predicted now");
+        swatch(ui, &|p, r| {
+            p.rect_filled(
+                r.shrink2(Vec2::new(0.0, 2.0)),
+                0.0,
+                SENSOR[0].gamma_multiply(BAND_ALPHA),
+            );
+        });
+        ui.label("±2σ");
+        swatch(ui, &|p, r| {
+            p.extend(egui::Shape::dotted_line(
+                &[
+                    egui::pos2(r.left(), y_mid(r)),
+                    egui::pos2(r.right(), y_mid(r)),
+                ],
+                FORECAST_COLOR,
+                4.0,
+                1.5,
+            ));
+        });
+        ui.label(format!("forecast (+{horizon_ms:.0} ms, with ±2σ)"));
+        swatch(ui, &|p, r| {
+            p.line_segment(
+                [
+                    egui::pos2(r.center().x, r.top()),
+                    egui::pos2(r.center().x, r.bottom()),
+                ],
+                Stroke::new(1.0, HEEL_STRIKE_COLOR),
+            );
+        });
+        ui.label("heel strike");
+        swatch(ui, &|p, r| {
+            p.line_segment(
+                [
+                    egui::pos2(r.center().x, r.top()),
+                    egui::pos2(r.center().x, r.bottom()),
+                ],
+                Stroke::new(2.0, EVENT_COLOR),
+            );
+        });
+        ui.label("marked event");
     });
 }
 
@@ -70,7 +212,22 @@ fn condition_ui(ui: &mut egui::Ui, condition: &Option<String>, weights: &[(Strin
     }
 }
 
-fn leg_ui(ui: &mut egui::Ui, leg: Leg, ring: &Ring<LegSample>, history_secs: f64) {
+struct PlotOptions<'a> {
+    history_secs: f64,
+    paused: bool,
+    reset: bool,
+    /// Marked events (frame time, ms since the Unix epoch).
+    events: &'a [f64],
+}
+
+/// One leg; returns the cursor readout when one of its force plots is hovered.
+fn leg_ui(
+    ui: &mut egui::Ui,
+    leg: Leg,
+    ring: &Ring<LegSample>,
+    opts: &PlotOptions<'_>,
+    targets: &mut Vec<(String, egui::Rect)>,
+) -> Option<String> {
     let latest = ring.last();
     ui.strong(format!(
         "{} leg",
@@ -90,14 +247,37 @@ fn leg_ui(ui: &mut egui::Ui, leg: Leg, ring: &Ring<LegSample>, history_secs: f64
             &loads,
             FOOT_FULL_SCALE_COUNTS,
             &cof_trail(leg, ring),
-            Vec2::new(70.0, 130.0),
+            Vec2::new(104.0, 130.0),
         );
         limit_cycle_ui(ui, leg, ring);
     });
-    let plot_height = ((ui.available_height() - 8.0) / 4.0).max(50.0);
-    for sensor in 0..4 {
-        force_plot_ui(ui, leg, ring, sensor, history_secs, plot_height);
+    let plot_height = ((ui.available_height() - 24.0) / 4.0).max(50.0);
+    let strikes = heel_strike_times(ring);
+    let newest_ms = latest.map_or(0.0, |s| s.t_ms);
+    let events: Vec<f64> = opts
+        .events
+        .iter()
+        .map(|t| (t - newest_ms) / 1000.0)
+        .filter(|x| *x >= -opts.history_secs && *x <= 0.5)
+        .collect();
+    let mut hovered_x = None;
+    for (sensor, name) in SENSOR_NAMES.iter().enumerate() {
+        let marks = Marks {
+            strikes: &strikes,
+            events: &events,
+        };
+        let (x, rect) = force_plot_ui(ui, leg, ring, sensor, opts, plot_height, &marks);
+        targets.push((format!("plot {} {name}", leg.as_str()), rect));
+        if x.is_some() {
+            hovered_x = x;
+        }
     }
+    let readout = hovered_x.and_then(|x| readout_at(ring, x, &SENSOR_NAMES));
+    match &readout {
+        Some(text) => ui.small(text),
+        None => ui.small("hover a plot for the values at the pointer"),
+    };
+    readout
 }
 
 /// Centres of force over the last [`COF_TRAIL_SECS`], oldest first.
@@ -112,19 +292,44 @@ fn cof_trail(leg: Leg, ring: &Ring<LegSample>) -> Vec<[f32; 2]> {
         .collect()
 }
 
+/// Smallest 1-2-5 x 10^k step at least `x`.
+pub fn nice_step(x: f64) -> f64 {
+    if !(x.is_finite() && x > 0.0) {
+        return 1.0;
+    }
+    let power = 10f64.powf(x.log10().floor());
+    [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * power)
+        .find(|s| *s >= x * (1.0 - 1e-9))
+        .unwrap_or(10.0 * power)
+}
+
+/// Grid marks with about `labels` labelled steps across the visible range, so a small plot
+/// still shows several tick values (egui_plot's default power-of-ten grid can leave only 0).
+fn spacer(labels: f64) -> impl Fn(GridInput) -> Vec<GridMark> {
+    uniform_grid_spacer(move |input: GridInput| {
+        let range = (input.bounds.1 - input.bounds.0).abs();
+        let step = nice_step(range / labels);
+        [step / 5.0, step, step * 5.0]
+    })
+}
+
 fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, ring: &Ring<LegSample>) {
     let points = limit_cycle_points(ring, TRAIL_SECS);
     let markers = iso_phase_markers(&limit_cycle_points(ring, f64::INFINITY), ISO_PHASE_LINES);
     let center = centroid(&points);
     let plot = Plot::new(("limit_cycle", leg.as_str()))
-        .height(130.0)
+        .height(140.0)
         .width(ui.available_width().max(120.0))
         .allow_drag(false)
         .allow_zoom(false)
         .allow_scroll(false)
         .allow_boxed_zoom(false)
         .x_axis_label("tibia angle (deg)")
-        .y_axis_label("deg/s")
+        .y_axis_label("ang. velocity (deg/s)")
+        .x_grid_spacer(spacer(4.0))
+        .y_grid_spacer(spacer(3.0))
         .show_grid(false);
     plot.show(ui, |plot_ui| {
         if let Some(c) = center {
@@ -183,57 +388,112 @@ fn trail_lines(plot_ui: &mut egui_plot::PlotUi<'_>, points: &[([f64; 2], Option<
     }
 }
 
+/// Vertical markers on the force plots (x in s relative to now).
+struct Marks<'a> {
+    strikes: &'a [f64],
+    events: &'a [f64],
+}
+
+/// One force plot; returns the pointer's x (s relative to now) while hovered, and the plot's
+/// screen rectangle.
 fn force_plot_ui(
     ui: &mut egui::Ui,
     leg: Leg,
     ring: &Ring<LegSample>,
     sensor: usize,
-    history_secs: f64,
+    opts: &PlotOptions<'_>,
     height: f32,
-) {
+    marks: &Marks<'_>,
+) -> (Option<f64>, egui::Rect) {
     let series = force_series(ring, sensor);
     // About one point per 2 px of plot width: min-max decimation keeps the envelope.
     let max_points = (ui.available_width() as usize / 2).clamp(60, 600);
     let horizon_secs = ring.last().map_or(0.0, |s| s.horizon_ms / 1000.0);
     let color = SENSOR[sensor];
-    let plot = Plot::new(("force", leg.as_str(), sensor))
+    let interactive = opts.paused;
+    let mut plot = Plot::new(("force", leg.as_str(), sensor))
         .height(height)
-        .allow_drag(false)
-        .allow_zoom(false)
-        .allow_scroll(false)
-        .allow_boxed_zoom(false)
-        .include_x(-history_secs)
+        .allow_drag(interactive)
+        .allow_zoom(interactive)
+        .allow_scroll(interactive)
+        .allow_boxed_zoom(interactive)
+        .allow_double_click_reset(interactive)
+        .include_x(-opts.history_secs)
         .include_x(horizon_secs.max(0.2))
         .include_y(0.0)
-        .y_axis_label(SENSOR_NAMES[sensor])
+        .y_axis_label(format!("{} (counts)", SENSOR_NAMES[sensor]))
+        .x_axis_formatter(|mark, _| format!("{:.1} s", mark.value))
+        .y_grid_spacer(spacer(2.5))
         .show_x(false)
-        .link_axis(egui::Id::unique(("force_x", leg.as_str())), [true, false]);
-    plot.show(ui, |plot_ui| {
+        .show_y(false)
+        .link_axis(egui::Id::unique(("force_x", leg.as_str())), [true, false])
+        .link_cursor(
+            egui::Id::unique(("force_cursor", leg.as_str())),
+            [true, false],
+        );
+    if opts.reset || !interactive {
+        plot = plot.reset();
+    }
+    let response = plot.show(ui, |plot_ui| {
         for (xs, lo, hi) in thin_band(&series.predicted_band, max_points) {
-            plot_ui
-                .add(FilledArea::new("±2σ", &xs, &lo, &hi).fill_color(color.gamma_multiply(0.18)));
+            plot_ui.add(
+                FilledArea::new("±2σ", &xs, &lo, &hi).fill_color(color.gamma_multiply(BAND_ALPHA)),
+            );
         }
         for (xs, lo, hi) in thin_band(&series.ahead_band, max_points) {
             plot_ui.add(
                 FilledArea::new("forecast ±2σ", &xs, &lo, &hi)
-                    .fill_color(Color32::GRAY.gamma_multiply(0.25)),
+                    .fill_color(FORECAST_COLOR.gamma_multiply(0.25)),
             );
         }
-        plot_ui.line(
-            Line::new("predicted", decimate_min_max(&series.predicted, max_points))
-                .color(color.gamma_multiply(0.7))
-                .style(LineStyle::dashed_dense()),
-        );
+        for x in marks.strikes {
+            plot_ui.vline(
+                VLine::new("heel strike", *x)
+                    .color(HEEL_STRIKE_COLOR)
+                    .width(1.0),
+            );
+        }
+        for x in marks.events {
+            plot_ui.vline(VLine::new("marked event", *x).color(EVENT_COLOR).width(2.0));
+        }
         plot_ui.line(
             Line::new("measured", decimate_min_max(&series.measured, max_points))
                 .color(color)
-                .width(1.5),
+                .width(2.0),
+        );
+        plot_ui.line(
+            Line::new("predicted", decimate_min_max(&series.predicted, max_points))
+                .color(PREDICTED_COLOR)
+                .width(1.5)
+                .style(LineStyle::dashed_dense()),
         );
         plot_ui.line(
             Line::new("forecast", series::thin_points(&series.ahead, max_points))
-                .color(Color32::LIGHT_GRAY)
-                .style(LineStyle::dashed_loose()),
+                .color(FORECAST_COLOR)
+                .width(2.0)
+                .style(LineStyle::dotted_dense()),
         );
         plot_ui.vline(VLine::new("now", 0.0).color(Color32::GRAY).width(1.0));
+        plot_ui.pointer_coordinate().map(|p| p.x)
     });
+    let hovered = response.response.hovered();
+    if sensor == 3 {
+        ui.label(RichText::new("time relative to now (s)").small().weak());
+    }
+    (response.inner.filter(|_| hovered), response.response.rect)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nice_steps() {
+        assert_eq!(nice_step(0.7), 1.0);
+        assert_eq!(nice_step(130.0), 200.0);
+        assert_eq!(nice_step(200.0), 200.0);
+        assert_eq!(nice_step(260.0), 500.0);
+        assert_eq!(nice_step(6.0), 10.0);
+        assert_eq!(nice_step(f64::NAN), 1.0);
+    }
 }

@@ -21,7 +21,8 @@ pub fn emulator_switch_ui(
     let Some(faults) = ctx.emulator.as_deref_mut() else {
         return;
     };
-    if ui.checkbox(field(faults), text).changed() {
+    let check = ui.checkbox(field(faults), text);
+    if ctx.actions.target(text, check).changed() {
         let request = EmulatorRequest {
             faults: Some(faults.clone()),
             ..Default::default()

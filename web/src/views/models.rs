@@ -1,10 +1,11 @@
-//! Models view: choose sessions, train with a progress bar, the evaluation figures the server
-//! returns, and make a model the live one.
+//! Models view: choose sessions, train a model or a model library with a progress bar, the
+//! held-out evaluation figures stored with each model (NRMSE, RMSE in counts and +-2 sigma
+//! coverage per channel), and make a model the live one.
 
 use std::collections::BTreeSet;
 
 use egui::RichText;
-use gaitcast_wire::{ModelSummary, SessionSummary, TrainProgress};
+use gaitcast_wire::{ModelEval, ModelSummary, SessionSummary, TrainProgress};
 use serde_json::Value;
 
 use crate::api::ApiCall;
@@ -19,6 +20,8 @@ pub struct ModelsState {
     pub progress: Option<TrainProgress>,
     pub last_job_id: Option<String>,
     pub train_error: Option<String>,
+    /// Train a model library (one expert per condition label) instead of one model.
+    pub library: bool,
     /// Walking condition the model library recognises, if any.
     pub condition: Option<String>,
 }
@@ -110,7 +113,12 @@ fn train_ui(
             for session in completed {
                 let mut chosen = state.selected.contains(&session.id);
                 let text = session_choice_text(session);
-                if ui.checkbox(&mut chosen, text).changed() {
+                let check = ui.checkbox(&mut chosen, text);
+                if ctx
+                    .actions
+                    .target(&format!("train {}", session.id), check)
+                    .changed()
+                {
                     if chosen {
                         state.selected.insert(session.id.clone());
                     } else {
@@ -123,15 +131,43 @@ fn train_ui(
         .progress
         .as_ref()
         .is_some_and(|p| p.model_id.is_none() && p.error.is_none());
-    let can_train = !state.selected.is_empty() && ctx.connected && !training;
-    let train = ui.add_enabled(can_train, egui::Button::new("Train model"));
+    let library_box = ui
+        .checkbox(
+            &mut state.library,
+            "model library: one expert per condition label",
+        )
+        .on_hover_text(
+            "the live estimate picks the expert whose predictions fit the last step best",
+        );
+    ctx.actions.target("library", library_box);
+    let conditions: BTreeSet<&str> = sessions
+        .iter()
+        .filter(|s| state.selected.contains(&s.id))
+        .map(|s| s.labels.condition.trim())
+        .collect();
+    let unlabelled = state.library && conditions.contains("");
+    if unlabelled {
+        ui.colored_label(
+            colors::WARN,
+            "a library needs a condition label on every chosen session",
+        );
+    }
+    let can_train = !state.selected.is_empty() && ctx.connected && !training && !unlabelled;
+    let label = if state.library {
+        "Train library"
+    } else {
+        "Train model"
+    };
+    let train = ui.add_enabled(can_train, egui::Button::new(label));
     if ctx.actions.target("Train model", train).clicked() {
         state.progress = None;
         state.train_error = None;
-        ctx.actions
-            .calls
-            .push(ApiCall::Train(state.selected.iter().cloned().collect()));
+        ctx.actions.calls.push(ApiCall::Train {
+            sessions: state.selected.iter().cloned().collect(),
+            library: state.library,
+        });
     }
+    ui.small("the last 20 % of each chosen session is held out of training and used for the evaluation figures");
     if let Some(progress) = &state.progress {
         let bar = egui::ProgressBar::new(progress.fraction.clamp(0.0, 1.0) as f32)
             .show_percentage()
@@ -180,8 +216,12 @@ fn model_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, model: &ModelSummary) {
         ui.strong(&model.id);
         if model.active {
             ui.label(RichText::new("• live").color(colors::OK).strong());
-        } else if ui
-            .add_enabled(ctx.connected, egui::Button::new("Make live"))
+        } else if ctx
+            .actions
+            .target(
+                &format!("Make live {}", model.id),
+                ui.add_enabled(ctx.connected, egui::Button::new("Make live")),
+            )
             .clicked()
         {
             ctx.actions
@@ -189,27 +229,82 @@ fn model_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, model: &ModelSummary) {
                 .push(ApiCall::ActivateModel(model.id.clone()));
         }
     });
-    ui.small(format!(
-        "trained from {} session(s): {}",
-        model.sessions.len(),
-        model.sessions.join(", ")
-    ));
+    let trained_on = if !model.trained_on.is_empty() {
+        model.trained_on.clone()
+    } else if model.sessions.is_empty() {
+        "(not recorded)".to_string()
+    } else {
+        format!(
+            "{} session(s): {}",
+            model.sessions.len(),
+            model.sessions.join(", ")
+        )
+    };
+    ui.small(format!("trained on {trained_on}"));
     match &model.eval {
-        Some(eval) => {
-            egui::Grid::new(("eval", &model.id))
-                .striped(true)
-                .show(ui, |ui| {
-                    for (name, value) in eval_rows(eval) {
-                        ui.label(name);
-                        ui.monospace(value);
-                        ui.end_row();
-                    }
-                });
-        }
+        Some(eval) => match serde_json::from_value::<ModelEval>(eval.clone()) {
+            Ok(eval) => model_eval_ui(ui, &model.id, &eval),
+            Err(_) => {
+                egui::Grid::new(("eval", &model.id))
+                    .striped(true)
+                    .show(ui, |ui| {
+                        for (name, value) in eval_rows(eval) {
+                            ui.label(name);
+                            ui.monospace(value);
+                            ui.end_row();
+                        }
+                    });
+            }
+        },
         None => {
-            ui.small("no evaluation figures");
+            ui.small("no evaluation figures (trained before the held-out evaluation existed)");
         }
     }
+}
+
+/// `0.083`, or `–` when missing.
+fn fmt_opt(value: Option<f64>, digits: usize) -> String {
+    value.map_or("–".to_string(), |v| format!("{v:.digits$}"))
+}
+
+/// Coverage as a percentage, or `–`.
+fn fmt_pct(value: Option<f64>) -> String {
+    value.map_or("–".to_string(), |v| format!("{:.0} %", 100.0 * v))
+}
+
+/// The held-out figures: one row per channel and the mean.
+fn model_eval_ui(ui: &mut egui::Ui, id: &str, eval: &ModelEval) {
+    ui.small(format!(
+        "held-out evaluation: {}; forecast {:.0} ms ahead",
+        eval.held_out, eval.horizon_ms
+    ));
+    egui::Grid::new(("eval", id)).striped(true).show(ui, |ui| {
+        for header in [
+            "channel",
+            "NRMSE",
+            "RMSE (counts)",
+            "±2σ coverage",
+            "NRMSE ahead",
+            "±2σ ahead",
+        ] {
+            ui.strong(header);
+        }
+        ui.end_row();
+        let rows = eval
+            .channels
+            .iter()
+            .map(|(name, c)| (name.as_str(), c))
+            .chain(std::iter::once(("mean", &eval.mean)));
+        for (name, c) in rows {
+            ui.label(name);
+            ui.monospace(fmt_opt(c.nrmse, 3));
+            ui.monospace(fmt_opt(c.rmse_counts, 0));
+            ui.monospace(fmt_pct(c.coverage_2sigma));
+            ui.monospace(fmt_opt(c.nrmse_ahead, 3));
+            ui.monospace(fmt_pct(c.coverage_2sigma_ahead));
+            ui.end_row();
+        }
+    });
 }
 
 #[cfg(test)]

@@ -153,6 +153,48 @@ pub fn thin_points(points: &[[f64; 2]], max_points: usize) -> Vec<[f64; 2]> {
     points.iter().step_by(step).copied().collect()
 }
 
+/// Times (s relative to the newest sample) of the frames flagged as heel strikes.
+pub fn heel_strike_times(ring: &Ring<LegSample>) -> Vec<f64> {
+    let Some(newest) = ring.last() else {
+        return Vec::new();
+    };
+    ring.iter()
+        .filter(|s| s.leg.heel_strike)
+        .map(|s| (s.t_ms - newest.t_ms) / 1000.0)
+        .collect()
+}
+
+/// The sample nearest to `x_secs` (relative to the newest sample), within 50 ms.
+pub fn sample_at(ring: &Ring<LegSample>, x_secs: f64) -> Option<&LegSample> {
+    let newest = ring.last()?.t_ms;
+    let t_ms = newest + x_secs * 1000.0;
+    let nearest = ring
+        .iter()
+        .min_by(|a, b| (a.t_ms - t_ms).abs().total_cmp(&(b.t_ms - t_ms).abs()))?;
+    ((nearest.t_ms - t_ms).abs() <= 50.0).then_some(nearest)
+}
+
+/// The cursor readout at `x_secs`: every series of every sensor of the leg, counts.
+/// E.g. `t -1.23 s · phase 0.42 · heel 812 (pred 790 ±60, fc 801) · toe ...`.
+pub fn readout_at(ring: &Ring<LegSample>, x_secs: f64, names: &[&str; 4]) -> Option<String> {
+    let s = sample_at(ring, x_secs)?;
+    let value = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:.0}"));
+    let mut parts = vec![format!("t {x_secs:+.2} s")];
+    if let Some(phase) = s.leg.phase {
+        parts.push(format!("phase {phase:.2}"));
+    }
+    for (i, name) in names.iter().enumerate() {
+        let pred = s.leg.predicted_now[i].map_or("–".to_string(), |e| {
+            format!("{:.0} ±{:.0}", e.mean, 2.0 * e.sd)
+        });
+        parts.push(format!(
+            "{name} {} (pred {pred})",
+            value(s.leg.force_counts[i])
+        ));
+    }
+    Some(parts.join(" · "))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -196,6 +238,30 @@ mod tests {
         let (xs, lo, hi) = &s.predicted_band[0];
         assert_eq!(xs.len(), 50);
         assert!((hi[10] - lo[10] - 4.0).abs() < 1e-9, "band is +-2 sd");
+    }
+
+    #[test]
+    fn readout_lists_every_sensor_at_the_pointer_and_heel_strikes_are_placed() {
+        let mut ring = Ring::with_capacity(100);
+        for i in 0..50 {
+            let e = Some(Estimate {
+                mean: 2.0 * i as f64,
+                sd: 5.0,
+            });
+            let mut s = sample(i, Some(i as f64), e, None);
+            s.leg.heel_strike = i == 20;
+            ring.push(s);
+        }
+        let names = ["heel", "toe", "met_inner", "met_outer"];
+        let text = readout_at(&ring, -0.1, &names).expect("a sample 100 ms back");
+        assert!(text.starts_with("t -0.10 s"), "{text}");
+        assert!(text.contains("heel 39 (pred 78 ±10)"), "{text}");
+        assert!(text.contains("toe – (pred –)"), "{text}");
+        assert!(
+            readout_at(&ring, -5.0, &names).is_none(),
+            "outside the history"
+        );
+        assert_eq!(heel_strike_times(&ring), vec![-0.29]);
     }
 
     #[test]

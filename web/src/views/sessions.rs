@@ -1,6 +1,9 @@
-//! Sessions view: start/stop a labelled recording, the session list with duration and status
-//! (interrupted ones marked), downloads (CSV, MCAP, zip), replay into the live views, and
-//! delete with confirmation.
+//! Sessions view: start/stop a labelled recording, the session list with duration, status
+//! (interrupted ones marked) and notes, downloads (CSV, MCAP, zip), replay into the live
+//! views, and delete with confirmation.
+//!
+//! Labels do not carry over silently: after a recording stops, the form keeps its labels but
+//! the next recording starts only once the user keeps them or resets them.
 
 use egui::RichText;
 use gaitcast_wire::{SessionLabels, SessionSummary};
@@ -21,6 +24,22 @@ pub struct SessionsState {
     pub list: Vec<SessionSummary>,
     /// Session id awaiting "really delete?".
     pub confirm_delete: Option<String>,
+    /// The session whose labels are still in the form, until the user keeps or resets them.
+    pub labels_from: Option<String>,
+}
+
+impl SessionsState {
+    /// Clears the per-session labels (condition, speed, grade, notes); the subject stays.
+    pub fn reset_labels(&mut self) {
+        let subject = std::mem::take(&mut self.labels.subject);
+        self.labels = SessionLabels {
+            subject,
+            ..Default::default()
+        };
+        self.speed_given = false;
+        self.grade_given = false;
+        self.labels_from = None;
+    }
 }
 
 /// How the list shows a status.
@@ -31,6 +50,18 @@ pub fn status_text(status: &str) -> RichText {
         "complete" => RichText::new("complete").color(colors::OK),
         other => RichText::new(other.to_string()),
     }
+}
+
+/// The first line of `notes`, cut to 40 characters (with an ellipsis when cut).
+pub fn notes_preview(notes: &str) -> String {
+    const MAX_CHARS: usize = 40;
+    let first = notes.lines().next().unwrap_or("");
+    let cut = first.chars().count() > MAX_CHARS || notes.lines().nth(1).is_some();
+    let mut text: String = first.chars().take(MAX_CHARS).collect();
+    if cut {
+        text.push('…');
+    }
+    text
 }
 
 /// `m:ss` of a duration in seconds.
@@ -100,9 +131,39 @@ fn record_form_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, state: &mut Sessions
                 .labelled_by(label.id);
             ui.end_row();
         });
+    if ctx.recording.session_id.is_none() {
+        if let Some(previous) = state.labels_from.clone() {
+            ui.horizontal_wrapped(|ui| {
+                ui.colored_label(
+                    colors::WARN,
+                    format!(
+                        "the labels above are those of {previous}: keep them for the next session?"
+                    ),
+                );
+                if ctx
+                    .actions
+                    .target("Keep labels", ui.button("Keep labels"))
+                    .clicked()
+                {
+                    state.labels_from = None;
+                }
+                if ctx
+                    .actions
+                    .target("Reset labels", ui.button("Reset labels"))
+                    .clicked()
+                {
+                    state.reset_labels();
+                }
+            });
+        }
+    }
+    let confirmed = state.labels_from.is_none();
     ui.horizontal(|ui| match &ctx.recording.session_id {
         None => {
-            let start = ui.add_enabled(ctx.connected, egui::Button::new("Start recording"));
+            let start = ui.add_enabled(
+                ctx.connected && confirmed,
+                egui::Button::new("Start recording"),
+            );
             let start = ctx.actions.target("Start recording", start);
             if start.clicked() {
                 ctx.actions
@@ -152,7 +213,7 @@ fn session_list_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, state: &mut Session
         .show(ui, |ui| {
             egui::Grid::new("session_list")
                 .striped(true)
-                .num_columns(7)
+                .num_columns(8)
                 .spacing([14.0, 4.0])
                 .show(ui, |ui| {
                     for header in [
@@ -162,6 +223,7 @@ fn session_list_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, state: &mut Session
                         "status",
                         "duration",
                         "frames",
+                        "notes",
                         "",
                     ] {
                         ui.strong(header);
@@ -194,6 +256,12 @@ fn session_row_ui(
     ui.label(status_text(&session.status));
     ui.label(format_duration(session.duration_secs));
     ui.label(session.frames.to_string());
+    let notes = session.labels.notes.trim();
+    if notes.is_empty() {
+        ui.label("–");
+    } else {
+        ui.label(notes_preview(notes)).on_hover_text(notes);
+    }
     ui.horizontal(|ui| {
         for format in DownloadFormat::ALL {
             if ui
@@ -259,6 +327,13 @@ mod tests {
         assert_eq!(format_duration(0.4), "0:00");
         assert_eq!(format_duration(75.0), "1:15");
         assert_eq!(format_duration(-3.0), "0:00");
+    }
+
+    #[test]
+    fn notes_preview_cuts_long_and_multi_line_notes() {
+        assert_eq!(notes_preview("short"), "short");
+        assert_eq!(notes_preview("line one\nline two"), "line one…");
+        assert_eq!(notes_preview(&"x".repeat(50)).chars().count(), 41);
     }
 
     #[test]

@@ -5,6 +5,8 @@ pub const OK: Color32 = Color32::from_rgb(60, 170, 90);
 pub const WARN: Color32 = Color32::from_rgb(230, 160, 40);
 pub const ALARM: Color32 = Color32::from_rgb(220, 50, 50);
 pub const UNKNOWN: Color32 = Color32::from_rgb(120, 120, 120);
+/// Replay marks (header bar, device strip).
+pub const REPLAY: Color32 = Color32::from_rgb(90, 150, 240);
 
 /// Colour per sensor, in [`gaitcast_wire::SHOE_SENSORS`] order.
 pub const SENSOR: [Color32; 4] = [

@@ -44,9 +44,30 @@ pub fn badge_text(live: &LiveState, role: DeviceRole, now_ms: f64) -> String {
     )
 }
 
-/// Draws the strip.
-pub fn device_strip_ui(ui: &mut egui::Ui, live: &LiveState, now_ms: f64, connected: bool) {
-    ui.horizontal(|ui| {
+/// Draws the strip (wrapping on narrow windows). While a session is replayed the plots show
+/// recorded data, so the strip says so instead of showing the live devices.
+pub fn device_strip_ui(
+    ui: &mut egui::Ui,
+    live: &LiveState,
+    now_ms: f64,
+    connected: bool,
+    replaying: Option<&str>,
+) {
+    if let Some(session) = replaying {
+        ui.horizontal_wrapped(|ui| {
+            let text = RichText::new(format!(
+                "REPLAY of {session}: recorded data, the live devices are not shown"
+            ))
+            .color(Color32::WHITE);
+            egui::Frame::new()
+                .fill(colors::REPLAY)
+                .corner_radius(4.0)
+                .inner_margin(egui::Margin::symmetric(6, 2))
+                .show(ui, |ui| ui.label(text));
+        });
+        return;
+    }
+    ui.horizontal_wrapped(|ui| {
         for role in DeviceRole::ALL {
             let status = if connected {
                 live.device_status(role, now_ms)

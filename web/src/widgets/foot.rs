@@ -1,5 +1,5 @@
-//! Foot outline seen from above with the four shoe sensors sized and coloured by load, and
-//! the centre of force with its trail.
+//! Foot outline seen from above with a pressure map interpolated between the four shoe
+//! sensors, a colour scale in counts, and the centre of force with its trail on top.
 //!
 //! Positions are in a unit foot frame: x across the foot in [0, 1] (0 = the left edge of the
 //! drawing), y along it in [0, 1] (0 = toe tip, 1 = heel). The left foot's medial (inner)
@@ -63,8 +63,50 @@ fn to_screen(rect: Rect, p: [f32; 2]) -> Pos2 {
     rect.min + Vec2::new(p[0] * rect.width(), p[1] * rect.height())
 }
 
-/// Draws the foot. `loads` in counts, `full_scale_counts` the load drawn at full size and
-/// red, `trail` recent centres of force (oldest first).
+/// Whether `p` lies inside the polygon `poly` (even-odd rule).
+pub fn inside(poly: &[[f32; 2]], p: [f32; 2]) -> bool {
+    let mut inside = false;
+    let mut j = poly.len().wrapping_sub(1);
+    for i in 0..poly.len() {
+        let (a, b) = (poly[i], poly[j]);
+        if (a[1] > p[1]) != (b[1] > p[1])
+            && p[0] < (b[0] - a[0]) * (p[1] - a[1]) / (b[1] - a[1]) + a[0]
+        {
+            inside = !inside;
+        }
+        j = i;
+    }
+    inside
+}
+
+/// Pressure at `p` (unit foot frame) interpolated from the sensor loads by inverse squared
+/// distance (Shepard), counts. `None` when no sensor has a reading. A display aid between four
+/// point sensors, not a measurement.
+pub fn interpolated_load(leg: Leg, loads: &[Option<f64>; 4], p: [f32; 2]) -> Option<f64> {
+    let mut weight_sum = 0.0;
+    let mut value_sum = 0.0;
+    for (i, load) in loads.iter().enumerate() {
+        let Some(load) = load.filter(|l| l.is_finite()) else {
+            continue;
+        };
+        let [sx, sy] = sensor_pos(leg, i);
+        let d2 = f64::from((p[0] - sx).powi(2) + (p[1] - sy).powi(2)) + 0.004;
+        let w = 1.0 / d2;
+        weight_sum += w;
+        value_sum += w * load.max(0.0);
+    }
+    (weight_sum > 0.0).then(|| value_sum / weight_sum)
+}
+
+/// Cells per foot width of the pressure map.
+const MAP_CELLS_ACROSS: usize = 10;
+/// Width of the colour scale bar (points).
+const SCALE_WIDTH: f32 = 10.0;
+
+/// Draws the foot: a pressure map (interpolated between the four sensors) inside the sole
+/// outline, the sensors as rings, the centre-of-force trail on top, and a colour scale
+/// (0 .. `full_scale_counts` counts) at the right. `loads` in counts, `trail` recent centres
+/// of force (oldest first).
 pub fn foot_ui(
     ui: &mut egui::Ui,
     leg: Leg,
@@ -75,54 +117,124 @@ pub fn foot_ui(
 ) {
     let (rect, _) = ui.allocate_exact_size(size, Sense::hover());
     let painter = ui.painter_at(rect);
-    let frame = Rect::from_center_size(rect.center(), Vec2::new(size.y * 0.45, size.y * 0.95));
+    let visuals = ui.visuals().clone();
+    let foot_width = size.y * 0.45;
+    let frame = Rect::from_min_size(
+        rect.min + Vec2::new(2.0, size.y * 0.025),
+        Vec2::new(foot_width, size.y * 0.95),
+    );
     let mirror = |p: [f32; 2]| match leg {
         Leg::Left => p,
         Leg::Right => [1.0 - p[0], p[1]],
     };
-    let outline: Vec<Pos2> = LEFT_OUTLINE
-        .iter()
-        .map(|p| to_screen(frame, mirror(*p)))
-        .collect();
-    let visuals = ui.visuals().clone();
+    let outline_unit: Vec<[f32; 2]> = LEFT_OUTLINE.iter().map(|p| mirror(*p)).collect();
+    let outline: Vec<Pos2> = outline_unit.iter().map(|p| to_screen(frame, *p)).collect();
     painter.add(Shape::convex_polygon(
         outline.clone(),
         visuals.faint_bg_color,
         Stroke::NONE,
     ));
+    // Pressure map: square cells whose centre lies inside the sole.
+    let cell = 1.0 / MAP_CELLS_ACROSS as f32;
+    let rows = (MAP_CELLS_ACROSS as f32 * frame.height() / frame.width()).ceil() as usize;
+    let cell_v = 1.0 / rows as f32;
+    let full = full_scale_counts.max(1.0);
+    for r in 0..rows {
+        for c in 0..MAP_CELLS_ACROSS {
+            let centre = [(c as f32 + 0.5) * cell, (r as f32 + 0.5) * cell_v];
+            if !inside(&outline_unit, centre) {
+                continue;
+            }
+            let Some(load) = interpolated_load(leg, loads, centre) else {
+                continue;
+            };
+            let min = to_screen(frame, [c as f32 * cell, r as f32 * cell_v]);
+            let max = to_screen(frame, [(c + 1) as f32 * cell, (r + 1) as f32 * cell_v]);
+            painter.rect_filled(
+                Rect::from_min_max(min, max),
+                0.0,
+                colors::load_color(load / full).gamma_multiply(0.85),
+            );
+        }
+    }
     painter.add(Shape::closed_line(
         outline,
         Stroke::new(1.5, visuals.text_color()),
     ));
-    let max_radius = frame.width() * 0.22;
+    let ring_radius = frame.width() * 0.09;
     for (i, load) in loads.iter().enumerate() {
         let center = to_screen(frame, sensor_pos(leg, i));
-        match load {
-            Some(load) if load.is_finite() => {
-                let fraction = (load / full_scale_counts.max(1.0)).clamp(0.0, 1.0);
-                let radius = max_radius * (0.25 + 0.75 * fraction.sqrt() as f32);
-                painter.circle_filled(center, radius, colors::load_color(fraction));
-            }
-            _ => {
-                painter.circle_stroke(center, max_radius * 0.25, Stroke::new(1.0, colors::UNKNOWN));
-            }
-        }
+        let stroke = match load {
+            Some(load) if load.is_finite() => Stroke::new(1.0, visuals.text_color()),
+            _ => Stroke::new(1.0, colors::UNKNOWN),
+        };
+        painter.circle_stroke(center, ring_radius, stroke);
     }
     let trail_points: Vec<Pos2> = trail.iter().map(|p| to_screen(frame, *p)).collect();
     let n = trail_points.len().max(1) as f32;
     for (k, pair) in trail_points.windows(2).enumerate() {
         let alpha = (k as f32 + 1.0) / n;
-        let color = visuals.strong_text_color().gamma_multiply(alpha * 0.8);
-        painter.line_segment([pair[0], pair[1]], Stroke::new(1.5, color));
+        let color = egui::Color32::WHITE.gamma_multiply(0.3 + alpha * 0.7);
+        painter.line_segment([pair[0], pair[1]], Stroke::new(2.0, color));
     }
     if let Some(last) = trail_points.last() {
         painter.circle(
             *last,
             4.0,
             egui::Color32::BLACK,
-            Stroke::new(2.0, visuals.strong_text_color()),
+            Stroke::new(2.0, egui::Color32::WHITE),
         );
     }
+    scale_ui(&painter, rect, frame, full_scale_counts, &visuals);
+}
+
+/// The colour scale right of the foot: 0 at the bottom, full scale at the top, in counts.
+fn scale_ui(
+    painter: &egui::Painter,
+    rect: Rect,
+    frame: Rect,
+    full_scale_counts: f64,
+    visuals: &egui::Visuals,
+) {
+    let bar = Rect::from_min_max(
+        egui::pos2(frame.right() + 8.0, frame.top() + 6.0),
+        egui::pos2(frame.right() + 8.0 + SCALE_WIDTH, frame.bottom() - 16.0),
+    );
+    const STEPS: usize = 24;
+    for k in 0..STEPS {
+        let f0 = k as f32 / STEPS as f32;
+        let f1 = (k + 1) as f32 / STEPS as f32;
+        let y0 = bar.bottom() - f1 * bar.height();
+        let y1 = bar.bottom() - f0 * bar.height();
+        painter.rect_filled(
+            Rect::from_x_y_ranges(bar.x_range(), y0..=y1),
+            0.0,
+            colors::load_color(f64::from(f0 + f1) / 2.0),
+        );
+    }
+    let font = egui::FontId::proportional(9.0);
+    let color = visuals.text_color();
+    let text_x = bar.right() + 2.0;
+    for (value, y) in [
+        (full_scale_counts, bar.top()),
+        (full_scale_counts / 2.0, bar.center().y),
+        (0.0, bar.bottom()),
+    ] {
+        painter.text(
+            egui::pos2(text_x, y),
+            egui::Align2::LEFT_CENTER,
+            format!("{value:.0}"),
+            font.clone(),
+            color,
+        );
+    }
+    painter.text(
+        egui::pos2(bar.left(), rect.bottom() - 2.0),
+        egui::Align2::LEFT_BOTTOM,
+        "counts",
+        font,
+        color,
+    );
 }
 
 #[cfg(test)]
@@ -143,6 +255,17 @@ mod tests {
             None,
             "no load, no centre"
         );
+    }
+
+    #[test]
+    fn the_map_interpolates_inside_the_sole() {
+        let loads = [Some(1000.0), Some(0.0), Some(0.0), None];
+        let at_heel = interpolated_load(Leg::Left, &loads, sensor_pos(Leg::Left, 0)).unwrap_or(0.0);
+        let at_toe = interpolated_load(Leg::Left, &loads, sensor_pos(Leg::Left, 1)).unwrap_or(1e9);
+        assert!(at_heel > 900.0 && at_toe < 100.0, "{at_heel} {at_toe}");
+        assert_eq!(interpolated_load(Leg::Left, &[None; 4], [0.5, 0.5]), None);
+        assert!(inside(&LEFT_OUTLINE, [0.5, 0.5]));
+        assert!(!inside(&LEFT_OUTLINE, [0.02, 0.98]));
     }
 
     #[test]

@@ -23,6 +23,13 @@ pub fn phase_dial_ui(ui: &mut egui::Ui, phase: Option<f64>, rate_hz: Option<f64>
         visuals.extreme_bg_color,
         Stroke::new(1.5, visuals.text_color()),
     );
+    painter.text(
+        rect.center_bottom(),
+        egui::Align2::CENTER_BOTTOM,
+        "phase, 0 = heel strike",
+        egui::FontId::proportional(9.0),
+        visuals.weak_text_color(),
+    );
     for tick in 0..10 {
         let angle = dial_angle_rad(tick as f64 / 10.0);
         let dir = Vec2::angled(angle);
