@@ -191,6 +191,8 @@ impl ModelStore {
                     active: active.as_deref() == Some(id),
                     eval: meta.and_then(|m| m.eval),
                     error: None,
+                    // Not stored by this version's training yet.
+                    trained_on: String::new(),
                 })
             })
             .collect();

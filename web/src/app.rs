@@ -806,9 +806,11 @@ impl Dashboard {
                 }
                 let mut position = played;
                 ui.spacing_mut().slider_width = 260.0;
+                let label = ui.label("position");
                 let slider =
                     egui::Slider::new(&mut position, 0.0..=total.max(0.01)).show_value(false);
-                let slider = actions.target("Replay position", ui.add(slider));
+                let slider =
+                    actions.target("Replay position", ui.add(slider).labelled_by(label.id));
                 ui.label(format!("{played:.1} / {total:.1} s"));
                 if slider.changed() {
                     actions.replay = Some(ReplayControl::Seek {
