@@ -661,7 +661,12 @@ fn calibration_reaches_the_session_and_survives_a_restart() {
             .to_string();
         std::thread::sleep(Duration::from_millis(700));
         let started = Instant::now();
-        let tare = post(addr, "/api/calibration/tare", r#"{"leg":"left"}"#);
+        // The synthetic subject walks: the tare needs the logged override.
+        let tare = post(
+            addr,
+            "/api/calibration/tare",
+            r#"{"leg":"left","override_off_ground":true}"#,
+        );
         assert_eq!(tare.status, 200, "{}", tare.text());
         assert!(
             started.elapsed() < Duration::from_secs(1),

@@ -906,6 +906,14 @@ impl Dashboard {
         };
         let foot = |leg| format!("{:?}", lacing::foot_state(self.live.leg(leg)));
         let still = |leg| fitting::is_still(self.live.leg(leg));
+        let quality = |leg| {
+            let predicted = predicting(leg);
+            let q = crate::quality::leg_quality(
+                self.live.leg(leg),
+                self.live.active_model_id.is_some() || predicted,
+            );
+            json!({ "level": format!("{:?}", q.level), "reason": q.reason, "nis": q.nis, "nrmse": q.nrmse })
+        };
         let model_evals: std::collections::BTreeMap<&str, Option<f64>> = self
             .models
             .list
@@ -926,6 +934,7 @@ impl Dashboard {
             "predicting": { "left": predicting(Leg::Left), "right": predicting(Leg::Right) },
             "foot_state": { "left": foot(Leg::Left), "right": foot(Leg::Right) },
             "still": { "left": still(Leg::Left), "right": still(Leg::Right) },
+            "quality": { "left": quality(Leg::Left), "right": quality(Leg::Right) },
             "model_evals": model_evals,
             "active_model_id": self.live.active_model_id,
             "recording": self.recording.session_id.is_some(),

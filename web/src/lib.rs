@@ -10,6 +10,7 @@ pub mod app;
 pub mod calibration;
 pub mod live_state;
 pub mod png_export;
+pub mod quality;
 pub mod replay;
 pub mod ring;
 pub mod transport;

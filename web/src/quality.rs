@@ -139,7 +139,9 @@ pub fn leg_quality(ring: &Ring<LegSample>, has_model: bool) -> Quality {
     let window: Vec<&LegSample> = ring.iter().filter(|s| s.t_ms >= since_ms).collect();
     let phased = window.iter().filter(|s| s.leg.phase.is_some()).count();
     if phased < MIN_SAMPLES {
-        return unknown("no phase estimate yet: walk a few strides (the estimator locks on the limit cycle)");
+        return unknown(
+            "no phase estimate yet: walk a few strides (the estimator locks on the limit cycle)",
+        );
     }
     let nis = window
         .iter()
@@ -202,13 +204,26 @@ mod tests {
         assert_eq!(judge(Some(3.0), None).level, Level::Amber);
         let red = judge(Some(7.0), Some((80.0, 0.05)));
         assert_eq!(red.level, Level::Red);
-        assert!(red.reason.contains("observations far from the model"), "{}", red.reason);
+        assert!(
+            red.reason.contains("observations far from the model"),
+            "{}",
+            red.reason
+        );
         let bad_fit = judge(Some(1.1), Some((650.0, 0.31)));
         assert_eq!(bad_fit.level, Level::Red);
-        assert!(bad_fit.reason.contains("predictions far from the measured forces"), "{}", bad_fit.reason);
-        assert!(bad_fit.reason.contains("RMSE 650 counts"), "{}", bad_fit.reason);
+        assert!(
+            bad_fit
+                .reason
+                .contains("predictions far from the measured forces"),
+            "{}",
+            bad_fit.reason
+        );
+        assert!(
+            bad_fit.reason.contains("RMSE 650 counts"),
+            "{}",
+            bad_fit.reason
+        );
         assert_eq!(judge(None, Some((90.0, 0.2))).level, Level::Amber);
         assert_eq!(judge(None, None).level, Level::Unknown);
     }
-
 }

@@ -938,6 +938,7 @@ fn library_training_from_the_ui_and_refresh_after_training_and_reconnect() {
         sessions: vec!["stairs1".into(), "walk1".into()],
         active: true,
         eval: None,
+        error: None,
         trained_on: String::new(),
     }])
     .unwrap();
@@ -1356,4 +1357,134 @@ fn paused_plots_zoom_and_pan_and_return_to_now_on_resume() {
     harness.run();
     assert!(harness.query_by_label("Reset zoom").is_none());
     assert!(!harness.state().dash.live.paused);
+}
+
+/// `frames` with every leg's fit statistic set and its prediction moved by `offset_counts`.
+fn frames_fitting(n: u64, end_ms: f64, fit_nis: f32, offset_counts: f64) -> Vec<Frame> {
+    let mut out = frames(0, n, end_ms, 0.0);
+    for frame in &mut out {
+        for leg in [&mut frame.left, &mut frame.right] {
+            leg.fit_nis = Some(fit_nis);
+            for e in leg.predicted_now.iter_mut().flatten() {
+                e.mean += offset_counts;
+            }
+        }
+    }
+    out
+}
+
+fn hello(active_model_id: Option<&str>) -> ServerMsg {
+    ServerMsg::Hello {
+        v: WIRE_VERSION,
+        server_version: "test".into(),
+        frame_rate_hz: 100.0,
+        active_model_id: active_model_id.map(str::to_string),
+        force_channels: Vec::new(),
+    }
+}
+
+#[test]
+fn live_quality_badge_is_green_when_the_model_fits_and_red_with_the_reason_when_not() {
+    let (mut harness, fake) = harness();
+    connect(&mut harness, &fake);
+    fake.push_server(hello(Some("m1")));
+    let now = harness.state().now_ms;
+    push_frames(&fake, frames_fitting(400, now, 1.0, 0.0));
+    harness.run();
+    assert_eq!(harness.get_all_by_label("prediction good").count(), 2);
+    assert_eq!(
+        harness
+            .get_all_by_label_contains("model fits (NIS 1.0; NRMSE 0.00")
+            .count(),
+        2
+    );
+    let hook = harness.state().dash.hook_summary();
+    assert_eq!(hook["quality"]["left"]["level"], "Green", "{hook}");
+
+    // The IMU data far from the model (a slipped mount): red, saying what to check.
+    let now = now + 4000.0;
+    push_frames(&fake, frames_fitting(400, now, 7.5, 0.0));
+    harness.run();
+    assert_eq!(harness.get_all_by_label("prediction poor").count(), 2);
+    assert!(harness.query_by_label("prediction good").is_none());
+    let reasons = harness
+        .query_all_by(|n| {
+            n.role() == egui::accesskit::Role::Label
+                && n.value().is_some_and(|l| {
+                    l.starts_with("observations far from the model (NIS 7.5")
+                        && l.ends_with("): check the mount or the model's condition")
+                })
+        })
+        .count();
+    assert_eq!(
+        reasons, 2,
+        "one reason per leg (a Label's text is its accesskit value)"
+    );
+
+    // Between the thresholds: amber ("doubtful").
+    let now = now + 4000.0;
+    push_frames(&fake, frames_fitting(400, now, 3.0, 0.0));
+    harness.run();
+    assert_eq!(harness.get_all_by_label("prediction doubtful").count(), 2);
+    assert_eq!(
+        harness
+            .get_all_by_label_contains("observations drifting from the model (NIS 3.0")
+            .count(),
+        2
+    );
+}
+
+#[test]
+fn live_quality_turns_red_when_predictions_miss_the_measured_forces_and_is_unknown_without_a_model()
+{
+    let (mut harness, fake) = harness();
+    connect(&mut harness, &fake);
+    // No model live and no predictions: no verdict, and it says why.
+    let now = harness.state().now_ms;
+    let mut bare = frames(0, 300, now, 0.0);
+    for frame in &mut bare {
+        for leg in [&mut frame.left, &mut frame.right] {
+            leg.predicted_now = [None; 4];
+            leg.predicted_ahead = [None; 4];
+            leg.fit_nis = None;
+        }
+    }
+    push_frames(&fake, bare);
+    harness.run();
+    assert_eq!(harness.get_all_by_label("prediction unknown").count(), 2);
+    assert_eq!(
+        harness
+            .get_all_by_label_contains("no model is live")
+            .count(),
+        2
+    );
+
+    // A model whose IMU fit looks fine but whose forces are 300 counts off (a level model
+    // on stairs): red from the rolling error, naming it.
+    fake.push_server(hello(Some("m-level")));
+    let now = now + 4000.0;
+    push_frames(&fake, frames_fitting(400, now, 1.1, 300.0));
+    harness.run();
+    assert_eq!(harness.get_all_by_label("prediction poor").count(), 2);
+    let hook = harness.state().dash.hook_summary();
+    assert_eq!(hook["quality"]["right"]["level"], "Red", "{hook}");
+    assert_eq!(
+        harness
+            .get_all_by_label_contains(
+                "predictions far from the measured forces (NIS 1.1; NRMSE 0.3"
+            )
+            .count(),
+        2
+    );
+    assert_eq!(
+        harness
+            .get_all_by_label_contains("RMSE 300 counts): the model may not fit this walking")
+            .count(),
+        2
+    );
+    let nrmse = hook["quality"]["right"]["nrmse"].as_f64().expect("nrmse");
+    assert!(
+        (0.35..0.40).contains(&nrmse),
+        "300 counts over an 800-count range: {nrmse}"
+    );
 }

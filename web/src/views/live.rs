@@ -16,6 +16,7 @@ use gaitcast_wire::Leg;
 
 use crate::app::ViewCtx;
 use crate::live_state::{LegSample, HISTORY_RANGE_SECS};
+use crate::quality::leg_quality;
 use crate::ring::{decimate_min_max, Ring};
 use crate::views::series::{
     self, centroid, force_series, heel_strike_times, iso_phase_markers, limit_cycle_points,
@@ -24,6 +25,7 @@ use crate::views::series::{
 use crate::widgets::colors::{self, SENSOR, SENSOR_NAMES};
 use crate::widgets::foot::{center_of_force, foot_ui};
 use crate::widgets::phase_dial::phase_dial_ui;
+use crate::widgets::quality_badge::{quality_badge_ui, quality_reason_ui};
 
 /// Seconds of limit-cycle trail drawn.
 const TRAIL_SECS: f64 = 3.0;
@@ -66,6 +68,7 @@ pub fn live_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, view: &mut LiveView) {
     let reset = std::mem::take(&mut view.reset_zoom);
     let mut readout = None;
     let events = ctx.event_marks_ms;
+    let model_live = live.active_model_id.is_some();
     let mut targets = Vec::new();
     ui.columns(2, |columns| {
         for (column, leg) in columns.iter_mut().zip(Leg::BOTH) {
@@ -74,6 +77,7 @@ pub fn live_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, view: &mut LiveView) {
                 paused,
                 reset,
                 events,
+                model_live,
             };
             if let Some(text) = leg_ui(column, leg, live.leg(leg), &opts, &mut targets) {
                 readout = Some(text);
@@ -218,6 +222,8 @@ struct PlotOptions<'a> {
     reset: bool,
     /// Marked events (frame time, ms since the Unix epoch).
     events: &'a [f64],
+    /// Whether the server has a model live (replayed frames may carry predictions without).
+    model_live: bool,
 }
 
 /// One leg; returns the cursor readout when one of its force plots is hovered.
@@ -229,10 +235,16 @@ fn leg_ui(
     targets: &mut Vec<(String, egui::Rect)>,
 ) -> Option<String> {
     let latest = ring.last();
-    ui.strong(format!(
-        "{} leg",
-        if leg == Leg::Left { "Left" } else { "Right" }
-    ));
+    let predicted = latest.is_some_and(|s| s.leg.predicted_now.iter().any(Option::is_some));
+    let quality = leg_quality(ring, opts.model_live || predicted);
+    ui.horizontal(|ui| {
+        ui.strong(format!(
+            "{} leg",
+            if leg == Leg::Left { "Left" } else { "Right" }
+        ));
+        quality_badge_ui(ui, &quality);
+    });
+    quality_reason_ui(ui, &quality);
     ui.horizontal(|ui| {
         phase_dial_ui(
             ui,
