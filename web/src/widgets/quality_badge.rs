@@ -10,7 +10,7 @@ use crate::quality::{
 /// Radius of the dot (points).
 const DOT_RADIUS: f32 = 6.0;
 
-/// The dot and "prediction <word>" on one line (call inside a horizontal layout).
+/// The dot and "prediction good" (or doubtful, poor, unknown) on one line (call inside a horizontal layout).
 pub fn quality_badge_ui(ui: &mut egui::Ui, quality: &Quality) -> egui::Response {
     let color = quality.level.color();
     let (rect, dot) =
