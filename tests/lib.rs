@@ -15,10 +15,9 @@ use std::sync::mpsc::SyncSender;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use gaitcast::models::{Progress, Trainer};
+use gaitcast::models::{Progress, Trained, Trainer};
 use gaitcast::source::{FrameSource, ImuInput, LegInput, SourceError, SourceFactory, SourceFrame};
 use gaitcast::{RunningServer, ServeConfig, SourceSpec};
-use gaitcast_library::AnyModel;
 use gaitcast_method::{SagittalSample, Trial, TrialBuilder};
 use gaitcast_wire::{DeviceHealth, DeviceRole, EmulatorRequest, LinkState, ServerMsg};
 use tokio_tungstenite::tungstenite::{self, Message, WebSocket};
@@ -185,7 +184,7 @@ impl Trainer for SyntheticTrainer {
         dir: &std::path::Path,
         ids: &[String],
         progress: Progress<'_>,
-    ) -> anyhow::Result<Arc<AnyModel>> {
+    ) -> anyhow::Result<Trained> {
         gaitcast::trainer::MethodTrainer.train_sessions(dir, ids, progress)
     }
     fn train_library(
@@ -193,11 +192,15 @@ impl Trainer for SyntheticTrainer {
         dir: &std::path::Path,
         ids: &[String],
         progress: Progress<'_>,
-    ) -> anyhow::Result<Arc<AnyModel>> {
+    ) -> anyhow::Result<Trained> {
         gaitcast::trainer::MethodTrainer.train_library(dir, ids, progress)
     }
-    fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Arc<AnyModel>> {
-        gaitcast::trainer::MethodTrainer::train(&self.0.trials(30.0), progress)
+    fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Trained> {
+        gaitcast::trainer::MethodTrainer::train(
+            &self.0.trials(30.0),
+            "synthetic gait, 30 s".to_string(),
+            progress,
+        )
     }
 }
 

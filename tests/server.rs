@@ -689,17 +689,32 @@ fn a_model_trains_from_recorded_sessions_and_goes_live() {
     assert_eq!(r.status, 202, "{}", r.text());
     let job = r.json()["job_id"].as_str().expect("job id").to_string();
     let mut model_id = None;
+    let mut stages = Vec::new();
     let end = std::time::Instant::now() + Duration::from_secs(20);
     while model_id.is_none() && std::time::Instant::now() < end {
         for m in collect_for(&mut ws, Duration::from_millis(200)).others {
             if let ServerMsg::Train { progress, .. } = m {
                 assert_eq!(progress.job_id, job);
                 assert_eq!(progress.error, None, "training failed");
+                stages.push((progress.fraction, progress.stage.clone()));
                 model_id = progress.model_id.or(model_id);
             }
         }
     }
     let model_id = model_id.expect("a train message naming the new model");
+    // Real progress: steps between start and done, the held-out scoring among them, never
+    // going back.
+    let between: Vec<f64> = stages
+        .iter()
+        .map(|(f, _)| *f)
+        .filter(|f| *f > 0.0 && *f < 1.0)
+        .collect();
+    assert!(between.len() >= 4, "{stages:?}");
+    assert!(between.windows(2).all(|w| w[0] <= w[1]), "{stages:?}");
+    assert!(
+        stages.iter().any(|(_, s)| s.starts_with("scoring the held-out data")),
+        "{stages:?}"
+    );
     let models = get(t.addr(), "/api/models").json();
     let row = models
         .as_array()
@@ -708,6 +723,25 @@ fn a_model_trains_from_recorded_sessions_and_goes_live() {
         .expect("model listed");
     assert_eq!(row["active"], true);
     assert_eq!(row["sessions"][0], id.as_str());
+    // Held-out figures stored with the model: both legs' last 20 %, per force channel.
+    assert!(
+        row["trained_on"].as_str().unwrap_or("").contains(&id),
+        "{row}"
+    );
+    let eval: gaitcast_wire::ModelEval =
+        serde_json::from_value(row["eval"].clone()).expect("a ModelEval in the model's meta");
+    assert_eq!(eval.test_trials, 2, "{eval:?}");
+    assert!((1.0..2.0).contains(&eval.test_secs), "2 x 20 % of ~6.5 s: {eval:?}");
+    let heel = &eval.channels["heel_counts"];
+    let nrmse = heel.nrmse.expect("heel nrmse");
+    assert!(nrmse > 0.0 && nrmse < 1.0, "{heel:?}");
+    assert!(heel.rmse_counts.is_some_and(|r| r > 0.0), "{heel:?}");
+    assert!(
+        heel.coverage_2sigma.is_some_and(|c| (0.0..=1.0).contains(&c)),
+        "{heel:?}"
+    );
+    assert!(heel.rmse_ahead_counts.is_some(), "{heel:?}");
+    assert!(heel.n > 100, "{heel:?}");
     assert_eq!(
         get(t.addr(), "/api/status").json()["active_model_id"],
         model_id.as_str()

@@ -403,6 +403,7 @@ async fn train_model(
         job_id.clone(),
         source,
         req.activate.unwrap_or(true),
+        s.config.horizon_ms,
     )
     .map_err(model_failure)?;
     Ok((

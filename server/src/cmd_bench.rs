@@ -195,7 +195,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// Trains one model (as the server would at first start) into `dir`.
 fn prepare_model(dir: &Path) -> anyhow::Result<()> {
     let trainer = crate::trainer::MethodTrainer;
-    let model = trainer.train_first(&|_, _| {})?;
+    let trained = trainer.train_first(&|_, _| {})?;
+    let model = trained.model;
     let store = ModelStore::new(dir.to_path_buf(), None);
     store.save(
         &model,
@@ -204,6 +205,7 @@ fn prepare_model(dir: &Path) -> anyhow::Result<()> {
             created_ms: gaitcast_wire::now_ms(),
             sessions: Vec::new(),
             eval: None,
+            trained_on: trained.trained_on,
         },
     )?;
     Ok(())

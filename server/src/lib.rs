@@ -24,6 +24,7 @@ pub mod live_model;
 pub mod live_out;
 #[cfg(feature = "lsl")]
 pub mod lsl_out;
+pub mod model_eval;
 pub mod models;
 pub mod pipeline;
 pub mod recorder;

@@ -13,9 +13,18 @@ use gaitcast_wire::{ModelSummary, ServerMsg, TrainProgress, WIRE_VERSION};
 use serde::{Deserialize, Serialize};
 
 use crate::hub::Hub;
+use crate::model_eval::HeldOut;
 
 /// Reports training progress: (fraction 0..1, stage in words).
 pub type Progress<'a> = &'a (dyn Fn(f64, &str) + Sync);
+
+/// A trained model, the held-out ends of its training trials (scored after training by
+/// [`crate::model_eval::evaluate`]) and what it was trained on, in words.
+pub struct Trained {
+    pub model: Arc<AnyModel>,
+    pub held_out: Vec<HeldOut>,
+    pub trained_on: String,
+}
 
 /// What trains models (the method crate and the model library behind a trait, so tests can
 /// train on synthetic gait). Loading needs no trainer: [`AnyModel::from_json`] reads both
@@ -27,16 +36,16 @@ pub trait Trainer: Send + Sync {
         recordings_dir: &Path,
         session_ids: &[String],
         progress: Progress<'_>,
-    ) -> anyhow::Result<Arc<AnyModel>>;
+    ) -> anyhow::Result<Trained>;
     /// Trains a model library (one expert per `labels.condition`) from recorded sessions.
     fn train_library(
         &self,
         recordings_dir: &Path,
         session_ids: &[String],
         progress: Progress<'_>,
-    ) -> anyhow::Result<Arc<AnyModel>>;
+    ) -> anyhow::Result<Trained>;
     /// Trains a first model from emulated walking (no recordings needed).
-    fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Arc<AnyModel>>;
+    fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Trained>;
 }
 
 /// `<id>.meta.json`: what the library shows about a model.
@@ -46,8 +55,12 @@ pub struct ModelMeta {
     pub created_ms: f64,
     /// Sessions it was trained from; empty for the first model from emulated walking.
     pub sessions: Vec<String>,
+    /// Held-out figures ([`gaitcast_wire::ModelEval`] for models trained by this server).
     #[serde(default)]
     pub eval: Option<serde_json::Value>,
+    /// What it was trained on, in words; empty in older meta files.
+    #[serde(default)]
+    pub trained_on: String,
 }
 
 /// Why a model operation failed.
@@ -189,10 +202,9 @@ impl ModelStore {
                     created_ms: meta.as_ref().map_or(0.0, |m| m.created_ms),
                     sessions: meta.as_ref().map_or_else(Vec::new, |m| m.sessions.clone()),
                     active: active.as_deref() == Some(id),
+                    trained_on: meta.as_ref().map_or_else(String::new, |m| m.trained_on.clone()),
                     eval: meta.and_then(|m| m.eval),
                     error: None,
-                    // Not stored by this version's training yet.
-                    trained_on: String::new(),
                 })
             })
             .collect();
@@ -238,13 +250,15 @@ pub enum TrainSource {
 }
 
 /// Runs a training job on a named background thread, reporting progress to the hub. When it
-/// succeeds the model is saved and, if `activate`, made live.
+/// succeeds the model is scored on its held-out data (forecasts `horizon_ms` ahead, as live),
+/// saved with the figures and, if `activate`, made live.
 pub fn spawn_training(
     store: Arc<ModelStore>,
     hub: Arc<Hub>,
     job_id: String,
     source: TrainSource,
     activate: bool,
+    horizon_ms: f64,
 ) -> Result<(), ModelError> {
     let trainer = store
         .trainer()
@@ -252,19 +266,51 @@ pub fn spawn_training(
     let thread_job = job_id.clone();
     std::thread::Builder::new()
         .name("gaitcast-train".into())
-        .spawn(move || run_training(&store, &hub, &*trainer, &thread_job, &source, activate))
+        .spawn(move || {
+            let job = Job {
+                id: &thread_job,
+                activate,
+                horizon_ms,
+            };
+            run_training(&store, &hub, &*trainer, &job, &source);
+        })
         .map_err(|source| ModelError::Io { id: job_id, source })?;
     Ok(())
+}
+
+/// What a training job was asked for.
+struct Job<'a> {
+    id: &'a str,
+    activate: bool,
+    horizon_ms: f64,
+}
+
+/// Scores `model` on `held_out` ([`crate::model_eval`]), reporting progress from 0.6 to 0.95.
+fn evaluate_held_out(
+    model: &AnyModel,
+    held_out: &[HeldOut],
+    horizon_ms: f64,
+    progress: Progress<'_>,
+) -> anyhow::Result<serde_json::Value> {
+    progress(0.6, "scoring the held-out data");
+    let report = |done: f64| {
+        progress(
+            0.6 + 0.35 * done,
+            &format!("scoring the held-out data ({:.0} %)", 100.0 * done),
+        );
+    };
+    let eval = crate::model_eval::evaluate(model, held_out, horizon_ms, &report)?;
+    Ok(serde_json::to_value(eval)?)
 }
 
 fn run_training(
     store: &ModelStore,
     hub: &Hub,
     trainer: &dyn Trainer,
-    job_id: &str,
+    job: &Job<'_>,
     source: &TrainSource,
-    activate: bool,
 ) {
+    let (job_id, activate, horizon_ms) = (job.id, job.activate, job.horizon_ms);
     let send = |fraction: f64, stage: &str, model_id: Option<String>, error: Option<String>| {
         hub.event(ServerMsg::Train {
             v: WIRE_VERSION,
@@ -298,12 +344,16 @@ fn run_training(
             ids.clone(),
         ),
     };
-    let outcome = trained.and_then(|model| {
+    let outcome = trained.and_then(|trained| {
+        let model = trained.model;
+        let eval = evaluate_held_out(&model, &trained.held_out, horizon_ms, &progress)?;
+        progress(0.97, "saving");
         let meta = ModelMeta {
             id: model.id().to_string(),
             created_ms: gaitcast_wire::now_ms(),
             sessions,
-            eval: None,
+            eval: Some(eval),
+            trained_on: trained.trained_on,
         };
         store.save(&model, &meta)?;
         if activate {

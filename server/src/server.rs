@@ -263,6 +263,7 @@ fn first_model(state: &AppState) {
         job_id,
         TrainSource::Emulated,
         true,
+        state.config.horizon_ms,
     ) {
         tracing::error!(error = %e, "could not start training the first model");
     }

@@ -6,13 +6,14 @@ use std::path::Path;
 use std::sync::Arc;
 
 use anyhow::Context;
-use gaitcast_library::{normalise_label, AnyModel, LabelledTrial, ModelLibrary, SelectorConfig};
+use gaitcast_library::{AnyModel, ModelLibrary, SelectorConfig};
 use gaitcast_method::orientation::detect_shank_axes;
 use gaitcast_method::{TrainConfig, Trial};
 use gaitcast_recording::Recording;
 
 use crate::live_model::LAB_AXES;
-use crate::models::{Progress, Trainer};
+use crate::model_eval::{split, split_labelled, HOLDOUT_FRACTION};
+use crate::models::{Progress, Trained, Trainer};
 
 /// Minutes of emulated walking the first model is trained from (per condition).
 pub const FIRST_MODEL_MINUTES: f64 = 1.0;
@@ -40,21 +41,40 @@ pub fn live_config<'a>(trials: impl IntoIterator<Item = &'a Trial> + Clone) -> T
     cfg
 }
 
-/// Trains with [`live_config`].
+/// Trains with [`live_config`] on all but the held-out end of each trial
+/// ([`crate::model_eval`]).
 pub struct MethodTrainer;
 
+/// Words for the sessions a model is trained from.
+fn sessions_text(ids: &[String]) -> String {
+    format!("{} recorded session(s): {}", ids.len(), ids.join(", "))
+}
+
 impl MethodTrainer {
-    /// Trains from trials (one per leg and recording) with the shipped configuration.
-    pub fn train(trials: &[Trial], progress: Progress<'_>) -> anyhow::Result<Arc<AnyModel>> {
-        let steps_hint: usize = trials.iter().map(Trial::len).sum();
+    /// Holds out the end of each trial (one per leg and recording) and trains on the rest
+    /// with the shipped configuration ([`live_config`] of the training part).
+    pub fn train(
+        trials: &[Trial],
+        trained_on: String,
+        progress: Progress<'_>,
+    ) -> anyhow::Result<Trained> {
+        let parts = split(trials)?;
+        let samples: usize = parts.train.iter().map(Trial::len).sum();
         progress(
             0.5,
-            &format!("training on {} trials ({steps_hint} samples)", trials.len()),
+            &format!(
+                "training on {} trials ({samples} samples; the last {:.0} % of each held out)",
+                parts.train.len(),
+                100.0 * HOLDOUT_FRACTION
+            ),
         );
-        let model =
-            gaitcast_method::train(trials, &live_config(trials)).context("training failed")?;
-        progress(0.95, "saving");
-        Ok(Arc::new(AnyModel::Single(Box::new(model))))
+        let model = gaitcast_method::train(&parts.train, &live_config(&parts.train))
+            .context("training failed")?;
+        Ok(Trained {
+            model: Arc::new(AnyModel::Single(Box::new(model))),
+            held_out: parts.held_out,
+            trained_on,
+        })
     }
 }
 
@@ -64,7 +84,7 @@ impl Trainer for MethodTrainer {
         recordings_dir: &Path,
         session_ids: &[String],
         progress: Progress<'_>,
-    ) -> anyhow::Result<Arc<AnyModel>> {
+    ) -> anyhow::Result<Trained> {
         let mut trials = Vec::new();
         for (i, id) in session_ids.iter().enumerate() {
             progress(
@@ -75,13 +95,14 @@ impl Trainer for MethodTrainer {
             let rec = Recording::open(&dir).with_context(|| format!("session {id}"))?;
             trials.extend(rec.trials().with_context(|| format!("session {id}"))?);
         }
-        Self::train(&trials, progress)
+        Self::train(&trials, sessions_text(session_ids), progress)
     }
 
-    fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Arc<AnyModel>> {
+    fn train_first(&self, progress: Progress<'_>) -> anyhow::Result<Trained> {
         progress(0.05, "generating emulated walking");
         let trials = crate::devices_source::emulated_trials(FIRST_MODEL_MINUTES, 11)?;
-        Self::train(&trials, progress)
+        let text = format!("emulated level walking, {FIRST_MODEL_MINUTES:.0} min (no recordings)");
+        Self::train(&trials, text, progress)
     }
 
     fn train_library(
@@ -89,7 +110,7 @@ impl Trainer for MethodTrainer {
         recordings_dir: &Path,
         session_ids: &[String],
         progress: Progress<'_>,
-    ) -> anyhow::Result<Arc<AnyModel>> {
+    ) -> anyhow::Result<Trained> {
         let mut recordings = Vec::new();
         for (i, id) in session_ids.iter().enumerate() {
             progress(
@@ -99,45 +120,32 @@ impl Trainer for MethodTrainer {
             let dir = gaitcast_recording::session_dir(recordings_dir, id)?;
             recordings.push(Recording::open(&dir).with_context(|| format!("session {id}"))?);
         }
+        let (labelled, held_out) = split_labelled(&recordings)?;
         progress(
             0.5,
             &format!(
-                "training one expert per condition from {} sessions",
-                recordings.len()
+                "training one expert per condition from {} sessions (the last {:.0} % of each trial held out)",
+                recordings.len(),
+                100.0 * HOLDOUT_FRACTION
             ),
         );
-        let labelled = labelled_trials(&recordings).context("training the model library failed")?;
         let lib = ModelLibrary::train(
             &labelled,
             &live_config(labelled.iter().map(|t| &t.trial)),
             SelectorConfig::default(),
         )
         .context("training the model library failed")?;
-        progress(0.95, "saving");
-        Ok(Arc::new(AnyModel::Library(Box::new(lib))))
-    }
-}
-
-/// Every leg's trial of the recorded sessions, labelled with its session's `labels.condition`;
-/// a session without a condition label is refused by name.
-fn labelled_trials(recordings: &[Recording]) -> anyhow::Result<Vec<LabelledTrial>> {
-    let mut labelled = Vec::new();
-    for rec in recordings {
-        let condition = normalise_label(&rec.meta.labels.condition);
-        anyhow::ensure!(
-            !condition.is_empty(),
-            "session `{}` has no condition label (labels.condition in session.json)",
-            rec.meta.id
+        let trained_on = format!(
+            "model library ({}) from {}",
+            lib.conditions().join(", "),
+            sessions_text(session_ids)
         );
-        let trials = rec
-            .trials()
-            .with_context(|| format!("session `{}`", rec.meta.id))?;
-        labelled.extend(trials.into_iter().map(|trial| LabelledTrial {
-            condition: condition.clone(),
-            trial,
-        }));
+        Ok(Trained {
+            model: Arc::new(AnyModel::Library(Box::new(lib))),
+            held_out,
+            trained_on,
+        })
     }
-    Ok(labelled)
 }
 
 #[cfg(test)]

@@ -50,6 +50,7 @@ before(async () => {
 });
 
 after(async () => {
+  if (server) fs.writeFileSync(path.join(SCREENSHOT_DIR, "server.log"), server.log());
   if (metrics.views.Live) {
     fs.writeFileSync(path.join(SCREENSHOT_DIR, "metrics.json"), JSON.stringify(metrics, null, 2));
   }
@@ -110,8 +111,9 @@ async function toggleFault(label, what, effect) {
   }, 15_000);
 }
 
-test("a lab session through the dashboard: guarded fitting and lacing, record, train, replay", { timeout: 170_000 }, async () => {
+test("a lab session through the dashboard: guarded fitting and lacing, record, train, replay", { timeout: 300_000 }, async () => {
   const t0 = Date.now();
+  const step = (what) => console.log(`# ${((Date.now() - t0) / 1000).toFixed(1)} s: ${what}`);
   await page.goto(server.url + "/");
   const live = await until("connected with live frames", async () => {
     const loadError = await page.evaluate(() => window.__gaitcast_load_error ?? null);
@@ -122,6 +124,7 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   }, 60_000, 500);
   assertNoErrors(live, "start");
 
+  step("Live");
   // ---- Live: the server trains a first model from emulated walking at start; its phase and
   // predictions MUST appear.
   const predicting = await until("phase estimates and predictions on both legs", async () => {
@@ -129,6 +132,18 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
     return s?.last_phase?.left != null && s?.last_phase?.right != null && s.predicting.left && s.predicting.right ? s : null;
   }, 60_000, 500);
   assert.ok(predicting.active_model_id, JSON.stringify(predicting));
+  // The quality badge judges both legs once the estimator has a few strides.
+  const judged = await until("a prediction-quality verdict on both legs", async () => {
+    const s = await hook(page);
+    return ["left", "right"].every((leg) => s?.quality?.[leg]?.level && s.quality[leg].level !== "Unknown") ? s : null;
+  }, 20_000, 500);
+  for (const leg of ["left", "right"]) {
+    const q = judged.quality[leg];
+    assert.ok(["Green", "Amber", "Red"].includes(q.level), JSON.stringify(q));
+    assert.ok(Number.isFinite(q.nis), `the fit statistic reaches the badge: ${JSON.stringify(q)}`);
+    assert.ok(q.reason.length > 10, JSON.stringify(q));
+  }
+  metrics.quality_at_start = judged.quality;
   await openView(0);
   // egui CPU per frame of the Live view at 1440x900 (BENCHMARKS.md).
   await page.setViewportSize({ width: 1440, height: 900 });
@@ -161,6 +176,7 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   await page.keyboard.press("KeyM");
   await until("event marked", async () => (await hook(page))?.event_marks >= 1, 5_000);
 
+  step("Fitting");
   // ---- Fitting: walking, the guard keeps the reference from being saved.
   await openView(1);
   await clickTarget("Subject");
@@ -191,11 +207,13 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   await clickTarget("Clear left mount");
   await until("mount cleared", async () => (await api(server.url, "/api/calibration")).left.mount === null, 10_000);
 
+  step("Lacing");
   // ---- Lacing: feet off the ground, laces preloaded: one status, and the tare is accepted.
   await openView(2);
   await toggleFault("emulator: lacing preload", "preloaded", () => true);
   await sleep(1500);
   await shoot("Lacing");
+  step("lacing: tare left");
   await clickTarget("Tare left");
   const tared = await until("tare stored", async () => {
     const c = await api(server.url, "/api/calibration");
@@ -204,6 +222,7 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   assert.equal(tared.left.tare_counts.length, 4);
   assert.ok(tared.left.tare_counts[2] > 200, `the metatarsal preload is zeroed: ${tared.left.tare_counts}`);
   assert.deepEqual(tared.overrides, []);
+  step("lacing: walking again, tare right refused");
   await clickTarget("emulator: lacing preload");
   await clickTarget("emulator: hold the feet off the ground");
   await until("walking again", async () => (await hook(page))?.foot_state?.right === "Moving", 15_000);
@@ -212,6 +231,7 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   assert.equal((await api(server.url, "/api/calibration")).right.tare_taken_ms, null, "tared while walking");
   assertNoErrors(await hook(page), "lacing");
 
+  step("Sessions");
   // ---- Sessions: record, with a marked event, the subject carried over from Fitting.
   await openView(3);
   await clickTarget("Start recording");
@@ -234,6 +254,7 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   }, 15_000);
   assert.ok(done.duration_secs > RECORD_SECS - 2, JSON.stringify(done));
 
+  step("Models");
   // ---- Models: train from that session in the UI; the new model goes live and predicts.
   await openView(4);
   await clickTarget(`train ${recording.session_id}`);
@@ -247,6 +268,15 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   const model = models.find((m) => m.id === trained.active_model_id);
   assert.equal(model?.active, true, JSON.stringify(models));
   assert.deepEqual(model.sessions, [recording.session_id]);
+  // Its held-out figures are stored and reach the Models view.
+  const heel = model.eval?.channels?.heel_counts;
+  assert.ok(heel && heel.nrmse > 0 && heel.nrmse < 1 && heel.coverage_2sigma >= 0 && heel.coverage_2sigma <= 1, JSON.stringify(model.eval));
+  const shown = await until("the new model's figures in the Models view", async () => {
+    const s = await hook(page);
+    return Number.isFinite(s?.model_evals?.[trained.active_model_id]) ? s : null;
+  }, 10_000);
+  assert.equal(shown.model_evals[trained.active_model_id], model.eval.mean.nrmse);
+  metrics.trained_eval = model.eval.mean;
   await until("predictions from the new model", async () => {
     const s = await hook(page);
     return s?.predicting?.left && s?.predicting?.right ? s : null;
@@ -254,6 +284,7 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   await sleep(800);
   await shoot("Models");
 
+  step("Replay");
   // ---- Replay: pause, speed, scrub, end.
   await openView(3);
   await clickTarget(`Replay ${recording.session_id}`);
@@ -284,6 +315,7 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   const ended = await until("end notice", async () => (await hook(page))?.replay_notice, 20_000);
   assert.match(ended, /ended/);
 
+  step("Layout from 1024x700 to 1920x1080.");
   // ---- Layout from 1024x700 to 1920x1080.
   await openView(0);
   for (const [w, h] of [[1024, 700], [1920, 1080]]) {
