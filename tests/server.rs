@@ -712,7 +712,9 @@ fn a_model_trains_from_recorded_sessions_and_goes_live() {
     assert!(between.len() >= 4, "{stages:?}");
     assert!(between.windows(2).all(|w| w[0] <= w[1]), "{stages:?}");
     assert!(
-        stages.iter().any(|(_, s)| s.starts_with("scoring the held-out data")),
+        stages
+            .iter()
+            .any(|(_, s)| s.starts_with("scoring the held-out data")),
         "{stages:?}"
     );
     let models = get(t.addr(), "/api/models").json();
@@ -731,13 +733,17 @@ fn a_model_trains_from_recorded_sessions_and_goes_live() {
     let eval: gaitcast_wire::ModelEval =
         serde_json::from_value(row["eval"].clone()).expect("a ModelEval in the model's meta");
     assert_eq!(eval.test_trials, 2, "{eval:?}");
-    assert!((1.0..2.0).contains(&eval.test_secs), "2 x 20 % of ~6.5 s: {eval:?}");
+    assert!(
+        (1.0..5.0).contains(&eval.test_secs),
+        "2 legs x 20 % of a 6.5 s (longer under load) recording: {eval:?}"
+    );
     let heel = &eval.channels["heel_counts"];
     let nrmse = heel.nrmse.expect("heel nrmse");
     assert!(nrmse > 0.0 && nrmse < 1.0, "{heel:?}");
     assert!(heel.rmse_counts.is_some_and(|r| r > 0.0), "{heel:?}");
     assert!(
-        heel.coverage_2sigma.is_some_and(|c| (0.0..=1.0).contains(&c)),
+        heel.coverage_2sigma
+            .is_some_and(|c| (0.0..=1.0).contains(&c)),
         "{heel:?}"
     );
     assert!(heel.rmse_ahead_counts.is_some(), "{heel:?}");

@@ -210,8 +210,8 @@ pub fn evaluate(
     let mut test_secs = 0.0;
     for h in held_out {
         let t = &h.trial;
-        let obs_idx = channel_indices(&observed, &t.observed, "observed", &t.name)?;
-        let ctl_idx = channel_indices(&controlled, &t.controlled, "controlled", &t.name)?;
+        let obs_idx = channel_indices(observed, &t.observed, "observed", &t.name)?;
+        let ctl_idx = channel_indices(controlled, &t.controlled, "controlled", &t.name)?;
         let mut est = model
             .estimator(LIVE_METHOD, horizon_ms)
             .context("the trained model could not start an estimator")?;
@@ -326,7 +326,8 @@ mod tests {
             "scoring starts at the split"
         );
         assert_eq!(held.scored(), 400);
-        let err = split_trial(&trial(500)).expect_err("5 s").to_string();
+        split_trial(&trial(500)).expect("5 s hold out exactly the 1 s minimum");
+        let err = split_trial(&trial(400)).expect_err("4 s").to_string();
         assert!(
             err.contains("too short") && err.contains("s1/left"),
             "{err}"
@@ -346,7 +347,11 @@ mod tests {
         let progress = |f: f64| fractions.lock().expect("lock").push(f);
         let eval = evaluate(&model, &parts.held_out, 100.0, &progress).expect("evaluate");
         assert_eq!(eval.test_trials, 2);
-        assert!((7.0..9.0).contains(&eval.test_secs), "2 x 4 s: {}", eval.test_secs);
+        assert!(
+            (7.0..9.0).contains(&eval.test_secs),
+            "2 x 4 s: {}",
+            eval.test_secs
+        );
         let heel = &eval.channels["heel_counts"];
         let nrmse = heel.nrmse.expect("nrmse");
         assert!(nrmse > 0.0 && nrmse < 0.5, "{heel:?}");

@@ -202,7 +202,9 @@ impl ModelStore {
                     created_ms: meta.as_ref().map_or(0.0, |m| m.created_ms),
                     sessions: meta.as_ref().map_or_else(Vec::new, |m| m.sessions.clone()),
                     active: active.as_deref() == Some(id),
-                    trained_on: meta.as_ref().map_or_else(String::new, |m| m.trained_on.clone()),
+                    trained_on: meta
+                        .as_ref()
+                        .map_or_else(String::new, |m| m.trained_on.clone()),
                     eval: meta.and_then(|m| m.eval),
                     error: None,
                 })

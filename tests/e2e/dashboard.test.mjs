@@ -73,9 +73,25 @@ async function target(name) {
   return { x, y, w, h, cx: x + w / 2, cy: y + h / 2 };
 }
 
-async function clickTarget(name) {
+/** Waits until the app has drawn at least one more frame (the hook is published every few). */
+async function nextFrame(what) {
+  const f0 = (await hook(page))?.frames_drawn ?? 0;
+  await until(`a frame drawn (${what})`, async () => ((await hook(page))?.frames_drawn ?? 0) > f0, 30_000, 100);
+}
+
+/**
+ * Clicks a published target as a hand does: move there, press, release, each seen by the app
+ * in its own frame (software rendering under load draws about one frame a second, and a
+ * press and release inside one frame can miss a widget laid out differently that frame).
+ */
+async function clickTarget(name, fraction = 0.5) {
   const t = await target(name);
-  await page.mouse.click(t.cx, t.cy);
+  await page.mouse.move(t.x + t.w * fraction, t.cy);
+  await nextFrame(`hover ${name}`);
+  await page.mouse.down();
+  await nextFrame(`press ${name}`);
+  await page.mouse.up();
+  await nextFrame(`release ${name}`);
 }
 
 async function openView(index) {
@@ -89,7 +105,8 @@ async function openView(index) {
 
 /** Screenshots the page as `name`.png and fails when it is (nearly) one colour. */
 async function shoot(name) {
-  const png = await page.screenshot({ path: path.join(SCREENSHOT_DIR, `${name}.png`) });
+  // Under load SwiftShader may take tens of seconds for one frame of the Live view.
+  const png = await page.screenshot({ path: path.join(SCREENSHOT_DIR, `${name}.png`), timeout: 120_000 });
   const stats = imageStats(png);
   const state = await hook(page);
   metrics.views[name] = { ...stats, fps: state.fps, frame_cpu_ms: state.frame_cpu_ms, latency_ms: state.latency_ms };
@@ -111,7 +128,7 @@ async function toggleFault(label, what, effect) {
   }, 15_000);
 }
 
-test("a lab session through the dashboard: guarded fitting and lacing, record, train, replay", { timeout: 300_000 }, async () => {
+test("a lab session through the dashboard: guarded fitting and lacing, record, train, replay", { timeout: 480_000 }, async () => {
   const t0 = Date.now();
   const step = (what) => console.log(`# ${((Date.now() - t0) / 1000).toFixed(1)} s: ${what}`);
   await page.goto(server.url + "/");
@@ -165,7 +182,7 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   const readout = await until("cursor readout", async () => (await hook(page))?.readout, 5_000);
   assert.match(readout, /^t -\d\.\d\d s .*heel \S+ \(pred .*toe .*outer met\./, readout);
   // PNG export of the current view: a real PNG of the canvas, not blank.
-  const [download] = await Promise.all([page.waitForEvent("download", { timeout: 15_000 }), clickTarget("Export PNG")]);
+  const [download] = await Promise.all([page.waitForEvent("download", { timeout: 90_000 }), clickTarget("Export PNG")]);
   const exported = fs.readFileSync(await download.path());
   const decoded = decodePng(exported);
   assert.ok(decoded.width >= 1000 && decoded.height >= 600, `${decoded.width}x${decoded.height}`);
@@ -211,7 +228,10 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   // ---- Lacing: feet off the ground, laces preloaded: one status, and the tare is accepted.
   await openView(2);
   await toggleFault("emulator: lacing preload", "preloaded", () => true);
-  await sleep(1500);
+  // The switch goes out at the end of the frame that saw the click; let it reach the
+  // emulator and the preloaded samples fill the tare's half-second window.
+  await sleep(3000);
+  await nextFrame("preloaded samples drawn");
   await shoot("Lacing");
   step("lacing: tare left");
   await clickTarget("Tare left");
@@ -304,8 +324,7 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   assert.equal(still.replay_position_secs, paused.replay_position_secs, "the replay clock stopped");
   await clickTarget("speed 4x");
   await until("4x", async () => (await hook(page))?.replay_speed === 4, 5_000);
-  const slider = await target("Replay position");
-  await page.mouse.click(slider.x + slider.w * 0.5, slider.cy);
+  await clickTarget("Replay position", 0.5);
   const scrubbed = await until("scrubbed to the middle", async () => {
     const s = await hook(page);
     return Math.abs(s.replay_position_secs - done.duration_secs / 2) < done.duration_secs * 0.2 ? s : null;
