@@ -50,17 +50,17 @@ fn walking_frames(n: u64) -> Vec<Frame> {
         .collect()
 }
 
-fn raw_input() -> egui::RawInput {
+fn raw_input(size: [f32; 2]) -> egui::RawInput {
     egui::RawInput {
         screen_rect: Some(egui::Rect::from_min_size(
             egui::Pos2::ZERO,
-            egui::vec2(1280.0, 720.0),
+            egui::vec2(size[0], size[1]),
         )),
         ..Default::default()
     }
 }
 
-fn bench_frame(c: &mut Criterion, view: View, name: &str) {
+fn bench_frame(c: &mut Criterion, view: View, size: [f32; 2], name: &str) {
     let mut dash = Dashboard::new(Box::new(FakeTransport::new()));
     dash.live.set_history_secs(10.0);
     let frames = walking_frames(1000);
@@ -69,7 +69,7 @@ fn bench_frame(c: &mut Criterion, view: View, name: &str) {
     let ctx = egui::Context::default();
     c.bench_function(name, |b| {
         b.iter(|| {
-            let mut output = ctx.run_ui(raw_input(), |ui| dash.ui(ui, 10_000.0));
+            let mut output = ctx.run_ui(raw_input(size), |ui| dash.ui(ui, 10_000.0));
             output.textures_delta.clear(); // no renderer here: the font atlas is not uploaded
             let primitives = ctx.tessellate(output.shapes, output.pixels_per_point);
             std::hint::black_box(primitives.len())
@@ -78,8 +78,24 @@ fn bench_frame(c: &mut Criterion, view: View, name: &str) {
 }
 
 fn benches(c: &mut Criterion) {
-    bench_frame(c, View::Live, "live_view_frame_10s_history");
-    bench_frame(c, View::Lacing, "lacing_view_frame_10s_history");
+    bench_frame(
+        c,
+        View::Live,
+        [1280.0, 720.0],
+        "live_view_frame_10s_history",
+    );
+    bench_frame(
+        c,
+        View::Live,
+        [1440.0, 900.0],
+        "live_view_frame_10s_history_1440x900",
+    );
+    bench_frame(
+        c,
+        View::Lacing,
+        [1280.0, 720.0],
+        "lacing_view_frame_10s_history",
+    );
 }
 
 criterion_group!(live, benches);

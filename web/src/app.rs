@@ -90,12 +90,18 @@ pub struct Actions {
     /// Screen rectangles (egui points = CSS px) of named controls, published in the test
     /// hook so a browser test can click them without guessing coordinates.
     pub targets: Vec<(String, egui::Rect)>,
+    /// Names of the published targets that were disabled this frame.
+    pub disabled: Vec<String>,
 }
 
 impl Actions {
-    /// Publishes `response`'s rectangle under `name` and passes the response on.
+    /// Publishes `response`'s rectangle under `name` (and whether it is disabled) and passes
+    /// the response on.
     pub fn target(&mut self, name: &str, response: egui::Response) -> egui::Response {
         self.targets.push((name.to_string(), response.rect));
+        if !response.enabled() {
+            self.disabled.push(name.to_string());
+        }
         response
     }
 }
@@ -202,10 +208,16 @@ pub struct Dashboard {
     pub fps: FpsMeter,
     /// egui's own CPU time for the last frame (ms), set by the web shell.
     pub frame_cpu_ms: Option<f64>,
+    /// Per-frame CPU times of the last frames of this view at this size (web shell fills it).
+    pub frame_stats: crate::frame_stats::FrameStats,
+    /// View and screen size (points) of the previous frame, to restart `frame_stats`.
+    stats_key: (View, [u32; 2]),
     pub now_ms: f64,
     pub frames_drawn: u64,
     /// Click targets of the last frame (see [`Actions::targets`]).
     pub targets: Vec<(String, egui::Rect)>,
+    /// Targets of the last frame that were disabled (see [`Actions::disabled`]).
+    pub disabled_targets: Vec<String>,
     /// The fitting subject last copied into the session form.
     fitting_subject_seen: String,
 }
@@ -235,9 +247,12 @@ impl Dashboard {
             error_count: 0,
             fps: FpsMeter::default(),
             frame_cpu_ms: None,
+            frame_stats: Default::default(),
+            stats_key: (View::Live, [0, 0]),
             now_ms: 0.0,
             frames_drawn: 0,
             targets: Vec::new(),
+            disabled_targets: Vec::new(),
             fitting_subject_seen: String::new(),
         }
     }
@@ -250,6 +265,12 @@ impl Dashboard {
             .rect_filled(ui.max_rect(), 0.0, ui.visuals().panel_fill);
         self.now_ms = now_ms;
         self.frames_drawn += 1;
+        let size = ui.ctx().content_rect().size();
+        let key = (self.view, [size.x.round() as u32, size.y.round() as u32]);
+        if key != self.stats_key {
+            self.stats_key = key;
+            self.frame_stats.clear();
+        }
         self.fps.tick(now_ms);
         self.pump_transport();
         self.advance_replay();
@@ -411,6 +432,7 @@ impl Dashboard {
 
     fn perform(&mut self, actions: Actions) {
         self.targets = actions.targets;
+        self.disabled_targets = actions.disabled;
         if actions.mark_event {
             self.mark_event();
         }
@@ -905,6 +927,7 @@ impl Dashboard {
                 .is_some_and(|s| s.leg.predicted_now.iter().any(Option::is_some))
         };
         let foot = |leg| format!("{:?}", lacing::foot_state(self.live.leg(leg)));
+        let raw = |leg| self.live.latest(leg).map(|s| s.leg.force_raw_counts);
         let still = |leg| fitting::is_still(self.live.leg(leg));
         let quality = |leg| {
             let predicted = predicting(leg);
@@ -924,7 +947,7 @@ impl Dashboard {
                 Some((m.id.as_str(), eval.mean.nrmse))
             })
             .collect();
-        json!({
+        let mut summary = json!({
             "connected": self.connection.connected,
             "opens": self.connection.opens,
             "view": self.view.label(),
@@ -960,6 +983,20 @@ impl Dashboard {
             "errors": self.errors,
             "targets": self.targets.iter().map(|(name, r)| (name.clone(), [r.min.x, r.min.y, r.width(), r.height()])).collect::<std::collections::BTreeMap<_, _>>(),
             "error_count": self.error_count,
-        })
+        });
+        // A second object: one json! of every field exceeds the macro recursion limit.
+        let more = json!({
+            "frame_cpu": self.frame_stats.cpu(),
+            "frame_ui": self.frame_stats.ui(),
+            "screen": self.stats_key.1,
+            "raw_counts": { "left": raw(Leg::Left), "right": raw(Leg::Right) },
+            "subject": self.fitting.subject,
+            "session_subject": self.sessions.labels.subject,
+            "disabled": self.disabled_targets,
+        });
+        if let (Some(all), serde_json::Value::Object(more)) = (summary.as_object_mut(), more) {
+            all.extend(more);
+        }
+        summary
     }
 }

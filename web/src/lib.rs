@@ -8,6 +8,7 @@
 pub mod api;
 pub mod app;
 pub mod calibration;
+pub mod frame_stats;
 pub mod live_state;
 pub mod png_export;
 pub mod quality;

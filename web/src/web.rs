@@ -22,8 +22,10 @@ type Inbox = Rc<RefCell<VecDeque<Incoming>>>;
 const INBOX_CAPACITY: usize = 2000;
 const RECONNECT_MIN_MS: f64 = 500.0;
 const RECONNECT_MAX_MS: f64 = 5000.0;
-/// Publish the test hook every this many frames.
-const HOOK_EVERY_FRAMES: u64 = 3;
+/// Publish the test hook at most this often (ms of browser time), on the next frame drawn:
+/// every frame of a slow renderer, 10 times a second at 60 fps (the hook is JSON of the
+/// whole state; building it every frame would cost as much as a plot).
+const HOOK_EVERY_MS: f64 = 100.0;
 
 fn push(inbox: &Inbox, ctx: &egui::Context, event: Incoming) {
     let mut queue = inbox.borrow_mut();
@@ -297,6 +299,8 @@ fn save_blob(name: &str, mime: &str, bytes: &[u8]) -> Result<(), JsValue> {
 /// eframe app wrapping the dashboard.
 struct WebApp {
     dashboard: Dashboard,
+    /// Browser time (ms) the hook was last published.
+    hook_published_ms: f64,
 }
 
 impl WebApp {
@@ -304,6 +308,7 @@ impl WebApp {
         let transport = WebTransport::new(cc.egui_ctx.clone());
         Self {
             dashboard: Dashboard::new(Box::new(transport)),
+            hook_published_ms: f64::NEG_INFINITY,
         }
     }
 
@@ -324,8 +329,17 @@ impl WebApp {
 impl eframe::App for WebApp {
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         self.dashboard.frame_cpu_ms = frame.info().cpu_usage.map(|s| f64::from(s) * 1000.0);
+        if let Some(ms) = self.dashboard.frame_cpu_ms {
+            self.dashboard.frame_stats.push_cpu_ms(ms);
+        }
+        let performance = web_sys::window().and_then(|w| w.performance());
+        let ui_start_ms = performance.as_ref().map(|p| p.now());
         self.dashboard.ui(ui, js_sys::Date::now());
-        if self.dashboard.frames_drawn % HOOK_EVERY_FRAMES == 1 {
+        if let (Some(p), Some(start_ms)) = (&performance, ui_start_ms) {
+            self.dashboard.frame_stats.push_ui_ms(p.now() - start_ms);
+        }
+        if self.dashboard.now_ms - self.hook_published_ms >= HOOK_EVERY_MS {
+            self.hook_published_ms = self.dashboard.now_ms;
             self.publish_hook();
         }
         let animating = self.dashboard.connection.connected && self.dashboard.view == View::Live

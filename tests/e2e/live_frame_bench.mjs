@@ -1,0 +1,99 @@
+// Browser benchmark of the Live view's frame cost: the release server on emulated devices,
+// the dashboard in headless Chromium (WebGL2 through SwiftShader), Live view with a full 10 s
+// history and predictions on both legs, at one window size. Prints the distribution of
+// eframe's CPU time per frame (`frame_cpu`: egui pass, tessellation, WebGL submission, on the
+// main thread) and of the dashboard's own UI code (`frame_ui`) over the last frames drawn, the
+// frame rate, and the bundle size. With --profile it also prints the main thread's CPU profile
+// (Chrome DevTools sampling profiler) by function, self and inclusive time.
+//
+//   cargo build --release -p gaitcast
+//   node tests/e2e/live_frame_bench.mjs [--size 1440x900] [--frames 120] [--profile]
+import fs from "node:fs";
+import path from "node:path";
+import zlib from "node:zlib";
+
+import { chromium } from "playwright-core";
+
+import { CHROMIUM, CHROMIUM_ARGS, hook, REPO, startServer, until } from "./run.mjs";
+
+const arg = (name, fallback) => {
+  const i = process.argv.indexOf(name);
+  return i >= 0 ? process.argv[i + 1] : fallback;
+};
+const [width, height] = arg("--size", "1440x900").split("x").map(Number);
+const frames = Number(arg("--frames", "120"));
+const profiling = process.argv.includes("--profile");
+
+/** Self and inclusive time per function name (ms) of a CDP CPU profile. */
+function summarise(profile, top = 40) {
+  const byId = new Map(profile.nodes.map((n) => [n.id, n]));
+  const parent = new Map();
+  for (const n of profile.nodes) for (const c of n.children ?? []) parent.set(c, n.id);
+  const dt = (profile.endTime - profile.startTime) / 1000 / profile.samples.length;
+  const hits = new Map();
+  for (const id of profile.samples) hits.set(id, (hits.get(id) || 0) + 1);
+  const self = new Map();
+  const incl = new Map();
+  const name = (n) => (n.callFrame.functionName || "(anonymous)").replace(/::h[0-9a-f]{16}/g, "");
+  for (const [id, k] of hits) {
+    const n = byId.get(id);
+    self.set(name(n), (self.get(name(n)) || 0) + k * dt);
+    const seen = new Set();
+    for (let cur = id; cur != null; cur = parent.get(cur)) {
+      const nm = name(byId.get(cur));
+      if (!seen.has(nm)) incl.set(nm, (incl.get(nm) || 0) + k * dt);
+      seen.add(nm);
+    }
+  }
+  const rows = (m) => [...m].sort((a, b) => b[1] - a[1]).slice(0, top).map(([k, v]) => `${v.toFixed(1).padStart(9)} ms  ${k.slice(0, 160)}`);
+  return { self: rows(self), inclusive: rows(incl) };
+}
+
+const server = await startServer();
+const browser = await chromium.launch({ executablePath: CHROMIUM, headless: true, args: CHROMIUM_ARGS });
+try {
+  const page = await browser.newPage({ viewport: { width, height }, deviceScaleFactor: 1 });
+  await page.goto(server.url + "/");
+  await until("predictions on both legs with a full history", async () => {
+    const s = await hook(page);
+    return s?.view === "Live" && s.predicting?.left && s.predicting?.right && s.history_len >= 990 ? s : null;
+  }, 180_000, 500);
+  const cdp = profiling ? await page.context().newCDPSession(page) : null;
+  if (cdp) {
+    await cdp.send("Profiler.enable");
+    await cdp.send("Profiler.setSamplingInterval", { interval: 200 });
+    await cdp.send("Profiler.start");
+  }
+  const first = await hook(page);
+  const t0 = Date.now();
+  // frame_stats restarts on a size or view change; wait for `frames` frames at this size.
+  const done = await until(`${frames} frames`, async () => {
+    const s = await hook(page);
+    return s.frame_cpu?.n >= Math.min(frames, 240) && s.frames_drawn - first.frames_drawn >= frames ? s : null;
+  }, 600_000, 250);
+  const secs = (Date.now() - t0) / 1000;
+  const profile = cdp ? (await cdp.send("Profiler.stop")).profile : null;
+  const wasm = fs.readFileSync(path.join(REPO, "static", "pkg", "gaitcast_web_bg.wasm"));
+  const result = {
+    size: `${width}x${height}`,
+    frames: done.frames_drawn - first.frames_drawn,
+    secs,
+    fps: (done.frames_drawn - first.frames_drawn) / secs,
+    frame_cpu: done.frame_cpu,
+    frame_ui: done.frame_ui,
+    history_len: done.history_len,
+    errors: done.errors,
+    wasm_bytes: wasm.length,
+    wasm_gzip_bytes: zlib.gzipSync(wasm, { level: 9 }).length,
+    js_bytes: fs.statSync(path.join(REPO, "static", "pkg", "gaitcast_web.js")).size,
+  };
+  console.log(JSON.stringify(result, null, 2));
+  if (profile) {
+    const { self, inclusive } = summarise(profile);
+    console.log(`--- main thread, self time over ${result.frames} frames ---\n${self.join("\n")}`);
+    console.log(`--- inclusive ---\n${inclusive.join("\n")}`);
+  }
+} finally {
+  await browser.close();
+  await server.stop();
+}
