@@ -23,6 +23,7 @@ use std::collections::BTreeMap;
 use anyhow::Context;
 use gaitcast_library::{normalise_label, AnyModel, LabelledTrial};
 use gaitcast_method::metrics;
+use gaitcast_method::orientation::with_extra_observed;
 use gaitcast_method::{Channel, Trial};
 use gaitcast_recording::Recording;
 use gaitcast_wire::{ChannelEval, ModelEval};
@@ -156,6 +157,23 @@ fn unprefixed(name: &str) -> &str {
 }
 
 /// Index of each of `names` in `channels` (leg prefixes ignored).
+/// The held-out trial with the accelerometer channels the model observes appended
+/// ([`with_extra_observed`]: mapped with the shank axes found from the data, as at training;
+/// the trainer keeps these channels only when those axes are the live path's, so the scored
+/// inputs are the ones the live model would get).
+fn with_model_channels(t: &Trial, observed: &[String]) -> anyhow::Result<Trial> {
+    let missing: Vec<&str> = observed
+        .iter()
+        .map(|n| unprefixed(n))
+        .filter(|n| !t.observed.iter().any(|c| unprefixed(&c.name) == *n))
+        .collect();
+    if missing.is_empty() {
+        return Ok(t.clone());
+    }
+    with_extra_observed(t, &missing)
+        .with_context(|| format!("held-out trial {}: the model's observed channels", t.name))
+}
+
 fn channel_indices(
     names: &[String],
     channels: &[Channel],
@@ -209,7 +227,7 @@ pub fn evaluate(
     let mut ahead: Vec<Pool> = controlled.iter().map(|_| Pool::default()).collect();
     let mut test_secs = 0.0;
     for h in held_out {
-        let t = &h.trial;
+        let t = &with_model_channels(&h.trial, observed)?;
         let obs_idx = channel_indices(observed, &t.observed, "observed", &t.name)?;
         let ctl_idx = channel_indices(controlled, &t.controlled, "controlled", &t.name)?;
         let mut est = model

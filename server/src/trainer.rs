@@ -186,4 +186,24 @@ mod tests {
         assert_eq!(TrainConfig::default_for(&flipped).extra_observed, want);
         assert!(live_config(&flipped).extra_observed.is_empty());
     }
+
+    /// A model that observes the accelerometer channels is scored on held-out data that
+    /// carries them too (they are derived from the raw axes as at training).
+    #[test]
+    fn a_model_observing_the_accelerometer_is_scored_on_its_held_out_data() {
+        let trials = trials_with_raw_axes(1.0);
+        let trained =
+            MethodTrainer::train(&trials, "lab axes".into(), &|_, _| {}).expect("trained");
+        let observed = trained.model.observed_names();
+        assert!(
+            ACC_CHANNELS
+                .iter()
+                .all(|a| observed.iter().any(|o| o.ends_with(a))),
+            "{observed:?}"
+        );
+        let eval = crate::model_eval::evaluate(&trained.model, &trained.held_out, 100.0, &|_| {})
+            .expect("scored");
+        let heel = eval.channels.get("heel_counts").expect("heel scored");
+        assert!(heel.nrmse.is_some_and(|v| v > 0.0 && v < 1.0), "{heel:?}");
+    }
 }

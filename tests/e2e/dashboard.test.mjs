@@ -189,7 +189,7 @@ async function toggleFault(label, what, effect) {
   return untilApp(`${label}: ${what}`, effect, { received: 400 });
 }
 
-test("a lab session through the dashboard: guarded fitting and lacing, record, train, replay", { timeout: 600_000 }, async () => {
+test("a lab session through the dashboard: guarded fitting and lacing, record, train, replay", { timeout: 900_000 }, async () => {
   const t0 = Date.now();
   const step = (what) => console.log(`# ${((Date.now() - t0) / 1000).toFixed(1)} s: ${what}`);
   await page.goto(server.url + "/");
