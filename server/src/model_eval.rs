@@ -21,6 +21,7 @@
 use std::collections::BTreeMap;
 
 use anyhow::Context;
+use gaitcast_eval::emulate::slice_trial;
 use gaitcast_library::{normalise_label, AnyModel, LabelledTrial};
 use gaitcast_method::metrics;
 use gaitcast_method::orientation::with_extra_observed;
@@ -61,32 +62,6 @@ pub struct Split {
     pub held_out: Vec<HeldOut>,
 }
 
-fn slice_channels(channels: &[Channel], a: usize, b: usize) -> Vec<Channel> {
-    channels
-        .iter()
-        .map(|c| Channel {
-            name: c.name.clone(),
-            values: c
-                .values
-                .get(a..b.min(c.values.len()))
-                .unwrap_or(&[])
-                .to_vec(),
-        })
-        .collect()
-}
-
-/// Samples `[a, b)` of a trial.
-pub fn slice_trial(t: &Trial, a: usize, b: usize) -> Trial {
-    Trial {
-        name: t.name.clone(),
-        sample_rate_hz: t.sample_rate_hz,
-        imu_raw: slice_channels(&t.imu_raw, a, b),
-        observed: slice_channels(&t.observed, a, b),
-        controlled: slice_channels(&t.controlled, a, b),
-        heel_index: t.heel_index,
-    }
-}
-
 /// Splits one trial: the first `1 - HOLDOUT_FRACTION` for training, the rest held out.
 pub fn split_trial(t: &Trial) -> anyhow::Result<(Trial, HeldOut)> {
     let n = t.len();
@@ -104,9 +79,9 @@ pub fn split_trial(t: &Trial) -> anyhow::Result<(Trial, HeldOut)> {
     let warmup = ((WARMUP_SECS * rate).round() as usize).min(cut);
     let start = cut - warmup;
     Ok((
-        slice_trial(t, 0, cut),
+        slice_trial(t, 0, cut, &t.name),
         HeldOut {
-            trial: slice_trial(t, start, n),
+            trial: slice_trial(t, start, n, &t.name),
             warmup,
         },
     ))
@@ -156,7 +131,6 @@ fn unprefixed(name: &str) -> &str {
         .unwrap_or(name)
 }
 
-/// Index of each of `names` in `channels` (leg prefixes ignored).
 /// The held-out trial with the accelerometer channels the model observes appended
 /// ([`with_extra_observed`]: mapped with the shank axes found from the data, as at training;
 /// the trainer keeps these channels only when those axes are the live path's, so the scored
@@ -174,6 +148,7 @@ fn with_model_channels(t: &Trial, observed: &[String]) -> anyhow::Result<Trial> 
         .with_context(|| format!("held-out trial {}: the model's observed channels", t.name))
 }
 
+/// Index of each of `names` in `channels` (leg prefixes ignored).
 fn channel_indices(
     names: &[String],
     channels: &[Channel],
