@@ -1488,3 +1488,219 @@ fn live_quality_turns_red_when_predictions_miss_the_measured_forces_and_is_unkno
         "300 counts over an 800-count range: {nrmse}"
     );
 }
+
+fn hook_rect(hook: &serde_json::Value, target: &str) -> egui::Rect {
+    let r = &hook["targets"][target];
+    let v = |i: usize| r[i].as_f64().unwrap_or_else(|| panic!("{target}: {r}")) as f32;
+    egui::Rect::from_min_size(egui::pos2(v(0), v(1)), egui::vec2(v(2), v(3)))
+}
+
+/// Every piece of text painted in the last frame, with the part of it that is visible (its
+/// rotated bounds within its clip rectangle).
+fn painted_texts(harness: &Harness<'static, App>) -> Vec<(String, egui::Rect)> {
+    fn walk(shape: &egui::Shape, clip: egui::Rect, out: &mut Vec<(String, egui::Rect)>) {
+        match shape {
+            egui::Shape::Text(text) => {
+                let visible = text.visual_bounding_rect().intersect(clip);
+                let words = text.galley.text().trim();
+                if !words.is_empty() && visible.is_positive() {
+                    out.push((words.to_string(), visible));
+                }
+            }
+            egui::Shape::Vec(shapes) => shapes.iter().for_each(|s| walk(s, clip, out)),
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    for clipped in &harness.output().shapes {
+        walk(&clipped.shape, clipped.clip_rect, &mut out);
+    }
+    out
+}
+
+/// Fails when two painted texts overlap by more than a pixel each way (e.g. an axis title
+/// running into tick labels or into the next plot's title).
+fn assert_no_text_overlaps(harness: &Harness<'static, App>, what: &str) {
+    let texts = painted_texts(harness);
+    assert!(
+        texts.len() > 10,
+        "{what}: only {} texts painted",
+        texts.len()
+    );
+    let mut overlaps = Vec::new();
+    for (i, (a, ra)) in texts.iter().enumerate() {
+        for (b, rb) in &texts[i + 1..] {
+            let common = ra.intersect(*rb);
+            if common.width() > 1.0 && common.height() > 1.0 {
+                overlaps.push(format!("{a:?} at {ra:?} and {b:?} at {rb:?}"));
+            }
+        }
+    }
+    assert!(
+        overlaps.is_empty(),
+        "{what}: {} overlapping texts:\n{}",
+        overlaps.len(),
+        overlaps.join("\n")
+    );
+}
+
+/// The Live view from the smallest to the largest supported window: the device strip is one
+/// row of badges none of which wraps inside itself, the four force plots of each leg are
+/// stacked without overlap, the time-axis title and the readout stay above the status line,
+/// and no painted text runs into another.
+#[test]
+fn live_layout_holds_from_1024x700_to_1920x1080() {
+    for size in [
+        egui::vec2(1024.0, 700.0),
+        egui::vec2(1440.0, 900.0),
+        egui::vec2(1920.0, 1080.0),
+    ] {
+        let fake = FakeTransport::new();
+        let app = App {
+            dash: Dashboard::new(Box::new(fake.clone())),
+            now_ms: 1_000_000.0,
+        };
+        let mut harness = Harness::builder()
+            .with_size(size)
+            .build_ui_state(|ui, app: &mut App| app.dash.ui(ui, app.now_ms), app);
+        connect(&mut harness, &fake);
+        fake.push_server(hello(Some("m1")));
+        fake.push_server(ServerMsg::Health {
+            v: WIRE_VERSION,
+            devices: DeviceRole::ALL
+                .iter()
+                .map(|r| health(*r, LinkState::Streaming, 5.0))
+                .collect(),
+        });
+        let now = harness.state().now_ms;
+        push_frames(&fake, frames(0, 1000, now, 0.0));
+        harness.run();
+        harness.run();
+
+        let badges: Vec<egui::Rect> = DeviceRole::ALL
+            .iter()
+            .map(|r| {
+                harness
+                    .get_by_label_contains(&format!("{}: ", r.as_str()))
+                    .rect()
+            })
+            .collect();
+        for b in &badges {
+            assert!(
+                (b.top() - badges[0].top()).abs() < 1.0,
+                "{size:?}: the badges are not on one row: {badges:?}"
+            );
+            assert!(
+                (b.height() - badges[0].height()).abs() < 1.0 && b.height() < 24.0,
+                "{size:?}: a badge wraps inside itself: {badges:?}"
+            );
+            assert!(
+                b.right() <= size.x,
+                "{size:?}: a badge is off screen: {b:?}"
+            );
+        }
+
+        let status_top = harness.get_by_label_contains(" · gaps ").rect().top();
+        let hook = harness.state().dash.hook_summary();
+        for leg in ["left", "right"] {
+            let plots: Vec<egui::Rect> = ["heel", "toe", "inner met.", "outer met."]
+                .iter()
+                .map(|n| hook_rect(&hook, &format!("plot {leg} {n}")))
+                .collect();
+            for pair in plots.windows(2) {
+                assert!(
+                    pair[0].bottom() <= pair[1].top() + 0.5,
+                    "{size:?}: {leg} plots overlap: {plots:?}"
+                );
+            }
+            assert!(
+                plots.iter().all(|p| p.height() >= 50.0),
+                "{size:?}: {leg} plots too short: {plots:?}"
+            );
+        }
+        for text in [
+            "time relative to now (s)",
+            "hover a plot for the values at the pointer",
+        ] {
+            let labels: Vec<egui::Rect> =
+                harness.get_all_by_label(text).map(|n| n.rect()).collect();
+            assert_eq!(labels.len(), 2, "{size:?}: {text}");
+            for r in labels {
+                assert!(
+                    r.bottom() <= status_top + 0.5,
+                    "{size:?}: {text:?} at {r:?} runs into the status line at y {status_top}"
+                );
+            }
+        }
+        assert_no_text_overlaps(&harness, &format!("Live at {size:?}"));
+    }
+}
+
+/// Every view at the smallest supported window (1024x700), with data in it: no painted text
+/// runs into another, and every published control lies on screen.
+#[test]
+fn every_view_keeps_its_texts_apart_at_1024x700() {
+    let size = egui::vec2(1024.0, 700.0);
+    let fake = FakeTransport::new();
+    let app = App {
+        dash: Dashboard::new(Box::new(fake.clone())),
+        now_ms: 1_000_000.0,
+    };
+    let mut harness = Harness::builder()
+        .with_size(size)
+        .build_ui_state(|ui, app: &mut App| app.dash.ui(ui, app.now_ms), app);
+    connect(&mut harness, &fake);
+    fake.push_server(hello(Some("m-new")));
+    fake.push_server(ServerMsg::Health {
+        v: WIRE_VERSION,
+        devices: DeviceRole::ALL
+            .iter()
+            .map(|r| health(*r, LinkState::Streaming, 5.0))
+            .collect(),
+    });
+    let sessions = serde_json::to_string(&vec![
+        session("2026-12-17T03-25-55_e2e01", "complete"),
+        session("2026-12-17T03-40-10_s02", "complete"),
+    ])
+    .unwrap();
+    let models = serde_json::to_string(&vec![ModelSummary {
+        id: "cip-526054c8365087ec".into(),
+        created_ms: 2.0,
+        sessions: vec!["2026-12-17T03-25-55_e2e01".into()],
+        active: true,
+        eval: Some(serde_json::to_value(held_out_eval()).unwrap()),
+        trained_on: "1 recorded session(s): 2026-12-17T03-25-55_e2e01".into(),
+        error: None,
+    }])
+    .unwrap();
+    fake.push(Incoming::Api {
+        call: ApiCall::ListSessions,
+        result: ok(200, &sessions),
+    });
+    fake.push(Incoming::Api {
+        call: ApiCall::ListModels,
+        result: ok(200, &models),
+    });
+    let now = harness.state().now_ms;
+    push_frames(&fake, frames(0, 1000, now, 1.5));
+    harness.run();
+    for view in View::ALL {
+        harness.state_mut().dash.set_view(view);
+        harness.run();
+        harness.run();
+        assert_no_text_overlaps(&harness, &format!("{view:?} at 1024x700"));
+        let hook = harness.state().dash.hook_summary();
+        let targets = hook["targets"].as_object().cloned().unwrap_or_default();
+        assert!(!targets.is_empty(), "{view:?}: no click targets published");
+        for name in targets.keys() {
+            let r = hook_rect(&hook, name);
+            assert!(
+                r.min.x >= 0.0
+                    && r.min.y >= 0.0
+                    && r.max.x <= size.x + 0.5
+                    && r.max.y <= size.y + 0.5,
+                "{view:?} at 1024x700: {name:?} at {r:?} is off screen"
+            );
+        }
+    }
+}

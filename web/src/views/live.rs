@@ -42,6 +42,8 @@ pub const FORECAST_COLOR: Color32 = Color32::from_rgb(250, 210, 60);
 pub const HEEL_STRIKE_COLOR: Color32 = Color32::from_rgb(150, 150, 170);
 pub const EVENT_COLOR: Color32 = Color32::from_rgb(255, 90, 200);
 const BAND_ALPHA: f32 = 0.30;
+/// Smallest force plot (points): below it the tick labels no longer fit.
+const MIN_FORCE_PLOT_HEIGHT: f32 = 50.0;
 
 /// What the Live view keeps between frames.
 #[derive(Debug, Clone, Default)]
@@ -263,7 +265,7 @@ fn leg_ui(
         );
         limit_cycle_ui(ui, leg, ring);
     });
-    let plot_height = ((ui.available_height() - 24.0) / 4.0).max(50.0);
+    let (plot_height, axis_height) = force_plot_heights(ui);
     let strikes = heel_strike_times(ring);
     let newest_ms = latest.map_or(0.0, |s| s.t_ms);
     let events: Vec<f64> = opts
@@ -278,7 +280,12 @@ fn leg_ui(
             strikes: &strikes,
             events: &events,
         };
-        let (x, rect) = force_plot_ui(ui, leg, ring, sensor, opts, plot_height, &marks);
+        let height = if sensor == 3 {
+            plot_height + axis_height
+        } else {
+            plot_height
+        };
+        let (x, rect) = force_plot_ui(ui, leg, ring, sensor, opts, height, &marks);
         targets.push((format!("plot {} {name}", leg.as_str()), rect));
         if x.is_some() {
             hovered_x = x;
@@ -290,6 +297,19 @@ fn leg_ui(
         None => ui.small("hover a plot for the values at the pointer"),
     };
     readout
+}
+
+/// Height of each of the four force plots and of the time axis under the last one, so that
+/// the plots, the time-axis title and the readout line fill the column without running into
+/// the status line at any window height.
+fn force_plot_heights(ui: &egui::Ui) -> (f32, f32) {
+    let gap = ui.spacing().item_spacing.y;
+    let small_row = ui.text_style_height(&egui::TextStyle::Small) + gap;
+    let axis_height = ui.text_style_height(&egui::TextStyle::Body) + 2.0;
+    // Below the plots: the time-axis title and the readout; between the four plots: gaps.
+    let reserved = 2.0 * small_row + 4.0 * gap + axis_height;
+    let plot_height = ((ui.available_height() - reserved) / 4.0).max(MIN_FORCE_PLOT_HEIGHT);
+    (plot_height, axis_height)
 }
 
 /// Centres of force over the last [`COF_TRAIL_SECS`], oldest first.
@@ -317,12 +337,31 @@ pub fn nice_step(x: f64) -> f64 {
         .unwrap_or(10.0 * power)
 }
 
+/// The labelled grid step for a visible range `bounds`: the 1-2-5 step giving about `labels`
+/// steps across it, made finer until at least two of its multiples lie in the range (so a
+/// short plot never shows a lone "0").
+pub fn labelled_step(bounds: (f64, f64), labels: f64) -> f64 {
+    let (lo, hi) = if bounds.0 <= bounds.1 {
+        bounds
+    } else {
+        (bounds.1, bounds.0)
+    };
+    let mut step = nice_step((hi - lo) / labels);
+    for _ in 0..3 {
+        let multiples = (hi / step).floor() - (lo / step).ceil() + 1.0;
+        if multiples >= 2.0 {
+            break;
+        }
+        step = nice_step(step * 0.4);
+    }
+    step
+}
+
 /// Grid marks with about `labels` labelled steps across the visible range, so a small plot
 /// still shows several tick values (egui_plot's default power-of-ten grid can leave only 0).
 fn spacer(labels: f64) -> impl Fn(GridInput) -> Vec<GridMark> {
     uniform_grid_spacer(move |input: GridInput| {
-        let range = (input.bounds.1 - input.bounds.0).abs();
-        let step = nice_step(range / labels);
+        let step = labelled_step(input.bounds, labels);
         [step / 5.0, step, step * 5.0]
     })
 }
@@ -433,8 +472,11 @@ fn force_plot_ui(
         .include_x(-opts.history_secs)
         .include_x(horizon_secs.max(0.2))
         .include_y(0.0)
-        .y_axis_label(format!("{} (counts)", SENSOR_NAMES[sensor]))
+        // The unit on the axis, the name inside the plot: a rotated "outer met. (counts)" is
+        // taller than a force plot of a small window.
+        .y_axis_label("counts")
         .x_axis_formatter(|mark, _| format!("{:.1} s", mark.value))
+        .show_axes([sensor == 3, true])
         .y_grid_spacer(spacer(2.5))
         .show_x(false)
         .show_y(false)
@@ -489,10 +531,26 @@ fn force_plot_ui(
         plot_ui.pointer_coordinate().map(|p| p.x)
     });
     let hovered = response.response.hovered();
+    name_tag(ui, response.transform.frame(), SENSOR_NAMES[sensor], color);
     if sensor == 3 {
         ui.label(RichText::new("time relative to now (s)").small().weak());
     }
     (response.inner.filter(|_| hovered), response.response.rect)
+}
+
+/// A force plot's name in its top-left corner, on a dim backing so the data stays legible.
+fn name_tag(ui: &egui::Ui, frame: &egui::Rect, name: &str, color: Color32) {
+    let painter = ui.painter_at(*frame);
+    let font = egui::TextStyle::Small.resolve(ui.style());
+    let galley = painter.layout_no_wrap(name.to_string(), font, color);
+    let pos = frame.left_top() + Vec2::new(4.0, 2.0);
+    let backing = egui::Rect::from_min_size(pos, galley.size()).expand(2.0);
+    painter.rect_filled(
+        backing,
+        2.0,
+        ui.visuals().extreme_bg_color.gamma_multiply(0.8),
+    );
+    painter.galley(pos, galley, color);
 }
 
 #[cfg(test)]
@@ -507,5 +565,16 @@ mod tests {
         assert_eq!(nice_step(260.0), 500.0);
         assert_eq!(nice_step(6.0), 10.0);
         assert_eq!(nice_step(f64::NAN), 1.0);
+    }
+
+    #[test]
+    fn labelled_steps_leave_at_least_two_ticks() {
+        // About 2.5 labels over -1500..1500 is a step of 2000: only 0 inside; 1000 gives three.
+        assert_eq!(labelled_step((-1500.0, 1500.0), 2.5), 1000.0);
+        assert_eq!(labelled_step((1500.0, -1500.0), 2.5), 1000.0);
+        assert_eq!(labelled_step((0.0, 2400.0), 2.5), 1000.0);
+        assert_eq!(labelled_step((-50.0, 2500.0), 2.5), 2000.0);
+        assert_eq!(labelled_step((-120.0, 130.0), 2.5), 100.0);
+        assert!(labelled_step((0.0, 0.0), 2.5) > 0.0);
     }
 }
