@@ -6,6 +6,9 @@
 //! every series of that leg at the pointer. While paused the force plots can be panned (drag)
 //! and zoomed (scroll, pinch, box with the right button); resuming returns them to following
 //! now.
+//!
+//! The plot data comes from [`LiveCache`]: built when a leg's history changed, reused by the
+//! frames painted in between. Every line is solid (a dashed line is one shape per dash).
 
 use egui::{Color32, RichText, Stroke, Vec2};
 use egui_plot::{
@@ -16,23 +19,14 @@ use gaitcast_wire::Leg;
 
 use crate::app::ViewCtx;
 use crate::live_state::{LegSample, HISTORY_RANGE_SECS};
-use crate::quality::leg_quality;
-use crate::ring::{decimate_min_max, Ring};
-use crate::views::series::{
-    self, centroid, force_series, heel_strike_times, iso_phase_markers, limit_cycle_points,
-    readout_at, thin_band,
-};
+use crate::ring::Ring;
+use crate::views::live_cache::{LegPlotData, LiveCache, SensorPlot};
+use crate::views::series::readout_at;
 use crate::widgets::colors::{self, SENSOR, SENSOR_NAMES};
-use crate::widgets::foot::{center_of_force, foot_ui};
+use crate::widgets::foot::foot_ui;
 use crate::widgets::phase_dial::phase_dial_ui;
 use crate::widgets::quality_badge::{quality_badge_ui, quality_reason_ui};
 
-/// Seconds of limit-cycle trail drawn.
-const TRAIL_SECS: f64 = 3.0;
-/// Seconds of centre-of-force trail drawn.
-const COF_TRAIL_SECS: f64 = 1.0;
-/// Number of iso-phase lines drawn on the limit cycle.
-const ISO_PHASE_LINES: usize = 10;
 /// Load drawn at full scale on the foot map (12-bit ADC after tare).
 pub const FOOT_FULL_SCALE_COUNTS: f64 = 2500.0;
 
@@ -42,6 +36,8 @@ pub const FORECAST_COLOR: Color32 = Color32::from_rgb(250, 210, 60);
 pub const HEEL_STRIKE_COLOR: Color32 = Color32::from_rgb(150, 150, 170);
 pub const EVENT_COLOR: Color32 = Color32::from_rgb(255, 90, 200);
 const BAND_ALPHA: f32 = 0.30;
+/// The predicted line: solid and thinner than the measured one (2 px), in its own colour.
+const PREDICTED_WIDTH: f32 = 1.0;
 /// Smallest force plot (points): below it the tick labels no longer fit.
 const MIN_FORCE_PLOT_HEIGHT: f32 = 50.0;
 
@@ -54,6 +50,8 @@ pub struct LiveView {
     was_paused: bool,
     /// Zoom/pan reset requested for the next frame.
     reset_zoom: bool,
+    /// Plot data of both legs, rebuilt when their history changes.
+    pub cache: LiveCache,
 }
 
 pub fn live_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, view: &mut LiveView) {
@@ -72,6 +70,7 @@ pub fn live_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, view: &mut LiveView) {
     let events = ctx.event_marks_ms;
     let model_live = live.active_model_id.is_some();
     let mut targets = Vec::new();
+    let cache = &mut view.cache;
     ui.columns(2, |columns| {
         for (column, leg) in columns.iter_mut().zip(Leg::BOTH) {
             let opts = PlotOptions {
@@ -81,7 +80,8 @@ pub fn live_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, view: &mut LiveView) {
                 events,
                 model_live,
             };
-            if let Some(text) = leg_ui(column, leg, live.leg(leg), &opts, &mut targets) {
+            let ring = live.leg(leg);
+            if let Some(text) = leg_ui(column, leg, ring, cache, &opts, &mut targets) {
                 readout = Some(text);
             }
         }
@@ -154,15 +154,13 @@ fn legend_ui(ui: &mut egui::Ui, horizon_ms: f64) {
         });
         ui.label("measured (sensor colour)");
         swatch(ui, &|p, r| {
-            p.extend(egui::Shape::dashed_line(
-                &[
+            p.line_segment(
+                [
                     egui::pos2(r.left(), y_mid(r)),
                     egui::pos2(r.right(), y_mid(r)),
                 ],
-                Stroke::new(1.5, PREDICTED_COLOR),
-                4.0,
-                3.0,
-            ));
+                Stroke::new(PREDICTED_WIDTH, PREDICTED_COLOR),
+            );
         });
         ui.label("predicted now");
         swatch(ui, &|p, r| {
@@ -233,20 +231,24 @@ fn leg_ui(
     ui: &mut egui::Ui,
     leg: Leg,
     ring: &Ring<LegSample>,
+    cache: &mut LiveCache,
     opts: &PlotOptions<'_>,
     targets: &mut Vec<(String, egui::Rect)>,
 ) -> Option<String> {
     let latest = ring.last();
     let predicted = latest.is_some_and(|s| s.leg.predicted_now.iter().any(Option::is_some));
-    let quality = leg_quality(ring, opts.model_live || predicted);
+    // About one point per 2 px of plot width: min-max decimation keeps the envelope.
+    let max_points = (ui.available_width() as usize / 2).clamp(60, 600);
+    let data = cache.leg(leg, ring, max_points, opts.model_live || predicted);
+    let quality = &data.quality;
     ui.horizontal(|ui| {
         ui.strong(format!(
             "{} leg",
             if leg == Leg::Left { "Left" } else { "Right" }
         ));
-        quality_badge_ui(ui, &quality);
+        quality_badge_ui(ui, quality);
     });
-    quality_reason_ui(ui, &quality);
+    quality_reason_ui(ui, quality);
     ui.horizontal(|ui| {
         phase_dial_ui(
             ui,
@@ -260,14 +262,14 @@ fn leg_ui(
             leg,
             &loads,
             FOOT_FULL_SCALE_COUNTS,
-            &cof_trail(leg, ring),
+            &data.cof_trail,
             Vec2::new(104.0, 130.0),
         );
-        limit_cycle_ui(ui, leg, ring);
+        limit_cycle_ui(ui, leg, data);
     });
     let (plot_height, axis_height) = force_plot_heights(ui);
-    let strikes = heel_strike_times(ring);
     let newest_ms = latest.map_or(0.0, |s| s.t_ms);
+    let horizon_secs = latest.map_or(0.0, |s| s.horizon_ms / 1000.0);
     let events: Vec<f64> = opts
         .events
         .iter()
@@ -277,7 +279,7 @@ fn leg_ui(
     let mut hovered_x = None;
     for (sensor, name) in SENSOR_NAMES.iter().enumerate() {
         let marks = Marks {
-            strikes: &strikes,
+            strikes: &data.strikes,
             events: &events,
         };
         let height = if sensor == 3 {
@@ -285,7 +287,13 @@ fn leg_ui(
         } else {
             plot_height
         };
-        let (x, rect) = force_plot_ui(ui, leg, ring, sensor, opts, height, &marks);
+        let series = &data.sensors[sensor];
+        let shape = PlotShape {
+            sensor,
+            height,
+            horizon_secs,
+        };
+        let (x, rect) = force_plot_ui(ui, leg, series, &shape, opts, &marks);
         targets.push((format!("plot {} {name}", leg.as_str()), rect));
         if x.is_some() {
             hovered_x = x;
@@ -310,18 +318,6 @@ fn force_plot_heights(ui: &egui::Ui) -> (f32, f32) {
     let reserved = 2.0 * small_row + 4.0 * gap + axis_height;
     let plot_height = ((ui.available_height() - reserved) / 4.0).max(MIN_FORCE_PLOT_HEIGHT);
     (plot_height, axis_height)
-}
-
-/// Centres of force over the last [`COF_TRAIL_SECS`], oldest first.
-fn cof_trail(leg: Leg, ring: &Ring<LegSample>) -> Vec<[f32; 2]> {
-    let Some(newest) = ring.last() else {
-        return Vec::new();
-    };
-    let since_ms = newest.t_ms - COF_TRAIL_SECS * 1000.0;
-    ring.iter()
-        .filter(|s| s.t_ms >= since_ms)
-        .filter_map(|s| center_of_force(leg, &s.leg.force_counts))
-        .collect()
 }
 
 /// Smallest 1-2-5 x 10^k step at least `x`.
@@ -366,10 +362,8 @@ fn spacer(labels: f64) -> impl Fn(GridInput) -> Vec<GridMark> {
     })
 }
 
-fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, ring: &Ring<LegSample>) {
-    let points = limit_cycle_points(ring, TRAIL_SECS);
-    let markers = iso_phase_markers(&limit_cycle_points(ring, f64::INFINITY), ISO_PHASE_LINES);
-    let center = centroid(&points);
+fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, data: &LegPlotData) {
+    let points = &data.trail;
     let plot = Plot::new(("limit_cycle", leg.as_str()))
         .height(140.0)
         .width(ui.available_width().max(120.0))
@@ -383,8 +377,8 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, ring: &Ring<LegSample>) {
         .y_grid_spacer(spacer(3.0))
         .show_grid(false);
     plot.show(ui, |plot_ui| {
-        if let Some(c) = center {
-            for (phase, marker) in &markers {
+        if let Some(c) = data.center {
+            for (phase, marker) in &data.markers {
                 let tip = [
                     c[0] + (marker[0] - c[0]) * 1.25,
                     c[1] + (marker[1] - c[1]) * 1.25,
@@ -393,7 +387,7 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, ring: &Ring<LegSample>) {
                 plot_ui.line(
                     Line::new("phase lines", vec![c, tip])
                         .color(color)
-                        .style(LineStyle::dashed_dense()),
+                        .width(1.0),
                 );
                 let label = Text::new(
                     "phase labels",
@@ -403,7 +397,7 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, ring: &Ring<LegSample>) {
                 plot_ui.text(label.color(color));
             }
         }
-        trail_lines(plot_ui, &points);
+        trail_lines(plot_ui, points);
         if let Some((current, phase)) = points.last() {
             let color = phase.map_or(Color32::WHITE, colors::phase_color);
             plot_ui.points(
@@ -445,21 +439,31 @@ struct Marks<'a> {
     events: &'a [f64],
 }
 
+/// Which force plot, and its size.
+struct PlotShape {
+    /// Index into [`SENSOR_NAMES`].
+    sensor: usize,
+    /// Height (points), including the time axis under the last plot.
+    height: f32,
+    /// Forecast horizon (s), kept in view.
+    horizon_secs: f64,
+}
+
 /// One force plot; returns the pointer's x (s relative to now) while hovered, and the plot's
 /// screen rectangle.
 fn force_plot_ui(
     ui: &mut egui::Ui,
     leg: Leg,
-    ring: &Ring<LegSample>,
-    sensor: usize,
+    series: &SensorPlot,
+    shape: &PlotShape,
     opts: &PlotOptions<'_>,
-    height: f32,
     marks: &Marks<'_>,
 ) -> (Option<f64>, egui::Rect) {
-    let series = force_series(ring, sensor);
-    // About one point per 2 px of plot width: min-max decimation keeps the envelope.
-    let max_points = (ui.available_width() as usize / 2).clamp(60, 600);
-    let horizon_secs = ring.last().map_or(0.0, |s| s.horizon_ms / 1000.0);
+    let PlotShape {
+        sensor,
+        height,
+        horizon_secs,
+    } = *shape;
     let color = SENSOR[sensor];
     let interactive = opts.paused;
     let mut plot = Plot::new(("force", leg.as_str(), sensor))
@@ -489,14 +493,14 @@ fn force_plot_ui(
         plot = plot.reset();
     }
     let response = plot.show(ui, |plot_ui| {
-        for (xs, lo, hi) in thin_band(&series.predicted_band, max_points) {
+        for (xs, lo, hi) in &series.predicted_band {
             plot_ui.add(
-                FilledArea::new("±2σ", &xs, &lo, &hi).fill_color(color.gamma_multiply(BAND_ALPHA)),
+                FilledArea::new("±2σ", xs, lo, hi).fill_color(color.gamma_multiply(BAND_ALPHA)),
             );
         }
-        for (xs, lo, hi) in thin_band(&series.ahead_band, max_points) {
+        for (xs, lo, hi) in &series.ahead_band {
             plot_ui.add(
-                FilledArea::new("forecast ±2σ", &xs, &lo, &hi)
+                FilledArea::new("forecast ±2σ", xs, lo, hi)
                     .fill_color(FORECAST_COLOR.gamma_multiply(0.25)),
             );
         }
@@ -511,18 +515,17 @@ fn force_plot_ui(
             plot_ui.vline(VLine::new("marked event", *x).color(EVENT_COLOR).width(2.0));
         }
         plot_ui.line(
-            Line::new("measured", decimate_min_max(&series.measured, max_points))
+            Line::new("measured", &series.measured[..])
                 .color(color)
                 .width(2.0),
         );
         plot_ui.line(
-            Line::new("predicted", decimate_min_max(&series.predicted, max_points))
+            Line::new("predicted", &series.predicted[..])
                 .color(PREDICTED_COLOR)
-                .width(1.5)
-                .style(LineStyle::dashed_dense()),
+                .width(PREDICTED_WIDTH),
         );
         plot_ui.line(
-            Line::new("forecast", series::thin_points(&series.ahead, max_points))
+            Line::new("forecast", &series.ahead[..])
                 .color(FORECAST_COLOR)
                 .width(2.0)
                 .style(LineStyle::dotted_dense()),

@@ -2,6 +2,7 @@
 pub mod fitting;
 pub mod lacing;
 pub mod live;
+pub mod live_cache;
 pub mod models;
 pub mod series;
 pub mod sessions;
