@@ -6,10 +6,10 @@
 //   both legs, the cursor readout, a PNG export (decoded and checked), a marked event, the
 //   egui CPU time per frame at 1440x900 (in metrics.json);
 // - Fitting: "Save left reference" is disabled and does nothing while the emulated subject
-//   walks (guarded), then with the feet held still it saves (no override), and the mount is
-//   cleared again;
+//   walks, and the server refuses the same request (409); then with the feet held still it
+//   saves (no override), and the mount is cleared again;
 // - Lacing: with the feet off the ground and laces preloaded the tare is stored; walking
-//   again, "Tare right" is disabled and does nothing;
+//   again, "Tare right" is disabled and does nothing, and the server refuses the tare (409);
 // - Sessions: records a session with a marked event, the subject carried over from Fitting;
 // - Models: trains a model from that session in the UI; its held-out figures are shown and
 //   it goes live and predicts;
@@ -28,7 +28,7 @@ import zlib from "node:zlib";
 
 import { chromium } from "playwright-core";
 
-import { api, CHROMIUM, CHROMIUM_ARGS, decodePng, hook, imageStats, REPO, SCREENSHOT_DIR, sleep, startServer, until } from "./run.mjs";
+import { api, CHROMIUM, CHROMIUM_ARGS, decodePng, hook, imageStats, post, REPO, SCREENSHOT_DIR, sleep, startServer, until } from "./run.mjs";
 
 const VIEWS = ["Live", "Fitting", "Lacing", "Sessions", "Models"];
 /** A view is blank when one colour covers more than this share of the screenshot. */
@@ -173,11 +173,18 @@ function assertControlsOnScreen(state, where) {
   assert.deepEqual(outside, [], `${where}: controls outside the ${w}x${h} screen`);
 }
 
-/** A button that the guard must keep disabled: it is, and clicking it changes nothing. */
-async function assertGuarded(name, unchanged) {
+/**
+ * A guarded action, refused twice: the dashboard keeps its button disabled (and clicking it
+ * changes nothing), and the server answers 409 to the request the button would send.
+ */
+async function assertGuarded(name, request, unchanged) {
   const t = await clickTarget(name);
   assert.ok(t.disabled, `"${name}" is enabled although the guard should refuse it`);
   await afterFrames(6, `after clicking the disabled ${name}`);
+  await unchanged();
+  const answer = await post(server.url, request.path, request.body);
+  assert.equal(answer.status, 409, `the server accepted ${request.path} ${JSON.stringify(request.body)} although its guard should refuse it: HTTP ${answer.status} ${answer.text.slice(0, 300)}`);
+  assert.match(answer.text, request.reason, `the refusal says why: ${answer.text}`);
   await unchanged();
 }
 
@@ -264,7 +271,12 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   await page.keyboard.type("12.5");
   await page.keyboard.press("Enter");
   await untilApp("walking: not still", (s) => s.still?.left === false, { received: 300 });
-  await assertGuarded("Save left reference", async () => {
+  const mountLeft = {
+    path: "/api/calibration/mount",
+    body: { leg: "left", subject: "e2e01", left_distance_above_ankle_cm: 12.5 },
+    reason: /not still|angular velocity/,
+  };
+  await assertGuarded("Save left reference", mountLeft, async () => {
     assert.equal((await api(server.url, "/api/calibration")).left.mount, null, "saved while walking");
   });
   await shoot("Fitting-walking");
@@ -310,7 +322,8 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   await clickTarget("emulator: lacing preload");
   await clickTarget("emulator: hold the feet off the ground");
   await untilApp("walking again", (s) => s.foot_state?.right === "Moving", { received: 400 });
-  await assertGuarded("Tare right", async () => {
+  const tareRight = { path: "/api/calibration/tare", body: { leg: "right" }, reason: /not off the ground/ };
+  await assertGuarded("Tare right", tareRight, async () => {
     assert.equal((await api(server.url, "/api/calibration")).right.tare_taken_ms, null, "tared while walking");
   });
   assertNoErrors(await hook(page), "lacing");

@@ -6,9 +6,16 @@
 // frame rate, and the bundle size. With --profile it also prints the main thread's CPU profile
 // (Chrome DevTools sampling profiler) by function, self and inclusive time.
 //
+// With --static a,b it compares dashboard bundles (each a folder like static/, with
+// index.html and pkg/) in one sitting: one server per bundle, all running throughout, and
+// --rounds rounds of one page per bundle in turn, so both see the same machine load; it
+// prints each run, the median per bundle and the ratio of each bundle's median to the first's.
+//
 //   cargo build --release -p gaitcast
 //   node tests/e2e/live_frame_bench.mjs [--size 1440x900] [--frames 120] [--profile]
+//        [--static static,/tmp/other-static] [--rounds 3]
 import fs from "node:fs";
+import os from "node:os";
 import path from "node:path";
 import zlib from "node:zlib";
 
@@ -23,6 +30,8 @@ const arg = (name, fallback) => {
 const [width, height] = arg("--size", "1440x900").split("x").map(Number);
 const frames = Number(arg("--frames", "120"));
 const profiling = process.argv.includes("--profile");
+const staticDirs = arg("--static", path.join(REPO, "static")).split(",").map((d) => path.resolve(d));
+const rounds = Number(arg("--rounds", "1"));
 
 /** Self and inclusive time per function name (ms) of a CDP CPU profile. */
 function summarise(profile, top = 40) {
@@ -49,51 +58,91 @@ function summarise(profile, top = 40) {
   return { self: rows(self), inclusive: rows(incl) };
 }
 
-const server = await startServer();
+const median = (xs) => {
+  const s = [...xs].sort((a, b) => a - b);
+  return s.length ? (s.length % 2 ? s[(s.length - 1) / 2] : (s[s.length / 2 - 1] + s[s.length / 2]) / 2) : NaN;
+};
+
+/** One measurement: a fresh page on `server`, Live view, `frames` frames at the size. */
+async function measure(browser, server, staticDir) {
+  const page = await browser.newPage({ viewport: { width, height }, deviceScaleFactor: 1 });
+  try {
+    await page.goto(server.url + "/");
+    await until("predictions on both legs with a full history", async () => {
+      const s = await hook(page);
+      return s?.view === "Live" && s.predicting?.left && s.predicting?.right && s.history_len >= 990 ? s : null;
+    }, 180_000, 500);
+    const cdp = profiling ? await page.context().newCDPSession(page) : null;
+    if (cdp) {
+      await cdp.send("Profiler.enable");
+      await cdp.send("Profiler.setSamplingInterval", { interval: 200 });
+      await cdp.send("Profiler.start");
+    }
+    const first = await hook(page);
+    const t0 = Date.now();
+    // frame_stats restarts on a size or view change; wait for `frames` frames at this size.
+    const done = await until(`${frames} frames`, async () => {
+      const s = await hook(page);
+      return s.frame_cpu?.n >= Math.min(frames, 240) && s.frames_drawn - first.frames_drawn >= frames ? s : null;
+    }, 600_000, 250);
+    const secs = (Date.now() - t0) / 1000;
+    const profile = cdp ? (await cdp.send("Profiler.stop")).profile : null;
+    const wasm = fs.readFileSync(path.join(staticDir, "pkg", "gaitcast_web_bg.wasm"));
+    const result = {
+      bundle: staticDir,
+      size: `${width}x${height}`,
+      frames: done.frames_drawn - first.frames_drawn,
+      secs,
+      fps: (done.frames_drawn - first.frames_drawn) / secs,
+      frame_cpu: done.frame_cpu,
+      frame_ui: done.frame_ui,
+      history_len: done.history_len,
+      errors: done.errors,
+      loadavg: os.loadavg().map((x) => Number(x.toFixed(2))),
+      wasm_bytes: wasm.length,
+      wasm_gzip_bytes: zlib.gzipSync(wasm, { level: 9 }).length,
+      js_bytes: fs.statSync(path.join(staticDir, "pkg", "gaitcast_web.js")).size,
+    };
+    console.log(JSON.stringify(result, null, 2));
+    if (profile) {
+      const { self, inclusive } = summarise(profile);
+      console.log(`--- main thread, self time over ${result.frames} frames ---\n${self.join("\n")}`);
+      console.log(`--- inclusive ---\n${inclusive.join("\n")}`);
+    }
+    return result;
+  } finally {
+    await page.close();
+  }
+}
+
+const servers = [];
 const browser = await chromium.launch({ executablePath: CHROMIUM, headless: true, args: CHROMIUM_ARGS });
 try {
-  const page = await browser.newPage({ viewport: { width, height }, deviceScaleFactor: 1 });
-  await page.goto(server.url + "/");
-  await until("predictions on both legs with a full history", async () => {
-    const s = await hook(page);
-    return s?.view === "Live" && s.predicting?.left && s.predicting?.right && s.history_len >= 990 ? s : null;
-  }, 180_000, 500);
-  const cdp = profiling ? await page.context().newCDPSession(page) : null;
-  if (cdp) {
-    await cdp.send("Profiler.enable");
-    await cdp.send("Profiler.setSamplingInterval", { interval: 200 });
-    await cdp.send("Profiler.start");
+  for (const staticDir of staticDirs) servers.push(await startServer({ staticDir }));
+  const results = staticDirs.map(() => []);
+  for (let r = 0; r < rounds; r++) {
+    for (const [i, staticDir] of staticDirs.entries()) {
+      console.log(`# round ${r + 1}/${rounds}, bundle ${staticDir}, load ${os.loadavg().map((x) => x.toFixed(2)).join(" ")}`);
+      results[i].push(await measure(browser, servers[i], staticDir));
+    }
   }
-  const first = await hook(page);
-  const t0 = Date.now();
-  // frame_stats restarts on a size or view change; wait for `frames` frames at this size.
-  const done = await until(`${frames} frames`, async () => {
-    const s = await hook(page);
-    return s.frame_cpu?.n >= Math.min(frames, 240) && s.frames_drawn - first.frames_drawn >= frames ? s : null;
-  }, 600_000, 250);
-  const secs = (Date.now() - t0) / 1000;
-  const profile = cdp ? (await cdp.send("Profiler.stop")).profile : null;
-  const wasm = fs.readFileSync(path.join(REPO, "static", "pkg", "gaitcast_web_bg.wasm"));
-  const result = {
-    size: `${width}x${height}`,
-    frames: done.frames_drawn - first.frames_drawn,
-    secs,
-    fps: (done.frames_drawn - first.frames_drawn) / secs,
-    frame_cpu: done.frame_cpu,
-    frame_ui: done.frame_ui,
-    history_len: done.history_len,
-    errors: done.errors,
-    wasm_bytes: wasm.length,
-    wasm_gzip_bytes: zlib.gzipSync(wasm, { level: 9 }).length,
-    js_bytes: fs.statSync(path.join(REPO, "static", "pkg", "gaitcast_web.js")).size,
-  };
-  console.log(JSON.stringify(result, null, 2));
-  if (profile) {
-    const { self, inclusive } = summarise(profile);
-    console.log(`--- main thread, self time over ${result.frames} frames ---\n${self.join("\n")}`);
-    console.log(`--- inclusive ---\n${inclusive.join("\n")}`);
+  const summary = staticDirs.map((bundle, i) => ({
+    bundle,
+    runs: results[i].length,
+    frame_cpu_median_ms: median(results[i].map((x) => x.frame_cpu.median_ms)),
+    frame_cpu_p90_ms: median(results[i].map((x) => x.frame_cpu.p90_ms)),
+    frame_ui_median_ms: median(results[i].map((x) => x.frame_ui.median_ms)),
+    fps: median(results[i].map((x) => x.fps)),
+    wasm_bytes: results[i][0].wasm_bytes,
+    wasm_gzip_bytes: results[i][0].wasm_gzip_bytes,
+  }));
+  for (const s of summary) {
+    s.frame_cpu_ratio_to_first = s.frame_cpu_median_ms / summary[0].frame_cpu_median_ms;
+    s.frame_ui_ratio_to_first = s.frame_ui_median_ms / summary[0].frame_ui_median_ms;
   }
+  console.log("--- summary (medians over the runs) ---");
+  console.log(JSON.stringify(summary, null, 2));
 } finally {
   await browser.close();
-  await server.stop();
+  for (const server of servers) await server.stop();
 }

@@ -33,19 +33,19 @@ export async function freePort() {
 export const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
 /**
- * Starts `gaitcast serve` on emulated devices with a fresh recordings folder.
- * Returns {url, port, recordings, proc, log(): string, stop()}.
+ * Starts `gaitcast serve` on emulated devices with a fresh recordings folder, serving the
+ * dashboard from `staticDir` (default: the repository's static/). Returns {url, port, recordings, proc, log(): string, stop()}.
  */
-export async function startServer() {
+export async function startServer({ staticDir = path.join(REPO, "static") } = {}) {
   if (!fs.existsSync(SERVER_BIN)) {
     throw new Error(`${SERVER_BIN} is missing: run \`cargo build --release -p gaitcast\` first`);
   }
-  if (!fs.existsSync(path.join(REPO, "static", "pkg", "gaitcast_web_bg.wasm"))) {
-    throw new Error("static/pkg has no wasm bundle: the release build should have made it (server/build.rs)");
+  if (!fs.existsSync(path.join(staticDir, "pkg", "gaitcast_web_bg.wasm"))) {
+    throw new Error(`${staticDir}/pkg has no wasm bundle: the release build should have made it (server/build.rs)`);
   }
   const port = await freePort();
   const recordings = fs.mkdtempSync(path.join(os.tmpdir(), "gaitcast-e2e-"));
-  const args = ["serve", "--port", String(port), "--recordings", recordings, "--static", path.join(REPO, "static")];
+  const args = ["serve", "--port", String(port), "--recordings", recordings, "--static", staticDir];
   const proc = spawn(SERVER_BIN, args, { cwd: REPO, stdio: ["ignore", "pipe", "pipe"] });
   let output = "";
   const keep = (chunk) => {
@@ -105,6 +105,16 @@ export async function api(url, pathname) {
   const text = await res.text();
   if (!res.ok) throw new Error(`GET ${pathname}: HTTP ${res.status} ${text}`);
   return JSON.parse(text);
+}
+
+/** POST a JSON body to an API path; returns {status, text} whatever the status. */
+export async function post(url, pathname, body) {
+  const res = await fetch(url + pathname, {
+    method: "POST",
+    headers: { "Content-Type": "application/json" },
+    body: JSON.stringify(body),
+  });
+  return { status: res.status, text: await res.text() };
 }
 
 /** Polls `fn` until it returns a truthy value or `timeoutMs` passes; errors with `.fatal` end it at once. */
