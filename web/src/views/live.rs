@@ -8,7 +8,8 @@
 //! now.
 //!
 //! The plot data comes from [`LiveCache`]: built when a leg's history changed, reused by the
-//! frames painted in between. Every line is solid (a dashed line is one shape per dash).
+//! frames painted in between. The predicted and iso-phase lines are solid (a dashed line is
+//! one shape per dash); only the short forecast is dotted.
 
 use egui::{Color32, RichText, Stroke, Vec2};
 use egui_plot::{
