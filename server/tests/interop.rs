@@ -503,8 +503,8 @@ z = "left_acc_z_ms2"
 [sagittal]
 gyro_axis = "x"
 gyro_sign = { left = 1, right = 1 }
-acc_long_axis = "y"
-acc_ap_axis = "x"
+acc_long_axis = "z"
+acc_ap_axis = "y"
 acc_ap_sign = { left = 1, right = 1 }
 [forces]
 heel = "left_heel_counts"
@@ -518,6 +518,8 @@ met_outer = "left_met_outer_counts"
     assert_eq!(back.len(), rec.len());
     for c in [
         "left_tibia_vel_dps",
+        "left_gyro_y_dps",
+        "left_gyro_z_dps",
         "left_acc_x_ms2",
         "left_acc_y_ms2",
         "left_acc_z_ms2",
@@ -535,7 +537,7 @@ met_outer = "left_met_outer_counts"
         assert_same_series(c, back.numeric(c).expect(c), &want);
     }
     eprintln!(
-        "C3D import (gaitcast's own file): {} rows x 8 channels match the CSV",
+        "C3D import (gaitcast's own file): {} rows x 10 channels match the CSV",
         back.len()
     );
 
@@ -715,15 +717,20 @@ fn import_reads_the_analog_channels_of_a_c3d_written_by_python() {
     assert_eq!(n, 600, "6 s at 100 Hz");
     let t: Vec<f64> = (0..n).map(|k| k as f64 / 100.0).collect();
     assert_same_series("t_s", rec.numeric("t_s").expect("t_s"), &t);
-    for (column, label) in [
-        ("right_tibia_vel_dps", "Shank Gyro Z"),
-        ("right_acc_x_ms2", "Shank Acc X"),
-        ("right_acc_y_ms2", "Shank Acc Y"),
-        ("right_acc_z_ms2", "Shank Acc Z"),
-        ("right_heel_counts", "Insole Heel"),
-        ("right_toe_counts", "Insole Toe"),
+    // The raw axes in the sensor frame (x sagittal, y anterior, z proximal): on the right leg
+    // the map says sagittal = +Z, anterior = -Y, along the shank = +X.
+    for (column, label, sign) in [
+        ("right_tibia_vel_dps", "Shank Gyro Z", 1.0),
+        ("right_gyro_y_dps", "Shank Gyro Y", -1.0),
+        ("right_gyro_z_dps", "Shank Gyro X", 1.0),
+        ("right_acc_x_ms2", "Shank Acc Z", 1.0),
+        ("right_acc_y_ms2", "Shank Acc Y", -1.0),
+        ("right_acc_z_ms2", "Shank Acc X", 1.0),
+        ("right_heel_counts", "Insole Heel", 1.0),
+        ("right_toe_counts", "Insole Toe", 1.0),
     ] {
-        assert_same_series(column, rec.numeric(column).expect(column), &series(label));
+        let want: Vec<f64> = series(label).iter().map(|v| sign * v).collect();
+        assert_same_series(column, rec.numeric(column).expect(column), &want);
     }
     assert!(rec.numeric("right_tibia_angle_deg").is_some());
     assert!(
@@ -731,6 +738,6 @@ fn import_reads_the_analog_channels_of_a_c3d_written_by_python() {
         "a channel the map does not name is not imported"
     );
     eprintln!(
-        "C3D import (Python-written file): {n} samples x 6 mapped channels match the Python reader"
+        "C3D import (Python-written file): {n} samples x 8 mapped channels match the Python reader"
     );
 }

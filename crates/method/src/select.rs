@@ -335,9 +335,27 @@ fn inner_cv(
     })
 }
 
+/// The candidates of `grid` that `trials` can be trained with: [`Setting::ObserveAcc`]`(true)`
+/// only when every trial has the raw IMU axes the accelerometer channels are derived from
+/// ([`crate::orientation::all_have_acc_channels`], as [`TrainConfig::default_for`] decides).
+/// Levers left without a value are dropped.
+pub fn usable_grid(trials: &[Trial], grid: &[Vec<Setting>]) -> Vec<Vec<Setting>> {
+    let has_acc = crate::orientation::all_have_acc_channels(trials);
+    grid.iter()
+        .map(|lever| {
+            lever
+                .iter()
+                .copied()
+                .filter(|s| has_acc || !matches!(s, Setting::ObserveAcc(true)))
+                .collect::<Vec<Setting>>()
+        })
+        .filter(|lever| !lever.is_empty())
+        .collect()
+}
+
 /// Chooses the settings of `base` by grouped cross-validation on `trials` (see the module
-/// doc). `grid` is searched lever by lever; settings that need missing channels (the
-/// accelerometer) are skipped when a trial lacks them.
+/// doc). `grid` is searched lever by lever over its [`usable_grid`] (settings that need
+/// missing channels, the accelerometer, are skipped when a trial lacks them).
 pub fn select(
     trials: &[Trial],
     base: &TrainConfig,
@@ -351,7 +369,7 @@ pub fn select(
             folds.len()
         )));
     }
-    let has_acc = crate::orientation::all_have_acc_channels(trials);
+    let grid = usable_grid(trials, grid);
     let mut cfg = base.clone();
     cfg.output_sd_scale = 1.0;
     let mut cache: Vec<(String, Inner)> = Vec::new();
@@ -359,12 +377,9 @@ pub fn select(
     let mut chosen = Vec::new();
     let key = |c: &TrainConfig| serde_json::to_string(c).unwrap_or_default();
     let mut evals = 0usize;
-    for lever in grid {
+    for lever in &grid {
         let mut best: Option<(f64, TrainConfig, String)> = None;
         for s in lever {
-            if matches!(s, Setting::ObserveAcc(true)) && !has_acc {
-                continue;
-            }
             let mut c = cfg.clone();
             s.apply(&mut c);
             let k = key(&c);

@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use gaitcast_wire::channels::{column_name, leg_channels, Quantity};
+use gaitcast_wire::channels::{column_name, leg_channels, Quantity, RAW_IMU_AXES};
 use gaitcast_wire::{Leg, SessionLabels, SHOE_SENSORS};
 use serde::Deserialize;
 
@@ -136,10 +136,17 @@ impl ImportMap {
                 )));
             }
         }
-        if map.sagittal.acc_long_axis == map.sagittal.acc_ap_axis {
-            return Err(err(
-                "sagittal.acc_long_axis and acc_ap_axis must differ".into()
-            ));
+        let sg = &map.sagittal;
+        if sg.acc_long_axis == sg.acc_ap_axis
+            || sg.gyro_axis == sg.acc_long_axis
+            || sg.gyro_axis == sg.acc_ap_axis
+        {
+            return Err(err(format!(
+                "sagittal.gyro_axis ({:?}), acc_long_axis ({:?}) and acc_ap_axis ({:?}) must be \
+                 three different axes: the sagittal rotation is about the axis that is neither \
+                 along the shank nor antero-posterior",
+                sg.gyro_axis, sg.acc_long_axis, sg.acc_ap_axis
+            )));
         }
         for s in [map.sagittal.gyro_sign, map.sagittal.acc_ap_sign] {
             for v in [s.left, s.right] {
@@ -314,8 +321,9 @@ fn read_table(path: &Path, needed: &[&str]) -> Result<Table> {
 /// Import one CSV file with `map` into a new session folder under `out_root`, named after the
 /// file stem. Returns the folder. Writes `t_s`, `seq`, `{leg}_tibia_angle_deg` (estimated from
 /// gyro and accelerometer by the method library's complementary filter, see
-/// [`crate::orientation_fallback`]), `{leg}_tibia_vel_dps` (the map's sagittal gyro axis and
-/// sign), `{leg}_acc_{x,y,z}_ms2` (the file's accelerometer axes) and `{leg}_{sensor}_counts`.
+/// [`crate::orientation_fallback`]), the six raw axes in the vocabulary's sensor frame
+/// ([`sensor_frame`]: `{leg}_tibia_vel_dps` = the map's sagittal gyro axis and sign,
+/// `{leg}_gyro_{y,z}_dps`, `{leg}_acc_{x,y,z}_ms2`) and `{leg}_{sensor}_counts`.
 #[allow(
     clippy::too_many_lines,
     reason = "one linear scenario or table; to be split"
@@ -377,19 +385,9 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
                 .map(|v| v.iter().map(|x| x * map.acc.scale).collect())
         })
         .collect::<Result<_>>()?;
-    let axis_index = |a: &str| match a {
-        "x" => 0,
-        "y" => 1,
-        _ => 2,
-    };
-    let sag: Vec<f64> = gyro[axis_index(&map.sagittal.gyro_axis)]
-        .iter()
-        .map(|w| w * map.sagittal.gyro_sign.get(leg))
-        .collect();
-    let long = &acc[axis_index(&map.sagittal.acc_long_axis)];
-    let ap = &acc[axis_index(&map.sagittal.acc_ap_axis)];
-    let ap_sign = map.sagittal.acc_ap_sign.get(leg);
-    let angle = shank_angle_deg(&sag, long, ap, ap_sign, map.sample_rate_hz);
+    let raw = sensor_frame(&map.sagittal, leg, &gyro, &acc);
+    // In the sensor frame the inclination is atan2(acc_y, acc_z) and grows with +gyro_x.
+    let angle = shank_angle_deg(&raw[0], &raw[5], &raw[4], 1.0, map.sample_rate_hz);
 
     let mut forces: Vec<(&str, &[f64])> = Vec::new();
     for sensor in SHOE_SENSORS {
@@ -401,18 +399,15 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
         }
     }
 
-    // Columns in vocabulary order (gaitcast_wire::channels): angle, sagittal velocity, the
-    // accelerometer axes, then the mapped forces. The file's other gyro axes are not kept:
-    // one of them is the sagittal velocity, and the others are not in gaitcast's sensor axes.
+    // Columns in vocabulary order (gaitcast_wire::channels): angle, the six raw axes in the
+    // sensor frame (gyro x is the sagittal velocity, RAW_IMU_AXES), then the mapped forces.
     let mut series: Vec<(String, &[f64])> = Vec::new();
     for c in leg_channels() {
-        let values: Option<&[f64]> = match c.quantity {
-            Quantity::TibiaAngle => Some(&angle),
-            Quantity::TibiaVel => Some(&sag),
-            Quantity::AccX => Some(&acc[0]),
-            Quantity::AccY => Some(&acc[1]),
-            Quantity::AccZ => Some(&acc[2]),
-            Quantity::Force(i) => forces
+        let axis = RAW_IMU_AXES.iter().position(|a| a.channel == c.name);
+        let values: Option<&[f64]> = match (axis, c.quantity) {
+            (Some(i), _) => Some(&raw[i]),
+            (None, Quantity::TibiaAngle) => Some(&angle),
+            (None, Quantity::Force(i)) => forces
                 .iter()
                 .find(|(s, _)| *s == SHOE_SENSORS[i])
                 .map(|(_, f)| *f),
@@ -458,6 +453,38 @@ pub fn import(map: &ImportMap, csv_path: &Path, out_root: &Path) -> Result<PathB
     let dir = w.dir().to_path_buf();
     w.finish()?;
     Ok(dir)
+}
+
+/// A file's gyro and accelerometer axes (`[x, y, z]` as the map names them, deg/s and m/s^2)
+/// in the sensor frame of the channel vocabulary
+/// ([`gaitcast_wire::channels::RAW_IMU_AXES`]: x medio-lateral, + = the sagittal rotation
+/// that swings the distal shank forward; y anterior; z proximal), in `RAW_IMU_AXES` order
+/// (gyro x, y, z, acc x, y, z). Per vector `v`: `x = gyro_sign * v[gyro_axis]`,
+/// `y = acc_ap_sign * v[acc_ap_axis]`, `z = v[acc_long_axis]`, the same permutation and signs
+/// for both sensors. The map's signs are the ones that make the inclination
+/// `atan2(acc_ap_sign * a_ap, a_long)` grow with `+gyro_sign * gyro`, so for a consistent map
+/// this is a rotation, and a file mounted like the lab IMUs comes out in their axes.
+fn sensor_frame(sg: &SagittalMap, leg: Leg, gyro: &[Vec<f64>], acc: &[Vec<f64>]) -> [Vec<f64>; 6] {
+    let index = |a: &str| match a {
+        "x" => 0,
+        "y" => 1,
+        _ => 2,
+    };
+    let signed = |v: &[f64], s: f64| v.iter().map(|x| s * x).collect::<Vec<f64>>();
+    let (x, y, z) = (
+        index(&sg.gyro_axis),
+        index(&sg.acc_ap_axis),
+        index(&sg.acc_long_axis),
+    );
+    let (sx, sy) = (sg.gyro_sign.get(leg), sg.acc_ap_sign.get(leg));
+    [
+        signed(&gyro[x], sx),
+        signed(&gyro[y], sy),
+        signed(&gyro[z], 1.0),
+        signed(&acc[x], sx),
+        signed(&acc[y], sy),
+        signed(&acc[z], 1.0),
+    ]
 }
 
 /// The median sample interval must match `rate_hz` within 1 %, and time must increase.

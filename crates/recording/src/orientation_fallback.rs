@@ -71,8 +71,9 @@ pub fn infer_ap_sign(
     }
 }
 
-/// Estimate a leg's shank angle from its `{leg}_acc_x_ms2` (along the shank) and
-/// `{leg}_acc_y_ms2` (antero-posterior) columns and the sagittal gyro, inferring the sign of
+/// Estimate a leg's shank angle from its `{leg}_acc_z_ms2` (along the shank) and
+/// `{leg}_acc_y_ms2` (antero-posterior) columns, the sensor frame of the channel vocabulary
+/// (`gaitcast_wire::channels::RAW_IMU_AXES`), and the sagittal gyro, inferring the sign of
 /// the antero-posterior axis from the data. `None` if those columns are absent.
 pub fn estimate_from_recording(
     rec: &Recording,
@@ -80,7 +81,7 @@ pub fn estimate_from_recording(
     gyro_sag_dps: &[f64],
 ) -> Option<Vec<f64>> {
     let l = leg.as_str();
-    let long = rec.numeric(&format!("{l}_acc_x_ms2"))?;
+    let long = rec.numeric(&format!("{l}_acc_z_ms2"))?;
     let ap = rec.numeric(&format!("{l}_acc_y_ms2"))?;
     let fs = rec.meta.sample_rate_hz;
     let sign = infer_ap_sign(gyro_sag_dps, long, ap, fs);

@@ -232,7 +232,7 @@ impl Recording {
     ///   ([`gaitcast_wire::channels::LegChannel::trial_name`]);
     /// - controlled: the `{leg}_{heel,toe,met_inner,met_outer}_counts` columns present, in
     ///   [`SHOE_SENSORS`] order, named `heel_counts` etc.; `heel_index` points at heel;
-    /// - imu_raw: the raw `gyro_{x,y,z}_dps` and `acc_{x,y,z}_ms2` columns present.
+    /// - imu_raw: the leg's raw IMU axes ([`Recording::imu_raw`]).
     ///
     /// All channels have `len()` samples; gaps are `NaN`.
     pub fn trial(&self, leg: Leg) -> Result<Trial> {
@@ -255,18 +255,7 @@ impl Recording {
             None => crate::orientation_fallback::estimate_from_recording(self, leg, &gyro)
                 .ok_or_else(|| missing(format!("no `{l}_tibia_angle_deg` column and no accelerometer columns to estimate it")))?,
         };
-        let mut imu_raw = Vec::new();
-        for axis in ["x", "y", "z"] {
-            for (kind, unit) in [("gyro", "dps"), ("acc", "ms2")] {
-                let name = format!("{kind}_{axis}_{unit}");
-                if let Some(v) = self.numeric(&format!("{l}_{name}")) {
-                    imu_raw.push(Channel {
-                        name,
-                        values: v.to_vec(),
-                    });
-                }
-            }
-        }
+        let imu_raw = self.imu_raw(leg);
         let force_counts = SHOE_SENSORS.map(|sensor| {
             self.numeric(&format!("{l}_{sensor}_counts"))
                 .map(<[f64]>::to_vec)
@@ -282,6 +271,32 @@ impl Recording {
             force_counts,
             imu_raw,
         ))
+    }
+
+    /// A leg's raw IMU axes as a trial's `imu_raw`, named `gyro_{x,y,z}_dps` and
+    /// `acc_{x,y,z}_ms2`, from the vocabulary's raw-axis columns
+    /// ([`gaitcast_wire::channels::RAW_IMU_AXES`]: gyro x is `{leg}_tibia_vel_dps`); the axes
+    /// whose column is absent are left out. A format 1 session that kept a
+    /// `{leg}_gyro_x_dps` of its own (an import of a file whose sagittal axis was not x, see
+    /// `upgrade_v1_columns`) is in that file's axes: its six raw columns are read as they are.
+    pub fn imu_raw(&self, leg: Leg) -> Vec<Channel> {
+        let own_gyro_x = self
+            .numeric(&column_name(leg, "gyro_x_dps"))
+            .is_some();
+        gaitcast_wire::channels::RAW_IMU_AXES
+            .iter()
+            .filter_map(|a| {
+                let column = if own_gyro_x {
+                    a.trial_name
+                } else {
+                    a.channel
+                };
+                self.numeric(&column_name(leg, column)).map(|v| Channel {
+                    name: a.trial_name.to_string(),
+                    values: v.to_vec(),
+                })
+            })
+            .collect()
     }
 
     /// Every leg present as a trial.

@@ -581,10 +581,6 @@ fn import_with_a_map_makes_one_leg_recording_per_file() {
         assert_eq!(*v, -gz, "left leg: sagittal = -gyro_z");
     }
     let names = rec.column_names();
-    assert!(
-        !names.iter().any(|c| c.contains("gyro_")),
-        "the file's gyro axes are not copied (one is the sagittal velocity): {names:?}"
-    );
     assert_eq!(
         names,
         [
@@ -592,6 +588,8 @@ fn import_with_a_map_makes_one_leg_recording_per_file() {
             "seq",
             "left_tibia_angle_deg",
             "left_tibia_vel_dps",
+            "left_gyro_y_dps",
+            "left_gyro_z_dps",
             "left_acc_x_ms2",
             "left_acc_y_ms2",
             "left_acc_z_ms2",
@@ -599,6 +597,14 @@ fn import_with_a_map_makes_one_leg_recording_per_file() {
             "left_toe_counts"
         ]
     );
+    // The file's axes in the sensor frame (x sagittal, y anterior, z proximal): on the left
+    // leg the map says sagittal = -gz, anterior = +ay, along the shank = ax.
+    let col = |c: &str| rec.numeric(c).expect(c)[3];
+    assert_eq!(col("left_gyro_y_dps"), -0.2);
+    assert_eq!(col("left_gyro_z_dps"), 0.5);
+    assert_eq!(col("left_acc_x_ms2"), -0.1);
+    assert_eq!(col("left_acc_y_ms2"), 0.5 * (3.0f64 * 0.01 * 5.0).cos());
+    assert_eq!(col("left_acc_z_ms2"), 9.8);
     assert_eq!(
         rec.numeric("left_heel_counts").expect("heel")[7],
         3000.0 - 7.0
@@ -608,6 +614,12 @@ fn import_with_a_map_makes_one_leg_recording_per_file() {
         trial.controlled[trial.heel_index.expect("heel")].name,
         "heel_counts"
     );
+    let raw: Vec<&str> = trial.imu_raw.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(
+        raw,
+        ["gyro_x_dps", "gyro_y_dps", "gyro_z_dps", "acc_x_ms2", "acc_y_ms2", "acc_z_ms2"]
+    );
+    assert_eq!(trial.imu_raw[0].values, sag, "gyro x is the sagittal velocity");
     // Second import of the same file refuses to overwrite.
     assert!(matches!(
         import(&map, &input, &out),
@@ -749,6 +761,76 @@ fn import_of_a_real_walking_pipino_file() {
     assert_eq!(trial.controlled.len(), 2);
 }
 
+/// A slice of one walking-pipino walk (both legs: mirrored mounts) through the shipped map
+/// and the real importer: the training trials carry the six raw IMU axes in the sensor frame
+/// of the lab IMUs, so the accelerometer channels are offered to the cross-validation and
+/// are in the default configuration. Needs ../shared (fails loudly without it).
+#[test]
+fn imported_walking_pipino_trials_offer_the_accelerometer_channels() {
+    use gaitcast_method::orientation::{detect_shank_axes, ShankAxes, ACC_CHANNELS};
+    use gaitcast_method::select::{default_grid, usable_grid, Setting};
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let data = repo.join("../shared/datasets/walking-pipino/trials");
+    let map = ImportMap::from_file(&repo.join("docs/import/walking-pipino.toml"))
+        .expect("shipped map parses");
+    let tmp = tempfile::tempdir().expect("tmp");
+    let out = tmp.path().join("out");
+    let mut trials = Vec::new();
+    for leg in ["L", "R"] {
+        let name = format!("Young__20180518_1_{leg}.csv");
+        let text = std::fs::read_to_string(data.join(&name)).unwrap_or_else(|e| {
+            panic!(
+                "the walking-pipino dataset is absent ({e}): no {name} in {} (this test \
+                 needs ../shared beside the repository)",
+                data.display()
+            )
+        });
+        // The first 10 s (header + 1000 rows): several steps, a small file.
+        let slice: String = text.lines().take(1001).map(|l| format!("{l}\n")).collect();
+        let input = tmp.path().join(&name);
+        std::fs::write(&input, slice).expect("write slice");
+        let dir = import(&map, &input, &out).expect("import");
+        trials.extend(Recording::open(&dir).expect("open").trials().expect("trials"));
+    }
+    assert_eq!(trials.len(), 2);
+    for t in &trials {
+        let raw: Vec<&str> = t.imu_raw.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(
+            raw,
+            ["gyro_x_dps", "gyro_y_dps", "gyro_z_dps", "acc_x_ms2", "acc_y_ms2", "acc_z_ms2"],
+            "{}",
+            t.name
+        );
+        // The lab IMUs' axes: long = +z, posterior = -y (the live path's fixed frame).
+        let axes = detect_shank_axes(t).expect("shank axes from the imported data");
+        assert_eq!(
+            axes,
+            ShankAxes {
+                long_axis: 2,
+                long_sign: 1.0,
+                ap_axis: 1,
+                ap_sign: -1.0
+            },
+            "{}",
+            t.name
+        );
+    }
+    let cfg = gaitcast_method::TrainConfig::default_for(&trials);
+    assert_eq!(cfg.extra_observed, ACC_CHANNELS, "default channels");
+    let grid = usable_grid(&trials, &default_grid());
+    let acc: Vec<Setting> = grid
+        .iter()
+        .flatten()
+        .copied()
+        .filter(|s| matches!(s, Setting::ObserveAcc(_)))
+        .collect();
+    assert_eq!(
+        acc,
+        [Setting::ObserveAcc(false), Setting::ObserveAcc(true)],
+        "cross-validation candidates"
+    );
+}
+
 #[test]
 fn trial_estimates_the_angle_when_the_recording_has_none() {
     // A left leg with gyro and accelerometer but no angle column: the trial must carry an
@@ -757,7 +839,7 @@ fn trial_estimates_the_angle_when_the_recording_has_none() {
     let cols: Vec<String> = [
         "t_s",
         "left_tibia_vel_dps",
-        "left_acc_x_ms2",
+        "left_acc_z_ms2",
         "left_acc_y_ms2",
         "left_heel_counts",
     ]

@@ -118,6 +118,50 @@ pub fn format1_name(name: &str) -> Option<&'static str> {
     }
 }
 
+/// One raw IMU axis: the name it has among a method trial's raw axes
+/// (`gaitcast_method::Trial::imu_raw`) and the vocabulary channel that carries it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RawAxis {
+    /// Name among the trial's raw axes, e.g. `gyro_x_dps`.
+    pub trial_name: &'static str,
+    /// The [`leg_channels`] name that holds it, e.g. `tibia_vel_dps`.
+    pub channel: &'static str,
+}
+
+/// The IMU's six raw axes in the sensor frame of docs/protocol.md (x to the subject's right,
+/// y anterior, z proximal along the tibia): gyro x, y, z (deg/s), then accelerometer x, y, z
+/// (m/s^2, gravity included). Gyro x is the sagittal angular velocity under that frame, so it
+/// is the channel `tibia_vel_dps` itself (never stored twice); the others are
+/// `gyro_{y,z}_dps` and `acc_{x,y,z}_ms2`. This is the one definition of which columns are
+/// the raw axes: the recorder writes them, the importer maps a file's axes into this frame,
+/// and a recording's training trial reads them back as its raw axes.
+pub const RAW_IMU_AXES: [RawAxis; 6] = [
+    RawAxis {
+        trial_name: "gyro_x_dps",
+        channel: "tibia_vel_dps",
+    },
+    RawAxis {
+        trial_name: "gyro_y_dps",
+        channel: "gyro_y_dps",
+    },
+    RawAxis {
+        trial_name: "gyro_z_dps",
+        channel: "gyro_z_dps",
+    },
+    RawAxis {
+        trial_name: "acc_x_ms2",
+        channel: "acc_x_ms2",
+    },
+    RawAxis {
+        trial_name: "acc_y_ms2",
+        channel: "acc_y_ms2",
+    },
+    RawAxis {
+        trial_name: "acc_z_ms2",
+        channel: "acc_z_ms2",
+    },
+];
+
 static LEG_CHANNELS: LazyLock<Vec<LegChannel>> = LazyLock::new(build_leg_channels);
 
 fn build_leg_channels() -> Vec<LegChannel> {
@@ -490,6 +534,11 @@ mod tests {
             !cols.iter().any(|c| c.ends_with("gyro_x_dps")),
             "gyro x is tibia_vel_dps"
         );
+        for a in RAW_IMU_AXES {
+            let c = leg_channel(a.channel).expect("a raw axis is a vocabulary channel");
+            assert_eq!(c.group, Group::Imu, "{}", a.channel);
+            assert_eq!(&a.trial_name[a.trial_name.len() - 4..], &c.name[c.name.len() - 4..]);
+        }
     }
 
     #[test]
