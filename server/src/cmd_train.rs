@@ -158,10 +158,21 @@ pub fn select_settings(
         t0.elapsed().as_secs_f64()
     );
     eprintln!(
-        "selection: sd recalibrated on {} folds of recording stems {:?}",
+        "selection: sd scale chosen by the least mean held-out Gaussian NLL on {} folds {:?}:",
         sel.sd_fold_groups.len(),
         sel.sd_fold_groups
     );
+    let rows: Vec<String> = sel
+        .sd_scale_rows
+        .iter()
+        .map(|r| {
+            format!(
+                "x{} nll {:.4} cov {:.3}",
+                r.scale, r.mean_nll, r.inner_coverage
+            )
+        })
+        .collect();
+    eprintln!("  {}", rows.join("; "));
     Ok(sel)
 }
 

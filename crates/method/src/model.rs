@@ -96,7 +96,9 @@ pub struct TrainConfig {
 /// `gaitcast train --select --out model.json <the 94 imported recordings>` (4 grouped folds)
 /// chose `obs_noise_scale=10, n_bases=20, width=1, carryover_per_cycle=0.6,
 /// aid_sd_scale=10 (tracker.meas_sd_scale), observe_acc=true` and the sd recalibration
-/// `output_sd_scale = 1.35` (inner +-2 sd coverage 0.919 -> 0.950). The accelerometer
+/// `output_sd_scale = 1.35` (inner +-2 sd coverage 0.919 -> 0.950), by the earlier coverage
+/// criterion of the sd calibration, not yet re-chosen by the held-out NLL criterion
+/// ([`crate::select::nll_sd_scale`]) that `--select` uses now. The accelerometer
 /// channels need raw IMU axes that not every trial has, so `default()` leaves
 /// `extra_observed` empty and [`TrainConfig::default_for`] adds them when every training
 /// trial has the axes. Settings outside the grid were set earlier by hand.

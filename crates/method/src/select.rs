@@ -14,12 +14,12 @@
 //! `(NRMSE now + NRMSE at the horizon) / 2` of one method (pooled over the fold's held-out
 //! trials, as [`crate::evaluate()`] scores).
 //!
-//! Uncertainty calibration: after the search, the predictive sd is scaled by
-//! `output_sd_scale = q / 2`, `q` = the [`SelectConfig::target_coverage`] quantile of
-//! `|measured - mean| / sd` over every held-out sample of the chosen configuration (now and
-//! ahead pooled), so that the +-2 sd band of the inner folds holds that fraction of samples.
-//! This is a split-conformal style recalibration (Vovk, Gammerman & Shafer 2005) done on
-//! held-out groups, so it calibrates for people (or trials) the model has not seen. By default
+//! Uncertainty calibration: after the search, every predictive sd (now and forecast) is
+//! multiplied by `output_sd_scale = s`, the value of [`SelectConfig::sd_scale_grid`] with the
+//! least mean Gaussian negative log-likelihood of the held-out samples of the chosen
+//! configuration ([`nll_sd_scale`]; the logarithmic score, a proper scoring rule: Gneiting &
+//! Raftery 2007, eq. 21), each held-out fold weighing the same. This is done on held-out
+//! groups, so it calibrates for people (or trials) the model has not seen. By default
 //! ([`Grouping::Stem`]) those folds are coarser than the search's: numbered recordings of one
 //! stem stay together ([`stem_of`]; on walking-pipino one person's trials, or one day's
 //! subjects), so the band is calibrated on people outside the fold's training set rather than
@@ -42,8 +42,8 @@ pub struct SelectConfig {
     /// The method whose inner score chooses the settings.
     pub method: PhaseMethod,
     pub horizon_ms: f64,
-    /// Fraction of held-out samples the +-2 sd band should hold.
-    pub target_coverage: f64,
+    /// Candidate values of `output_sd_scale`, chosen by [`nll_sd_scale`].
+    pub sd_scale_grid: Vec<f64>,
     /// The groups of the folds the sd recalibration is computed on.
     pub sd_grouping: Grouping,
 }
@@ -67,10 +67,88 @@ impl Default for SelectConfig {
             folds: 4,
             method: PhaseMethod::Cip,
             horizon_ms: 100.0,
-            target_coverage: 0.95,
+            sd_scale_grid: SD_SCALE_GRID.to_vec(),
             sd_grouping: Grouping::Stem,
         }
     }
+}
+
+/// The default candidates of `output_sd_scale` (a factor on every predictive sd): 0.7 to 4 in
+/// steps of about 10 %, wide enough for an unscaled band that holds from well under to well
+/// over the nominal fraction of held-out samples.
+pub const SD_SCALE_GRID: [f64; 16] = [
+    0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.35, 1.5, 1.7, 1.9, 2.1, 2.4, 2.7, 3.0, 3.5, 4.0,
+];
+
+/// Mean Gaussian negative log-likelihood of held-out samples when every predictive sd is
+/// multiplied by `scale`, without the terms that do not depend on it. `z_by_fold[f]` holds
+/// the standardised residuals `z = (measured - mean) / sd` (any sign, unitless) of held-out
+/// fold `f` under the unscaled predictive `N(mean, sd^2)`. Per sample the NLL under
+/// `N(mean, (scale sd)^2)` is `ln(scale) + z^2 / (2 scale^2) + ln(sd) + ln(2 pi) / 2`; the last
+/// two terms are the same for every scale and are left out. Returns the mean over folds of
+/// the fold's mean (each held-out group of people or trials weighs the same, however many
+/// samples it has); folds without a finite `z` are left out; NaN if none is left.
+pub fn mean_nll_of_scale(z_by_fold: &[Vec<f64>], scale: f64) -> f64 {
+    let (mut sum, mut folds) = (0.0, 0usize);
+    for z in z_by_fold {
+        let (mut s, mut n) = (0.0, 0usize);
+        for v in z.iter().filter(|v| v.is_finite()) {
+            s += v * v;
+            n += 1;
+        }
+        if n > 0 {
+            sum += scale.ln() + s / n as f64 / (2.0 * scale * scale);
+            folds += 1;
+        }
+    }
+    if folds == 0 {
+        f64::NAN
+    } else {
+        sum / folds as f64
+    }
+}
+
+/// The value of `grid` with the least [`mean_nll_of_scale`] (the first on ties), with that
+/// NLL; `None` if no fold has a finite `z` or the grid has no positive finite value. Without
+/// the grid the minimum would be `scale^2 = mean over folds of mean(z^2)`.
+pub fn nll_sd_scale(z_by_fold: &[Vec<f64>], grid: &[f64]) -> Option<(f64, f64)> {
+    grid.iter()
+        .filter(|s| s.is_finite() && **s > 0.0)
+        .map(|&s| (s, mean_nll_of_scale(z_by_fold, s)))
+        .filter(|(_, nll)| nll.is_finite())
+        .fold(None, |best: Option<(f64, f64)>, c| match best {
+            Some(b) if b.1 <= c.1 => Some(b),
+            _ => Some(c),
+        })
+}
+
+/// Mean over folds of the fraction of finite `|z|` within `2 scale` (the +-2 sd band after
+/// the scale); folds without a finite `z` are left out; NaN if none is left.
+pub fn mean_coverage_of_scale(z_by_fold: &[Vec<f64>], scale: f64) -> f64 {
+    let per_fold: Vec<f64> = z_by_fold
+        .iter()
+        .filter_map(|z| {
+            let fin: Vec<f64> = z.iter().copied().filter(|v| v.is_finite()).collect();
+            (!fin.is_empty()).then(|| {
+                fin.iter().filter(|v| v.abs() <= 2.0 * scale).count() as f64 / fin.len() as f64
+            })
+        })
+        .collect();
+    if per_fold.is_empty() {
+        f64::NAN
+    } else {
+        per_fold.iter().sum::<f64>() / per_fold.len() as f64
+    }
+}
+
+/// One candidate of the sd calibration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SdScaleRow {
+    pub scale: f64,
+    /// [`mean_nll_of_scale`] (relative: the scale-free terms are left out).
+    pub mean_nll: f64,
+    /// [`mean_coverage_of_scale`].
+    pub inner_coverage: f64,
 }
 
 /// One value of one lever.
@@ -186,7 +264,8 @@ pub struct Selection {
     pub fold_groups: Vec<Vec<String>>,
     pub method: String,
     pub inner_score: f64,
-    /// Inner coverage of the chosen configuration before and after the sd scale.
+    /// Inner +-2 sd coverage of the chosen configuration before and after the sd scale (mean
+    /// over the sd calibration's folds).
     pub inner_coverage_before: f64,
     pub inner_coverage_after: f64,
     pub output_sd_scale: f64,
@@ -196,6 +275,9 @@ pub struct Selection {
     /// ([`SelectConfig::sd_grouping`]); the coverages above are on those folds.
     #[serde(default)]
     pub sd_fold_groups: Vec<Vec<String>>,
+    /// Every candidate of the sd calibration ([`nll_sd_scale`]) on those folds.
+    #[serde(default)]
+    pub sd_scale_rows: Vec<SdScaleRow>,
 }
 
 /// The group of a trial: its name without a `:leg` suffix and without a trailing `_L`/`_R`.
@@ -261,13 +343,14 @@ pub fn grouped_folds_by(
     out
 }
 
-/// Inner cross-validation of one configuration: (score, now, ahead, coverage, z-values).
+/// Inner cross-validation of one configuration: score, NRMSEs, coverage and per held-out
+/// fold the standardised residuals.
 struct Inner {
     score: f64,
     now: f64,
     ahead: f64,
     coverage: f64,
-    z: Vec<f64>,
+    z_by_fold: Vec<Vec<f64>>,
 }
 
 fn z_values(r: &EvalResult, out: &mut Vec<f64>) {
@@ -301,7 +384,7 @@ fn inner_cv(
     sel: &SelectConfig,
 ) -> Result<Inner, MethodError> {
     let (mut now, mut ahead, mut cov, mut n) = (0.0, 0.0, 0.0, 0usize);
-    let mut z = Vec::new();
+    let mut z_by_fold = Vec::with_capacity(folds.len());
     for (k, (test_idx, _)) in folds.iter().enumerate() {
         let train: Vec<Trial> = folds
             .iter()
@@ -318,7 +401,9 @@ fn inner_cv(
             cov += m.coverage_2sigma;
             n += 1;
         }
+        let mut z = Vec::new();
         z_values(&r, &mut z);
+        z_by_fold.push(z);
     }
     if n == 0 {
         return Err(MethodError::BadConfig(
@@ -331,7 +416,7 @@ fn inner_cv(
         now: now / nf,
         ahead: ahead / nf,
         coverage: cov / nf,
-        z,
+        z_by_fold,
     })
 }
 
@@ -426,15 +511,19 @@ pub fn select(
     } else {
         (None, folds.clone())
     };
-    let z = &sd_inner.as_ref().unwrap_or(best).z;
-    let q = crate::segment::percentile(z, 100.0 * sel.target_coverage);
-    let scale = if q.is_finite() && q > 0.0 {
-        q / 2.0
-    } else {
-        1.0
-    };
-    let after = z.iter().filter(|&&v| v <= 2.0 * scale).count() as f64 / z.len().max(1) as f64;
-    let before = z.iter().filter(|&&v| v <= 2.0).count() as f64 / z.len().max(1) as f64;
+    let z = &sd_inner.as_ref().unwrap_or(best).z_by_fold;
+    let scale = nll_sd_scale(z, &sel.sd_scale_grid).map_or(1.0, |(s, _)| s);
+    let sd_scale_rows = sel
+        .sd_scale_grid
+        .iter()
+        .map(|&s| SdScaleRow {
+            scale: s,
+            mean_nll: mean_nll_of_scale(z, s),
+            inner_coverage: mean_coverage_of_scale(z, s),
+        })
+        .collect();
+    let before = mean_coverage_of_scale(z, 1.0);
+    let after = mean_coverage_of_scale(z, scale);
     cfg.output_sd_scale = scale;
     Ok(Selection {
         config: cfg,
@@ -449,6 +538,7 @@ pub fn select(
         output_sd_scale: scale,
         evaluations: evals,
         sd_fold_groups: sd_folds.iter().map(|f| f.1.clone()).collect(),
+        sd_scale_rows,
     })
 }
 
@@ -466,6 +556,52 @@ mod tests {
             controlled: Vec::new(),
             heel_index: None,
         }
+    }
+
+    /// Deterministic standard normal draws (Box-Muller on a fixed LCG).
+    fn normals(n: usize, seed: u64) -> Vec<f64> {
+        let mut x = seed;
+        let mut uniform = || {
+            x = x
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            ((x >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        (0..n)
+            .map(|_| {
+                let (u, v) = (uniform(), uniform());
+                (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_nll_scale_recovers_a_known_spread_and_weighs_folds_equally() {
+        // Residuals 1.5x wider than the predictive sd says: the scale is 1.5.
+        let z: Vec<Vec<f64>> = (0..4)
+            .map(|f| normals(5000, f).iter().map(|v| 1.5 * v).collect())
+            .collect();
+        let (s, nll) = nll_sd_scale(&z, &SD_SCALE_GRID).unwrap();
+        assert_eq!(s, 1.5, "chosen {s}");
+        assert!(nll < mean_nll_of_scale(&z, 1.35) && nll < mean_nll_of_scale(&z, 1.7));
+        let cov = mean_coverage_of_scale(&z, s);
+        assert!((cov - 0.954).abs() < 0.01, "coverage after the scale {cov}");
+        assert!(mean_coverage_of_scale(&z, 1.0) < 0.85);
+        // Already calibrated: 1.
+        let z1: Vec<Vec<f64>> = vec![normals(20_000, 9)];
+        assert_eq!(nll_sd_scale(&z1, &SD_SCALE_GRID).unwrap().0, 1.0);
+        // A large fold with spread 1 and a small one with spread 2: each fold weighs the
+        // same, so scale^2 is about (1 + 4) / 2 (scale 1.58: grid 1.5 or 1.7), not the pooled
+        // (10000 + 4 x 500) / 10500 (1.07).
+        let z2 = vec![
+            normals(10_000, 3),
+            normals(500, 4).iter().map(|v| 2.0 * v).collect(),
+        ];
+        let s2 = nll_sd_scale(&z2, &SD_SCALE_GRID).unwrap().0;
+        assert!(s2 == 1.5 || s2 == 1.7, "chosen {s2}");
+        // Nothing finite to score.
+        assert!(nll_sd_scale(&[vec![f64::NAN], vec![]], &SD_SCALE_GRID).is_none());
+        assert!(nll_sd_scale(&z, &[0.0, -1.0]).is_none());
     }
 
     #[test]
