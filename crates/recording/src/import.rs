@@ -322,7 +322,7 @@ fn read_table(path: &Path, needed: &[&str]) -> Result<Table> {
 /// file stem. Returns the folder. Writes `t_s`, `seq`, `{leg}_tibia_angle_deg` (estimated from
 /// gyro and accelerometer by the method library's complementary filter, see
 /// [`crate::orientation_fallback`]), the six raw axes in the vocabulary's sensor frame
-/// ([`sensor_frame`]: `{leg}_tibia_vel_dps` = the map's sagittal gyro axis and sign,
+/// (`sensor_frame`: `{leg}_tibia_vel_dps` = the map's sagittal gyro axis and sign,
 /// `{leg}_gyro_{y,z}_dps`, `{leg}_acc_{x,y,z}_ms2`) and `{leg}_{sensor}_counts`.
 #[allow(
     clippy::too_many_lines,

@@ -280,17 +280,11 @@ impl Recording {
     /// `{leg}_gyro_x_dps` of its own (an import of a file whose sagittal axis was not x, see
     /// `upgrade_v1_columns`) is in that file's axes: its six raw columns are read as they are.
     pub fn imu_raw(&self, leg: Leg) -> Vec<Channel> {
-        let own_gyro_x = self
-            .numeric(&column_name(leg, "gyro_x_dps"))
-            .is_some();
+        let own_gyro_x = self.numeric(&column_name(leg, "gyro_x_dps")).is_some();
         gaitcast_wire::channels::RAW_IMU_AXES
             .iter()
             .filter_map(|a| {
-                let column = if own_gyro_x {
-                    a.trial_name
-                } else {
-                    a.channel
-                };
+                let column = if own_gyro_x { a.trial_name } else { a.channel };
                 self.numeric(&column_name(leg, column)).map(|v| Channel {
                     name: a.trial_name.to_string(),
                     values: v.to_vec(),

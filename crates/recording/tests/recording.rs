@@ -617,9 +617,19 @@ fn import_with_a_map_makes_one_leg_recording_per_file() {
     let raw: Vec<&str> = trial.imu_raw.iter().map(|c| c.name.as_str()).collect();
     assert_eq!(
         raw,
-        ["gyro_x_dps", "gyro_y_dps", "gyro_z_dps", "acc_x_ms2", "acc_y_ms2", "acc_z_ms2"]
+        [
+            "gyro_x_dps",
+            "gyro_y_dps",
+            "gyro_z_dps",
+            "acc_x_ms2",
+            "acc_y_ms2",
+            "acc_z_ms2"
+        ]
     );
-    assert_eq!(trial.imu_raw[0].values, sag, "gyro x is the sagittal velocity");
+    assert_eq!(
+        trial.imu_raw[0].values, sag,
+        "gyro x is the sagittal velocity"
+    );
     // Second import of the same file refuses to overwrite.
     assert!(matches!(
         import(&map, &input, &out),
@@ -790,14 +800,26 @@ fn imported_walking_pipino_trials_offer_the_accelerometer_channels() {
         let input = tmp.path().join(&name);
         std::fs::write(&input, slice).expect("write slice");
         let dir = import(&map, &input, &out).expect("import");
-        trials.extend(Recording::open(&dir).expect("open").trials().expect("trials"));
+        trials.extend(
+            Recording::open(&dir)
+                .expect("open")
+                .trials()
+                .expect("trials"),
+        );
     }
     assert_eq!(trials.len(), 2);
     for t in &trials {
         let raw: Vec<&str> = t.imu_raw.iter().map(|c| c.name.as_str()).collect();
         assert_eq!(
             raw,
-            ["gyro_x_dps", "gyro_y_dps", "gyro_z_dps", "acc_x_ms2", "acc_y_ms2", "acc_z_ms2"],
+            [
+                "gyro_x_dps",
+                "gyro_y_dps",
+                "gyro_z_dps",
+                "acc_x_ms2",
+                "acc_y_ms2",
+                "acc_z_ms2"
+            ],
             "{}",
             t.name
         );

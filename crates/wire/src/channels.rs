@@ -537,7 +537,10 @@ mod tests {
         for a in RAW_IMU_AXES {
             let c = leg_channel(a.channel).expect("a raw axis is a vocabulary channel");
             assert_eq!(c.group, Group::Imu, "{}", a.channel);
-            assert_eq!(&a.trial_name[a.trial_name.len() - 4..], &c.name[c.name.len() - 4..]);
+            assert_eq!(
+                &a.trial_name[a.trial_name.len() - 4..],
+                &c.name[c.name.len() - 4..]
+            );
         }
     }
 
