@@ -205,55 +205,6 @@ fn recorded_session(tmp: &Path, seconds: f64) -> (Server, SocketAddr, String) {
     (child, addr, id)
 }
 
-/// GET over a real socket; the raw body bytes (Content-Length or close-delimited, chunked
-/// decoded).
-fn http_get_bytes(addr: SocketAddr, path: &str) -> (u16, Vec<u8>) {
-    let mut s = TcpStream::connect(addr).expect("connect");
-    s.set_read_timeout(Some(Duration::from_secs(20)))
-        .expect("timeout");
-    write!(
-        s,
-        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
-    )
-    .expect("write");
-    let mut raw = Vec::new();
-    s.read_to_end(&mut raw).expect("read");
-    let split = raw
-        .windows(4)
-        .position(|w| w == b"\r\n\r\n")
-        .expect("header end");
-    let head = String::from_utf8_lossy(&raw[..split]).to_string();
-    let status = head
-        .split(' ')
-        .nth(1)
-        .and_then(|c| c.parse().ok())
-        .expect("status");
-    let mut body = raw[split + 4..].to_vec();
-    if head
-        .to_ascii_lowercase()
-        .contains("transfer-encoding: chunked")
-    {
-        let mut out = Vec::new();
-        let mut rest = &body[..];
-        loop {
-            let eol = rest
-                .windows(2)
-                .position(|w| w == b"\r\n")
-                .expect("chunk size");
-            let size = usize::from_str_radix(String::from_utf8_lossy(&rest[..eol]).trim(), 16)
-                .expect("hex size");
-            rest = &rest[eol + 2..];
-            if size == 0 {
-                break;
-            }
-            out.extend_from_slice(&rest[..size]);
-            rest = &rest[size + 2..];
-        }
-        body = out;
-    }
-    (status, body)
-}
-
 fn close_enough(c3d: f64, csv: f64) -> bool {
     (c3d - csv).abs() <= 1e-6 * csv.abs().max(1.0)
 }
@@ -465,10 +416,10 @@ fn c3d_and_sto_exports_read_back_with_python_readers() {
 
     // C3D over HTTP, the same bytes as `gaitcast export --format c3d`.
     let (status, c3d_bytes) =
-        http_get_bytes(addr, &format!("/api/sessions/{id}/download?format=c3d"));
+        common::http_get_bytes(addr, &format!("/api/sessions/{id}/download?format=c3d"));
     assert_eq!(status, 200, "{}", String::from_utf8_lossy(&c3d_bytes));
     let (status, sto_bytes) =
-        http_get_bytes(addr, &format!("/api/sessions/{id}/download?format=sto"));
+        common::http_get_bytes(addr, &format!("/api/sessions/{id}/download?format=sto"));
     assert_eq!(status, 200, "{}", String::from_utf8_lossy(&sto_bytes));
     child.kill().expect("kill");
     let cli_c3d = tmp.path().join("cli.c3d");
@@ -625,7 +576,8 @@ fn a_long_session_keeps_every_user_event_in_c3d() {
 
     // The session has no force columns: no .sto, said before any body byte.
     let (mut child, addr) = start_server(tmp.path(), &[]);
-    let (status, body) = http_get_bytes(addr, "/api/sessions/long-events/download?format=sto");
+    let (status, body) =
+        common::http_get_bytes(addr, "/api/sessions/long-events/download?format=sto");
     child.kill().expect("kill");
     let body = String::from_utf8_lossy(&body);
     assert_eq!(status, 422, "{body}");

@@ -90,7 +90,9 @@ fn start_server(extra: &[&str]) -> Server {
 fn wait_for_model(addr: SocketAddr) {
     let start = Instant::now();
     loop {
-        let body = http_get(addr, "/api/status");
+        let (status_code, body) = common::http_get_bytes(addr, "/api/status");
+        assert_eq!(status_code, 200, "/api/status answered {status_code}");
+        let body = String::from_utf8_lossy(&body).to_string();
         let active = serde_json::from_str::<Value>(&body)
             .ok()
             .and_then(|v| v.get("active_model_id").cloned())
@@ -104,21 +106,6 @@ fn wait_for_model(addr: SocketAddr) {
         );
         std::thread::sleep(Duration::from_millis(500));
     }
-}
-
-fn http_get(addr: SocketAddr, path: &str) -> String {
-    use std::io::{Read, Write};
-    let mut s = std::net::TcpStream::connect(addr).expect("connect");
-    s.set_read_timeout(Some(Duration::from_secs(10)))
-        .expect("timeout");
-    write!(
-        s,
-        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
-    )
-    .expect("write");
-    let mut text = String::new();
-    s.read_to_string(&mut text).expect("read");
-    text.split("\r\n\r\n").nth(1).unwrap_or("").to_string()
 }
 
 /// The dashboard frame's value for a vocabulary channel (`None` = null or absent).
