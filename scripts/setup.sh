@@ -1,9 +1,8 @@
 #!/usr/bin/env bash
 # Installs what the tests need on a fresh machine (idempotent): the wasm32 target, Debian's
 # chromium (headless browser tests), cmake and a C++ compiler (the `lsl` feature builds liblsl
-# from source) and the e2e driver (playwright-core from npm). wasm-opt is
-# optional (server/build.rs uses it when installed: `cargo install wasm-opt --version 0.116.1`,
-# about 7 min of compiling binaryen once), so CI does not spend its time building it.
+# from source) and the e2e driver (playwright-core from npm). wasm-opt is not installed here:
+# server/build.rs uses it when it is on PATH, and scripts/install-wasm-opt.sh installs it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 

@@ -10,9 +10,11 @@
 //! explicitly so LTO is kept for the cdylib) with profile `wasm-release` into its own target
 //! dir `target/web` (the outer cargo holds the lock on `target/`), then
 //! `wasm-bindgen-cli-support` as a library (no CLI version to match), then `wasm-opt -Oz` when
-//! the registry crate's binary is installed (`cargo install wasm-opt --version 0.116.1`, which
-//! scripts/setup.sh does). Debian's binaryen (version 108) produces bundles that fail to load,
-//! so a `wasm-opt` older than 116 is refused and the bundle is left unoptimised, with a warning.
+//! the registry crate's binary is installed (`cargo install wasm-opt --version 0.116.1 --locked
+//! --no-default-features`, which scripts/install-wasm-opt.sh does). Debian's binaryen (version
+//! 108) produces bundles that fail to load, so a `wasm-opt` older than 116 is refused and the
+//! bundle is left unoptimised, with a warning; with `GAITCAST_REQUIRE_WASM_OPT=1` any of that
+//! stops the build instead.
 //!
 //! A fresh machine: rust-toolchain.toml names the wasm32 target, but rustup adds targets only
 //! when it installs a toolchain, not to one already installed. So before the nested build this
@@ -24,6 +26,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 const WEB_PROFILE: &str = "wasm-release";
+/// How to install the wasm-opt this script accepts (the registry crate's binary; without the
+/// DWARF feature, which only matters for bundles with debug info, it builds in a few minutes).
+const WASM_OPT_INSTALL: &str =
+    "cargo install wasm-opt --version 0.116.1 --locked --no-default-features";
 const WASM_TARGET: &str = "wasm32-unknown-unknown";
 /// wasm-opt flags: size-first, with the WebAssembly features rustc enables by default for
 /// wasm32-unknown-unknown (binaryen refuses a module using a feature it was not told about).
@@ -94,8 +100,7 @@ fn run() -> Result<(), String> {
     ensure_wasm_target()?;
     let wasm = build_wasm(&root)?;
     bind(&wasm, &pkg_dir)?;
-    optimise(&pkg_dir.join("gaitcast_web_bg.wasm"));
-    Ok(())
+    optimise(&pkg_dir.join("gaitcast_web_bg.wasm"))
 }
 
 /// Makes sure the compiler cargo uses has the wasm32 standard library, adding it with rustup
@@ -161,8 +166,19 @@ fn rustup_path() -> Option<PathBuf> {
 }
 
 /// Runs `wasm-opt -Oz` in place when a binaryen of version 116 or later is on PATH; otherwise
-/// leaves the bundle as bindgen wrote it and says why (the bundle works either way).
-fn optimise(wasm: &Path) {
+/// leaves the bundle as bindgen wrote it and says why (the bundle works either way). With
+/// `GAITCAST_REQUIRE_WASM_OPT=1` a missing, old or failing wasm-opt stops the build instead (for
+/// a deployment that must serve the optimised bundle).
+fn optimise(wasm: &Path) -> Result<(), String> {
+    let required = std::env::var("GAITCAST_REQUIRE_WASM_OPT").is_ok_and(|v| v == "1");
+    let skip = |why: String| -> Result<(), String> {
+        if required {
+            Err(format!("{why} (GAITCAST_REQUIRE_WASM_OPT=1)"))
+        } else {
+            println!("cargo:warning={why}");
+            Ok(())
+        }
+    };
     let version = Command::new("wasm-opt")
         .arg("--version")
         .output()
@@ -170,16 +186,17 @@ fn optimise(wasm: &Path) {
         .filter(|o| o.status.success())
         .map(|o| String::from_utf8_lossy(&o.stdout).to_string());
     let Some(version) = version else {
-        println!("cargo:warning=wasm-opt not found: the bundle is not size-optimised (install it with `cargo install wasm-opt --version 0.116.1`)");
-        return;
+        return skip(format!("wasm-opt not found: the bundle is not size-optimised (install it with `{WASM_OPT_INSTALL}`)"));
     };
     let major = version
         .split_whitespace()
         .find_map(|word| word.parse::<u32>().ok())
         .unwrap_or(0);
     if major < 116 {
-        println!("cargo:warning=wasm-opt `{}` is older than 116 (Debian's breaks the bundle): not used; install `cargo install wasm-opt --version 0.116.1`", version.trim());
-        return;
+        return skip(format!(
+            "wasm-opt `{}` is older than 116 (Debian's breaks the bundle): not used; install `{WASM_OPT_INSTALL}`",
+            version.trim()
+        ));
     }
     let before = std::fs::metadata(wasm).map(|m| m.len()).unwrap_or(0);
     let tmp = wasm.with_extension("opt.wasm");
@@ -194,14 +211,17 @@ fn optimise(wasm: &Path) {
             Ok(()) => {
                 let after = std::fs::metadata(wasm).map(|m| m.len()).unwrap_or(0);
                 println!("cargo:warning=wasm-opt -Oz: {before} -> {after} bytes");
+                Ok(())
             }
-            Err(e) => println!("cargo:warning=wasm-opt output could not replace the bundle: {e}"),
+            Err(e) => skip(format!("wasm-opt output could not replace the bundle: {e}")),
         },
         other => {
-            println!("cargo:warning=wasm-opt failed ({other:?}): the bundle is left unoptimised");
             if let Err(e) = std::fs::remove_file(&tmp) {
                 println!("cargo:warning=could not remove {}: {e}", tmp.display());
             }
+            skip(format!(
+                "wasm-opt failed ({other:?}): the bundle is left unoptimised"
+            ))
         }
     }
 }
@@ -223,6 +243,7 @@ fn declare_inputs(root: &Path) {
     println!("cargo:rerun-if-changed=build.rs");
     println!("cargo:rerun-if-env-changed=GAITCAST_SKIP_WEB");
     println!("cargo:rerun-if-env-changed=GAITCAST_BUILD_WEB");
+    println!("cargo:rerun-if-env-changed=GAITCAST_REQUIRE_WASM_OPT");
 }
 
 /// Runs the nested cargo build; returns the path of the built `.wasm`.
