@@ -26,13 +26,18 @@ struct App {
 }
 
 fn harness() -> (Harness<'static, App>, FakeTransport) {
+    harness_at(egui::Vec2::new(1280.0, 720.0))
+}
+
+/// The dashboard on a fake transport in a window of `size` (points).
+fn harness_at(size: egui::Vec2) -> (Harness<'static, App>, FakeTransport) {
     let fake = FakeTransport::new();
     let app = App {
         dash: Dashboard::new(Box::new(fake.clone())),
         now_ms: 1_000_000.0,
     };
     let harness = Harness::builder()
-        .with_size(egui::Vec2::new(1280.0, 720.0))
+        .with_size(size)
         .build_ui_state(|ui, app: &mut App| app.dash.ui(ui, app.now_ms), app);
     (harness, fake)
 }
@@ -1555,14 +1560,7 @@ fn live_layout_holds_from_1024x700_to_1920x1080() {
         egui::vec2(1440.0, 900.0),
         egui::vec2(1920.0, 1080.0),
     ] {
-        let fake = FakeTransport::new();
-        let app = App {
-            dash: Dashboard::new(Box::new(fake.clone())),
-            now_ms: 1_000_000.0,
-        };
-        let mut harness = Harness::builder()
-            .with_size(size)
-            .build_ui_state(|ui, app: &mut App| app.dash.ui(ui, app.now_ms), app);
+        let (mut harness, fake) = harness_at(size);
         connect(&mut harness, &fake);
         fake.push_server(hello(Some("m1")));
         fake.push_server(ServerMsg::Health {
@@ -1641,14 +1639,7 @@ fn live_layout_holds_from_1024x700_to_1920x1080() {
 #[test]
 fn every_view_keeps_its_texts_apart_at_1024x700() {
     let size = egui::vec2(1024.0, 700.0);
-    let fake = FakeTransport::new();
-    let app = App {
-        dash: Dashboard::new(Box::new(fake.clone())),
-        now_ms: 1_000_000.0,
-    };
-    let mut harness = Harness::builder()
-        .with_size(size)
-        .build_ui_state(|ui, app: &mut App| app.dash.ui(ui, app.now_ms), app);
+    let (mut harness, fake) = harness_at(size);
     connect(&mut harness, &fake);
     fake.push_server(hello(Some("m-new")));
     fake.push_server(ServerMsg::Health {
