@@ -31,6 +31,11 @@ fn harness() -> (Harness<'static, App>, FakeTransport) {
 
 /// The dashboard on a fake transport in a window of `size` (points).
 fn harness_at(size: egui::Vec2) -> (Harness<'static, App>, FakeTransport) {
+    harness_themed(size, egui::Theme::Dark)
+}
+
+/// The dashboard on a fake transport in a window of `size` (points), in egui's `theme`.
+fn harness_themed(size: egui::Vec2, theme: egui::Theme) -> (Harness<'static, App>, FakeTransport) {
     let fake = FakeTransport::new();
     let app = App {
         dash: Dashboard::new(Box::new(fake.clone())),
@@ -38,6 +43,7 @@ fn harness_at(size: egui::Vec2) -> (Harness<'static, App>, FakeTransport) {
     };
     let harness = Harness::builder()
         .with_size(size)
+        .with_theme(theme)
         .build_ui_state(|ui, app: &mut App| app.dash.ui(ui, app.now_ms), app);
     (harness, fake)
 }
@@ -1691,6 +1697,178 @@ fn every_view_keeps_its_texts_apart_at_1024x700() {
                     && r.max.x <= size.x + 0.5
                     && r.max.y <= size.y + 0.5,
                 "{view:?} at 1024x700: {name:?} at {r:?} is off screen"
+            );
+        }
+    }
+}
+
+/// A colour painted in the last frame: what kind of shape, its colour, its bounds.
+#[derive(Debug, Clone, Copy)]
+struct PaintedColour {
+    kind: &'static str,
+    colour: egui::Color32,
+    rect: egui::Rect,
+}
+
+/// Stroke colours of lines and paths (and of lines egui_plot turned into bands), fill colours
+/// of dots, rectangles and mesh vertex colours painted in the last frame.
+fn painted_colours(harness: &Harness<'static, App>) -> Vec<PaintedColour> {
+    fn walk(shape: &egui::Shape, out: &mut Vec<PaintedColour>) {
+        let rect = shape.visual_bounding_rect();
+        let mut push = |kind, colour| out.push(PaintedColour { kind, colour, rect });
+        match shape {
+            egui::Shape::Path(path) => {
+                if let egui::epaint::ColorMode::Solid(c) = path.stroke.color {
+                    push("line", c);
+                }
+            }
+            egui::Shape::LineSegment { stroke, .. } => push("line", stroke.color),
+            // egui_plot paints a line denser than a pixel as a band of its min-max per pixel.
+            egui::Shape::Band(band) => push("line", band.fill),
+            egui::Shape::Circle(circle) => push("dot", circle.fill),
+            egui::Shape::Rect(r) => push("rect", r.fill),
+            egui::Shape::Mesh(mesh) => {
+                if let Some(v) = mesh.vertices.first() {
+                    push("mesh", v.color);
+                }
+            }
+            egui::Shape::Vec(shapes) => shapes.iter().for_each(|s| walk(s, out)),
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    for clipped in &harness.output().shapes {
+        walk(&clipped.shape, &mut out);
+    }
+    out
+}
+
+/// The Live view's series on egui's dark AND light theme (the browser's light theme is what
+/// headless Chromium shows): every line (measured per sensor, predicted, forecast) contrasts by
+/// at least 3:1 (WCAG 2.x, graphical objects) with the plot background of that theme's egui
+/// Visuals and with the band it is drawn over, each band stands out from the background
+/// (>= 1.25:1: a tint, not a line), and those are the colours the force plots and the legend
+/// actually paint.
+#[test]
+fn live_series_colours_stand_out_on_the_dark_and_the_light_theme() {
+    use gaitcast_web::widgets::colors::{composite, contrast_ratio, SeriesColors, SENSOR_NAMES};
+    for theme in [egui::Theme::Dark, egui::Theme::Light] {
+        let (mut harness, fake) = harness_themed(egui::vec2(1440.0, 900.0), theme);
+        connect(&mut harness, &fake);
+        fake.push_server(hello(Some("m1")));
+        let now = harness.state().now_ms;
+        push_frames(&fake, frames(0, 600, now, 0.0));
+        harness.run();
+        harness.run();
+
+        let visuals = harness.ctx.global_style().visuals.clone();
+        assert_eq!(visuals.dark_mode, theme == egui::Theme::Dark, "{theme:?}");
+        // egui_plot paints a plot's background with `extreme_bg_color`.
+        let background = visuals.extreme_bg_color;
+        let palette = SeriesColors::for_visuals(&visuals);
+        let mut weak = Vec::new();
+        let mut need = |what: String, a: egui::Color32, b: egui::Color32, min: f64| {
+            let ratio = contrast_ratio(a, b);
+            if ratio < min {
+                weak.push(format!("{what}: {a:?} on {b:?} is {ratio:.2}:1 < {min}:1"));
+            }
+        };
+        need(
+            "predicted on the background".into(),
+            palette.predicted,
+            background,
+            3.0,
+        );
+        need(
+            "forecast on the background".into(),
+            palette.forecast,
+            background,
+            3.0,
+        );
+        let forecast_band = composite(palette.forecast_band(), background);
+        need(
+            "forecast on its band".into(),
+            palette.forecast,
+            forecast_band,
+            3.0,
+        );
+        need(
+            "forecast band on the background".into(),
+            forecast_band,
+            background,
+            1.25,
+        );
+        for (sensor, name) in SENSOR_NAMES.iter().enumerate() {
+            let measured = palette.measured[sensor];
+            let band = composite(palette.band(sensor), background);
+            need(
+                format!("{name} measured on the background"),
+                measured,
+                background,
+                3.0,
+            );
+            need(format!("{name} measured on its band"), measured, band, 3.0);
+            need(
+                format!("predicted on the {name} band"),
+                palette.predicted,
+                band,
+                3.0,
+            );
+            need(
+                format!("{name} band on the background"),
+                band,
+                background,
+                1.25,
+            );
+        }
+        assert!(weak.is_empty(), "{theme:?} theme:\n{}", weak.join("\n"));
+
+        let painted = painted_colours(&harness);
+        let hook = harness.state().dash.hook_summary();
+        for leg in ["left", "right"] {
+            for (sensor, name) in SENSOR_NAMES.iter().enumerate() {
+                let plot = hook_rect(&hook, &format!("plot {leg} {name}"));
+                let inside: Vec<&PaintedColour> = painted
+                    .iter()
+                    .filter(|p| plot.expand(1.0).contains_rect(p.rect) && p.rect.width() > 0.0)
+                    .collect();
+                let has = |kind: &str, colour: egui::Color32| {
+                    inside.iter().any(|p| p.kind == kind && p.colour == colour)
+                };
+                for (what, kind, colour) in [
+                    ("measured", "line", palette.measured[sensor]),
+                    ("predicted", "line", palette.predicted),
+                    ("±2σ band", "mesh", palette.band(sensor)),
+                    ("forecast", "dot", palette.forecast),
+                    ("forecast band", "mesh", palette.forecast_band()),
+                ] {
+                    assert!(
+                        has(kind, colour),
+                        "{theme:?}: the {leg} {name} plot paints no {what} {kind} in {colour:?}; \
+                         it paints {:?}",
+                        inside
+                            .iter()
+                            .map(|p| (p.kind, p.colour))
+                            .collect::<Vec<_>>()
+                    );
+                }
+            }
+        }
+        // The legend (above the plots) shows the same colours.
+        let first_plot = hook_rect(&hook, "plot left heel");
+        let legend: Vec<&PaintedColour> = painted
+            .iter()
+            .filter(|p| p.rect.bottom() < first_plot.top() && p.rect.width() <= 30.0)
+            .collect();
+        for (what, kind, colour) in [
+            ("measured", "line", palette.measured[0]),
+            ("predicted", "line", palette.predicted),
+            ("±2σ", "rect", palette.band(0)),
+            ("forecast", "dot", palette.forecast),
+        ] {
+            assert!(
+                legend.iter().any(|p| p.kind == kind && p.colour == colour),
+                "{theme:?}: the legend has no {what} swatch ({kind} in {colour:?})"
             );
         }
     }

@@ -404,12 +404,13 @@ fn tilt_history_ui(ui: &mut egui::Ui, leg: Leg, ring: &Ring<LegSample>, toleranc
         .include_y(-tolerance_deg * 2.0)
         .include_y(tolerance_deg * 2.0)
         .y_axis_label("tilt (deg)");
+    let sensor_color = colors::sensor(ui.visuals(), 0);
     plot.show(ui, |plot_ui| {
         plot_ui.hline(HLine::new("+tol", tolerance_deg).color(colors::OK));
         plot_ui.hline(HLine::new("-tol", -tolerance_deg).color(colors::OK));
         plot_ui.line(
             Line::new("tilt", crate::ring::decimate_min_max(&points, 400))
-                .color(colors::SENSOR[0])
+                .color(sensor_color)
                 .width(1.5),
         );
     });

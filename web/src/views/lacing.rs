@@ -19,7 +19,7 @@ use crate::app::ViewCtx;
 use crate::calibration::leg_index;
 use crate::live_state::LegSample;
 use crate::ring::{decimate_min_max, Ring};
-use crate::widgets::colors::{self, SENSOR, SENSOR_NAMES};
+use crate::widgets::colors::{self, SENSOR_NAMES};
 
 /// Seconds of preload history plotted.
 pub const LACING_HISTORY_SECS: f64 = 10.0;
@@ -271,7 +271,7 @@ fn preload_bar_ui(
             let color = if status == Preload::TooTight {
                 colors::ALARM
             } else {
-                SENSOR[sensor]
+                colors::sensor(ui.visuals(), sensor)
             };
             painter.rect_filled(bar, 0.0, color);
         }
@@ -313,9 +313,10 @@ fn preload_history_ui(ui: &mut egui::Ui, leg: Leg, ring: &Ring<LegSample>, targe
         .include_y(0.0)
         .include_y(target_max_counts * 1.5)
         .y_axis_label("raw counts");
+    let palette = colors::SeriesColors::for_visuals(ui.visuals());
     plot.show(ui, |plot_ui| {
         plot_ui.hline(HLine::new("target", target_max_counts).color(colors::OK));
-        for sensor in 0..4 {
+        for (sensor, (name, color)) in SENSOR_NAMES.iter().zip(palette.measured).enumerate() {
             let points: Vec<[f64; 2]> = recent
                 .iter()
                 .map(|s| {
@@ -331,8 +332,8 @@ fn preload_history_ui(ui: &mut egui::Ui, leg: Leg, ring: &Ring<LegSample>, targe
                 1.0
             };
             plot_ui.line(
-                Line::new(SENSOR_NAMES[sensor], decimate_min_max(&points, 400))
-                    .color(SENSOR[sensor])
+                Line::new(*name, decimate_min_max(&points, 400))
+                    .color(color)
                     .width(width),
             );
         }

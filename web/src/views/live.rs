@@ -23,7 +23,7 @@ use crate::live_state::{LegSample, HISTORY_RANGE_SECS};
 use crate::ring::Ring;
 use crate::views::live_cache::{LegPlotData, LiveCache, SensorPlot};
 use crate::views::series::readout_at;
-use crate::widgets::colors::{self, SENSOR, SENSOR_NAMES};
+use crate::widgets::colors::{self, SeriesColors, SENSOR_NAMES};
 use crate::widgets::foot::foot_ui;
 use crate::widgets::phase_dial::phase_dial_ui;
 use crate::widgets::quality_badge::{quality_badge_ui, quality_reason_ui};
@@ -31,12 +31,7 @@ use crate::widgets::quality_badge::{quality_badge_ui, quality_reason_ui};
 /// Load drawn at full scale on the foot map (12-bit ADC after tare).
 pub const FOOT_FULL_SCALE_COUNTS: f64 = 2500.0;
 
-/// Series styles, shared by the plots and the legend.
-pub const PREDICTED_COLOR: Color32 = Color32::from_rgb(235, 235, 235);
-pub const FORECAST_COLOR: Color32 = Color32::from_rgb(250, 210, 60);
-pub const HEEL_STRIKE_COLOR: Color32 = Color32::from_rgb(150, 150, 170);
-pub const EVENT_COLOR: Color32 = Color32::from_rgb(255, 90, 200);
-const BAND_ALPHA: f32 = 0.30;
+// Series colours: [`SeriesColors`] of the current theme, shared by the plots and the legend.
 /// The predicted line: solid and thinner than the measured one (2 px), in its own colour.
 const PREDICTED_WIDTH: f32 = 1.0;
 /// Smallest force plot (points): below it the tick labels no longer fit.
@@ -138,6 +133,7 @@ fn controls_ui(ui: &mut egui::Ui, ctx: &mut ViewCtx<'_>, view: &mut LiveView) {
 
 /// One legend row for every force plot: what each line style means.
 fn legend_ui(ui: &mut egui::Ui, horizon_ms: f64) {
+    let palette = SeriesColors::for_visuals(ui.visuals());
     ui.horizontal_wrapped(|ui| {
         let swatch = |ui: &mut egui::Ui, draw: &dyn Fn(&egui::Painter, egui::Rect)| {
             let (rect, _) = ui.allocate_exact_size(Vec2::new(26.0, 12.0), egui::Sense::hover());
@@ -150,7 +146,7 @@ fn legend_ui(ui: &mut egui::Ui, horizon_ms: f64) {
                     egui::pos2(r.left(), y_mid(r)),
                     egui::pos2(r.right(), y_mid(r)),
                 ],
-                Stroke::new(2.0, SENSOR[0]),
+                Stroke::new(2.0, palette.measured[0]),
             );
         });
         ui.label("measured (sensor colour)");
@@ -160,16 +156,12 @@ fn legend_ui(ui: &mut egui::Ui, horizon_ms: f64) {
                     egui::pos2(r.left(), y_mid(r)),
                     egui::pos2(r.right(), y_mid(r)),
                 ],
-                Stroke::new(PREDICTED_WIDTH, PREDICTED_COLOR),
+                Stroke::new(PREDICTED_WIDTH, palette.predicted),
             );
         });
         ui.label("predicted now");
         swatch(ui, &|p, r| {
-            p.rect_filled(
-                r.shrink2(Vec2::new(0.0, 2.0)),
-                0.0,
-                SENSOR[0].gamma_multiply(BAND_ALPHA),
-            );
+            p.rect_filled(r.shrink2(Vec2::new(0.0, 2.0)), 0.0, palette.band(0));
         });
         ui.label("±2σ");
         swatch(ui, &|p, r| {
@@ -178,7 +170,7 @@ fn legend_ui(ui: &mut egui::Ui, horizon_ms: f64) {
                     egui::pos2(r.left(), y_mid(r)),
                     egui::pos2(r.right(), y_mid(r)),
                 ],
-                FORECAST_COLOR,
+                palette.forecast,
                 4.0,
                 1.5,
             ));
@@ -190,7 +182,7 @@ fn legend_ui(ui: &mut egui::Ui, horizon_ms: f64) {
                     egui::pos2(r.center().x, r.top()),
                     egui::pos2(r.center().x, r.bottom()),
                 ],
-                Stroke::new(1.0, HEEL_STRIKE_COLOR),
+                Stroke::new(1.0, palette.heel_strike),
             );
         });
         ui.label("heel strike");
@@ -200,7 +192,7 @@ fn legend_ui(ui: &mut egui::Ui, horizon_ms: f64) {
                     egui::pos2(r.center().x, r.top()),
                     egui::pos2(r.center().x, r.bottom()),
                 ],
-                Stroke::new(2.0, EVENT_COLOR),
+                Stroke::new(2.0, palette.event),
             );
         });
         ui.label("marked event");
@@ -377,6 +369,8 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, data: &LegPlotData) {
         .x_grid_spacer(spacer(4.0))
         .y_grid_spacer(spacer(3.0))
         .show_grid(false);
+    // Points without a phase: the theme's strong text colour (white would vanish on white).
+    let neutral = ui.visuals().strong_text_color();
     plot.show(ui, |plot_ui| {
         if let Some(c) = data.center {
             for (phase, marker) in &data.markers {
@@ -398,9 +392,9 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, data: &LegPlotData) {
                 plot_ui.text(label.color(color));
             }
         }
-        trail_lines(plot_ui, points);
+        trail_lines(plot_ui, points, neutral);
         if let Some((current, phase)) = points.last() {
-            let color = phase.map_or(Color32::WHITE, colors::phase_color);
+            let color = phase.map_or(neutral, colors::phase_color);
             plot_ui.points(
                 Points::new("now", vec![*current])
                     .radius(5.0)
@@ -412,7 +406,12 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, data: &LegPlotData) {
 }
 
 /// The trail in chunks that fade with age, each coloured by its phase.
-fn trail_lines(plot_ui: &mut egui_plot::PlotUi<'_>, points: &[([f64; 2], Option<f64>)]) {
+/// `neutral`: the colour of points without a phase.
+fn trail_lines(
+    plot_ui: &mut egui_plot::PlotUi<'_>,
+    points: &[([f64; 2], Option<f64>)],
+    neutral: Color32,
+) {
     const CHUNKS: usize = 24;
     if points.len() < 2 {
         return;
@@ -423,7 +422,7 @@ fn trail_lines(plot_ui: &mut egui_plot::PlotUi<'_>, points: &[([f64; 2], Option<
         let end = (start + chunk_len + 1).min(points.len());
         let chunk = &points[start..end];
         let phase = chunk.iter().find_map(|(_, p)| *p);
-        let base = phase.map_or(Color32::LIGHT_GRAY, colors::phase_color);
+        let base = phase.map_or(neutral, colors::phase_color);
         let alpha = 0.15 + 0.85 * (k as f32 + 1.0) / n_chunks as f32;
         let line: Vec<[f64; 2]> = chunk.iter().map(|(p, _)| *p).collect();
         plot_ui.line(
@@ -465,7 +464,10 @@ fn force_plot_ui(
         height,
         horizon_secs,
     } = *shape;
-    let color = SENSOR[sensor];
+    let palette = SeriesColors::for_visuals(ui.visuals());
+    let color = palette.measured[sensor];
+    let band = palette.band(sensor);
+    let forecast_band = palette.forecast_band();
     let interactive = opts.paused;
     let mut plot = Plot::new(("force", leg.as_str(), sensor))
         .height(height)
@@ -495,25 +497,24 @@ fn force_plot_ui(
     }
     let response = plot.show(ui, |plot_ui| {
         for (xs, lo, hi) in &series.predicted_band {
-            plot_ui.add(
-                FilledArea::new("±2σ", xs, lo, hi).fill_color(color.gamma_multiply(BAND_ALPHA)),
-            );
+            plot_ui.add(FilledArea::new("±2σ", xs, lo, hi).fill_color(band));
         }
         for (xs, lo, hi) in &series.ahead_band {
-            plot_ui.add(
-                FilledArea::new("forecast ±2σ", xs, lo, hi)
-                    .fill_color(FORECAST_COLOR.gamma_multiply(0.25)),
-            );
+            plot_ui.add(FilledArea::new("forecast ±2σ", xs, lo, hi).fill_color(forecast_band));
         }
         for x in marks.strikes {
             plot_ui.vline(
                 VLine::new("heel strike", *x)
-                    .color(HEEL_STRIKE_COLOR)
+                    .color(palette.heel_strike)
                     .width(1.0),
             );
         }
         for x in marks.events {
-            plot_ui.vline(VLine::new("marked event", *x).color(EVENT_COLOR).width(2.0));
+            plot_ui.vline(
+                VLine::new("marked event", *x)
+                    .color(palette.event)
+                    .width(2.0),
+            );
         }
         plot_ui.line(
             Line::new("measured", &series.measured[..])
@@ -522,16 +523,16 @@ fn force_plot_ui(
         );
         plot_ui.line(
             Line::new("predicted", &series.predicted[..])
-                .color(PREDICTED_COLOR)
+                .color(palette.predicted)
                 .width(PREDICTED_WIDTH),
         );
         plot_ui.line(
             Line::new("forecast", &series.ahead[..])
-                .color(FORECAST_COLOR)
+                .color(palette.forecast)
                 .width(2.0)
                 .style(LineStyle::dotted_dense()),
         );
-        plot_ui.vline(VLine::new("now", 0.0).color(Color32::GRAY).width(1.0));
+        plot_ui.vline(VLine::new("now", 0.0).color(palette.now).width(1.0));
         plot_ui.pointer_coordinate().map(|p| p.x)
     });
     let hovered = response.response.hovered();
