@@ -1,9 +1,10 @@
 //! Criterion benches: one filter step per leg at 16 von Mises bases x 8 DOFs (4 observed:
 //! sagittal angle, sagittal velocity, frontal and transverse angle; 4 controlled: heel, toe,
 //! inner and outer metatarsal), a training fit of 300 steps, and the joint filter's Kalman
-//! update alone (state 130, 4 channel rows + 2 phase rows) against the previous
-//! implementation kept here as a reference (`update_130x6_reference`), so the two are compared
-//! within one run on the same state.
+//! update alone (state 130, 4 channel rows + 2 phase rows) against two earlier
+//! implementations kept here: the plain one (`update_130x6_reference`, full downdate in `m`
+//! rank-1 passes) and the one it replaced last (`update_130x6_previous`, upper triangle in
+//! rank-2 passes plus a mirror), so they are compared within one run on the same state.
 //!
 //! `cargo bench -p gaitcast-method --bench method`
 #![allow(
@@ -17,7 +18,7 @@
     clippy::cloned_ref_to_slice_refs
 )]
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, Criterion};
 use gaitcast_method::basis::Basis;
 use gaitcast_method::condition::{Belief, ObsRow};
 use gaitcast_method::{train, Channel, PhaseMethod, TrainConfig, Trial};
@@ -237,11 +238,141 @@ impl Reference {
     }
 }
 
+/// The Kalman update as it was before the one-pass symmetric downdate (session 6: the
+/// upper triangle downdated by two rank-1 terms per pass, then mirrored by
+/// `linalg::mirror_upper`; `U` solved row by row), for the A/B comparison within one run.
+struct Previous {
+    p: Vec<f64>,
+    s: Vec<f64>,
+    e: Vec<f64>,
+    u: Vec<f64>,
+}
+
+impl Previous {
+    fn update(&mut self, bel: &mut Belief, obs: &[ObsRow<'_>]) -> bool {
+        let n = bel.n;
+        let mut idx = [0usize; 32];
+        let mut m = 0;
+        for (i, o) in obs.iter().enumerate() {
+            if o.value.is_finite() && m < idx.len() {
+                idx[m] = i;
+                m += 1;
+            }
+        }
+        let valid = |j: usize| &obs[idx[j]];
+        if m == 0 {
+            return true;
+        }
+        self.p.resize(n * m, 0.0);
+        self.s.resize(m * m, 0.0);
+        self.e.resize(m, 0.0);
+        // P[:, j] = Sigma[:, off_j .. off_j + B] * row_j, stored column-major (p[j*n + i]).
+        // Sigma is exactly symmetric (kept so below), so its columns are its rows: P[:, j] is
+        // a sum of B contiguous rows scaled by row_j (axpy, vectorises; no reduction chain).
+        for j in 0..m {
+            let o = valid(j);
+            let pj = &mut self.p[j * n..(j + 1) * n];
+            pj.fill(0.0);
+            for (b, &phi) in o.row.iter().enumerate() {
+                if phi == 0.0 {
+                    continue;
+                }
+                let r = &bel.cov[(o.offset + b) * n..(o.offset + b + 1) * n];
+                for (x, &c) in pj.iter_mut().zip(r) {
+                    *x += phi * c;
+                }
+            }
+            if let (Some(pi), true) = (bel.phase_index, o.phase_coef != 0.0) {
+                let r = &bel.cov[pi * n..(pi + 1) * n];
+                for (x, &c) in pj.iter_mut().zip(r) {
+                    *x += o.phase_coef * c;
+                }
+            }
+            let h = o.predicted.unwrap_or_else(|| {
+                gaitcast_method::linalg::dot(&bel.mean[o.offset..o.offset + o.row.len()], o.row)
+            });
+            self.e[j] = o.value - h;
+        }
+        for j in 0..m {
+            let oj = valid(j);
+            for k in 0..m {
+                let pk = &self.p[k * n + oj.offset..k * n + oj.offset + oj.row.len()];
+                self.s[j * m + k] = gaitcast_method::linalg::dot(oj.row, pk);
+                if let Some(pi) = bel.phase_index {
+                    self.s[j * m + k] += oj.phase_coef * self.p[k * n + pi];
+                }
+            }
+            self.s[j * m + j] += oj.noise_var;
+        }
+        // symmetrise S (rounding)
+        for j in 0..m {
+            for k in (j + 1)..m {
+                let v = 0.5 * (self.s[j * m + k] + self.s[k * m + j]);
+                self.s[j * m + k] = v;
+                self.s[k * m + j] = v;
+            }
+        }
+        if !gaitcast_method::linalg::cholesky_in_place(&mut self.s, m) {
+            return false;
+        }
+        // alpha = S^-1 e ; mean += P alpha.
+        gaitcast_method::linalg::forward_subst(&self.s, m, &mut self.e);
+        gaitcast_method::linalg::backward_subst_t(&self.s, m, &mut self.e);
+        for j in 0..m {
+            let a = self.e[j];
+            for i in 0..n {
+                bel.mean[i] += self.p[j * n + i] * a;
+            }
+        }
+        // U = P L^-T (row i of U solves L u_i = P_i), stored column-major: u[j*n + i].
+        self.u.resize(n * m, 0.0);
+        let mut tmp = [0.0f64; 32];
+        for i in 0..n {
+            for j in 0..m {
+                tmp[j] = self.p[j * n + i];
+            }
+            gaitcast_method::linalg::forward_subst(&self.s, m, &mut tmp[..m]);
+            for j in 0..m {
+                self.u[j * n + i] = tmp[j];
+            }
+        }
+        // Sigma -= U U^T on the upper triangle only, row by row with the row's m rank-1
+        // terms while it is in cache (contiguous, vectorises), then the lower
+        // triangle is copied from the upper in tiles: half the multiply-adds of the full
+        // downdate, and Sigma stays exactly symmetric.
+        for i in 0..n {
+            let row = &mut bel.cov[i * n + i..(i + 1) * n];
+            let mut j = 0;
+            // two rank-1 terms per pass over the row (half the loads and stores of the row)
+            while j + 1 < m {
+                let (a0, a1) = (self.u[j * n + i], self.u[(j + 1) * n + i]);
+                let c0 = &self.u[j * n + i..(j + 1) * n];
+                let c1 = &self.u[(j + 1) * n + i..(j + 2) * n];
+                for ((c, &x0), &x1) in row.iter_mut().zip(c0).zip(c1) {
+                    *c -= a0 * x0 + a1 * x1;
+                }
+                j += 2;
+            }
+            if j < m {
+                let a0 = self.u[j * n + i];
+                let c0 = &self.u[j * n + i..(j + 1) * n];
+                for (c, &x0) in row.iter_mut().zip(c0) {
+                    *c -= a0 * x0;
+                }
+            }
+        }
+        gaitcast_method::linalg::mirror_upper(&mut bel.cov, n);
+        true
+    }
+}
+
 /// State 130 = phase, rate and 8 DOFs x 16 bases (the trained prior, phase sd 0.02, rate sd
 /// 0.1), 4 channel rows at phase 0.3 with EKF phase coefficients, 2 direct phase rows. The
 /// update is applied to a fresh copy of the state each iteration (the copy is timed too, in
 /// both variants alike).
-fn bench_update(c: &mut Criterion) {
+/// The update bench's model, start state (see [`bench_update`]) and basis row and derivative
+/// at phase 0.3.
+fn update_start() -> (gaitcast_method::Model, Belief, Vec<f64>, Vec<f64>) {
     let trials: Vec<Trial> = (0..3).map(|i| trial(&format!("t{i}"), 30, i)).collect();
     let model = train(&trials, &cfg()).expect("bench model");
     let n = model.prior.dim();
@@ -263,17 +394,28 @@ fn bench_update(c: &mut Criterion) {
     let row = model.basis.row(0.3);
     let mut drow = vec![0.0; b];
     model.basis.d_row_into(0.3, &mut drow);
-    let mut obs: Vec<ObsRow<'_>> = (0..4)
+    (model, start, row, drow)
+}
+
+/// The update bench's 6 observation rows: 4 channels with EKF phase coefficients, 2 phase.
+fn update_obs<'a>(
+    model: &gaitcast_method::Model,
+    start: &Belief,
+    row: &'a [f64],
+    drow: &[f64],
+) -> Vec<ObsRow<'a>> {
+    let b = model.basis.len();
+    let mut obs: Vec<ObsRow<'a>> = (0..4)
         .map(|d| {
             let off = 2 + d * b;
             let w = &start.mean[off..off + b];
             ObsRow {
                 offset: off,
-                row: &row,
-                value: dot_seq(&row, w) + 0.5,
+                row,
+                value: dot_seq(row, w) + 0.5,
                 noise_var: 4.0 * model.residual_var[d],
-                phase_coef: dot_seq(&drow, w),
-                predicted: Some(dot_seq(&row, w)),
+                phase_coef: dot_seq(drow, w),
+                predicted: Some(dot_seq(row, w)),
             }
         })
         .collect();
@@ -287,6 +429,12 @@ fn bench_update(c: &mut Criterion) {
             predicted: Some(0.3),
         });
     }
+    obs
+}
+
+fn bench_update(c: &mut Criterion) {
+    let (model, start, row, drow) = update_start();
+    let obs = update_obs(&model, &start, &row, &drow);
     // the two implementations agree on this state
     let mut a = start.clone();
     let mut r = start.clone();
@@ -301,6 +449,26 @@ fn bench_update(c: &mut Criterion) {
     for (x, y) in a.mean.iter().zip(&r.mean).chain(a.cov.iter().zip(&r.cov)) {
         assert!((x - y).abs() <= 1e-9 * scale.max(1.0), "{x} vs {y}");
     }
+    // ... and so does the previous one
+    let mut pv = start.clone();
+    let mut previous = Previous {
+        p: Vec::new(),
+        s: Vec::new(),
+        e: Vec::new(),
+        u: Vec::new(),
+    };
+    assert!(previous.update(&mut pv, &obs));
+    for (x, y) in a.mean.iter().zip(&pv.mean).chain(a.cov.iter().zip(&pv.cov)) {
+        assert!((x - y).abs() <= 1e-9 * scale.max(1.0), "{x} vs {y}");
+    }
+    let mut work = start.clone();
+    c.bench_function("update_130x6_previous", |bch| {
+        bch.iter(|| {
+            work.mean.copy_from_slice(&start.mean);
+            work.cov.copy_from_slice(&start.cov);
+            black_box(previous.update(&mut work, black_box(&obs)))
+        })
+    });
     let mut work = start.clone();
     c.bench_function("update_130x6", |bch| {
         bch.iter(|| {
@@ -328,4 +496,124 @@ fn bench_update(c: &mut Criterion) {
 }
 
 criterion_group!(benches, bench_step, bench_fit, bench_update);
-criterion_main!(benches);
+
+/// Per-call timing, interleaved: `GAITCAST_BENCH_PERCALL=<rounds> <bench binary> --bench`.
+/// Each round times every case for a fixed number of calls, each call on its own clock, in
+/// the same order; the report is the median, 10th percentile and minimum per call over all
+/// rounds. On a shared machine a call that a context switch interrupts lands in the upper
+/// tail, so the median is far less sensitive to the load than a mean over batches (the
+/// criterion figures); it is what the A/B ratios of BENCHMARKS.md use.
+fn percall(rounds: usize) {
+    use std::time::Instant;
+    let mut cases: Vec<(String, Box<dyn FnMut()>, usize)> = Vec::new();
+    // the Kalman update at state 130 x 6 rows: current, previous, plain reference
+    let (model, start, row, drow) = update_start();
+    let row: &'static [f64] = Box::leak(row.into_boxed_slice());
+    let obs: Vec<ObsRow<'static>> = update_obs(&model, &start, row, &drow);
+    let obs: &'static [ObsRow<'static>] = Box::leak(obs.into_boxed_slice());
+    let start: &'static Belief = Box::leak(Box::new(start));
+    {
+        let mut w = start.clone();
+        cases.push((
+            "update_130x6".into(),
+            Box::new(move || {
+                w.mean.copy_from_slice(&start.mean);
+                w.cov.copy_from_slice(&start.cov);
+                black_box(w.update(black_box(obs)));
+            }),
+            400,
+        ));
+        let mut w = start.clone();
+        let mut prev = Previous {
+            p: Vec::new(),
+            s: Vec::new(),
+            e: Vec::new(),
+            u: Vec::new(),
+        };
+        cases.push((
+            "update_130x6_previous".into(),
+            Box::new(move || {
+                w.mean.copy_from_slice(&start.mean);
+                w.cov.copy_from_slice(&start.cov);
+                black_box(prev.update(&mut w, black_box(obs)));
+            }),
+            400,
+        ));
+        let mut w = start.clone();
+        cases.push((
+            "update_130x6_copy_only".into(),
+            Box::new(move || {
+                w.mean.copy_from_slice(&start.mean);
+                w.cov.copy_from_slice(&start.cov);
+                black_box(&w.cov);
+            }),
+            400,
+        ));
+    }
+    // the step, as bench_step
+    let trials: Vec<Trial> = (0..3).map(|i| trial(&format!("t{i}"), 30, i)).collect();
+    let step_model = train(&trials, &cfg()).expect("bench model");
+    let test = trial("test", 20, 99);
+    let samples: Vec<Vec<f64>> = (0..test.len())
+        .map(|k| test.observed.iter().map(|c| c.values[k]).collect())
+        .collect();
+    let samples: &'static [Vec<f64>] = Box::leak(samples.into_boxed_slice());
+    for method in [PhaseMethod::Cip, PhaseMethod::Bip, PhaseMethod::Mean] {
+        let mut est = step_model.estimator(method, 100.0).expect("estimator");
+        for s in samples.iter().take(300) {
+            est.step(s);
+        }
+        let mut k = 300;
+        cases.push((
+            format!("step_16x8_{method}"),
+            Box::new(move || {
+                k = if k + 1 >= samples.len() { 300 } else { k + 1 };
+                black_box(est.step(black_box(&samples[k])));
+            }),
+            1000,
+        ));
+    }
+    // the fit, as bench_fit
+    let fit_trials: Vec<Trial> = (0..10).map(|i| trial(&format!("t{i}"), 31, i)).collect();
+    cases.push((
+        "fit/train_300_steps_16x8".into(),
+        Box::new(move || {
+            black_box(train(black_box(&fit_trials), &cfg()).map(|m| m.training.n_steps)).ok();
+        }),
+        2,
+    ));
+    let mut times: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
+    for _ in 0..rounds {
+        for (c, (_, f, calls)) in cases.iter_mut().enumerate() {
+            for _ in 0..*calls {
+                let t = Instant::now();
+                f();
+                times[c].push(t.elapsed().as_secs_f64() * 1e6);
+            }
+        }
+    }
+    println!("case | calls | median us | p10 us | min us");
+    for ((name, _, _), t) in cases.iter().zip(&mut times) {
+        t.sort_by(|a, b| a.total_cmp(b));
+        let q = |p: f64| t[((t.len() - 1) as f64 * p).round() as usize];
+        println!(
+            "{name} | {} | {:.2} | {:.2} | {:.2}",
+            t.len(),
+            q(0.5),
+            q(0.1),
+            t[0]
+        );
+    }
+}
+
+fn main() {
+    if let Some(rounds) = std::env::var("GAITCAST_BENCH_PERCALL")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+    {
+        percall(rounds.max(1));
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

@@ -94,6 +94,40 @@ impl Basis {
         }
     }
 
+    /// [`Basis::row_into`] and [`Basis::d_row_into`] at the same phase in one pass (each
+    /// cosine, sine and exponential once); the values are bit-identical to the two calls.
+    pub fn row_and_d_row_into(&self, phase: f64, row: &mut [f64], d_row: &mut [f64]) {
+        match *self {
+            Basis::VonMises { n_bases, kappa } => {
+                for (i, (o, d)) in row
+                    .iter_mut()
+                    .zip(d_row.iter_mut())
+                    .enumerate()
+                    .take(n_bases)
+                {
+                    let c = i as f64 / n_bases as f64;
+                    let a = TAU * (phase - c);
+                    let e = (kappa * (a.cos() - 1.0)).exp();
+                    *o = e;
+                    *d = e * (-kappa * a.sin() * TAU);
+                }
+            }
+            Basis::Fourier { n_harmonics } => {
+                row[0] = 1.0;
+                d_row[0] = 0.0;
+                for k in 1..=n_harmonics {
+                    let f = TAU * k as f64;
+                    let a = f * phase;
+                    let (sn, cs) = (a.sin(), a.cos());
+                    row[2 * k - 1] = cs;
+                    row[2 * k] = sn;
+                    d_row[2 * k - 1] = -f * sn;
+                    d_row[2 * k] = f * cs;
+                }
+            }
+        }
+    }
+
     /// Ridge least-squares weights of one DOF: `y[j]` observed at `phase[j]`.
     /// `ridge` is lambda relative to the mean diagonal of `Phi^T Phi` (dimensionless).
     /// Returns `None` when there are no finite samples.
@@ -132,6 +166,127 @@ impl Basis {
         let mut row = vec![0.0; self.len()];
         self.row_into(phase, &mut row);
         linalg::dot(&row, w)
+    }
+}
+
+/// The basis rows at one fixed set of phases, for fitting several trajectories sampled at
+/// those phases (every DOF of one training step) with [`Basis::fit`]'s ridge least squares
+/// (thesis 4.1.2, `w = (Phi^T Phi + lambda I)^-1 Phi^T y`): the rows are computed once, and
+/// `Phi^T Phi` with its Cholesky factor once per set of usable samples (a trajectory's
+/// non-finite samples drop out, so a trajectory with other gaps gets its own factor).
+///
+/// [`Design::fit`] performs the same floating-point operations in the same order as
+/// [`Basis::fit`] on the same phases, so the weights are bit-identical; it only skips
+/// recomputing what does not depend on `y`.
+#[derive(Debug, Clone)]
+pub struct Design {
+    b: usize,
+    /// `len x b` row-major: row `k` is `Phi(phase[k])` (zeros where the phase is not finite).
+    rows: Vec<f64>,
+    phase_ok: Vec<bool>,
+    /// The last factor: (usable-sample mask, ridge, Cholesky factor of `Phi^T Phi + lambda I`
+    /// or `None` if there was no usable sample or it was not positive definite).
+    cache: Option<(Vec<bool>, f64, Option<Vec<f64>>)>,
+    mask: Vec<bool>,
+}
+
+impl Design {
+    /// The rows of `basis` at `phase` (cycles), `phase.len() x basis.len()`.
+    pub fn new(basis: &Basis, phase: &[f64]) -> Design {
+        let b = basis.len();
+        let mut rows = vec![0.0; phase.len() * b];
+        for (&p, r) in phase.iter().zip(rows.chunks_exact_mut(b.max(1))) {
+            if p.is_finite() {
+                basis.row_into(p, r);
+            }
+        }
+        Design {
+            b,
+            rows,
+            phase_ok: phase.iter().map(|p| p.is_finite()).collect(),
+            cache: None,
+            mask: Vec::new(),
+        }
+    }
+
+    /// Number of phases (samples).
+    pub fn len(&self) -> usize {
+        self.phase_ok.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.phase_ok.is_empty()
+    }
+
+    /// Row `k`, `Phi(phase[k])` (length `B`).
+    pub fn row(&self, k: usize) -> &[f64] {
+        &self.rows[k * self.b..(k + 1) * self.b]
+    }
+
+    /// `Phi(phase[k])^T w`, as [`Basis::eval`].
+    pub fn eval(&self, k: usize, w: &[f64]) -> f64 {
+        linalg::dot(self.row(k), w)
+    }
+
+    /// [`Basis::fit`] of `y` (one value per phase; non-finite = not observed) with the same
+    /// `ridge`; `None` when no sample is usable or the system is not positive definite.
+    /// Panics if `y` is shorter than the phases.
+    pub fn fit(&mut self, y: &[f64], ridge: f64) -> Option<Vec<f64>> {
+        let b = self.b;
+        let y = &y[..self.len()];
+        self.mask.clear();
+        self.mask.extend(
+            y.iter()
+                .zip(&self.phase_ok)
+                .map(|(v, &ok)| ok && v.is_finite()),
+        );
+        let fresh = match &self.cache {
+            Some((mask, r, _)) => *mask != self.mask || r.to_bits() != ridge.to_bits(),
+            None => true,
+        };
+        if fresh {
+            let factor = self.factor(ridge);
+            self.cache = Some((self.mask.clone(), ridge, factor));
+        }
+        let l = self.cache.as_ref().and_then(|c| c.2.as_ref())?;
+        let mut aty = vec![0.0; b];
+        for (k, &v) in y.iter().enumerate() {
+            if !self.mask[k] {
+                continue;
+            }
+            let row = &self.rows[k * b..(k + 1) * b];
+            for i in 0..b {
+                aty[i] += row[i] * v;
+            }
+        }
+        linalg::forward_subst(l, b, &mut aty);
+        linalg::backward_subst_t(l, b, &mut aty);
+        Some(aty)
+    }
+
+    /// Cholesky factor of `Phi^T Phi + lambda I` over the samples in `self.mask`.
+    fn factor(&self, ridge: f64) -> Option<Vec<f64>> {
+        let b = self.b;
+        let mut ata = vec![0.0; b * b];
+        let mut n = 0usize;
+        for (k, _) in self.mask.iter().enumerate().filter(|(_, &u)| u) {
+            n += 1;
+            let row = &self.rows[k * b..(k + 1) * b];
+            for i in 0..b {
+                for j in 0..b {
+                    ata[i * b + j] += row[i] * row[j];
+                }
+            }
+        }
+        if n == 0 {
+            return None;
+        }
+        let mean_diag = (0..b).map(|i| ata[i * b + i]).sum::<f64>() / b as f64;
+        let lambda = ridge.max(1e-12) * mean_diag.max(1e-300);
+        for i in 0..b {
+            ata[i * b + i] += lambda;
+        }
+        linalg::cholesky_in_place(&mut ata, b).then_some(ata)
     }
 }
 

@@ -130,11 +130,13 @@ impl BipEstimator {
             self.pending_dphase = 0.0;
             let a = rho.max(0.0).powf(dphase);
             let n = nn - 2;
+            let (a2, b2) = (a * a, 1.0 - a * a);
             for i in 0..n {
                 s.mean[i + 2] = prior.mean[i] + a * (s.mean[i + 2] - prior.mean[i]);
-                for j in 0..n {
-                    let c = &mut s.cov[(i + 2) * nn + j + 2];
-                    *c = a * a * *c + (1.0 - a * a) * prior.cov[i * n + j];
+                // Sigma_ww <- a^2 Sigma_ww + (1 - a^2) Sigma0, one contiguous row at a time
+                let row = &mut s.cov[(i + 2) * nn + 2..(i + 3) * nn];
+                for (c, &c0) in row.iter_mut().zip(&prior.cov[i * n..(i + 1) * n]) {
+                    *c = a2 * *c + b2 * c0;
                 }
                 s.cov[(i + 2) * nn] *= a;
                 s.cov[(i + 2) * nn + 1] *= a;
@@ -194,8 +196,9 @@ impl Estimator for BipEstimator {
             });
         if let Some(s) = self.state.as_mut() {
             let phase = s.mean[0];
-            self.model.basis.row_into(phase, &mut self.row);
-            self.model.basis.d_row_into(phase, &mut self.drow);
+            self.model
+                .basis
+                .row_and_d_row_into(phase, &mut self.row, &mut self.drow);
             let n_obs = self.model.observed_names.len().min(14);
             let mut obs: [ObsRow<'_>; 16] = [ObsRow {
                 offset: 0,

@@ -6,7 +6,9 @@
 //! `P = Sigma H^T` (n x m) from those columns only, factors `S = H P + R` by Cholesky, and
 //! updates `mu += P S^-1 e`, `Sigma -= (P L^-T)(P L^-T)^T`. That downdate equals the Joseph
 //! form `(I-KH) Sigma (I-KH)^T + K R K^T` for the optimal gain and is symmetric by
-//! construction. Cost: about `n^2 m` multiply-adds per sample.
+//! construction: [`crate::linalg::sym_downdate`] computes each upper element once, in one
+//! pass per row for all `m` rows of `P L^-T`, and copies it onto its mirror. Cost: about
+//! `n^2 m / 2` multiply-adds per sample for the downdate plus `n B m` for `P`.
 //!
 //! Process model across time (stated here, used by every estimator): the belief relaxes toward
 //! the prior as an Ornstein-Uhlenbeck process in phase,
@@ -98,15 +100,7 @@ impl Belief {
             let o = valid(j);
             let pj = &mut self.p[j * n..(j + 1) * n];
             pj.fill(0.0);
-            for (b, &phi) in o.row.iter().enumerate() {
-                if phi == 0.0 {
-                    continue;
-                }
-                let r = &self.cov[(o.offset + b) * n..(o.offset + b + 1) * n];
-                for (x, &c) in pj.iter_mut().zip(r) {
-                    *x += phi * c;
-                }
-            }
+            linalg::add_scaled_rows(pj, o.row, &self.cov[o.offset * n..], n);
             if let (Some(pi), true) = (self.phase_index, o.phase_coef != 0.0) {
                 let r = &self.cov[pi * n..(pi + 1) * n];
                 for (x, &c) in pj.iter_mut().zip(r) {
@@ -156,44 +150,28 @@ impl Belief {
                 self.mean[i] += self.p[j * n + i] * a;
             }
         }
-        // U = P L^-T (row i of U solves L u_i = P_i), stored column-major: u[j*n + i].
+        // U = P L^-T (row i of U solves L u_i = P_i), stored column-major: u[j*n + i], i.e.
+        // W = U^T is m x n row-major. Forward substitution on whole columns,
+        // u_j = (p_j - sum_{k<j} L_jk u_k) / L_jj: per element the same operations in the
+        // same order as a row-wise solve, but contiguous over i.
         self.u.resize(n * m, 0.0);
-        let mut tmp = [0.0f64; 32];
-        for i in 0..n {
-            for j in 0..m {
-                tmp[j] = self.p[j * n + i];
-            }
-            linalg::forward_subst(&self.s, m, &mut tmp[..m]);
-            for j in 0..m {
-                self.u[j * n + i] = tmp[j];
-            }
-        }
-        // Sigma -= U U^T on the upper triangle only, row by row with the row's m rank-1
-        // terms while it is in cache (contiguous, vectorises), then the lower
-        // triangle is copied from the upper in tiles: half the multiply-adds of the full
-        // downdate, and Sigma stays exactly symmetric.
-        for i in 0..n {
-            let row = &mut self.cov[i * n + i..(i + 1) * n];
-            let mut j = 0;
-            // two rank-1 terms per pass over the row (half the loads and stores of the row)
-            while j + 1 < m {
-                let (a0, a1) = (self.u[j * n + i], self.u[(j + 1) * n + i]);
-                let c0 = &self.u[j * n + i..(j + 1) * n];
-                let c1 = &self.u[(j + 1) * n + i..(j + 2) * n];
-                for ((c, &x0), &x1) in row.iter_mut().zip(c0).zip(c1) {
-                    *c -= a0 * x0 + a1 * x1;
-                }
-                j += 2;
-            }
-            if j < m {
-                let a0 = self.u[j * n + i];
-                let c0 = &self.u[j * n + i..(j + 1) * n];
-                for (c, &x0) in row.iter_mut().zip(c0) {
-                    *c -= a0 * x0;
+        self.u.copy_from_slice(&self.p[..n * m]);
+        for j in 0..m {
+            let (done, rest) = self.u.split_at_mut(j * n);
+            let uj = &mut rest[..n];
+            for k in 0..j {
+                let l = self.s[j * m + k];
+                for (x, &y) in uj.iter_mut().zip(&done[k * n..(k + 1) * n]) {
+                    *x -= l * y;
                 }
             }
+            let d = self.s[j * m + j];
+            for x in uj.iter_mut() {
+                *x /= d;
+            }
         }
-        linalg::mirror_upper(&mut self.cov, n);
+        // Sigma -= U U^T = W^T W: one symmetric rank-m pass, kept exactly symmetric.
+        linalg::sym_downdate(&mut self.cov, n, &self.u, m);
         true
     }
 

@@ -143,3 +143,141 @@ pub fn symmetrize(a: &mut [f64], n: usize) {
         }
     }
 }
+
+/// Row blocks of [`sym_downdate`]: the rows of one block (about `T * n * 8` bytes) stay in L1
+/// while the block's columns below it are written, one contiguous `T`-run per lower row.
+const DOWNDATE_BLOCK: usize = 8;
+
+/// The symmetric rank-`m` downdate `A <- A - W^T W` of the `n x n` row-major symmetric `a`,
+/// with `w` the `m x n` row-major matrix (row `j` = the `j`-th column of `P L^-T` in the
+/// Kalman update of [`crate::condition`], thesis 2.2.2: `Sigma+ = Sigma - P S^-1 P^T`,
+/// `S = L L^T`). Element `(i, k)` becomes `a[i][k] - sum_j w[j][i] w[j][k]` (the sum over `j`
+/// in order, then one subtraction).
+///
+/// One pass per row over its upper part `k >= i`: the row is loaded and stored once for all
+/// `m` terms (in groups of up to 8, held in registers), the loop over `k` reads `m`
+/// contiguous rows of `w` and vectorises. Each upper element is computed once and copied
+/// onto its mirror, so `a` stays exactly symmetric; the copies are made per block of
+/// [`DOWNDATE_BLOCK`] rows while those rows are in cache. About `n^2 m / 2` multiply-adds.
+///
+/// Panics if `a` is shorter than `n * n` or `w` shorter than `m * n`.
+pub fn sym_downdate(a: &mut [f64], n: usize, w: &[f64], m: usize) {
+    let a = &mut a[..n * n];
+    let w = &w[..m * n];
+    let t = DOWNDATE_BLOCK;
+    for bi in (0..n).step_by(t) {
+        let be = (bi + t).min(n);
+        for i in bi..be {
+            let row = &mut a[i * n + i..(i + 1) * n];
+            let mut j = 0;
+            while j < m {
+                let g = (m - j).min(8);
+                downdate_row_group(row, w, n, i, j, g);
+                j += g;
+            }
+        }
+        // mirror: the block's rows onto their columns (each row below the block gets one
+        // contiguous run; inside the block, the part left of the diagonal)
+        let (head, tail) = a.split_at_mut(be * n);
+        for i in bi + 1..be {
+            for k in bi..i {
+                head[i * n + k] = head[k * n + i];
+            }
+        }
+        let block = &head[bi * n..];
+        for (r, dst_row) in tail.chunks_exact_mut(n).enumerate() {
+            let k = be + r;
+            for (q, d) in dst_row[bi..be].iter_mut().enumerate() {
+                *d = block[q * n + k];
+            }
+        }
+    }
+}
+
+/// `row[k - i] -= sum_{j in j0..j0+g} w[j][i] w[j][k]` for `k in i..n` (`g` in 1..=8).
+#[inline]
+fn downdate_row_group(row: &mut [f64], w: &[f64], n: usize, i: usize, j0: usize, g: usize) {
+    macro_rules! group {
+        ($g:literal) => {{
+            let mut coef = [0.0f64; $g];
+            let mut cols: [&[f64]; $g] = [&[]; $g];
+            for l in 0..$g {
+                coef[l] = w[(j0 + l) * n + i];
+                cols[l] = &w[(j0 + l) * n + i..(j0 + l + 1) * n];
+            }
+            downdate_row_fixed::<$g>(row, &coef, &cols);
+        }};
+    }
+    match g {
+        1 => group!(1),
+        2 => group!(2),
+        3 => group!(3),
+        4 => group!(4),
+        5 => group!(5),
+        6 => group!(6),
+        7 => group!(7),
+        _ => group!(8),
+    }
+}
+
+/// `row[k] -= sum_l coef[l] cols[l][k]`: `G` terms per element, the row read and written once.
+#[inline(always)]
+fn downdate_row_fixed<const G: usize>(row: &mut [f64], coef: &[f64; G], cols: &[&[f64]; G]) {
+    let len = row.len();
+    // equal lengths, checked once, let the compiler drop the per-element bounds checks
+    let cols: [&[f64]; G] = std::array::from_fn(|l| &cols[l][..len]);
+    for k in 0..len {
+        let mut s = 0.0;
+        for l in 0..G {
+            s += coef[l] * cols[l][k];
+        }
+        row[k] -= s;
+    }
+}
+
+/// `dst[k] += sum_b coef[b] src[b * n + k]` for `k < dst.len()` (`dst.len() <= n`): a sum of
+/// scaled rows of the row-major `src`, in groups of up to 8 rows per pass over `dst`. Each
+/// element gets its terms added one by one in the order `b = 0, 1, ...`, exactly as one
+/// axpy per row would (same result), with `dst` loaded and stored once per group.
+///
+/// Panics if `src` has fewer than `coef.len()` rows of `n`.
+pub fn add_scaled_rows(dst: &mut [f64], coef: &[f64], src: &[f64], n: usize) {
+    let len = dst.len();
+    let mut b = 0;
+    while b < coef.len() {
+        let g = (coef.len() - b).min(8);
+        macro_rules! group {
+            ($g:literal) => {{
+                let c: [f64; $g] = std::array::from_fn(|l| coef[b + l]);
+                let rows: [&[f64]; $g] =
+                    std::array::from_fn(|l| &src[(b + l) * n..(b + l) * n + len]);
+                axpy_fixed::<$g>(dst, &c, &rows);
+            }};
+        }
+        match g {
+            1 => group!(1),
+            2 => group!(2),
+            3 => group!(3),
+            4 => group!(4),
+            5 => group!(5),
+            6 => group!(6),
+            7 => group!(7),
+            _ => group!(8),
+        }
+        b += g;
+    }
+}
+
+/// `dst[k] = (((dst[k] + c[0] rows[0][k]) + c[1] rows[1][k]) + ...)`.
+#[inline(always)]
+fn axpy_fixed<const G: usize>(dst: &mut [f64], coef: &[f64; G], rows: &[&[f64]; G]) {
+    let len = dst.len();
+    let rows: [&[f64]; G] = std::array::from_fn(|l| &rows[l][..len]);
+    for k in 0..len {
+        let mut t = dst[k];
+        for l in 0..G {
+            t += coef[l] * rows[l][k];
+        }
+        dst[k] = t;
+    }
+}

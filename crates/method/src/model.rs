@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::basis::Basis;
+use crate::basis::{Basis, Design};
 use crate::condition::{Belief, ObsRow};
 use crate::phase::{
     self, ClockPhase, FeatureAnchors, PhaseSurface, PolarPhase, PortraitNorm, SurfaceConfig,
@@ -303,15 +303,20 @@ pub(crate) fn fit_weights(
     let mut cnt = vec![0usize; n_dof];
     let mut all = Vec::with_capacity(steps.len());
     for s in steps {
+        // every DOF of a step shares its phases: the basis rows (and, without gaps, the
+        // factor of Phi^T Phi) are computed once per step (same arithmetic as Basis::fit)
+        let mut design = Design::new(basis, &s.phase);
         let mut w = Vec::with_capacity(n_dof * basis.len());
         for (d, y) in s.dofs.iter().enumerate() {
-            let wd = basis
-                .fit(&s.phase, y, ridge)
+            let wd = design
+                .fit(y, ridge)
                 .ok_or_else(|| MethodError::Numerical(format!("basis fit failed on DOF {d}")))?;
-            for (p, v) in s.phase.iter().zip(y).filter(|(_, v)| v.is_finite()) {
-                let e = basis.eval(*p, &wd) - v;
-                rss[d] += e * e;
-                cnt[d] += 1;
+            for (k, v) in y.iter().enumerate().take(design.len()) {
+                if v.is_finite() {
+                    let e = design.eval(k, &wd) - v;
+                    rss[d] += e * e;
+                    cnt[d] += 1;
+                }
             }
             w.extend(wd);
         }
