@@ -158,7 +158,7 @@ const DOWNDATE_BLOCK: usize = 8;
 /// `m` terms (in groups of up to 8, held in registers), the loop over `k` reads `m`
 /// contiguous rows of `w` and vectorises. Each upper element is computed once and copied
 /// onto its mirror, so `a` stays exactly symmetric; the copies are made per block of
-/// [`DOWNDATE_BLOCK`] rows while those rows are in cache. About `n^2 m / 2` multiply-adds.
+/// 8 rows while those rows are in cache. About `n^2 m / 2` multiply-adds.
 ///
 /// Panics if `a` is shorter than `n * n` or `w` shorter than `m * n`.
 pub fn sym_downdate(a: &mut [f64], n: usize, w: &[f64], m: usize) {
