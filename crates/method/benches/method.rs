@@ -582,6 +582,9 @@ fn percall(rounds: usize) {
         }),
         2,
     ));
+    if let Ok(path) = std::env::var("GAITCAST_BENCH_DUMP") {
+        dump_outputs(&path, &step_model, samples);
+    }
     let mut times: Vec<Vec<f64>> = vec![Vec::new(); cases.len()];
     for _ in 0..rounds {
         for (c, (_, f, calls)) in cases.iter_mut().enumerate() {
@@ -604,6 +607,31 @@ fn percall(rounds: usize) {
             t[0]
         );
     }
+}
+
+/// Writes what the benched code computes, to compare two builds (`GAITCAST_BENCH_DUMP=<file>`
+/// with `GAITCAST_BENCH_PERCALL`): the ids of the step model and of the 300-step fit (a hash
+/// of the whole model file), and for cip, bip and mean from a fresh start over the test
+/// samples the phase, rate and every output mean and sd, one sample per line (shortest
+/// round-trip decimal).
+fn dump_outputs(path: &str, step_model: &gaitcast_method::Model, samples: &[Vec<f64>]) {
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    let fit_trials: Vec<Trial> = (0..10).map(|i| trial(&format!("t{i}"), 31, i)).collect();
+    let fit_model = train(&fit_trials, &cfg()).expect("fit model");
+    writeln!(out, "model {} fit {}", step_model.id(), fit_model.id()).ok();
+    for method in [PhaseMethod::Cip, PhaseMethod::Bip, PhaseMethod::Mean] {
+        let mut est = step_model.estimator(method, 100.0).expect("estimator");
+        for (k, s) in samples.iter().enumerate() {
+            let e = est.step(s);
+            write!(out, "{method} {k} {:e} {:e}", e.phase, e.phase_rate_hz).ok();
+            for g in e.now.iter().chain(&e.ahead) {
+                write!(out, " {:e} {:e}", g.mean, g.sd).ok();
+            }
+            out.push('\n');
+        }
+    }
+    std::fs::write(path, out).expect("write the dump");
 }
 
 fn main() {

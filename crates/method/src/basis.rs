@@ -272,14 +272,21 @@ impl Design {
         for (k, _) in self.mask.iter().enumerate().filter(|(_, &u)| u) {
             n += 1;
             let row = &self.rows[k * b..(k + 1) * b];
+            // upper triangle only; the lower one is the same sums (x y = y x exactly)
             for i in 0..b {
-                for j in 0..b {
-                    ata[i * b + j] += row[i] * row[j];
+                let (ri, rest) = (row[i], &row[i..]);
+                for (a, &rj) in ata[i * b + i..(i + 1) * b].iter_mut().zip(rest) {
+                    *a += ri * rj;
                 }
             }
         }
         if n == 0 {
             return None;
+        }
+        for i in 0..b {
+            for j in 0..i {
+                ata[i * b + j] = ata[j * b + i];
+            }
         }
         let mean_diag = (0..b).map(|i| ata[i * b + i]).sum::<f64>() / b as f64;
         let lambda = ridge.max(1e-12) * mean_diag.max(1e-300);

@@ -151,8 +151,10 @@ const DOWNDATE_BLOCK: usize = 8;
 /// The symmetric rank-`m` downdate `A <- A - W^T W` of the `n x n` row-major symmetric `a`,
 /// with `w` the `m x n` row-major matrix (row `j` = the `j`-th column of `P L^-T` in the
 /// Kalman update of [`crate::condition`], thesis 2.2.2: `Sigma+ = Sigma - P S^-1 P^T`,
-/// `S = L L^T`). Element `(i, k)` becomes `a[i][k] - sum_j w[j][i] w[j][k]` (the sum over `j`
-/// in order, then one subtraction).
+/// `S = L L^T`). Element `(i, k)` becomes `a[i][k] - sum_j w[j][i] w[j][k]`, the terms
+/// subtracted in pairs in order, `((a - (t_0 + t_1)) - (t_2 + t_3)) - ...` (an odd last
+/// term alone): the same operations as the rank-2 passes this replaced, so the result is
+/// bit-identical to them.
 ///
 /// One pass per row over its upper part `k >= i`: the row is loaded and stored once for all
 /// `m` terms (in groups of up to 8, held in registers), the loop over `k` reads `m`
@@ -220,18 +222,24 @@ fn downdate_row_group(row: &mut [f64], w: &[f64], n: usize, i: usize, j0: usize,
     }
 }
 
-/// `row[k] -= sum_l coef[l] cols[l][k]`: `G` terms per element, the row read and written once.
+/// `row[k] -= sum_l coef[l] cols[l][k]`: `G` terms per element, the row read and written
+/// once; the terms are subtracted in pairs, `(c - (t0 + t1)) - (t2 + t3) - ...`.
 #[inline(always)]
 fn downdate_row_fixed<const G: usize>(row: &mut [f64], coef: &[f64; G], cols: &[&[f64]; G]) {
     let len = row.len();
     // equal lengths, checked once, let the compiler drop the per-element bounds checks
     let cols: [&[f64]; G] = std::array::from_fn(|l| &cols[l][..len]);
     for k in 0..len {
-        let mut s = 0.0;
-        for l in 0..G {
-            s += coef[l] * cols[l][k];
+        let mut t = row[k];
+        let mut l = 0;
+        while l + 1 < G {
+            t -= coef[l] * cols[l][k] + coef[l + 1] * cols[l + 1][k];
+            l += 2;
         }
-        row[k] -= s;
+        if G % 2 == 1 {
+            t -= coef[G - 1] * cols[G - 1][k];
+        }
+        row[k] = t;
     }
 }
 

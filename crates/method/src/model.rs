@@ -259,9 +259,9 @@ pub fn trial_heel_strikes(
     ))
 }
 
-/// Cuts a trial into steps between consecutive heel strikes (raw samples; phase filled later).
-fn cut_steps(trial: &Trial, cfg: &TrainConfig) -> Result<Vec<Step>, MethodError> {
-    let hs = trial_heel_strikes(trial, &cfg.segmentation)?;
+/// Cuts a trial into steps between its consecutive heel strikes `hs` (sample indices, from
+/// [`trial_heel_strikes`]; raw samples, phase filled later).
+fn cut_steps(trial: &Trial, hs: &[usize], cfg: &TrainConfig) -> Vec<Step> {
     let rate = trial.sample_rate_hz;
     let mut out = Vec::new();
     for w in hs.windows(2) {
@@ -282,7 +282,7 @@ fn cut_steps(trial: &Trial, cfg: &TrainConfig) -> Result<Vec<Step>, MethodError>
             duration_secs: dur,
         });
     }
-    Ok(out)
+    out
 }
 
 fn vm_label(b: &Basis) -> String {
@@ -491,6 +491,7 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
     let rate = first.sample_rate_hz;
     let mut steps = Vec::new();
     let mut trial_names = Vec::new();
+    let mut heel_strikes = Vec::with_capacity(trials.len());
     for t in trials {
         t.validate()?;
         check_names(t, &obs_names, &ctl_names)?;
@@ -503,7 +504,9 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
                 ),
             });
         }
-        steps.extend(cut_steps(t, cfg)?);
+        let hs = trial_heel_strikes(t, &cfg.segmentation)?;
+        steps.extend(cut_steps(t, &hs, cfg));
+        heel_strikes.push(hs);
         trial_names.push(t.name.clone());
     }
     // Keep steps whose duration is within `step_duration_tolerance` of the median (drops the
@@ -621,8 +624,7 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
         min_step_secs: cfg.segmentation.min_step_secs,
     };
     let mut det_phases = Vec::new();
-    for t in trials {
-        let hs = trial_heel_strikes(t, &cfg.segmentation)?;
+    for (t, hs) in trials.iter().zip(&heel_strikes) {
         let imu = segment::imu_heel_strikes(&t.observed[vi].values, rate, imu_hs);
         for w in hs.windows(2) {
             let len = (w[1] - w[0]) as f64;

@@ -259,14 +259,16 @@ impl PhaseSurface {
         let mut cs = vec![0.0; n * n];
         let mut sn = vec![0.0; n * n];
         let mut logw = vec![0.0; tpl.len()];
+        // log normaliser of each template point's Gaussian, the same at every node
+        let log_norm: Vec<f64> = tpl.iter().map(|t| (t.3 * t.5).ln()).collect();
         for ix in 0..n {
             let x = -h + 2.0 * h * ix as f64 / (n - 1) as f64;
             for iy in 0..n {
                 let y = -h + 2.0 * h * iy as f64 / (n - 1) as f64;
                 let mut best = f64::NEG_INFINITY;
-                for (lw, t) in logw.iter_mut().zip(&tpl) {
+                for ((lw, t), ln) in logw.iter_mut().zip(&tpl).zip(&log_norm) {
                     let (da, dv) = ((x - t.2) / t.3, (y - t.4) / t.5);
-                    *lw = -0.5 * (da * da + dv * dv) - (t.3 * t.5).ln();
+                    *lw = -0.5 * (da * da + dv * dv) - ln;
                     best = best.max(*lw);
                 }
                 let (mut c, mut s, mut w) = (0.0, 0.0, 0.0);

@@ -88,12 +88,19 @@ pub fn fit_prior(weights: &[Vec<f64>], shrinkage: Shrinkage) -> Result<Prior, Me
             let mut num = 0.0;
             let mut den = 0.0;
             let df = d as f64;
+            // the centred weights by column (weight i over the steps), so the sum over the
+            // steps below reads contiguous memory (same terms in the same order)
+            let cols: Vec<f64> = (0..n)
+                .flat_map(|i| centred.iter().map(move |x| x[i]))
+                .collect();
             for i in 0..n {
+                let xi = &cols[i * d..(i + 1) * d];
                 for j in (i + 1)..n {
+                    let xj = &cols[j * d..(j + 1) * d];
                     let wbar = s[i * n + j] * denom / df;
                     let mut v = 0.0;
-                    for x in &centred {
-                        let e = x[i] * x[j] - wbar;
+                    for (a, b) in xi.iter().zip(xj) {
+                        let e = a * b - wbar;
                         v += e * e;
                     }
                     num += 2.0 * v * df / (denom * denom * denom);

@@ -35,10 +35,15 @@ impl Default for ForceSegmentation {
 /// Percentile (0..100) of the finite values, by linear interpolation; NaN if none.
 pub fn percentile(values: &[f64], pct: f64) -> f64 {
     let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    v.sort_by(|a, b| a.total_cmp(b));
+    percentile_of_sorted(&v, pct)
+}
+
+/// [`percentile`] of values that are already finite and sorted ascending.
+fn percentile_of_sorted(v: &[f64], pct: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
-    v.sort_by(|a, b| a.total_cmp(b));
     let pos = (pct / 100.0).clamp(0.0, 1.0) * (v.len() - 1) as f64;
     let i = pos.floor() as usize;
     let f = pos - i as f64;
@@ -51,8 +56,10 @@ pub fn percentile(values: &[f64], pct: f64) -> f64 {
 
 /// Sample indices of heel strikes in `heel` (force, any unit), sampled at `rate_hz`.
 pub fn heel_strikes_from_force(heel: &[f64], rate_hz: f64, cfg: &ForceSegmentation) -> Vec<usize> {
-    let p1 = percentile(heel, 1.0);
-    let p99 = percentile(heel, 99.0);
+    let mut sorted: Vec<f64> = heel.iter().copied().filter(|x| x.is_finite()).collect();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let p1 = percentile_of_sorted(&sorted, 1.0);
+    let p99 = percentile_of_sorted(&sorted, 99.0);
     if !(p99 > p1) {
         return Vec::new();
     }

@@ -183,4 +183,42 @@ proptest! {
             prop_assert_eq!(x.to_bits(), y.to_bits());
         }
     }
+    /// `linalg::sym_downdate` is bit-identical to the downdate it replaced in
+    /// `Belief::update`: rank-2 passes over the upper triangle (`c -= a0 x0 + a1 x1`, an odd
+    /// last term alone), then the upper triangle copied onto the lower.
+    #[test]
+    fn sym_downdate_is_bit_identical_to_rank2_passes(vals in prop::collection::vec(-1.0..1.0f64, 45 * 12), wv in prop::collection::vec(-1.0..1.0f64, 20 * 45), n in 1usize..45, m in 1usize..20) {
+        let a = row_major(&spd(&vals, n, 12));
+        let u = &wv[..m * n];
+        let mut want = a.clone();
+        for i in 0..n {
+            let row = &mut want[i * n + i..(i + 1) * n];
+            let mut j = 0;
+            while j + 1 < m {
+                let (a0, a1) = (u[j * n + i], u[(j + 1) * n + i]);
+                let c0 = &u[j * n + i..(j + 1) * n];
+                let c1 = &u[(j + 1) * n + i..(j + 2) * n];
+                for ((c, &x0), &x1) in row.iter_mut().zip(c0).zip(c1) {
+                    *c -= a0 * x0 + a1 * x1;
+                }
+                j += 2;
+            }
+            if j < m {
+                let a0 = u[j * n + i];
+                for (c, &x0) in row.iter_mut().zip(&u[j * n + i..(j + 1) * n]) {
+                    *c -= a0 * x0;
+                }
+            }
+        }
+        for i in 0..n {
+            for k in 0..i {
+                want[i * n + k] = want[k * n + i];
+            }
+        }
+        let mut got = a;
+        linalg::sym_downdate(&mut got, n, u, m);
+        for (x, y) in got.iter().zip(&want) {
+            prop_assert_eq!(x.to_bits(), y.to_bits(), "{} vs {}", x, y);
+        }
+    }
 }
