@@ -186,11 +186,23 @@ pub fn sym_downdate(a: &mut [f64], n: usize, w: &[f64], m: usize) {
                 head[i * n + k] = head[k * n + i];
             }
         }
-        let block = &head[bi * n..];
-        for (r, dst_row) in tail.chunks_exact_mut(n).enumerate() {
-            let k = be + r;
-            for (q, d) in dst_row[bi..be].iter_mut().enumerate() {
-                *d = block[q * n + k];
+        if be - bi == DOWNDATE_BLOCK {
+            // a full block: its rows right of the block as fixed-count slices, one
+            // fixed-length run written per row below
+            let rows: [&[f64]; DOWNDATE_BLOCK] =
+                std::array::from_fn(|q| &head[(bi + q) * n + be..(bi + q + 1) * n]);
+            for (r, dst_row) in tail.chunks_exact_mut(n).enumerate() {
+                for (q, d) in dst_row[bi..be].iter_mut().enumerate() {
+                    *d = rows[q][r];
+                }
+            }
+        } else {
+            let block = &head[bi * n..];
+            for (r, dst_row) in tail.chunks_exact_mut(n).enumerate() {
+                let k = be + r;
+                for (q, d) in dst_row[bi..be].iter_mut().enumerate() {
+                    *d = block[q * n + k];
+                }
             }
         }
     }
