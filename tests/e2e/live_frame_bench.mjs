@@ -13,7 +13,7 @@
 //
 //   cargo build --release -p gaitcast
 //   node tests/e2e/live_frame_bench.mjs [--size 1440x900] [--frames 120] [--profile]
-//        [--static static,/tmp/other-static] [--rounds 3]
+//        [--static static,/tmp/other-static] [--rounds 3] [--profile-out /tmp/p] [--top 40]
 import fs from "node:fs";
 import os from "node:os";
 import path from "node:path";
@@ -32,6 +32,11 @@ const frames = Number(arg("--frames", "120"));
 const profiling = process.argv.includes("--profile");
 const staticDirs = arg("--static", path.join(REPO, "static")).split(",").map((d) => path.resolve(d));
 const rounds = Number(arg("--rounds", "1"));
+// --profile-out <file>: also write each raw CDP profile there (<file>.<n>.cpuprofile, for
+// DevTools); --top N: rows per profile table.
+const profileOut = arg("--profile-out", null);
+const top = Number(arg("--top", "40"));
+let profilesWritten = 0;
 
 /** Self and inclusive time per function name (ms) of a CDP CPU profile. */
 function summarise(profile, top = 40) {
@@ -105,7 +110,8 @@ async function measure(browser, server, staticDir) {
     };
     console.log(JSON.stringify(result, null, 2));
     if (profile) {
-      const { self, inclusive } = summarise(profile);
+      if (profileOut) fs.writeFileSync(`${profileOut}.${profilesWritten++}.cpuprofile`, JSON.stringify(profile));
+      const { self, inclusive } = summarise(profile, top);
       console.log(`--- main thread, self time over ${result.frames} frames ---\n${self.join("\n")}`);
       console.log(`--- inclusive ---\n${inclusive.join("\n")}`);
     }

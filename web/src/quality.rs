@@ -87,13 +87,15 @@ fn level_of(value: f64, green_max: f64, amber_max: f64) -> Level {
     }
 }
 
-/// p-th percentile (0..100) of sorted values, nearest rank.
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
+/// p-th percentile (0..100) of `values`, nearest rank; reorders `values` (a selection, not
+/// a full sort: this runs for every leg whenever the verdict is refreshed).
+fn percentile(values: &mut [f64], p: f64) -> f64 {
+    if values.is_empty() {
         return f64::NAN;
     }
-    let rank = ((p / 100.0) * (sorted.len() - 1) as f64).round() as usize;
-    sorted[rank.min(sorted.len() - 1)]
+    let rank = ((p / 100.0) * (values.len() - 1) as f64).round() as usize;
+    let (_, value, _) = values.select_nth_unstable_by(rank.min(values.len() - 1), f64::total_cmp);
+    *value
 }
 
 /// Pooled (RMSE counts, NRMSE) of the immediate prediction over `samples`, all sensors;
@@ -115,8 +117,7 @@ pub fn rolling_error(samples: &[&LegSample]) -> Option<(f64, f64)> {
         return None;
     }
     let rmse = (sq / measured.len() as f64).sqrt();
-    measured.sort_by(f64::total_cmp);
-    let range = percentile(&measured, 99.0) - percentile(&measured, 1.0);
+    let range = percentile(&mut measured, 99.0) - percentile(&mut measured, 1.0);
     (range >= MIN_RANGE_COUNTS).then(|| (rmse, rmse / range))
 }
 

@@ -71,26 +71,50 @@ impl<T> Ring<T> {
 /// Input: `(x, y)` points in increasing x; non-finite y values are kept as gaps (NaN), which
 /// egui_plot draws as breaks. Output length <= `max_points + 3` for `max_points >= 3`.
 pub fn decimate_min_max(points: &[[f64; 2]], max_points: usize) -> Vec<[f64; 2]> {
-    let max_points = max_points.max(3);
-    if points.len() <= max_points {
-        return points.to_vec();
-    }
-    let buckets = max_points / 3;
-    let bucket_len = points.len().div_ceil(buckets);
-    let mut out = Vec::with_capacity(buckets * 3 + 3);
-    for chunk in points.chunks(bucket_len) {
-        out.extend(bucket_extremes(chunk));
-    }
+    let mut out = Vec::with_capacity(points.len().min(max_points.max(3) + 3));
+    decimate_min_max_with(points, max_points, |p| out.push(p));
     out
 }
 
-/// First point, then the min-y and max-y points of `chunk` in x order (deduplicated).
-fn bucket_extremes(chunk: &[[f64; 2]]) -> Vec<[f64; 2]> {
-    let mut picked: Vec<usize> = vec![0];
-    let finite = chunk.iter().enumerate().filter(|(_, p)| p[1].is_finite());
+/// [`decimate_min_max`] handing each kept point to `keep` in order, without building the
+/// output (so a caller can convert the points while it collects them).
+pub fn decimate_min_max_with(
+    points: &[[f64; 2]],
+    max_points: usize,
+    mut keep: impl FnMut([f64; 2]),
+) {
+    let max_points = max_points.max(3);
+    if points.len() <= max_points {
+        points.iter().copied().for_each(keep);
+        return;
+    }
+    let buckets = max_points / 3;
+    let bucket_len = points.len().div_ceil(buckets);
+    for chunk in points.chunks(bucket_len) {
+        let mut picked = bucket_extremes(chunk);
+        picked.sort_unstable();
+        let mut last = None;
+        for i in picked.into_iter().flatten() {
+            if last != Some(i) {
+                keep(chunk[i]);
+                last = Some(i);
+            }
+        }
+    }
+}
+
+/// Indices into `chunk` of its first point, its min-y and max-y points and its first gap
+/// (non-finite y), each when there is one; unordered, possibly repeated.
+fn bucket_extremes(chunk: &[[f64; 2]]) -> [Option<usize>; 4] {
     let mut min_i: Option<usize> = None;
     let mut max_i: Option<usize> = None;
-    for (i, p) in finite {
+    let mut gap_i: Option<usize> = None;
+    for (i, p) in chunk.iter().enumerate() {
+        if !p[1].is_finite() {
+            // Keep one gap marker so the plotted line breaks where data is missing.
+            gap_i = gap_i.or(Some(i));
+            continue;
+        }
         if min_i.is_none_or(|m| p[1] < chunk[m][1]) {
             min_i = Some(i);
         }
@@ -98,15 +122,7 @@ fn bucket_extremes(chunk: &[[f64; 2]]) -> Vec<[f64; 2]> {
             max_i = Some(i);
         }
     }
-    picked.extend(min_i);
-    picked.extend(max_i);
-    if chunk.iter().any(|p| !p[1].is_finite()) {
-        // Keep one gap marker so the plotted line breaks where data is missing.
-        picked.extend(chunk.iter().position(|p| !p[1].is_finite()));
-    }
-    picked.sort_unstable();
-    picked.dedup();
-    picked.into_iter().map(|i| chunk[i]).collect()
+    [(!chunk.is_empty()).then_some(0), min_i, max_i, gap_i]
 }
 
 #[cfg(test)]

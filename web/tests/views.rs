@@ -1711,7 +1711,7 @@ struct PaintedColour {
 }
 
 /// Stroke colours of lines and paths (and of lines egui_plot turned into bands), fill colours
-/// of dots, rectangles and mesh vertex colours painted in the last frame.
+/// of dots, rectangles and every vertex colour of a mesh painted in the last frame.
 fn painted_colours(harness: &Harness<'static, App>) -> Vec<PaintedColour> {
     fn walk(shape: &egui::Shape, out: &mut Vec<PaintedColour>) {
         let rect = shape.visual_bounding_rect();
@@ -1728,8 +1728,12 @@ fn painted_colours(harness: &Harness<'static, App>) -> Vec<PaintedColour> {
             egui::Shape::Circle(circle) => push("dot", circle.fill),
             egui::Shape::Rect(r) => push("rect", r.fill),
             egui::Shape::Mesh(mesh) => {
-                if let Some(v) = mesh.vertices.first() {
-                    push("mesh", v.color);
+                let mut seen: Vec<egui::Color32> = Vec::new();
+                for v in &mesh.vertices {
+                    if !seen.contains(&v.color) {
+                        seen.push(v.color);
+                        push("mesh", v.color);
+                    }
                 }
             }
             egui::Shape::Vec(shapes) => shapes.iter().for_each(|s| walk(s, out)),
@@ -1872,4 +1876,79 @@ fn live_series_colours_stand_out_on_the_dark_and_the_light_theme() {
             );
         }
     }
+}
+
+/// What the Live view paints per force plot at 1440x900 with 10 s of 100 Hz history (1000
+/// samples per series): every line at most 2 points per horizontal pixel of its plot (egui_plot
+/// turns a line denser than a pixel into a band shape: its samples count then), the +-2 sigma
+/// bands of a plot (prediction and forecast) in ONE mesh of at most 2 vertices per pixel
+/// column, and the whole frame below a vertex and shape budget (before: 29,396 vertices in
+/// 978 shapes).
+#[test]
+fn live_plots_paint_at_most_two_points_per_pixel_and_one_band_mesh() {
+    let (mut harness, fake) = harness_themed(egui::vec2(1440.0, 900.0), egui::Theme::Light);
+    connect(&mut harness, &fake);
+    fake.push_server(hello(Some("m1")));
+    let now = harness.state().now_ms;
+    push_frames(&fake, frames(0, 1000, now, 0.0));
+    harness.run();
+    harness.run();
+    let hook = harness.state().dash.hook_summary();
+    assert_eq!(hook["history_len"], 1000, "{hook}");
+    let output = harness.output().clone();
+    let mut flat = Vec::new();
+    let mut stack: Vec<egui::Shape> = output.shapes.iter().map(|c| c.shape.clone()).collect();
+    while let Some(shape) = stack.pop() {
+        match shape {
+            egui::Shape::Vec(shapes) => stack.extend(shapes),
+            shape => flat.push(shape),
+        }
+    }
+    for leg in ["left", "right"] {
+        for name in ["heel", "toe", "inner met.", "outer met."] {
+            let plot = hook_rect(&hook, &format!("plot {leg} {name}"));
+            let inside =
+                |s: &&egui::Shape| plot.expand(1.0).contains_rect(s.visual_bounding_rect());
+            let width = plot.width() as usize;
+            for shape in flat.iter().filter(inside) {
+                let points = match shape {
+                    egui::Shape::Path(p) => p.points.len(),
+                    egui::Shape::Band(b) => b.points.len(),
+                    _ => 0,
+                };
+                assert!(
+                    points <= 2 * width,
+                    "{leg} {name}: a line of {points} points in a plot {width} px wide"
+                );
+            }
+            let meshes: Vec<&egui::Mesh> = flat
+                .iter()
+                .filter(inside)
+                .filter_map(|s| match s {
+                    egui::Shape::Mesh(m) => Some(&**m),
+                    _ => None,
+                })
+                .collect();
+            assert_eq!(meshes.len(), 1, "{leg} {name}: the bands in one mesh");
+            assert!(
+                meshes[0].vertices.len() <= 2 * width,
+                "{leg} {name}: {} band vertices in {width} px",
+                meshes[0].vertices.len()
+            );
+        }
+    }
+    let primitives = harness.ctx.tessellate(output.shapes.clone(), 1.0);
+    let vertices: usize = primitives
+        .iter()
+        .map(|p| match &p.primitive {
+            egui::epaint::Primitive::Mesh(m) => m.vertices.len(),
+            egui::epaint::Primitive::Callback(_) => 0,
+        })
+        .sum();
+    println!("Live 1440x900: {} shapes, {vertices} vertices", flat.len());
+    assert!(
+        vertices < 26_000 && flat.len() < 800,
+        "Live at 1440x900 paints {vertices} vertices in {} shapes",
+        flat.len()
+    );
 }

@@ -9,18 +9,20 @@
 //!
 //! The plot data comes from [`LiveCache`]: built when a leg's history changed, reused by the
 //! frames painted in between. The predicted and iso-phase lines are solid (a dashed line is
-//! one shape per dash); only the short forecast is dotted.
+//! one shape per dash); only the short forecast is dotted. Each force line has at most about
+//! one point per 2 px of its column, and a plot's two +-2 sigma bands are one mesh
+//! ([`BandMesh`]). Colours follow the theme ([`SeriesColors`]).
 
 use egui::{Color32, RichText, Stroke, Vec2};
 use egui_plot::{
-    uniform_grid_spacer, FilledArea, GridInput, GridMark, Line, LineStyle, Plot, PlotPoint, Points,
-    Text, VLine,
+    uniform_grid_spacer, GridInput, GridMark, Line, LineStyle, Plot, PlotPoint, Points, Text, VLine,
 };
 use gaitcast_wire::Leg;
 
 use crate::app::ViewCtx;
 use crate::live_state::{LegSample, HISTORY_RANGE_SECS};
 use crate::ring::Ring;
+use crate::views::band_mesh::BandMesh;
 use crate::views::live_cache::{LegPlotData, LiveCache, SensorPlot};
 use crate::views::series::readout_at;
 use crate::widgets::colors::{self, SeriesColors, SENSOR_NAMES};
@@ -235,10 +237,11 @@ fn leg_ui(
     let data = cache.leg(leg, ring, max_points, opts.model_live || predicted);
     let quality = &data.quality;
     ui.horizontal(|ui| {
-        ui.strong(format!(
-            "{} leg",
-            if leg == Leg::Left { "Left" } else { "Right" }
-        ));
+        ui.strong(if leg == Leg::Left {
+            "Left leg"
+        } else {
+            "Right leg"
+        });
         quality_badge_ui(ui, quality);
     });
     quality_reason_ui(ui, quality);
@@ -246,7 +249,7 @@ fn leg_ui(
         phase_dial_ui(
             ui,
             latest.and_then(|s| s.leg.phase),
-            latest.and_then(|s| s.leg.phase_rate_hz),
+            data.dial_text.as_deref(),
             110.0,
         );
         let loads = latest.map_or([None; 4], |s| s.leg.force_counts);
@@ -387,7 +390,7 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, data: &LegPlotData) {
                 let label = Text::new(
                     "phase labels",
                     PlotPoint::new(tip[0], tip[1]),
-                    format!("{phase:.1}"),
+                    phase_label(*phase),
                 );
                 plot_ui.text(label.color(color));
             }
@@ -403,6 +406,14 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, data: &LegPlotData) {
             );
         }
     });
+}
+
+/// An iso-phase line's label ("0.3"), without formatting a string per frame.
+fn phase_label(phase: f64) -> &'static str {
+    const LABELS: [&str; 10] = [
+        "0.0", "0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7", "0.8", "0.9",
+    ];
+    LABELS[((phase.rem_euclid(1.0) * 10.0).round() as usize) % 10]
 }
 
 /// The trail in chunks that fade with age, each coloured by its phase.
@@ -496,12 +507,14 @@ fn force_plot_ui(
         plot = plot.reset();
     }
     let response = plot.show(ui, |plot_ui| {
-        for (xs, lo, hi) in &series.predicted_band {
-            plot_ui.add(FilledArea::new("±2σ", xs, lo, hi).fill_color(band));
-        }
-        for (xs, lo, hi) in &series.ahead_band {
-            plot_ui.add(FilledArea::new("forecast ±2σ", xs, lo, hi).fill_color(forecast_band));
-        }
+        plot_ui.add(BandMesh::new(
+            "±2σ",
+            vec![
+                (&series.predicted_band, band),
+                (&series.ahead_band, forecast_band),
+            ],
+            series.band_bounds,
+        ));
         for x in marks.strikes {
             plot_ui.vline(
                 VLine::new("heel strike", *x)

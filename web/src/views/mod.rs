@@ -1,4 +1,5 @@
 //! One module per view; each exposes a `*_ui` function and, where it has any, its state.
+pub mod band_mesh;
 pub mod fitting;
 pub mod lacing;
 pub mod live;

@@ -100,6 +100,8 @@ pub fn interpolated_load(leg: Leg, loads: &[Option<f64>; 4], p: [f32; 2]) -> Opt
 
 /// Cells per foot width of the pressure map.
 const MAP_CELLS_ACROSS: usize = 10;
+/// Segments of the centre-of-force trail drawn (the trail's samples are thinned to these).
+const TRAIL_SEGMENTS: usize = 24;
 /// Width of the colour scale bar (points).
 const SCALE_WIDTH: f32 = 10.0;
 
@@ -117,7 +119,7 @@ pub fn foot_ui(
 ) {
     let (rect, _) = ui.allocate_exact_size(size, Sense::hover());
     let painter = ui.painter_at(rect);
-    let visuals = ui.visuals().clone();
+    let visuals = ui.visuals();
     let foot_width = size.y * 0.45;
     let frame = Rect::from_min_size(
         rect.min + Vec2::new(2.0, size.y * 0.025),
@@ -134,11 +136,13 @@ pub fn foot_ui(
         visuals.faint_bg_color,
         Stroke::NONE,
     ));
-    // Pressure map: square cells whose centre lies inside the sole.
+    // Pressure map: square cells whose centre lies inside the sole, all in one mesh (4
+    // vertices per cell, no anti-aliasing fringe: the cells tile the sole).
     let cell = 1.0 / MAP_CELLS_ACROSS as f32;
     let rows = (MAP_CELLS_ACROSS as f32 * frame.height() / frame.width()).ceil() as usize;
     let cell_v = 1.0 / rows as f32;
     let full = full_scale_counts.max(1.0);
+    let mut map = egui::Mesh::default();
     for r in 0..rows {
         for c in 0..MAP_CELLS_ACROSS {
             let centre = [(c as f32 + 0.5) * cell, (r as f32 + 0.5) * cell_v];
@@ -150,13 +154,13 @@ pub fn foot_ui(
             };
             let min = to_screen(frame, [c as f32 * cell, r as f32 * cell_v]);
             let max = to_screen(frame, [(c + 1) as f32 * cell, (r + 1) as f32 * cell_v]);
-            painter.rect_filled(
+            map.add_colored_rect(
                 Rect::from_min_max(min, max),
-                0.0,
                 colors::load_color(load / full).gamma_multiply(0.85),
             );
         }
     }
+    painter.add(Shape::mesh(map));
     painter.add(Shape::closed_line(
         outline,
         Stroke::new(1.5, visuals.text_color()),
@@ -170,22 +174,35 @@ pub fn foot_ui(
         };
         painter.circle_stroke(center, ring_radius, stroke);
     }
-    let trail_points: Vec<Pos2> = trail.iter().map(|p| to_screen(frame, *p)).collect();
+    // The trail in at most TRAIL_SEGMENTS segments fading with age, in the theme's strong
+    // text colour (white would vanish on the light theme's panel).
+    let step = trail.len().div_ceil(TRAIL_SEGMENTS).max(1);
+    let mut trail_points: Vec<Pos2> = trail
+        .iter()
+        .step_by(step)
+        .map(|p| to_screen(frame, *p))
+        .collect();
+    if let Some(last) = trail.last() {
+        if !(trail.len() - 1).is_multiple_of(step) {
+            trail_points.push(to_screen(frame, *last));
+        }
+    }
+    let trail_color = visuals.strong_text_color();
     let n = trail_points.len().max(1) as f32;
     for (k, pair) in trail_points.windows(2).enumerate() {
         let alpha = (k as f32 + 1.0) / n;
-        let color = egui::Color32::WHITE.gamma_multiply(0.3 + alpha * 0.7);
+        let color = trail_color.gamma_multiply(0.3 + alpha * 0.7);
         painter.line_segment([pair[0], pair[1]], Stroke::new(2.0, color));
     }
     if let Some(last) = trail_points.last() {
         painter.circle(
             *last,
             4.0,
-            egui::Color32::BLACK,
-            Stroke::new(2.0, egui::Color32::WHITE),
+            visuals.extreme_bg_color,
+            Stroke::new(2.0, trail_color),
         );
     }
-    scale_ui(&painter, rect, frame, full_scale_counts, &visuals);
+    scale_ui(&painter, rect, frame, full_scale_counts, visuals);
 }
 
 /// The colour scale right of the foot: 0 at the bottom, full scale at the top, in counts.

@@ -10,8 +10,9 @@ pub fn dial_angle_rad(phase: f64) -> f32 {
     (phase.rem_euclid(1.0) * std::f64::consts::TAU - std::f64::consts::FRAC_PI_2) as f32
 }
 
-/// Draws the dial for `phase` (cycles, or `None` when unknown) with the cadence below it.
-pub fn phase_dial_ui(ui: &mut egui::Ui, phase: Option<f64>, rate_hz: Option<f64>, size_px: f32) {
+/// Draws the dial for `phase` (cycles, or `None` when unknown) with `text` (the numbers, e.g.
+/// phase and cadence: see `live_cache::dial_text`) inside it.
+pub fn phase_dial_ui(ui: &mut egui::Ui, phase: Option<f64>, text: Option<&str>, size_px: f32) {
     let (rect, _) = ui.allocate_exact_size(Vec2::splat(size_px), Sense::hover());
     let painter = ui.painter_at(rect);
     let center = rect.center();
@@ -48,14 +49,10 @@ pub fn phase_dial_ui(ui: &mut egui::Ui, phase: Option<f64>, rate_hz: Option<f64>
             let tip: Pos2 = center + Vec2::angled(dial_angle_rad(phase)) * radius * 0.9;
             painter.line_segment([center, tip], Stroke::new(3.0, colors::phase_color(phase)));
             painter.circle_filled(tip, 4.0, colors::phase_color(phase));
-            let text = match rate_hz {
-                Some(rate) => format!("{phase:.2}\n{:.0} str/min", rate * 60.0),
-                None => format!("{phase:.2}"),
-            };
             painter.text(
                 center + Vec2::new(0.0, radius * 0.35),
                 egui::Align2::CENTER_CENTER,
-                text,
+                text.unwrap_or_default(),
                 egui::FontId::proportional(11.0),
                 visuals.text_color(),
             );
