@@ -13,7 +13,8 @@ import zlib from "node:zlib";
 
 export const E2E_DIR = path.dirname(fileURLToPath(import.meta.url));
 export const REPO = path.resolve(E2E_DIR, "..", "..");
-export const SERVER_BIN = path.join(REPO, "target", "release", "gaitcast");
+// $GAITCAST_E2E_SERVER: a server binary kept elsewhere (e.g. while target/ is being rebuilt).
+export const SERVER_BIN = process.env.GAITCAST_E2E_SERVER || path.join(REPO, "target", "release", "gaitcast");
 export const SCREENSHOT_DIR = path.join(E2E_DIR, "screenshots");
 export const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
 
@@ -34,9 +35,10 @@ export const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
 /**
  * Starts `gaitcast serve` on emulated devices with a fresh recordings folder, serving the
- * dashboard from `staticDir` (default: the repository's static/). Returns {url, port, recordings, proc, log(): string, stop()}.
+ * dashboard from `staticDir` (default: $GAITCAST_E2E_STATIC, else the repository's static/, so a
+ * bundle kept elsewhere can be tested while static/ is being rebuilt). Returns {url, port, recordings, proc, log(): string, stop()}.
  */
-export async function startServer({ staticDir = path.join(REPO, "static") } = {}) {
+export async function startServer({ staticDir = process.env.GAITCAST_E2E_STATIC || path.join(REPO, "static") } = {}) {
   if (!fs.existsSync(SERVER_BIN)) {
     throw new Error(`${SERVER_BIN} is missing: run \`cargo build --release -p gaitcast\` first`);
   }

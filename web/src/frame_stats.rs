@@ -2,9 +2,19 @@
 //! browser test or benchmark reads their distribution from the test hook instead of sampling
 //! one value now and then.
 //!
-//! Two times per frame, both in ms: eframe's `cpu_usage` (the whole frame on the main thread:
-//! egui pass, tessellation, and handing the meshes to WebGL/WebGPU; reported one frame late)
-//! and the dashboard's own UI code (`Dashboard::ui`, measured around the call).
+//! Two times per frame, both in ms: eframe's `cpu_usage` and the dashboard's own UI code
+//! (`Dashboard::ui`, measured around the call).
+//!
+//! What `cpu_usage` is (eframe 0.37, `web/events.rs` `paint_if_needed`): a stopwatch on
+//! `performance.now()` (coarsened by the browser, 0.1 ms in Chromium) around
+//! `AppRunner::logic` and `AppRunner::paint` of one repaint. `logic`: input, the whole egui pass
+//! (the app's `logic` and `ui`, so also the test hook published from there), platform output,
+//! tessellation. `paint`: texture and vertex/index buffer uploads, the render pass and
+//! `Queue::submit` (on WebGL2 that is where wgpu issues the GL calls), present. Not in it: the
+//! websocket message handlers (frame decoding runs outside the repaint), the browser's own
+//! rasterising (the GPU process, SwiftShader without a GPU), compositing, garbage collection.
+//! It is wall time, so on a loaded machine it includes time the main thread waited for a core.
+//! The app reads it from `Frame::info` one repaint late (the previous repaint's value).
 
 use std::collections::VecDeque;
 
