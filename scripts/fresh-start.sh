@@ -2,8 +2,9 @@
 # The README's first command the way a new user runs it: `cargo run --release` on a Rust
 # installation that has no wasm32 target (a copy of this machine's rustup home with that
 # target removed; rustup does not add rust-toolchain.toml's targets to an installed toolchain).
-# Passes when the dashboard page, its wasm bundle and the status API answer on port 8080, and
-# the copied toolchain then has the wasm32 target (server/build.rs added it).
+# Passes when the dashboard page, its wasm bundle and the status API answer on port 8080, the
+# copied toolchain then has the wasm32 target (server/build.rs added it), and the served bundle
+# is the one the build's wasm-opt pass wrote (server/build.rs builds wasm-opt the first time).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 TARGET=wasm32-unknown-unknown
@@ -61,4 +62,11 @@ wasm_bytes=$(curl -sf "http://127.0.0.1:$PORT/pkg/gaitcast_web_bg.wasm" | wc -c)
 [ "$wasm_bytes" -gt 1000000 ] || { echo "fresh start: FAILED: the wasm bundle is missing or tiny ($wasm_bytes bytes)" >&2; exit 1; }
 curl -sf "http://127.0.0.1:$PORT/api/status" > "$work/status.json" || { echo "fresh start: FAILED: /api/status does not answer" >&2; exit 1; }
 rustup target list --installed | grep -q "^$TARGET\$" || { echo "fresh start: FAILED: $TARGET was not added" >&2; exit 1; }
-echo "fresh start: OK (dashboard, ${wasm_bytes}-byte bundle and /api/status answered; $TARGET added by the build)"
+# The build's own wasm-opt pass: "wasm-opt -Oz: BEFORE -> AFTER bytes (...)", and the served
+# bundle is the optimised one.
+opt_line=$(grep -o 'wasm-opt -Oz: [0-9]* -> [0-9]* bytes.*' "$work/run.log" | tail -1 || true)
+[ -n "$opt_line" ] || { echo "fresh start: FAILED: the release build did not run wasm-opt on the bundle:" >&2; grep -i 'wasm-opt' "$work/run.log" >&2 || tail -20 "$work/run.log" >&2; exit 1; }
+after_bytes=$(printf '%s\n' "$opt_line" | awk '{print $5}')
+[ "$wasm_bytes" -eq "$after_bytes" ] || { echo "fresh start: FAILED: the served bundle has $wasm_bytes bytes, not the optimised $after_bytes ($opt_line)" >&2; exit 1; }
+echo "fresh start: $opt_line"
+echo "fresh start: OK (dashboard, ${wasm_bytes}-byte optimised bundle and /api/status answered; $TARGET added by the build)"

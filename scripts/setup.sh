@@ -2,7 +2,7 @@
 # Installs what the tests need on a fresh machine (idempotent): the wasm32 target, Debian's
 # chromium (headless browser tests), cmake and a C++ compiler (the `lsl` feature builds liblsl
 # from source) and the e2e driver (playwright-core from npm). wasm-opt is not installed here:
-# server/build.rs uses it when it is on PATH, and scripts/install-wasm-opt.sh installs it.
+# the release build (server/build.rs) builds its own into target/tools the first time.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 

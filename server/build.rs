@@ -9,12 +9,13 @@
 //! How: a nested `cargo rustc -p gaitcast-web --lib --crate-type cdylib` (crate-type given
 //! explicitly so LTO is kept for the cdylib) with profile `wasm-release` into its own target
 //! dir `target/web` (the outer cargo holds the lock on `target/`), then
-//! `wasm-bindgen-cli-support` as a library (no CLI version to match), then `wasm-opt -Oz` when
-//! the registry crate's binary is installed (`cargo install wasm-opt --version 0.116.1 --locked
-//! --no-default-features`, which scripts/install-wasm-opt.sh does). Debian's binaryen (version
-//! 108) produces bundles that fail to load, so a `wasm-opt` older than 116 is refused and the
-//! bundle is left unoptimised, with a warning; with `GAITCAST_REQUIRE_WASM_OPT=1` any of that
-//! stops the build instead.
+//! `wasm-bindgen-cli-support` as a library (no CLI version to match), then `wasm-opt -Oz` from
+//! the registry crate `wasm-opt` (binaryen 116): one on PATH when it is 116 or later, else the
+//! one this script builds once per clone into `target/tools` with `cargo install` (Debian's
+//! binaryen 108 produces bundles that fail to load, so an older wasm-opt is passed over). When
+//! that cannot be built (no C++ compiler, no registry) the bundle is left unoptimised with a
+//! warning; with `GAITCAST_REQUIRE_WASM_OPT=1` it stops the build instead, and
+//! `GAITCAST_NO_WASM_OPT=1` skips the step.
 //!
 //! A fresh machine: rust-toolchain.toml names the wasm32 target, but rustup adds targets only
 //! when it installs a toolchain, not to one already installed. So before the nested build this
@@ -26,10 +27,14 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 const WEB_PROFILE: &str = "wasm-release";
-/// How to install the wasm-opt this script accepts (the registry crate's binary; without the
-/// DWARF feature, which only matters for bundles with debug info, it builds in a few minutes).
-const WASM_OPT_INSTALL: &str =
-    "cargo install wasm-opt --version 0.116.1 --locked --no-default-features";
+/// The registry crate `wasm-opt` (binaryen 116) that this script installs into
+/// `target/tools` when no wasm-opt 116 or later is on PATH; without its default `dwarf`
+/// feature (only needed for bundles with debug info; the release bundle has none).
+const WASM_OPT_VERSION: &str = "0.116.1";
+/// Optimisation level of binaryen's C++ in that build: 1 compiles in about half the time of
+/// the release default (3), and the one `-Oz` pass per bundle stays short (BENCHMARKS.md,
+/// "Web bundle size with and without wasm-opt").
+const WASM_OPT_TOOL_OPT_LEVEL: &str = "1";
 const WASM_TARGET: &str = "wasm32-unknown-unknown";
 /// wasm-opt flags: size-first, with the WebAssembly features rustc enables by default for
 /// wasm32-unknown-unknown (binaryen refuses a module using a feature it was not told about).
@@ -100,7 +105,7 @@ fn run() -> Result<(), String> {
     ensure_wasm_target()?;
     let wasm = build_wasm(&root)?;
     bind(&wasm, &pkg_dir)?;
-    optimise(&pkg_dir.join("gaitcast_web_bg.wasm"))
+    optimise(&root, &pkg_dir.join("gaitcast_web_bg.wasm"))
 }
 
 /// Makes sure the compiler cargo uses has the wasm32 standard library, adding it with rustup
@@ -165,42 +170,32 @@ fn rustup_path() -> Option<PathBuf> {
     candidates.into_iter().find(|path| path.is_file())
 }
 
-/// Runs `wasm-opt -Oz` in place when a binaryen of version 116 or later is on PATH; otherwise
-/// leaves the bundle as bindgen wrote it and says why (the bundle works either way). With
-/// `GAITCAST_REQUIRE_WASM_OPT=1` a missing, old or failing wasm-opt stops the build instead (for
-/// a deployment that must serve the optimised bundle).
-fn optimise(wasm: &Path) -> Result<(), String> {
+/// Runs `wasm-opt -Oz` in place (see [`wasm_opt`] for where the binary comes from). When no
+/// usable wasm-opt can be found or built, or it fails, the bundle is left as bindgen wrote it
+/// and a warning says why (the bundle works either way); with `GAITCAST_REQUIRE_WASM_OPT=1`
+/// any of that stops the build instead (for CI and deployments that must serve the optimised
+/// bundle). `GAITCAST_NO_WASM_OPT=1` skips the step on purpose.
+fn optimise(root: &Path, wasm: &Path) -> Result<(), String> {
     let required = std::env::var("GAITCAST_REQUIRE_WASM_OPT").is_ok_and(|v| v == "1");
     let skip = |why: String| -> Result<(), String> {
         if required {
             Err(format!("{why} (GAITCAST_REQUIRE_WASM_OPT=1)"))
         } else {
-            println!("cargo:warning={why}");
+            println!("cargo:warning={why}: the bundle is not size-optimised");
             Ok(())
         }
     };
-    let version = Command::new("wasm-opt")
-        .arg("--version")
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).to_string());
-    let Some(version) = version else {
-        return skip(format!("wasm-opt not found: the bundle is not size-optimised (install it with `{WASM_OPT_INSTALL}`)"));
-    };
-    let major = version
-        .split_whitespace()
-        .find_map(|word| word.parse::<u32>().ok())
-        .unwrap_or(0);
-    if major < 116 {
-        return skip(format!(
-            "wasm-opt `{}` is older than 116 (Debian's breaks the bundle): not used; install `{WASM_OPT_INSTALL}`",
-            version.trim()
-        ));
+    if std::env::var("GAITCAST_NO_WASM_OPT").is_ok_and(|v| v == "1") {
+        return skip("GAITCAST_NO_WASM_OPT=1".to_string());
     }
+    let wasm_opt = match wasm_opt(root) {
+        Ok(path) => path,
+        Err(why) => return skip(why),
+    };
     let before = std::fs::metadata(wasm).map(|m| m.len()).unwrap_or(0);
     let tmp = wasm.with_extension("opt.wasm");
-    let status = Command::new("wasm-opt")
+    let started = std::time::Instant::now();
+    let status = Command::new(&wasm_opt)
         .args(WASM_OPT_ARGS)
         .arg(wasm)
         .arg("-o")
@@ -210,7 +205,11 @@ fn optimise(wasm: &Path) -> Result<(), String> {
         Ok(s) if s.success() => match std::fs::rename(&tmp, wasm) {
             Ok(()) => {
                 let after = std::fs::metadata(wasm).map(|m| m.len()).unwrap_or(0);
-                println!("cargo:warning=wasm-opt -Oz: {before} -> {after} bytes");
+                println!(
+                    "cargo:warning=wasm-opt -Oz: {before} -> {after} bytes ({:.0} s, {})",
+                    started.elapsed().as_secs_f64(),
+                    wasm_opt.display()
+                );
                 Ok(())
             }
             Err(e) => skip(format!("wasm-opt output could not replace the bundle: {e}")),
@@ -219,11 +218,77 @@ fn optimise(wasm: &Path) -> Result<(), String> {
             if let Err(e) = std::fs::remove_file(&tmp) {
                 println!("cargo:warning=could not remove {}: {e}", tmp.display());
             }
-            skip(format!(
-                "wasm-opt failed ({other:?}): the bundle is left unoptimised"
-            ))
+            skip(format!("{} failed ({other:?})", wasm_opt.display()))
         }
     }
+}
+
+/// The wasm-opt to run: one of version 116 or later on PATH, else the one this script built
+/// before in `target/tools/bin`, else it builds that one now from the registry crate
+/// (`cargo install wasm-opt` into `target/tools`, once per clone: binaryen's C++ at
+/// [`WASM_OPT_TOOL_OPT_LEVEL`], a persistent build dir so an interrupted build resumes).
+/// Debian's binaryen (108) breaks the bundle, so an older wasm-opt on PATH is passed over.
+fn wasm_opt(root: &Path) -> Result<PathBuf, String> {
+    if usable_wasm_opt(Path::new("wasm-opt")).is_some() {
+        return Ok(PathBuf::from("wasm-opt"));
+    }
+    let tools = root.join("target").join("tools");
+    let own = tools.join("bin").join("wasm-opt");
+    if usable_wasm_opt(&own).is_some() {
+        return Ok(own);
+    }
+    println!(
+        "cargo:warning=building wasm-opt {WASM_OPT_VERSION} (binaryen, C++) into {} for the bundle: once per clone, about 12 min on 2 cores",
+        tools.display()
+    );
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string());
+    let mut command = Command::new(&cargo);
+    command
+        .args(["install", "wasm-opt", "--version", WASM_OPT_VERSION])
+        .args(["--locked", "--no-default-features", "--quiet", "--root"])
+        .arg(&tools)
+        .arg("--target-dir")
+        .arg(tools.join("build"))
+        .env("CARGO_PROFILE_RELEASE_OPT_LEVEL", WASM_OPT_TOOL_OPT_LEVEL);
+    for name in OUTER_ENV {
+        command.env_remove(name);
+    }
+    let output = command
+        .output()
+        .map_err(|e| format!("could not run `{cargo} install wasm-opt`: {e}"))?;
+    if !output.status.success() {
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        let tail: Vec<&str> = stderr.lines().rev().take(12).collect();
+        let tail: Vec<&str> = tail.into_iter().rev().collect();
+        return Err(format!(
+            "`{cargo} install wasm-opt --version {WASM_OPT_VERSION}` failed ({}; it needs a C++ compiler and the crates.io registry):\n{}",
+            output.status,
+            tail.join("\n")
+        ));
+    }
+    usable_wasm_opt(&own).map(|_| own.clone()).ok_or_else(|| {
+        format!(
+            "{} was installed but does not run as wasm-opt 116 or later",
+            own.display()
+        )
+    })
+}
+
+/// The `--version` line of `program` when it runs and is binaryen 116 or later.
+fn usable_wasm_opt(program: &Path) -> Option<String> {
+    let output = Command::new(program).arg("--version").output().ok()?;
+    if !output.status.success() {
+        return None;
+    }
+    let version = String::from_utf8_lossy(&output.stdout).trim().to_string();
+    let major = version
+        .split(|c: char| !c.is_ascii_digit())
+        .find_map(|word| word.parse::<u32>().ok().filter(|v| *v >= 100))?;
+    if major < 116 {
+        println!("cargo:warning=`{}` is `{version}`, older than 116 (Debian's breaks the bundle): not used", program.display());
+        return None;
+    }
+    Some(version)
 }
 
 fn env(name: &str) -> Result<String, String> {
@@ -244,6 +309,7 @@ fn declare_inputs(root: &Path) {
     println!("cargo:rerun-if-env-changed=GAITCAST_SKIP_WEB");
     println!("cargo:rerun-if-env-changed=GAITCAST_BUILD_WEB");
     println!("cargo:rerun-if-env-changed=GAITCAST_REQUIRE_WASM_OPT");
+    println!("cargo:rerun-if-env-changed=GAITCAST_NO_WASM_OPT");
 }
 
 /// Runs the nested cargo build; returns the path of the built `.wasm`.
