@@ -85,6 +85,7 @@ async fn status(State(s): State<AppState>) -> Json<ServerStatus> {
             .to_string()
         }),
         recording_error: recording.and_then(|r| r.error),
+        live_adaptation: s.config.adapt,
     })
 }
 

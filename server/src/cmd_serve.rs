@@ -65,6 +65,10 @@ pub struct Args {
     /// Also publish one Lab Streaming Layer stream per leg (needs a build with `--features lsl`).
     #[arg(long)]
     pub lsl: bool,
+    /// Adapt the live prior to the person: after each completed step with the shoes on, the
+    /// step's measured forces update the model's weight prior (single models only).
+    #[arg(long)]
+    pub adapt: bool,
 }
 
 impl Args {
@@ -112,6 +116,7 @@ impl Args {
                 port,
             });
         c.lsl = self.lsl;
+        c.adapt = self.adapt;
         c.source = match &self.devices {
             Some(path) => SourceSpec::DevicesFile(path.clone()),
             None => SourceSpec::Emulated { seed: self.seed },

@@ -69,6 +69,9 @@ pub struct ServeConfig {
     pub foxglove: Option<crate::foxglove_out::FoxgloveSpec>,
     /// Publish Lab Streaming Layer streams (`--lsl`; needs the `lsl` cargo feature).
     pub lsl: bool,
+    /// Adapt the live estimators' prior to the person after each completed step with the
+    /// shoes on (`--adapt`; [`crate::live_adapt`]).
+    pub adapt: bool,
 }
 
 /// PEM files for `--tls-cert` / `--tls-key`.
@@ -104,6 +107,7 @@ impl Default for ServeConfig {
             max_body_bytes: MAX_BODY_BYTES,
             foxglove: None,
             lsl: false,
+            adapt: false,
         }
     }
 }

@@ -20,6 +20,7 @@ pub mod foxglove_out;
 pub mod hub;
 pub mod ids;
 pub mod listen;
+pub mod live_adapt;
 pub mod live_model;
 pub mod live_out;
 #[cfg(feature = "lsl")]

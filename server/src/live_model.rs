@@ -16,10 +16,12 @@
 //! predictive likelihood with hysteresis (gaitcast-library).
 
 use gaitcast_library::AnyModel;
+use gaitcast_method::adapt::AdaptConfig;
 use gaitcast_method::orientation::ShankAxes;
 use gaitcast_method::{ConditionReadout, Estimator, Gaussian, PhaseMethod, StepEstimate};
 use gaitcast_wire::{LegFrame, SHOE_SENSORS};
 
+use crate::live_adapt::LiveAdapter;
 use crate::models::ModelStore;
 use crate::source::ImuInput;
 
@@ -130,6 +132,8 @@ pub struct LiveLeg {
     observed: Vec<f64>,
     /// Consecutive frames without IMU data.
     gap_frames: u32,
+    /// The opt-in prior adaptation ([`crate::live_adapt`]).
+    adapter: Option<LiveAdapter>,
 }
 
 impl LiveLeg {
@@ -145,21 +149,40 @@ impl LiveLeg {
             inputs,
             slots,
             gap_frames: 0,
+            adapter: None,
         }
     }
 
     /// Both legs' estimators for `model`.
     pub fn pair(model: &AnyModel, horizon_ms: f64) -> anyhow::Result<[LiveLeg; 2]> {
+        Self::pair_adaptive(model, horizon_ms, None)
+    }
+
+    /// [`LiveLeg::pair`], with the prior adapting after each completed step when `adapt` is
+    /// set and the model is a single model ([`crate::live_adapt`]).
+    pub fn pair_adaptive(
+        model: &AnyModel,
+        horizon_ms: f64,
+        adapt: Option<AdaptConfig>,
+    ) -> anyhow::Result<[LiveLeg; 2]> {
         let inputs = observed_inputs(model.observed_names())?;
         let slots = controlled_slots(model.controlled_names());
         let leg = || -> anyhow::Result<LiveLeg> {
-            Ok(LiveLeg::new(
+            let mut leg = LiveLeg::new(
                 model.estimator(LIVE_METHOD, horizon_ms)?,
                 inputs.clone(),
                 slots.clone(),
-            ))
+            );
+            leg.adapter =
+                adapt.and_then(|cfg| LiveAdapter::for_leg(model, &mut *leg.estimator, cfg));
+            Ok(leg)
         };
         Ok([leg()?, leg()?])
+    }
+
+    /// Steps that have adapted this leg's prior; `None` when it does not adapt.
+    pub fn adaptation_steps(&self) -> Option<usize> {
+        self.adapter.as_ref().map(LiveAdapter::steps_used)
     }
 
     /// Consecutive frames this leg has had no IMU data.
@@ -187,6 +210,15 @@ impl LiveLeg {
             None => return None,
         }
         let est = self.estimator.step(&self.observed);
+        if let (Some(a), Some(_)) = (self.adapter.as_mut(), imu) {
+            a.after_step(
+                &mut *self.estimator,
+                &est,
+                &self.observed,
+                &out.force_counts,
+                &self.slots,
+            );
+        }
         fill_estimate(out, &est, &self.slots);
         self.estimator.condition()
     }
@@ -216,6 +248,7 @@ fn finite_estimate(e: Option<Gaussian>) -> Option<Gaussian> {
 pub struct LiveLegs {
     generation: u64,
     legs: Option<[LiveLeg; 2]>,
+    adapt: Option<AdaptConfig>,
 }
 
 impl Default for LiveLegs {
@@ -223,11 +256,20 @@ impl Default for LiveLegs {
         LiveLegs {
             generation: u64::MAX,
             legs: None,
+            adapt: None,
         }
     }
 }
 
 impl LiveLegs {
+    /// No legs yet; their priors adapt with `adapt` (`gaitcast serve --adapt`) when set.
+    pub fn with_adaptation(adapt: Option<AdaptConfig>) -> Self {
+        LiveLegs {
+            adapt,
+            ..LiveLegs::default()
+        }
+    }
+
     /// Rebuilds the estimators when the active model changed. A model whose channels cannot
     /// run live is logged once and leaves both legs without estimates.
     pub fn refresh(&mut self, models: &ModelStore, horizon_ms: f64) {
@@ -238,7 +280,7 @@ impl LiveLegs {
         self.generation = generation;
         self.legs = models
             .active()
-            .and_then(|model| match LiveLeg::pair(&model, horizon_ms) {
+            .and_then(|model| match LiveLeg::pair_adaptive(&model, horizon_ms, self.adapt) {
                 Ok(legs) => {
                     tracing::info!(model_id = %model.id(), "live estimators use model");
                     Some(legs)

@@ -33,6 +33,8 @@ pub struct PipelineDeps {
     pub horizon_ms: f64,
     /// The live outputs' queues (Foxglove, LSL), offered every frame.
     pub live: Vec<LiveTap>,
+    /// The opt-in prior adaptation of the live estimators (`gaitcast serve --adapt`).
+    pub adapt: Option<gaitcast_method::adapt::AdaptConfig>,
 }
 
 /// Starts the pipeline thread. It ends when the source disconnects or `stop` is set.
@@ -47,7 +49,7 @@ pub fn spawn(
 }
 
 fn run(frames: &mut dyn FrameReceiver, deps: &PipelineDeps, stop: &AtomicBool) {
-    let mut live = LiveLegs::default();
+    let mut live = LiveLegs::with_adaptation(deps.adapt);
     let mut condition = ConditionReporter::default();
     while !stop.load(Ordering::Relaxed) {
         let source_frame = match frames.recv_timeout(Duration::from_millis(100)) {

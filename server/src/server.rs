@@ -212,6 +212,7 @@ pub async fn serve_with_trainer(
         recorder,
         horizon_ms: state.config.horizon_ms,
         live: live_taps,
+        adapt: state.config.adapt.then_some(crate::live_adapt::LIVE_ADAPT),
     };
     let pipeline = pipeline::spawn(frames, deps, pipeline_stop.clone())
         .context("could not start the pipeline thread")?;

@@ -371,6 +371,11 @@ pub struct ServerStatus {
     /// The write error of a failed recording (disk full, I/O error).
     #[serde(default)]
     pub recording_error: Option<String>,
+    /// Whether the live estimators' weight prior adapts to the person after each completed
+    /// step with the shoes on (`gaitcast serve --adapt`); predictions then differ from the
+    /// stored model's.
+    #[serde(default)]
+    pub live_adaptation: bool,
 }
 
 /// `POST /api/sessions` answer and other "here is the new id" answers.
