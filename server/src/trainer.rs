@@ -169,7 +169,8 @@ mod tests {
         let cfg = live_config(&plain);
         assert_eq!(cfg, TrainConfig::default());
         assert_eq!(cfg.carryover_per_cycle, 0.6);
-        assert_eq!(cfg.output_sd_scale, 1.35);
+        assert_eq!(cfg.output_sd_scale, 3.5);
+        assert_eq!(cfg.obs_noise_scale, 30.0);
         assert!(cfg.extra_observed.is_empty());
 
         let lab = trials_with_raw_axes(1.0);

@@ -92,13 +92,14 @@ pub struct TrainConfig {
 }
 
 /// The shipped defaults. The settings of the selection grid ([`crate::select::default_grid`])
-/// are what grouped cross-validation chose on all 94 walking-pipino development recordings:
+/// and the output sd scale are what grouped cross-validation chose on all 94 walking-pipino
+/// development recordings (imported with docs/import/walking-pipino.toml):
 /// `gaitcast train --select --out model.json <the 94 imported recordings>` (4 grouped folds)
-/// chose `obs_noise_scale=10, n_bases=20, width=1, carryover_per_cycle=0.6,
-/// aid_sd_scale=10 (tracker.meas_sd_scale), observe_acc=true` and the sd recalibration
-/// `output_sd_scale = 1.35` (inner +-2 sd coverage 0.919 -> 0.950), by the earlier coverage
-/// criterion of the sd calibration, not yet re-chosen by the held-out NLL criterion
-/// ([`crate::select::nll_sd_scale`]) that `--select` uses now. The accelerometer
+/// chose `obs_noise_scale=30, n_bases=20, width=1, carryover_per_cycle=0.6,
+/// aid_sd_scale=30 (tracker.meas_sd_scale), observe_acc=true` (inner score 0.1443; 0.1451
+/// with the noise and aid scales at 10, the previous choice) and, by the least mean held-out
+/// Gaussian NLL over the subject-group folds ([`crate::select::nll_sd_scale`]),
+/// `output_sd_scale = 3.5` (inner +-2 sd coverage 0.812 -> 0.961). The accelerometer
 /// channels need raw IMU axes that not every trial has, so `default()` leaves
 /// `extra_observed` empty and [`TrainConfig::default_for`] adds them when every training
 /// trial has the axes. Settings outside the grid were set earlier by hand.
@@ -124,10 +125,10 @@ impl Default for TrainConfig {
             start_at_heel_strike: true,
             surface: SurfaceConfig::default(),
             tracker: TrackerConfig {
-                meas_sd_scale: 10.0,
+                meas_sd_scale: 30.0,
                 ..TrackerConfig::default()
             },
-            obs_noise_scale: 10.0,
+            obs_noise_scale: 30.0,
             carryover_per_cycle: 0.6,
             standing_calibration: false,
             standing_calibration_per_channel: false,
@@ -135,7 +136,7 @@ impl Default for TrainConfig {
             enkf_members: 32,
             seed: 7,
             basis_width: 1.0,
-            output_sd_scale: 1.35,
+            output_sd_scale: 3.5,
             extra_observed: Vec::new(),
         }
     }
