@@ -46,14 +46,16 @@ set -m
 cargo run --release > "$work/run.log" 2>&1 &
 server_pid=$!
 set +m
-deadline=$(( $(date +%s) + 45 * 60 ))
+# The first release build compiles the server, the wasm bundle and binaryen for wasm-opt (the
+# last about 25 CPU-minutes, BENCHMARKS.md "The build's own wasm-opt"): allow for a busy machine.
+deadline=$(( $(date +%s) + 70 * 60 ))
 until curl -sf -o "$work/index.html" "http://127.0.0.1:$PORT/"; do
     if ! kill -0 "$server_pid" 2>/dev/null; then
         echo "fresh start: FAILED: \`cargo run --release\` exited before the dashboard answered:" >&2
         tail -40 "$work/run.log" >&2; exit 1
     fi
     if [ "$(date +%s)" -gt "$deadline" ]; then
-        echo "fresh start: FAILED: no answer on port $PORT within 45 min" >&2; tail -40 "$work/run.log" >&2; exit 1
+        echo "fresh start: FAILED: no answer on port $PORT within 70 min" >&2; tail -40 "$work/run.log" >&2; exit 1
     fi
     sleep 5
 done
