@@ -241,8 +241,7 @@ fn wasm_opt(root: &Path) -> Result<PathBuf, String> {
         "cargo:warning=building wasm-opt {WASM_OPT_VERSION} (binaryen, C++) into {} for the bundle: once per clone, about 12 min on 2 cores",
         tools.display()
     );
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string());
-    let mut command = Command::new(&cargo);
+    let (cargo, mut command) = nested_cargo();
     command
         .args(["install", "wasm-opt", "--version", WASM_OPT_VERSION])
         .args(["--locked", "--no-default-features", "--quiet", "--root"])
@@ -250,16 +249,13 @@ fn wasm_opt(root: &Path) -> Result<PathBuf, String> {
         .arg("--target-dir")
         .arg(tools.join("build"))
         .env("CARGO_PROFILE_RELEASE_OPT_LEVEL", WASM_OPT_TOOL_OPT_LEVEL);
-    for name in OUTER_ENV {
-        command.env_remove(name);
-    }
     let output = command
         .output()
         .map_err(|e| format!("could not run `{cargo} install wasm-opt`: {e}"))?;
     if !output.status.success() {
         let stderr = String::from_utf8_lossy(&output.stderr);
-        let tail: Vec<&str> = stderr.lines().rev().take(12).collect();
-        let tail: Vec<&str> = tail.into_iter().rev().collect();
+        let lines: Vec<&str> = stderr.lines().collect();
+        let tail = &lines[lines.len().saturating_sub(12)..];
         return Err(format!(
             "`{cargo} install wasm-opt --version {WASM_OPT_VERSION}` failed ({}; it needs a C++ compiler and the crates.io registry):\n{}",
             output.status,
@@ -312,11 +308,21 @@ fn declare_inputs(root: &Path) {
     println!("cargo:rerun-if-env-changed=GAITCAST_NO_WASM_OPT");
 }
 
+/// The cargo that runs this script (its path, for messages, and a command of it) without the
+/// outer build's environment ([`OUTER_ENV`]).
+fn nested_cargo() -> (String, Command) {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string());
+    let mut command = Command::new(&cargo);
+    for name in OUTER_ENV {
+        command.env_remove(name);
+    }
+    (cargo, command)
+}
+
 /// Runs the nested cargo build; returns the path of the built `.wasm`.
 fn build_wasm(root: &Path) -> Result<PathBuf, String> {
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".to_string());
     let target_dir = root.join("target").join("web");
-    let mut command = Command::new(&cargo);
+    let (cargo, mut command) = nested_cargo();
     command
         .current_dir(root)
         .args([
@@ -330,9 +336,6 @@ fn build_wasm(root: &Path) -> Result<PathBuf, String> {
         .args(["--target", WASM_TARGET, "--profile", WEB_PROFILE])
         .arg("--target-dir")
         .arg(&target_dir);
-    for name in OUTER_ENV {
-        command.env_remove(name);
-    }
     let output = command
         .output()
         .map_err(|e| format!("could not run `{cargo}`: {e}"))?;
