@@ -145,6 +145,30 @@ fn bench_fit(c: &mut Criterion) {
     g.finish();
 }
 
+/// A dense belief (mean, full `n x n` covariance) for the earlier updates kept here.
+#[derive(Clone)]
+struct Dense {
+    mean: Vec<f64>,
+    cov: Vec<f64>,
+    n: usize,
+    phase_index: Option<usize>,
+}
+
+impl Dense {
+    fn of(b: &Belief) -> Dense {
+        Dense {
+            mean: b.mean.clone(),
+            cov: b.cov().expect("a full belief").to_vec(),
+            n: b.n,
+            phase_index: b.phase_index,
+        }
+    }
+    fn copy_from(&mut self, o: &Dense) {
+        self.mean.copy_from_slice(&o.mean);
+        self.cov.copy_from_slice(&o.cov);
+    }
+}
+
 /// The Kalman update as it was before the symmetric, row-wise version (full `n^2 m`
 /// downdate in `m` passes, `P` from column dots, one sequential chain per dot), for the A/B
 /// comparison. Same algebra as `Belief::update`.
@@ -160,7 +184,7 @@ fn dot_seq(a: &[f64], b: &[f64]) -> f64 {
 }
 
 impl Reference {
-    fn update(&mut self, bel: &mut Belief, obs: &[ObsRow<'_>]) -> bool {
+    fn update(&mut self, bel: &mut Dense, obs: &[ObsRow<'_>]) -> bool {
         let n = bel.n;
         let m = obs.len();
         self.p.resize(n * m, 0.0);
@@ -249,7 +273,7 @@ struct Previous {
 }
 
 impl Previous {
-    fn update(&mut self, bel: &mut Belief, obs: &[ObsRow<'_>]) -> bool {
+    fn update(&mut self, bel: &mut Dense, obs: &[ObsRow<'_>]) -> bool {
         let n = bel.n;
         let mut idx = [0usize; 32];
         let mut m = 0;
@@ -432,12 +456,27 @@ fn update_obs<'a>(
     obs
 }
 
+/// The joint EKF's layout of the same start state: head = phase, rate and the 4 observed
+/// DOFs (66), one kept block per controlled DOF (16).
+fn blocks_of(start: &Belief, b: usize) -> Belief {
+    let mut bel = Belief::with_blocks(
+        start.mean.clone(),
+        start.cov().expect("a full belief").to_vec(),
+        2 + 4 * b,
+        b,
+    )
+    .expect("block layout");
+    bel.phase_index = start.phase_index;
+    bel
+}
+
 fn bench_update(c: &mut Criterion) {
     let (model, start, row, drow) = update_start();
     let obs = update_obs(&model, &start, &row, &drow);
-    // the two implementations agree on this state
+    let dense = Dense::of(&start);
+    // the implementations agree on this state
     let mut a = start.clone();
-    let mut r = start.clone();
+    let mut r = dense.clone();
     let mut reference = Reference {
         p: Vec::new(),
         s: Vec::new(),
@@ -445,12 +484,13 @@ fn bench_update(c: &mut Criterion) {
         u: Vec::new(),
     };
     assert!(a.update(&obs) && reference.update(&mut r, &obs));
-    let scale = a.cov.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    for (x, y) in a.mean.iter().zip(&r.mean).chain(a.cov.iter().zip(&r.cov)) {
+    let a_cov = a.cov().expect("a full belief");
+    let scale = a_cov.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    for (x, y) in a.mean.iter().zip(&r.mean).chain(a_cov.iter().zip(&r.cov)) {
         assert!((x - y).abs() <= 1e-9 * scale.max(1.0), "{x} vs {y}");
     }
     // ... and so does the previous one
-    let mut pv = start.clone();
+    let mut pv = dense.clone();
     let mut previous = Previous {
         p: Vec::new(),
         s: Vec::new(),
@@ -458,41 +498,63 @@ fn bench_update(c: &mut Criterion) {
         u: Vec::new(),
     };
     assert!(previous.update(&mut pv, &obs));
-    for (x, y) in a.mean.iter().zip(&pv.mean).chain(a.cov.iter().zip(&pv.cov)) {
+    for (x, y) in a.mean.iter().zip(&pv.mean).chain(a_cov.iter().zip(&pv.cov)) {
         assert!((x - y).abs() <= 1e-9 * scale.max(1.0), "{x} vs {y}");
     }
-    let mut work = start.clone();
+    // ... and the kept blocks of the joint EKF's layout are the same bits
+    let start_blocks = blocks_of(&start, model.basis.len());
+    let mut bl = start_blocks.clone();
+    assert!(bl.update(&obs));
+    assert_blocks_equal(&bl, &a);
+    let mut work = dense.clone();
     c.bench_function("update_130x6_previous", |bch| {
         bch.iter(|| {
-            work.mean.copy_from_slice(&start.mean);
-            work.cov.copy_from_slice(&start.cov);
+            work.copy_from(&dense);
             black_box(previous.update(&mut work, black_box(&obs)))
         })
     });
     let mut work = start.clone();
     c.bench_function("update_130x6", |bch| {
         bch.iter(|| {
-            work.mean.copy_from_slice(&start.mean);
-            work.cov.copy_from_slice(&start.cov);
+            work.clone_from(&start);
+            black_box(work.update(black_box(&obs)))
+        })
+    });
+    let mut work = start_blocks.clone();
+    c.bench_function("update_130x6_blocks", |bch| {
+        bch.iter(|| {
+            work.clone_from(&start_blocks);
             black_box(work.update(black_box(&obs)))
         })
     });
     let mut work = start.clone();
     c.bench_function("update_130x6_copy_only", |bch| {
         bch.iter(|| {
-            work.mean.copy_from_slice(&start.mean);
-            work.cov.copy_from_slice(&start.cov);
-            black_box(&work.cov);
+            work.clone_from(&start);
+            black_box(&work);
         })
     });
-    let mut work = start.clone();
+    let mut work = dense.clone();
     c.bench_function("update_130x6_reference", |bch| {
         bch.iter(|| {
-            work.mean.copy_from_slice(&start.mean);
-            work.cov.copy_from_slice(&start.cov);
+            work.copy_from(&dense);
             black_box(reference.update(&mut work, black_box(&obs)))
         })
     });
+}
+
+/// Every entry `got` keeps equals `full`'s, bit for bit, and so do the means.
+fn assert_blocks_equal(got: &Belief, full: &Belief) {
+    let n = full.n;
+    let fc = full.cov().expect("a full belief");
+    assert_eq!(got.mean, full.mean);
+    for i in 0..n {
+        for k in 0..n {
+            if let Some(v) = got.cov_entry(i, k) {
+                assert_eq!(v.to_bits(), fc[i * n + k].to_bits(), "entry {i},{k}");
+            }
+        }
+    }
 }
 
 criterion_group!(benches, bench_step, bench_fit, bench_update);
@@ -517,13 +579,23 @@ fn percall(rounds: usize) {
         cases.push((
             "update_130x6".into(),
             Box::new(move || {
-                w.mean.copy_from_slice(&start.mean);
-                w.cov.copy_from_slice(&start.cov);
+                w.clone_from(start);
                 black_box(w.update(black_box(obs)));
             }),
             400,
         ));
-        let mut w = start.clone();
+        let blocks: &'static Belief = Box::leak(Box::new(blocks_of(start, model.basis.len())));
+        let mut w = blocks.clone();
+        cases.push((
+            "update_130x6_blocks".into(),
+            Box::new(move || {
+                w.clone_from(blocks);
+                black_box(w.update(black_box(obs)));
+            }),
+            400,
+        ));
+        let dense: &'static Dense = Box::leak(Box::new(Dense::of(start)));
+        let mut w = dense.clone();
         let mut prev = Previous {
             p: Vec::new(),
             s: Vec::new(),
@@ -533,8 +605,7 @@ fn percall(rounds: usize) {
         cases.push((
             "update_130x6_previous".into(),
             Box::new(move || {
-                w.mean.copy_from_slice(&start.mean);
-                w.cov.copy_from_slice(&start.cov);
+                w.copy_from(dense);
                 black_box(prev.update(&mut w, black_box(obs)));
             }),
             400,
@@ -543,9 +614,8 @@ fn percall(rounds: usize) {
         cases.push((
             "update_130x6_copy_only".into(),
             Box::new(move || {
-                w.mean.copy_from_slice(&start.mean);
-                w.cov.copy_from_slice(&start.cov);
-                black_box(&w.cov);
+                w.clone_from(start);
+                black_box(&w);
             }),
             400,
         ));

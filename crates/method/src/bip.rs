@@ -81,23 +81,30 @@ impl BipEstimator {
         })
     }
 
-    fn initial(&self) -> Belief {
+    /// The filter's start: phase at the detector's training phase (sd `phase_sd`), rate at
+    /// the training mean, weights at the prior. State `[phase, rate, w]` (`2 + D B`), kept
+    /// as [`Kept::HeadAndBlocks`](crate::condition::Kept): head = phase, rate and the observed DOFs' weights, one
+    /// block per controlled DOF (no observation touches those, so the covariance between
+    /// two controlled DOFs is not needed; see [`crate::condition::Kept`]).
+    fn initial(&self, phase: f64, phase_sd: f64) -> Option<Belief> {
         let n = self.model.prior.dim();
         let nn = n + 2;
         let mut mean = vec![0.0; nn];
-        mean[0] = self.model.clock.detector_phase;
+        mean[0] = phase;
         mean[1] = self.model.rate_mean_hz;
         mean[2..].copy_from_slice(&self.model.prior.mean);
         let mut cov = vec![0.0; nn * nn];
-        cov[0] = 0.02 * 0.02;
+        cov[0] = phase_sd * phase_sd;
         cov[nn + 1] = self.model.rate_sd_hz.max(0.02).powi(2);
         for i in 0..n {
             cov[(i + 2) * nn + 2..(i + 2) * nn + 2 + n]
                 .copy_from_slice(&self.model.prior.cov[i * n..(i + 1) * n]);
         }
-        let mut b = Belief::new(mean, cov);
-        b.phase_index = Some(0);
-        b
+        let b = self.model.basis.len();
+        let head = 2 + self.model.observed_names.len() * b;
+        let mut bel = Belief::with_blocks(mean, cov, head, b)?;
+        bel.phase_index = Some(0);
+        Some(bel)
     }
 
     fn predict(&mut self) {
@@ -106,21 +113,10 @@ impl BipEstimator {
         let rho = self.model.config.carryover_per_cycle;
         let prior = &self.model.prior;
         let Some(s) = self.state.as_mut() else { return };
-        let nn = s.n;
-        let _ = &self.pending_dphase;
         let rate = s.mean[1];
         s.mean[0] += dt * rate;
-        // P <- F P F^T with F = I + dt e0 e1^T: row 0 += dt row 1, then column 0 += dt column 1.
-        for j in 0..nn {
-            s.cov[j] += dt * s.cov[nn + j];
-        }
-        for i in 0..nn {
-            s.cov[i * nn] += dt * s.cov[i * nn + 1];
-        }
-        s.cov[0] += q * dt * dt * dt / 3.0;
-        s.cov[1] += q * dt * dt / 2.0;
-        s.cov[nn] += q * dt * dt / 2.0;
-        s.cov[nn + 1] += q * dt;
+        // P <- F P F^T + Q, F = I + dt e0 e1^T
+        s.predict_phase_rate(dt, q);
         // carry-over relaxation of the weight block, applied in batches of >= 0.05 cycles
         // (a^x a^y = a^(x+y), so batching only delays it by a few samples; it saves an n^2 pass
         // on most samples)
@@ -129,20 +125,7 @@ impl BipEstimator {
         if dphase >= 0.05 && rho < 1.0 {
             self.pending_dphase = 0.0;
             let a = rho.max(0.0).powf(dphase);
-            let n = nn - 2;
-            let (a2, b2) = (a * a, 1.0 - a * a);
-            for i in 0..n {
-                s.mean[i + 2] = prior.mean[i] + a * (s.mean[i + 2] - prior.mean[i]);
-                // Sigma_ww <- a^2 Sigma_ww + (1 - a^2) Sigma0, one contiguous row at a time
-                let row = &mut s.cov[(i + 2) * nn + 2..(i + 3) * nn];
-                for (c, &c0) in row.iter_mut().zip(&prior.cov[i * n..(i + 1) * n]) {
-                    *c = a2 * *c + b2 * c0;
-                }
-                s.cov[(i + 2) * nn] *= a;
-                s.cov[(i + 2) * nn + 1] *= a;
-                s.cov[i + 2] *= a;
-                s.cov[nn + i + 2] *= a;
-            }
+            s.relax_weights(prior, 2, a);
         }
         s.mean[0] = wrap01(s.mean[0]);
     }
@@ -175,12 +158,9 @@ impl Estimator for BipEstimator {
         if self.state.is_none() {
             if heel_strike && (self.aid == PhaseAid::None || self.model.config.start_at_heel_strike)
             {
-                self.state = Some(self.initial());
+                self.state = self.initial(self.model.clock.detector_phase, 0.02);
             } else if let (Some((z, sd)), false) = (aid, self.model.config.start_at_heel_strike) {
-                let mut s = self.initial();
-                s.mean[0] = z;
-                s.cov[0] = sd * sd;
-                self.state = Some(s);
+                self.state = self.initial(z, sd);
             }
         }
         self.predict();
@@ -224,7 +204,8 @@ impl Estimator for BipEstimator {
             let mut k = n_obs;
             for (z, sd) in aid.into_iter().chain(hs_aid) {
                 let innov = wrap_diff(z, phase);
-                if innov.abs() <= self.model.config.tracker.gate_sd * (s.cov[0] + sd * sd).sqrt() {
+                let phase_var = s.cov_entry(0, 0).unwrap_or(f64::NAN);
+                if innov.abs() <= self.model.config.tracker.gate_sd * (phase_var + sd * sd).sqrt() {
                     obs[k] = ObsRow {
                         offset: 0,
                         row: &[],

@@ -8,7 +8,10 @@
 //! form `(I-KH) Sigma (I-KH)^T + K R K^T` for the optimal gain and is symmetric by
 //! construction: [`crate::linalg::sym_downdate`] computes each upper element once, in one
 //! pass per row for all `m` rows of `P L^-T`, and copies it onto its mirror. Cost: about
-//! `n^2 m / 2` multiply-adds per sample for the downdate plus `n B m` for `P`.
+//! `n^2 m / 2` multiply-adds per sample for the downdate plus `n B m` for `P`. The joint
+//! EKF's belief keeps only the blocks its outputs depend on ([`Kept::HeadAndBlocks`]):
+//! at 4 observed and 4 controlled DOFs of 16 bases (`n = 130`) that is 6,979 of the
+//! 8,515 upper entries, and the mirror copy shrinks to the 66 x 66 head.
 //!
 //! Process model across time (stated here, used by every estimator): the belief relaxes toward
 //! the prior as an Ornstein-Uhlenbeck process in phase,
@@ -19,15 +22,39 @@
 use crate::linalg;
 use crate::prior::Prior;
 
+/// Which covariance entries a [`Belief`] keeps up to date.
+///
+/// The joint EKF (thesis 2.4; [`crate::bip`]) never observes the controlled DOFs: its `H`
+/// has entries only in the phase column and the observed DOFs' blocks, and its outputs read
+/// each controlled DOF's own diagonal block. So the covariance between two *different*
+/// controlled DOFs feeds nothing but itself: `P = Sigma H^T` reads only the rows of the
+/// head (phase, rate, observed weights), the downdate `Sigma -= U U^T` of one entry needs
+/// only its own row and column of `U`, and the carry-over relaxation and the phase-rate
+/// predict are elementwise. Such a belief skips those entries (for 4 controlled DOFs of 16
+/// bases, 6 of the 10 controlled-controlled blocks of 16 x 16 in the upper triangle) and
+/// the lower-left copy of the head rows; no accessor returns them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kept {
+    /// Every entry of the `n x n` covariance (the plain conditioning of thesis 2.2.2).
+    All,
+    /// State `[head | blocks]`: the first `head` entries, then blocks of `block` entries
+    /// that no observation touches. Kept: the head rows in full (row `i < head`, columns
+    /// `0..n`) and each block's own `block x block` diagonal block. Not kept: the entries
+    /// between two different blocks, and those below the head rows (the transpose of the
+    /// head rows' right part, which is what [`Belief::cov_entry`] returns for them).
+    HeadAndBlocks { head: usize, block: usize },
+}
+
 /// Gaussian belief over the weights.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct Belief {
     pub mean: Vec<f64>,
-    /// `n x n` row-major.
-    pub cov: Vec<f64>,
+    /// `n x n` row-major; only the entries [`Belief::kept`] names are up to date.
+    cov: Vec<f64>,
     pub n: usize,
     /// Index of a phase entry in the state (BIP), whose column enters `H` via `phase_coef`.
     pub phase_index: Option<usize>,
+    kept: Kept,
     /// Normalised innovation squared of the last update's channel rows (see
     /// [`Belief::last_nis`]): `(nu^T S^-1 nu, number of channel rows)`.
     nis: (f64, usize),
@@ -36,6 +63,37 @@ pub struct Belief {
     s: Vec<f64>,
     e: Vec<f64>,
     u: Vec<f64>,
+}
+
+impl Clone for Belief {
+    fn clone(&self) -> Self {
+        Belief {
+            mean: self.mean.clone(),
+            cov: self.cov.clone(),
+            n: self.n,
+            phase_index: self.phase_index,
+            kept: self.kept,
+            nis: self.nis,
+            p: self.p.clone(),
+            s: self.s.clone(),
+            e: self.e.clone(),
+            u: self.u.clone(),
+        }
+    }
+
+    /// Field by field into the existing buffers (no allocation when the sizes match).
+    fn clone_from(&mut self, o: &Self) {
+        self.mean.clone_from(&o.mean);
+        self.cov.clone_from(&o.cov);
+        self.n = o.n;
+        self.phase_index = o.phase_index;
+        self.kept = o.kept;
+        self.nis = o.nis;
+        self.p.clone_from(&o.p);
+        self.s.clone_from(&o.s);
+        self.e.clone_from(&o.e);
+        self.u.clone_from(&o.u);
+    }
 }
 
 /// One scalar observation: DOF block offset, basis row, value, noise variance.
@@ -64,6 +122,7 @@ impl Belief {
             cov: prior.cov.clone(),
             n,
             phase_index: None,
+            kept: Kept::All,
             nis: (f64::NAN, 0),
             p: Vec::new(),
             s: Vec::new(),
@@ -74,7 +133,9 @@ impl Belief {
 
     /// Kalman update on the given observations. Observations with a non-finite value are
     /// skipped (a gap: predict only). Returns `false` (and leaves the belief unchanged) if the
-    /// innovation covariance is not positive definite.
+    /// innovation covariance is not positive definite, or if an observation (its basis row
+    /// or its phase entry) reaches outside the head of a [`Kept::HeadAndBlocks`] belief,
+    /// whose rows there are not all kept.
     pub fn update(&mut self, obs: &[ObsRow<'_>]) -> bool {
         let n = self.n;
         let mut idx = [0usize; 32];
@@ -89,6 +150,16 @@ impl Belief {
         self.nis = (f64::NAN, 0);
         if m == 0 {
             return true;
+        }
+        if let Kept::HeadAndBlocks { head, .. } = self.kept {
+            let outside = (0..m).any(|j| {
+                let o = valid(j);
+                o.offset + o.row.len() > head
+                    || (o.phase_coef != 0.0 && self.phase_index.is_none_or(|pi| pi >= head))
+            });
+            if outside {
+                return false;
+            }
         }
         self.p.resize(n * m, 0.0);
         self.s.resize(m * m, 0.0);
@@ -170,8 +241,20 @@ impl Belief {
                 *x /= d;
             }
         }
-        // Sigma -= U U^T = W^T W: one symmetric rank-m pass, kept exactly symmetric.
-        linalg::sym_downdate(&mut self.cov, n, &self.u, m);
+        // Sigma -= U U^T = W^T W: one symmetric rank-m pass over the kept entries, kept
+        // exactly symmetric where both triangles are kept.
+        match self.kept {
+            Kept::All => linalg::sym_downdate(&mut self.cov, n, &self.u, m),
+            Kept::HeadAndBlocks { head, block } => {
+                // head rows: columns i..n, mirrored inside the head x head block
+                linalg::sym_downdate_part(&mut self.cov, n, &self.u, m, 0..head, n);
+                // each block: its own diagonal block only
+                for lo in (head..n).step_by(block.max(1)) {
+                    let hi = (lo + block).min(n);
+                    linalg::sym_downdate_part(&mut self.cov, n, &self.u, m, lo..hi, hi);
+                }
+            }
+        }
         true
     }
 
@@ -188,6 +271,147 @@ impl Belief {
         (self.nis.1 > 0 && self.nis.0.is_finite()).then_some(self.nis)
     }
 
+    /// A belief over a state `[head | blocks]` ([`Kept::HeadAndBlocks`]) that keeps only the
+    /// head rows and each block's diagonal block of `cov` (`n x n` row-major, symmetric,
+    /// `n = mean.len()`); the entries not kept are dropped at once. `None` if the sizes do
+    /// not fit (`cov` not `n x n`, `head > n`, `block == 0`, or `n - head` not a multiple
+    /// of `block`).
+    pub fn with_blocks(mean: Vec<f64>, cov: Vec<f64>, head: usize, block: usize) -> Option<Self> {
+        let n = mean.len();
+        if cov.len() != n * n || head > n || block == 0 || (n - head) % block != 0 {
+            return None;
+        }
+        let mut b = Belief::new(mean, cov);
+        b.kept = Kept::HeadAndBlocks { head, block };
+        // make the dropped entries visibly stale (NaN) rather than silently old
+        for i in head..n {
+            let lo = head + (i - head) / block * block;
+            for (k, c) in b.cov[i * n..(i + 1) * n].iter_mut().enumerate() {
+                if !(lo..lo + block).contains(&k) {
+                    *c = f64::NAN;
+                }
+            }
+        }
+        Some(b)
+    }
+
+    /// Which covariance entries this belief keeps.
+    pub fn kept(&self) -> Kept {
+        self.kept
+    }
+
+    /// The whole `n x n` covariance (row-major); `None` unless every entry is kept
+    /// ([`Kept::All`]).
+    pub fn cov(&self) -> Option<&[f64]> {
+        (self.kept == Kept::All).then_some(&self.cov[..])
+    }
+
+    /// The whole covariance to modify in place (it must stay symmetric); `None` unless
+    /// every entry is kept.
+    pub fn cov_mut(&mut self) -> Option<&mut [f64]> {
+        (self.kept == Kept::All).then_some(&mut self.cov[..])
+    }
+
+    /// Covariance entry `(i, k)`; `None` if the belief does not keep it (between two
+    /// different blocks of a [`Kept::HeadAndBlocks`] belief) or it is out of range.
+    pub fn cov_entry(&self, i: usize, k: usize) -> Option<f64> {
+        let n = self.n;
+        if i >= n || k >= n {
+            return None;
+        }
+        match self.kept {
+            Kept::All => Some(self.cov[i * n + k]),
+            Kept::HeadAndBlocks { head, block } => {
+                let (i, k) = if i < head || k < head {
+                    // a head row holds it, or its transpose does
+                    if i < head {
+                        (i, k)
+                    } else {
+                        (k, i)
+                    }
+                } else if (i - head) / block == (k - head) / block {
+                    (i, k)
+                } else {
+                    return None;
+                };
+                Some(self.cov[i * n + k])
+            }
+        }
+    }
+
+    /// The BIP constant-velocity predict of the covariance (thesis 2.4, [`crate::bip`]):
+    /// `Sigma <- F Sigma F^T + Q` with `F = I + dt e0 e1^T` (entry 0 the phase in cycles,
+    /// entry 1 its rate in cycles/s) and `Q = q [[dt^3/3, dt^2/2], [dt^2/2, dt]]` on that
+    /// 2 x 2 block. Row 0 gets `dt` row 1, then column 0 gets `dt` column 1 (on the rows
+    /// kept). Needs `n >= 2`, and both entries in the head of a [`Kept::HeadAndBlocks`] belief
+    /// (otherwise it does nothing).
+    pub fn predict_phase_rate(&mut self, dt: f64, q: f64) {
+        let nn = self.n;
+        if nn < 2 {
+            return;
+        }
+        let rows = match self.kept {
+            Kept::All => nn,
+            // entries 0 and 1 must be head rows
+            Kept::HeadAndBlocks { head, .. } if head < 2 => return,
+            Kept::HeadAndBlocks { head, .. } => head,
+        };
+        let s = &mut self.cov;
+        for j in 0..nn {
+            s[j] += dt * s[nn + j];
+        }
+        for i in 0..rows {
+            s[i * nn] += dt * s[i * nn + 1];
+        }
+        s[0] += q * dt * dt * dt / 3.0;
+        s[1] += q * dt * dt / 2.0;
+        s[nn] += q * dt * dt / 2.0;
+        s[nn + 1] += q * dt;
+    }
+
+    /// The carry-over relaxation (module doc) of the weights `w` at state entries
+    /// `offset .. offset + prior.dim()` by the factor `a = rho^dphase` in [0, 1]:
+    /// `w - mu0 <- a (w - mu0)`, `Sigma_ww <- a^2 Sigma_ww + (1 - a^2) Sigma0`, and the
+    /// covariance of `w` with the `offset` entries before it (phase, rate) scaled by `a`.
+    /// Only kept entries are touched. Does nothing if the sizes do not fit.
+    pub fn relax_weights(&mut self, prior: &Prior, offset: usize, a: f64) {
+        let nn = self.n;
+        let n = prior.dim();
+        if offset + n != nn || prior.cov.len() != n * n {
+            return;
+        }
+        let (a2, b2) = (a * a, 1.0 - a * a);
+        let kept = self.kept;
+        for i in 0..n {
+            self.mean[i + offset] = prior.mean[i] + a * (self.mean[i + offset] - prior.mean[i]);
+            // columns kept in row `i + offset`, as weight indices
+            let cols = match kept {
+                Kept::HeadAndBlocks { head, block } if i + offset >= head => {
+                    let lo = head + (i + offset - head) / block * block;
+                    lo - offset..lo + block - offset
+                }
+                _ => 0..n,
+            };
+            // Sigma_ww <- a^2 Sigma_ww + (1 - a^2) Sigma0, one contiguous run of a row
+            let row = &mut self.cov
+                [(i + offset) * nn + offset + cols.start..(i + offset) * nn + offset + cols.end];
+            for (c, &c0) in row
+                .iter_mut()
+                .zip(&prior.cov[i * n + cols.start..i * n + cols.end])
+            {
+                *c = a2 * *c + b2 * c0;
+            }
+            let left_kept = matches!(kept, Kept::All)
+                || matches!(kept, Kept::HeadAndBlocks { head, .. } if i + offset < head);
+            for j in 0..offset {
+                if left_kept {
+                    self.cov[(i + offset) * nn + j] *= a;
+                }
+                self.cov[j * nn + i + offset] *= a;
+            }
+        }
+    }
+
     /// A belief over an arbitrary state (mean, `n x n` covariance).
     pub fn new(mean: Vec<f64>, cov: Vec<f64>) -> Belief {
         let n = mean.len();
@@ -196,6 +420,7 @@ impl Belief {
             cov,
             n,
             phase_index: None,
+            kept: Kept::All,
             nis: (f64::NAN, 0),
             p: Vec::new(),
             s: Vec::new(),
@@ -210,18 +435,26 @@ impl Belief {
             return;
         }
         let a = rho_per_cycle.max(0.0).powf(dphase);
-        let a2 = a * a;
-        for (m, m0) in self.mean.iter_mut().zip(&prior.mean) {
-            *m = m0 + a * (*m - m0);
-        }
-        for (c, c0) in self.cov.iter_mut().zip(&prior.cov) {
-            *c = a2 * *c + (1.0 - a2) * c0;
-        }
+        self.relax_weights(prior, 0, a);
     }
 
     /// Mean and variance of `Phi(row)^T w_d` for the DOF at `offset` (no measurement noise).
+    /// The variance is NaN if the belief does not keep the whole `row.len()` square at
+    /// `(offset, offset)` (it spans two blocks of a [`Kept::HeadAndBlocks`] belief).
     pub fn read(&self, offset: usize, row: &[f64]) -> (f64, f64) {
         let mean = linalg::dot(&self.mean[offset..offset + row.len()], row);
+        let end = offset + row.len();
+        let square_kept = match self.kept {
+            Kept::All => true,
+            Kept::HeadAndBlocks { head, block } => {
+                end <= head
+                    || row.is_empty()
+                    || (offset >= head && (offset - head) / block == (end - 1 - head) / block)
+            }
+        };
+        if !square_kept {
+            return (mean, f64::NAN);
+        }
         let var = linalg::quad_form_block(&self.cov, self.n, offset, row).max(0.0);
         (mean, var)
     }

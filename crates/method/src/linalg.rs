@@ -164,13 +164,38 @@ const DOWNDATE_BLOCK: usize = 8;
 ///
 /// Panics if `a` is shorter than `n * n` or `w` shorter than `m * n`.
 pub fn sym_downdate(a: &mut [f64], n: usize, w: &[f64], m: usize) {
+    sym_downdate_part(a, n, w, m, 0..n, n);
+}
+
+/// [`sym_downdate`] on part of `a`: rows `rows = lo..hi`, each row `i` on its columns
+/// `i..col_end` (`hi <= col_end <= n`), the entries inside the square `lo..hi` mirrored onto
+/// their lower triangle; nothing else is read or written (the columns of `w` outside
+/// `lo..col_end` are not read either). Each entry gets exactly the operations
+/// [`sym_downdate`] gives it, so a belief that keeps only some blocks of its covariance
+/// ([`crate::condition::Kept`]) gets bit-identical values in them.
+///
+/// Panics if `a` is shorter than `n * n`, `w` shorter than `m * n`, or the ranges do not
+/// fit (`hi > col_end` or `col_end > n`).
+pub fn sym_downdate_part(
+    a: &mut [f64],
+    n: usize,
+    w: &[f64],
+    m: usize,
+    rows: std::ops::Range<usize>,
+    col_end: usize,
+) {
+    let (lo, hi) = (rows.start, rows.end);
+    assert!(
+        lo <= hi && hi <= col_end && col_end <= n,
+        "sym_downdate_part: bad ranges"
+    );
     let a = &mut a[..n * n];
     let w = &w[..m * n];
     let t = DOWNDATE_BLOCK;
-    for bi in (0..n).step_by(t) {
-        let be = (bi + t).min(n);
+    for bi in (lo..hi).step_by(t) {
+        let be = (bi + t).min(hi);
         for i in bi..be {
-            let row = &mut a[i * n + i..(i + 1) * n];
+            let row = &mut a[i * n + i..i * n + col_end];
             let mut j = 0;
             while j < m {
                 let g = (m - j).min(8);
@@ -178,27 +203,28 @@ pub fn sym_downdate(a: &mut [f64], n: usize, w: &[f64], m: usize) {
                 j += g;
             }
         }
-        // mirror: the block's rows onto their columns (each row below the block gets one
-        // contiguous run; inside the block, the part left of the diagonal)
+        // mirror: the block's rows onto their columns (each row below the block, up to
+        // `hi`, gets one contiguous run; inside the block, the part left of the diagonal)
         let (head, tail) = a.split_at_mut(be * n);
         for i in bi + 1..be {
             for k in bi..i {
                 head[i * n + k] = head[k * n + i];
             }
         }
+        let below = tail.chunks_exact_mut(n).take(hi - be);
         if be - bi == DOWNDATE_BLOCK {
             // a full block: its rows right of the block as fixed-count slices, one
             // fixed-length run written per row below
             let rows: [&[f64]; DOWNDATE_BLOCK] =
-                std::array::from_fn(|q| &head[(bi + q) * n + be..(bi + q + 1) * n]);
-            for (r, dst_row) in tail.chunks_exact_mut(n).enumerate() {
+                std::array::from_fn(|q| &head[(bi + q) * n + be..(bi + q) * n + hi]);
+            for (r, dst_row) in below.enumerate() {
                 for (q, d) in dst_row[bi..be].iter_mut().enumerate() {
                     *d = rows[q][r];
                 }
             }
         } else {
             let block = &head[bi * n..];
-            for (r, dst_row) in tail.chunks_exact_mut(n).enumerate() {
+            for (r, dst_row) in below.enumerate() {
                 let k = be + r;
                 for (q, d) in dst_row[bi..be].iter_mut().enumerate() {
                     *d = block[q * n + k];

@@ -90,8 +90,8 @@ proptest! {
         for i in 0..N {
             prop_assert!((bel.mean[i] - mean_cf[i]).abs() < 1e-8, "mean {i}: {} vs {}", bel.mean[i], mean_cf[i]);
             for j in 0..N {
-                prop_assert!((bel.cov[i * N + j] - cov_cf[(i, j)]).abs() < 1e-8, "cov {i},{j}");
-                prop_assert!((bel.cov[i * N + j] - bel.cov[j * N + i]).abs() < 1e-15, "symmetric {i},{j}");
+                prop_assert!((bel.cov().unwrap()[i * N + j] - cov_cf[(i, j)]).abs() < 1e-8, "cov {i},{j}");
+                prop_assert!((bel.cov().unwrap()[i * N + j] - bel.cov().unwrap()[j * N + i]).abs() < 1e-15, "symmetric {i},{j}");
             }
         }
         let (nis, rows) = bel.last_nis().expect("channel rows were observed");
@@ -160,10 +160,11 @@ fn joint_filter_recovers_a_wrong_phase_from_the_observations() {
     for k in 1..=200 {
         // predict: phase += rate * dt (F = [[1, dt], [0, 1]] on the phase block)
         bel.mean[0] += bel.mean[1] * dt;
-        let (p00, p01, p11) = (bel.cov[0], bel.cov[1], bel.cov[n + 1]);
-        bel.cov[0] = p00 + 2.0 * dt * p01 + dt * dt * p11 + 1e-6;
-        bel.cov[1] = p01 + dt * p11;
-        bel.cov[n] = bel.cov[1];
+        let c = bel.cov_mut().expect("a full belief");
+        let (p00, p01, p11) = (c[0], c[1], c[n + 1]);
+        c[0] = p00 + 2.0 * dt * p01 + dt * dt * p11 + 1e-6;
+        c[1] = p01 + dt * p11;
+        c[n] = c[1];
         let true_phase = (f64::from(k) * dt).rem_euclid(1.0);
         let phase = bel.mean[0].rem_euclid(1.0);
         basis.row_into(phase, &mut row);
@@ -188,7 +189,7 @@ fn joint_filter_recovers_a_wrong_phase_from_the_observations() {
     let err = (bel.mean[0] - true_phase + 0.5).rem_euclid(1.0) - 0.5;
     assert!(err.abs() < 0.01, "phase error {err} cycles after 2 s");
     assert!(
-        bel.cov[2 * n + 2] < w_var_before,
+        bel.cov().unwrap()[2 * n + 2] < w_var_before,
         "the weights were not conditioned"
     );
 }

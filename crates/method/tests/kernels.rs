@@ -10,8 +10,9 @@
 #![allow(clippy::needless_range_loop)]
 
 use gaitcast_method::basis::{Basis, Design};
-use gaitcast_method::condition::{Belief, ObsRow};
+use gaitcast_method::condition::{Belief, Kept, ObsRow};
 use gaitcast_method::linalg;
+use gaitcast_method::prior::Prior;
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 
@@ -101,7 +102,7 @@ proptest! {
         let cov_want = &cov - &k * &s * k.transpose();
         let cov_want = row_major(&cov_want);
         let scale = max_abs(&cov_want).max(1.0);
-        for (x, y) in bel.cov.iter().zip(&cov_want) {
+        for (x, y) in bel.cov().unwrap().iter().zip(&cov_want) {
             prop_assert!((x - y).abs() <= 1e-9 * scale, "cov {x} vs {y}");
         }
         let mscale = mean_want.iter().fold(1.0f64, |a, x| a.max(x.abs()));
@@ -220,5 +221,107 @@ proptest! {
         for (x, y) in got.iter().zip(&want) {
             prop_assert_eq!(x.to_bits(), y.to_bits(), "{} vs {}", x, y);
         }
+    }
+}
+
+/// Relative difference of `got` from `want`, scaled by `max(|want|, 1)`.
+fn rel(got: f64, want: f64) -> f64 {
+    (got - want).abs() / want.abs().max(1.0)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    /// A belief that keeps only the joint EKF's live blocks (`Belief::with_blocks`: head =
+    /// phase, rate and observed DOFs; one block per unobserved DOF) gives the same outputs
+    /// as the full belief over a random sequence of the filter's operations (the phase-rate
+    /// predict, the carry-over relaxation, updates with channel rows carrying EKF phase
+    /// coefficients, gaps and direct phase rows): means of every entry, the read mean and
+    /// variance of every unobserved DOF at random basis rows, the NIS and the phase
+    /// variance, within 1e-12 relative, after every step. The entries it does not keep
+    /// cannot be read: `cov()` is `None`, `cov_entry` is `None` between two blocks, a read
+    /// spanning two blocks has a NaN variance, and an observation of a block is refused.
+    #[test]
+    fn kept_blocks_give_the_full_filter_outputs(
+        vals in prop::collection::vec(-1.0..1.0f64, 40 * 12),
+        pvals in prop::collection::vec(-1.0..1.0f64, 40 * 12),
+        rows in prop::collection::vec(0.0..1.0f64, 30 * 4 * 6),
+        ys in prop::collection::vec(-2.0..2.0f64, 30 * 6),
+        coefs in prop::collection::vec(-3.0..3.0f64, 30 * 4),
+        relax_a in prop::collection::vec(0.3..1.0f64, 30),
+        b in 2usize..6, d_obs in 1usize..4, d_ctl in 1usize..4, n_ph in 0usize..3,
+        gap_every in 2usize..7,
+    ) {
+        let head = 2 + d_obs * b;
+        let n = head + d_ctl * b;
+        let nw = n - 2;
+        let cov = row_major(&spd(&vals, n, 12));
+        let mean: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+        let prior = Prior {
+            mean: (0..nw).map(|i| (i as f64 * 0.11).cos()).collect(),
+            cov: row_major(&spd(&pvals, nw, 12)),
+            shrinkage: 0.0,
+            n_steps: 1,
+        };
+        let mut full = Belief::new(mean.clone(), cov.clone());
+        full.phase_index = Some(0);
+        let mut kept = Belief::with_blocks(mean, cov, head, b).expect("layout");
+        kept.phase_index = Some(0);
+        prop_assert_eq!(kept.kept(), Kept::HeadAndBlocks { head, block: b });
+        for t in 0..30 {
+            for bel in [&mut full, &mut kept] {
+                bel.predict_phase_rate(0.01, 0.5);
+                if t % 3 == 2 {
+                    bel.relax_weights(&prior, 2, relax_a[t]);
+                }
+            }
+            let mut obs = Vec::new();
+            for d in 0..d_obs {
+                let r = &rows[(t * 4 + d) * 6..(t * 4 + d) * 6 + b];
+                let value = if (t + d) % gap_every == 0 { f64::NAN } else { ys[t * 6 + d] };
+                obs.push(ObsRow { offset: 2 + d * b, row: r, value, noise_var: 0.05 + 0.1 * d as f64, phase_coef: coefs[t * 4 + d], predicted: Some(0.1 * d as f64) });
+            }
+            for p in 0..n_ph {
+                obs.push(ObsRow { offset: 0, row: &[], value: 0.01 * ys[t * 6 + 4 + p], noise_var: 0.01, phase_coef: 1.0, predicted: Some(0.0) });
+            }
+            let (uf, uk) = (full.update(&obs), kept.update(&obs));
+            prop_assert_eq!(uf, uk);
+            let fc = full.cov().unwrap();
+            for i in 0..n {
+                prop_assert!(rel(kept.mean[i], full.mean[i]) <= 1e-12, "mean {i} at {t}");
+            }
+            for c in 0..d_ctl {
+                let off = head + c * b;
+                let r = &rows[((t + 7) % 30 * 4 + c) * 6..((t + 7) % 30 * 4 + c) * 6 + b];
+                let (mk, vk) = kept.read(off, r);
+                let (mf, vf) = full.read(off, r);
+                prop_assert!(rel(mk, mf) <= 1e-12 && rel(vk, vf) <= 1e-12, "read {c} at {t}: {mk} {vk} vs {mf} {vf}");
+            }
+            prop_assert_eq!(kept.last_nis().is_some(), full.last_nis().is_some());
+            if let (Some((qk, mk)), Some((qf, mf))) = (kept.last_nis(), full.last_nis()) {
+                prop_assert!(mk == mf && rel(qk, qf) <= 1e-12, "NIS at {t}");
+            }
+            prop_assert!(rel(kept.cov_entry(0, 0).unwrap(), fc[0]) <= 1e-12, "phase variance at {t}");
+            // every entry it keeps, in both triangles
+            for i in 0..n {
+                for k in 0..n {
+                    if let Some(v) = kept.cov_entry(i, k) {
+                        prop_assert!(rel(v, fc[i * n + k]) <= 1e-12, "entry {i},{k} at {t}");
+                    }
+                }
+            }
+        }
+        // what it does not keep cannot be read
+        prop_assert!(kept.cov().is_none());
+        if d_ctl > 1 {
+            prop_assert!(kept.cov_entry(head, head + b).is_none());
+            prop_assert!(kept.cov_entry(n - 1, head).is_none());
+            prop_assert!(kept.read(head + 1, &rows[..b]).1.is_nan());
+        }
+        prop_assert!(kept.cov_entry(head, 0).is_some() && kept.cov_entry(head + b - 1, head).is_some());
+        let before = kept.clone();
+        let probe = [ObsRow { offset: head, row: &rows[..b], value: 1.0, noise_var: 1.0, phase_coef: 0.0, predicted: None }];
+        prop_assert!(!kept.update(&probe));
+        prop_assert_eq!(kept.mean, before.mean);
     }
 }

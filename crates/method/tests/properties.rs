@@ -90,8 +90,8 @@ proptest! {
         for i in 0..n {
             prop_assert!((bel.mean[i] - mean_cf[i]).abs() < 1e-9, "mean {i}");
             for j in 0..n {
-                prop_assert!((bel.cov[i * n + j] - cov_cf[(i, j)]).abs() < 1e-9, "cov {i},{j}");
-                prop_assert!((bel.cov[i * n + j] - bel.cov[j * n + i]).abs() < 1e-15, "symmetric");
+                prop_assert!((bel.cov().unwrap()[i * n + j] - cov_cf[(i, j)]).abs() < 1e-9, "cov {i},{j}");
+                prop_assert!((bel.cov().unwrap()[i * n + j] - bel.cov().unwrap()[j * n + i]).abs() < 1e-15, "symmetric");
             }
         }
     }
