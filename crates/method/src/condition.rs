@@ -278,7 +278,7 @@ impl Belief {
     /// of `block`).
     pub fn with_blocks(mean: Vec<f64>, cov: Vec<f64>, head: usize, block: usize) -> Option<Self> {
         let n = mean.len();
-        if cov.len() != n * n || head > n || block == 0 || (n - head) % block != 0 {
+        if cov.len() != n * n || head > n || block == 0 || !(n - head).is_multiple_of(block) {
             return None;
         }
         let mut b = Belief::new(mean, cov);
