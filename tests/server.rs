@@ -153,6 +153,11 @@ fn predictions_appear_once_the_first_model_is_trained() {
         got.frames.len()
     );
     let f = got.frames.last().expect("frame");
+    assert_eq!(
+        [f.left.prior_steps_learned, f.right.prior_steps_learned],
+        [None, None],
+        "the prior adapts only with --adapt"
+    );
     let phase = f.left.phase.expect("phase");
     assert!((0.0..1.0).contains(&phase), "phase {phase}");
     let heel = f.left.predicted_now[0].expect("heel");
@@ -161,6 +166,60 @@ fn predictions_appear_once_the_first_model_is_trained() {
     let models = get(t.addr(), "/api/models").json();
     assert_eq!(models.as_array().map(|a| a.len()), Some(1), "{models}");
     assert_eq!(models[0]["active"], true);
+}
+
+/// `--adapt`: once the model is live, every frame says per leg how many steps the prior has
+/// learned, the count grows with the steps walked, and a recorded session keeps it in its
+/// session.json. Without `--adapt` the field is null (the other tests' servers).
+#[test]
+fn the_adapting_prior_reports_its_steps_over_the_websocket_and_in_session_json() {
+    let t = start_synthetic(true, |c| c.adapt = true);
+    let mut ws = ws_connect(t.addr(), "").expect("connect");
+    let trained = wait_until(Duration::from_secs(20), || {
+        get(t.addr(), "/api/status").json()["active_model_id"].is_string()
+    });
+    assert!(trained, "no model: {}", get(t.addr(), "/api/status").text());
+    assert_eq!(get(t.addr(), "/api/status").json()["live_adaptation"], true);
+    let start = post(t.addr(), "/api/sessions", r#"{"subject":"s02"}"#);
+    assert_eq!(start.status, 201, "{}", start.text());
+    let id = start.json()["id"].as_str().expect("id").to_string();
+    let _ = collect_for(&mut ws, Duration::from_millis(300));
+    let got = collect_for(&mut ws, Duration::from_secs(3));
+    let stop = post(t.addr(), &format!("/api/sessions/{id}/stop"), "");
+    assert_eq!(stop.status, 200, "{}", stop.text());
+    let steps =
+        |f: &gaitcast_wire::Frame| [f.left.prior_steps_learned, f.right.prior_steps_learned];
+    assert!(
+        got.frames
+            .iter()
+            .all(|f| steps(f).iter().all(Option::is_some)),
+        "a frame without the steps learned: {:?}",
+        got.frames.iter().map(steps).find(|s| s.contains(&None))
+    );
+    let (first, last) = (
+        steps(&got.frames[0]).map(Option::unwrap_or_default),
+        steps(got.frames.last().expect("frames")).map(Option::unwrap_or_default),
+    );
+    // 3 s at 0.9 steps per second per leg: at least one more step learned on each leg
+    assert!(
+        last[0] > first[0] && last[1] > first[1],
+        "steps learned from {first:?} to {last:?} in 3 s"
+    );
+    let meta: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(t.recordings().join(&id).join("session.json")).expect("session.json"),
+    )
+    .expect("session.json is JSON");
+    for (leg, (a, b)) in ["left", "right"]
+        .iter()
+        .zip([(first[0], last[0]), (first[1], last[1])])
+    {
+        let rec = &meta["prior_adaptation"][leg];
+        let (r0, r1) = (rec["first_row"].as_u64(), rec["last_row"].as_u64());
+        assert!(
+            r0.is_some_and(|r0| r0 <= u64::from(a)) && r1.is_some_and(|r1| r1 >= u64::from(b)),
+            "{leg}: session.json says {rec} for a session that saw {a}..{b} steps"
+        );
+    }
 }
 
 #[test]

@@ -116,6 +116,7 @@ mod tests {
         let slots = controlled_slots(any.controlled_names());
         let n = person.len();
         let (mut err_plain, mut err_adapt, mut scored) = (0.0, 0.0, 0usize);
+        let mut last_frames = (LegFrame::default(), LegFrame::default());
         for k in 0..n {
             let imu = ImuInput {
                 angle_deg: person.observed[0].values[k],
@@ -133,6 +134,7 @@ mod tests {
             fa.force_counts = forces;
             plain.step(Some(&imu), &mut fp);
             adaptive.step(Some(&imu), &mut fa);
+            last_frames = (fp.clone(), fa.clone());
             if k < n / 2 {
                 continue;
             }
@@ -151,6 +153,15 @@ mod tests {
             (err_adapt / scored as f64).sqrt()
         );
         assert!(used >= 5, "only {used} steps updated the prior");
+        assert_eq!(
+            last_frames.0.prior_steps_learned, None,
+            "the plain leg does not adapt"
+        );
+        assert_eq!(
+            last_frames.1.prior_steps_learned,
+            Some(used as u32),
+            "the wire frame carries the steps learned"
+        );
         assert!(scored > n, "scored {scored} values");
         assert!(
             err_adapt < 0.7 * err_plain,

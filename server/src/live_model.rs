@@ -185,6 +185,12 @@ impl LiveLeg {
         self.adapter.as_ref().map(LiveAdapter::steps_used)
     }
 
+    /// [`LiveLeg::adaptation_steps`] as the wire's `LegFrame::prior_steps_learned`.
+    fn prior_steps_learned(&self) -> Option<u32> {
+        self.adaptation_steps()
+            .map(|n| u32::try_from(n).unwrap_or(u32::MAX))
+    }
+
     /// Consecutive frames this leg has had no IMU data.
     pub fn gap_frames(&self) -> u32 {
         self.gap_frames
@@ -197,6 +203,7 @@ impl LiveLeg {
     /// (the method's "gap" input: predict only, no Kalman update); a longer gap leaves the
     /// estimate fields empty and does not step (nothing is invented).
     pub fn step(&mut self, imu: Option<&ImuInput>, out: &mut LegFrame) -> Option<ConditionReadout> {
+        out.prior_steps_learned = self.prior_steps_learned();
         match imu {
             Some(imu) => {
                 self.gap_frames = 0;
@@ -220,6 +227,7 @@ impl LiveLeg {
             );
         }
         fill_estimate(out, &est, &self.slots);
+        out.prior_steps_learned = self.prior_steps_learned();
         self.estimator.condition()
     }
 }

@@ -23,8 +23,8 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use gaitcast_recording::{
-    columns, Cell, DeviceInfo, ImuAxes, LiveSessions, RecordingError, RowBuilder, SessionMeta,
-    SessionStatus, SessionWriter,
+    columns, Cell, DeviceInfo, ImuAxes, LiveSessions, PriorAdaptation, RecordingError, RowBuilder,
+    SessionMeta, SessionStatus, SessionWriter,
 };
 use gaitcast_wire::{DeviceHealth, Frame, Leg, SessionLabels};
 
@@ -509,9 +509,11 @@ fn write_rows(
     let started_ms = writer.meta().started_ms;
     let mut values = Vec::with_capacity(writer.columns().len());
     let mut events: Vec<String> = Vec::new();
+    let mut adaptation = AdaptationRecord::default();
     loop {
         match rx.recv_timeout(Duration::from_millis(200)) {
             Ok(RecMsg::Row(row)) => {
+                adaptation.observe(&row.frame);
                 row_values(builder, &row, started_ms, &mut values);
                 let event = events.join("; ");
                 events.clear();
@@ -525,14 +527,56 @@ fn write_rows(
                 shared.written.fetch_add(1, Ordering::Relaxed);
             }
             Ok(RecMsg::Event(label)) => events.push(label),
-            Ok(RecMsg::Stop) | Err(RecvTimeoutError::Disconnected) => return Ok(()),
+            Ok(RecMsg::Stop) | Err(RecvTimeoutError::Disconnected) => {
+                return adaptation.write(writer, true);
+            }
             Err(RecvTimeoutError::Timeout) => {}
         }
         let calibration = lock(&shared.calibration).take();
         if let Some(cal) = calibration {
             writer.update_meta(|m| m.calibration = cal)?;
         }
+        adaptation.write(writer, false)?;
         writer.flush_if_due()?;
+    }
+}
+
+/// Rows between two rewrites of `session.json` for a changed prior adaptation (1 s): the
+/// count changes once per step per leg, and each rewrite syncs the file.
+const ADAPTATION_META_EVERY_ROWS: u64 = 100;
+
+/// The session's [`PriorAdaptation`] as the rows arrive, written into `session.json` at most
+/// every [`ADAPTATION_META_EVERY_ROWS`] rows and at the stop.
+#[derive(Default)]
+struct AdaptationRecord {
+    record: Option<PriorAdaptation>,
+    changed: bool,
+    rows_since_write: u64,
+}
+
+impl AdaptationRecord {
+    fn observe(&mut self, frame: &Frame) {
+        self.rows_since_write += 1;
+        let steps = [
+            frame.left.prior_steps_learned,
+            frame.right.prior_steps_learned,
+        ];
+        if steps.iter().all(Option::is_none) {
+            return;
+        }
+        self.changed |= self.record.get_or_insert_default().observe(steps);
+    }
+
+    /// Rewrites `session.json` when the record changed and it is due (or `now`).
+    fn write(&mut self, writer: &mut SessionWriter, now: bool) -> Result<(), RecordingError> {
+        if !self.changed || !(now || self.rows_since_write >= ADAPTATION_META_EVERY_ROWS) {
+            return Ok(());
+        }
+        let record = self.record;
+        writer.update_meta(|m| m.prior_adaptation = record)?;
+        self.changed = false;
+        self.rows_since_write = 0;
+        Ok(())
     }
 }
 

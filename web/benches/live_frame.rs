@@ -3,7 +3,11 @@
 //! bands, limit cycle, tilt, phase: more than 20 channels), natively. The browser adds the
 //! GPU/WebGL work on top; BENCHMARKS.md has the in-browser figures.
 //!
-//! `cargo bench -p gaitcast-web --bench live_frame`
+//! `live_view_streaming_1440x900` takes in 2 new frames before each frame (as when
+//! streaming: the plot data is rebuilt every frame); the others draw the same history again
+//! (cache hits).
+//!
+//! `cargo bench -p gaitcast-web --bench live_frame [-- streaming]`
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gaitcast_web::transport::FakeTransport;
@@ -11,7 +15,12 @@ use gaitcast_web::{Dashboard, View};
 use gaitcast_wire::{Estimate, Frame, LegFrame};
 
 fn walking_frames(n: u64) -> Vec<Frame> {
-    (0..n)
+    walking_frames_from(0, n)
+}
+
+/// Frames `seq0 .. seq0 + n` of the same walking pattern, 10 ms apart (`t_ms = 10 seq`).
+fn walking_frames_from(seq0: u64, n: u64) -> Vec<Frame> {
+    (seq0..seq0 + n)
         .map(|seq| {
             let phase = (seq % 110) as f64 / 110.0;
             let a = phase * std::f64::consts::TAU;
@@ -37,6 +46,7 @@ fn walking_frames(n: u64) -> Vec<Frame> {
                 heel_strike: seq % 110 == 0,
                 foot_off_ground: phase >= 0.6,
                 fit_nis: Some(1.0),
+                prior_steps_learned: None,
             };
             Frame {
                 seq,
@@ -76,8 +86,46 @@ fn bench_frame(c: &mut Criterion, view: View, size: [f32; 2], name: &str) {
         })
     });
 }
+/// Streaming: every iteration first takes in the next 2 frames (the server's 20 ms batch at
+/// 100 Hz), so the plot data is never a cache hit, as in the browser at any frame rate below
+/// 50 fps. Prints the tessellated vertices and clipped primitives of one frame.
+fn bench_streaming(c: &mut Criterion, size: [f32; 2], name: &str) {
+    let mut dash = Dashboard::new(Box::new(FakeTransport::new()));
+    dash.live.set_history_secs(10.0);
+    dash.live.ingest(&walking_frames(1000), 0, 10_000.0);
+    dash.set_view(View::Live);
+    let ctx = egui::Context::default();
+    let mut seq = 1000;
+    let mut frame = |dash: &mut Dashboard| {
+        let now_ms = seq as f64 * 10.0;
+        dash.live.ingest(&walking_frames_from(seq, 2), 0, now_ms);
+        seq += 2;
+        let mut output = ctx.run_ui(raw_input(size), |ui| dash.ui(ui, now_ms));
+        output.textures_delta.clear(); // no renderer here: the font atlas is not uploaded
+        ctx.tessellate(output.shapes, output.pixels_per_point)
+    };
+    for _ in 0..3 {
+        frame(&mut dash);
+    }
+    let primitives = frame(&mut dash);
+    let vertices: usize = primitives
+        .iter()
+        .map(|p| match &p.primitive {
+            egui::epaint::Primitive::Mesh(m) => m.vertices.len(),
+            egui::epaint::Primitive::Callback(_) => 0,
+        })
+        .sum();
+    println!(
+        "{name}: {vertices} vertices in {} clipped primitives per frame",
+        primitives.len()
+    );
+    c.bench_function(name, |b| {
+        b.iter(|| std::hint::black_box(frame(&mut dash).len()))
+    });
+}
 
 fn benches(c: &mut Criterion) {
+    bench_streaming(c, [1440.0, 900.0], "live_view_streaming_1440x900");
     bench_frame(
         c,
         View::Live,

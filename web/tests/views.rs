@@ -89,6 +89,7 @@ fn frames(seq0: u64, n: u64, end_ms: f64, tilt_deg: f64) -> Vec<Frame> {
                 heel_strike: phase == 0.0,
                 foot_off_ground: phase >= 0.6,
                 fit_nis: Some(1.0),
+                prior_steps_learned: None,
             };
             Frame {
                 seq,
@@ -1443,6 +1444,60 @@ fn live_quality_badge_is_green_when_the_model_fits_and_red_with_the_reason_when_
             .count(),
         2
     );
+}
+
+/// `gaitcast serve --adapt`: each leg's header says how many steps its prior has learned
+/// (from the newest frame), on the leg's own side; nothing is said while the prior does not
+/// adapt, and the longer header keeps clear of the other texts at the smallest window.
+#[test]
+fn live_says_per_leg_how_many_steps_the_adapting_prior_has_learned() {
+    let (mut harness, fake) = harness_at(egui::Vec2::new(1024.0, 700.0));
+    connect(&mut harness, &fake);
+    fake.push_server(hello(Some("m1")));
+    let now = harness.state().now_ms;
+    push_frames(&fake, frames(0, 300, now, 0.0));
+    harness.run();
+    assert!(
+        harness.query_by_label_contains("prior adapting").is_none(),
+        "the prior does not adapt: nothing to say"
+    );
+
+    let adapting = |mut frames: Vec<Frame>, left: u32, right: Option<u32>| {
+        for f in &mut frames {
+            f.left.prior_steps_learned = Some(left);
+            f.right.prior_steps_learned = right;
+        }
+        frames
+    };
+    let now = now + 3000.0;
+    push_frames(&fake, adapting(frames(300, 300, now, 0.0), 7, None));
+    harness.run();
+    let left = harness.get_by_label("prior adapting: 7 steps learned");
+    assert!(
+        left.rect().center().x < 512.0,
+        "the left leg's count in the right column: {:?}",
+        left.rect()
+    );
+    assert_eq!(
+        harness
+            .query_all_by_label_contains("prior adapting")
+            .count(),
+        1,
+        "the right leg does not adapt"
+    );
+
+    let now = now + 3000.0;
+    push_frames(&fake, adapting(frames(600, 300, now, 0.0), 12, Some(1)));
+    harness.run();
+    assert!(harness
+        .query_by_label("prior adapting: 7 steps learned")
+        .is_none());
+    assert!(harness
+        .query_by_label("prior adapting: 12 steps learned")
+        .is_some());
+    let right = harness.get_by_label("prior adapting: 1 step learned");
+    assert!(right.rect().center().x > 512.0, "{:?}", right.rect());
+    assert_no_text_overlaps(&harness, "Live, both priors adapting, 1024x700");
 }
 
 #[test]

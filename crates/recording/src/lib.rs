@@ -26,8 +26,9 @@ pub use import::{import, ImportMap};
 pub use live::{ImuAxes, RowBuilder};
 pub use mcap_sink::{McapSink, MCAP_FILE, MCAP_SESSION_METADATA};
 pub use meta::{
-    sanitize_id, session_dir, validate_id, DeviceInfo, LiveSessions, SessionMeta, SessionStatus,
-    FORMAT_VERSION, FRAMES_FILE, META_FILE, SAMPLES_FILE,
+    sanitize_id, session_dir, validate_id, DeviceInfo, LiveSessions, PriorAdaptation,
+    PriorStepsLearned, SessionMeta, SessionStatus, FORMAT_VERSION, FRAMES_FILE, META_FILE,
+    SAMPLES_FILE,
 };
 pub use reader::{
     estimate_rows, list_sessions, read_checked_meta, CellValue, Column, ColumnData,

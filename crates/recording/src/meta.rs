@@ -63,6 +63,50 @@ pub struct DeviceInfo {
     pub firmware: Option<String>,
 }
 
+/// How far the live weight prior had adapted (`gaitcast serve --adapt`) over a session's rows:
+/// the leg's `LegFrame::prior_steps_learned` on the first and on the last row written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PriorStepsLearned {
+    pub first_row: u32,
+    pub last_row: u32,
+}
+
+/// The live prior adaptation of both legs in a session; a leg is `None` when its prior did not
+/// adapt on any row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct PriorAdaptation {
+    #[serde(default)]
+    pub left: Option<PriorStepsLearned>,
+    #[serde(default)]
+    pub right: Option<PriorStepsLearned>,
+}
+
+impl PriorAdaptation {
+    /// Takes in one row's steps learned per leg (`[left, right]`); returns whether that
+    /// changed the record.
+    pub fn observe(&mut self, steps: [Option<u32>; 2]) -> bool {
+        let mut changed = false;
+        for (slot, now) in [&mut self.left, &mut self.right].into_iter().zip(steps) {
+            let Some(now) = now else { continue };
+            match slot {
+                Some(s) if s.last_row == now => {}
+                Some(s) => {
+                    s.last_row = now;
+                    changed = true;
+                }
+                None => {
+                    *slot = Some(PriorStepsLearned {
+                        first_row: now,
+                        last_row: now,
+                    });
+                    changed = true;
+                }
+            }
+        }
+        changed
+    }
+}
+
 /// Contents of `session.json` (docs/recording-format.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SessionMeta {
@@ -84,6 +128,10 @@ pub struct SessionMeta {
     /// `None` for sessions without forecasts (simulated, imported, format 1).
     #[serde(default)]
     pub forecast_horizon_ms: Option<f64>,
+    /// The live prior adaptation over the rows (`gaitcast serve --adapt`); absent for a
+    /// session recorded without it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prior_adaptation: Option<PriorAdaptation>,
     #[serde(default)]
     pub software_version: String,
     /// `live`, `simulate` or `import:<file>`.
@@ -121,6 +169,7 @@ impl SessionMeta {
             calibration: serde_json::Value::Null,
             model_id: None,
             forecast_horizon_ms: None,
+            prior_adaptation: None,
             software_version: env!("CARGO_PKG_VERSION").to_string(),
             source: source.into(),
             started_ms: gaitcast_wire::now_ms(),

@@ -82,6 +82,12 @@ pub struct LegFrame {
     /// no model or the estimator has no such statistic yet (the `mean` template never has).
     #[serde(default)]
     pub fit_nis: Option<f32>,
+    /// Steps this leg's weight prior has learned from: with `gaitcast serve --adapt` the prior
+    /// adapts to the person after each completed step with the shoes on, and this counts the
+    /// steps that updated it (it restarts at 0 when another model goes live). `None` when the
+    /// leg's prior does not adapt (no `--adapt`, no model, or a model library).
+    #[serde(default)]
+    pub prior_steps_learned: Option<u32>,
 }
 
 /// One assembled 100 Hz frame for both legs.

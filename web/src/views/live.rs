@@ -243,6 +243,10 @@ fn leg_ui(
             "Right leg"
         });
         quality_badge_ui(ui, quality);
+        if let Some(steps) = latest.and_then(|s| s.leg.prior_steps_learned) {
+            ui.label(RichText::new(prior_adaptation_text(steps)).small())
+                .on_hover_text(PRIOR_ADAPTATION_HOVER);
+        }
     });
     quality_reason_ui(ui, quality);
     ui.horizontal(|ui| {
@@ -302,6 +306,17 @@ fn leg_ui(
     };
     readout
 }
+
+/// What the leg header says while the server adapts the leg's weight prior
+/// (`gaitcast serve --adapt`): how many completed steps it has learned from.
+pub fn prior_adaptation_text(steps: u32) -> String {
+    let unit = if steps == 1 { "step" } else { "steps" };
+    format!("prior adapting: {steps} {unit} learned")
+}
+
+const PRIOR_ADAPTATION_HOVER: &str = "The server adapts this leg's weight prior to the person \
+     after each completed step with the shoes on (gaitcast serve --adapt), so the predictions \
+     differ from the stored model's. It starts again when another model goes live.";
 
 /// Height of each of the four force plots and of the time axis under the last one, so that
 /// the plots, the time-axis title and the readout line fill the column without running into
