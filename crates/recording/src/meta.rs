@@ -378,6 +378,33 @@ mod tests {
     }
 
     #[test]
+    fn prior_adaptation_keeps_the_first_and_the_last_count_and_is_absent_without() {
+        let mut rec = PriorAdaptation::default();
+        assert!(!rec.observe([None, None]));
+        assert!(rec.observe([Some(3), None]));
+        assert!(!rec.observe([Some(3), None]), "no change");
+        assert!(rec.observe([Some(5), Some(0)]));
+        let steps = |first_row, last_row| {
+            Some(PriorStepsLearned {
+                first_row,
+                last_row,
+            })
+        };
+        assert_eq!((rec.left, rec.right), (steps(3, 5), steps(0, 0)));
+        let mut meta = SessionMeta::new("s", 100.0, vec![Leg::Left], "test");
+        let plain = serde_json::to_string(&meta).expect("json");
+        assert!(!plain.contains("prior_adaptation"), "{plain}");
+        meta.prior_adaptation = Some(rec);
+        let text = serde_json::to_string(&meta).expect("json");
+        assert!(
+            text.contains(r#""prior_adaptation":{"left":{"first_row":3,"last_row":5},"right":{"first_row":0,"last_row":0}}"#),
+            "{text}"
+        );
+        let back: SessionMeta = serde_json::from_str(&text).expect("parse");
+        assert_eq!(back.prior_adaptation, Some(rec));
+    }
+
+    #[test]
     fn status_without_live_writer_is_interrupted() {
         let meta = SessionMeta::new("s", 100.0, vec![Leg::Left], "test");
         let live = LiveSessions::new();
