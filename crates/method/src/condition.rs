@@ -32,16 +32,18 @@ use crate::prior::Prior;
 /// only its own row and column of `U`, and the carry-over relaxation and the phase-rate
 /// predict are elementwise. Such a belief skips those entries (for 4 controlled DOFs of 16
 /// bases, 6 of the 10 controlled-controlled blocks of 16 x 16 in the upper triangle) and
-/// the lower-left copy of the head rows; no accessor returns them.
+/// the lower triangle of the head rows (the transpose of their upper triangle); no
+/// accessor returns what is not kept.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kept {
     /// Every entry of the `n x n` covariance (the plain conditioning of thesis 2.2.2).
     All,
     /// State `[head | blocks]`: the first `head` entries, then blocks of `block` entries
-    /// that no observation touches. Kept: the head rows in full (row `i < head`, columns
-    /// `0..n`) and each block's own `block x block` diagonal block. Not kept: the entries
-    /// between two different blocks, and those below the head rows (the transpose of the
-    /// head rows' right part, which is what [`Belief::cov_entry`] returns for them).
+    /// that no observation touches. Kept: the upper triangle of the head rows (row
+    /// `i < head`, columns `i..n`) and each block's own `block x block` diagonal block
+    /// (both triangles, for the reads). Not kept: the entries between two different
+    /// blocks, and the lower triangle of the head rows and below them (the transpose of
+    /// kept entries, which is what [`Belief::cov_entry`] returns for them).
     HeadAndBlocks { head: usize, block: usize },
 }
 
@@ -96,6 +98,90 @@ impl Clone for Belief {
     }
 }
 
+/// [`Belief::update`] as a [`pulp::WithSimd`] op for [`linalg::simd`].
+struct UpdateOp<'a, 'o> {
+    bel: &'a mut Belief,
+    obs: &'a [ObsRow<'o>],
+}
+
+impl pulp::WithSimd for UpdateOp<'_, '_> {
+    type Output = bool;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> bool {
+        self.bel.update_inner(self.obs)
+    }
+}
+
+/// [`Belief::relax_weights`] as a [`pulp::WithSimd`] op for [`linalg::simd`].
+struct RelaxOp<'a> {
+    bel: &'a mut Belief,
+    prior: &'a Prior,
+    offset: usize,
+    a: f64,
+}
+
+impl pulp::WithSimd for RelaxOp<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        self.bel
+            .relax_weights_inner(self.prior, self.offset, self.a);
+    }
+}
+
+/// `P[:, j] = Sigma[:, o..o + B] phi` (`pj`, length `n`) from the upper triangle of the
+/// head rows of a [`Kept::HeadAndBlocks`] belief (`o + B <= head`): entry `i` is
+/// `sum_b phi_b Sigma[o + b][i]`, each term read from the row that keeps it (row `o + b`
+/// when `i >= o + b`, else row `i` at column `o + b`). Each entry is summed from 0 in the
+/// order `b = 0, 1, ...`, as [`linalg::add_scaled_rows`] sums it over full rows, so the
+/// result is bit-identical to that of the full, mirrored matrix. Rows `i < o` are dot
+/// products of `B` contiguous entries (four rows at a time, independent chains); rows from
+/// `o + B` on are one [`linalg::add_scaled_rows`] over the block's rows.
+#[inline(always)]
+fn p_column_upper(pj: &mut [f64], cov: &[f64], n: usize, o: usize, phi: &[f64]) {
+    let bl = phi.len();
+    // rows above the block: their columns o..o + B
+    let mut i = 0;
+    while i + 4 <= o {
+        let mut acc = [0.0f64; 4];
+        let r: [&[f64]; 4] = std::array::from_fn(|q| &cov[(i + q) * n + o..(i + q) * n + o + bl]);
+        for (b, &f) in phi.iter().enumerate() {
+            for q in 0..4 {
+                acc[q] += f * r[q][b];
+            }
+        }
+        pj[i..i + 4].copy_from_slice(&acc);
+        i += 4;
+    }
+    for (i, x) in pj.iter_mut().enumerate().take(o).skip(i) {
+        let r = &cov[i * n + o..i * n + o + bl];
+        let mut acc = 0.0;
+        for (&f, &v) in phi.iter().zip(r) {
+            acc += f * v;
+        }
+        *x = acc;
+    }
+    // the block's own rows: the triangle
+    for i in o..o + bl {
+        let mut acc = 0.0;
+        for (b, &f) in phi.iter().enumerate() {
+            let v = if o + b <= i {
+                cov[(o + b) * n + i]
+            } else {
+                cov[i * n + o + b]
+            };
+            acc += f * v;
+        }
+        pj[i] = acc;
+    }
+    // rows below the block: its rows' columns from o + B on
+    let below = &mut pj[o + bl..];
+    below.fill(0.0);
+    if !below.is_empty() {
+        linalg::add_scaled_rows(below, phi, &cov[o * n + o + bl..], n);
+    }
+}
+
 /// One scalar observation: DOF block offset, basis row, value, noise variance.
 #[derive(Debug, Clone, Copy)]
 pub struct ObsRow<'a> {
@@ -137,6 +223,12 @@ impl Belief {
     /// or its phase entry) reaches outside the head of a [`Kept::HeadAndBlocks`] belief,
     /// whose rows there are not all kept.
     pub fn update(&mut self, obs: &[ObsRow<'_>]) -> bool {
+        linalg::simd(UpdateOp { bel: self, obs })
+    }
+
+    /// [`Belief::update`]'s body, inlined into [`linalg::simd`].
+    #[inline(always)]
+    fn update_inner(&mut self, obs: &[ObsRow<'_>]) -> bool {
         let n = self.n;
         let mut idx = [0usize; 32];
         let mut m = 0;
@@ -167,15 +259,34 @@ impl Belief {
         // P[:, j] = Sigma[:, off_j .. off_j + B] * row_j, stored column-major (p[j*n + i]).
         // Sigma is exactly symmetric (kept so below), so its columns are its rows: P[:, j] is
         // a sum of B contiguous rows scaled by row_j (axpy, vectorises; no reduction chain).
+        // A head-and-blocks belief keeps only the upper triangle of its head rows, so the
+        // entries above those rows come from the rows' own columns (`p_column_upper`).
+        let upper = matches!(self.kept, Kept::HeadAndBlocks { .. });
         for j in 0..m {
             let o = valid(j);
             let pj = &mut self.p[j * n..(j + 1) * n];
-            pj.fill(0.0);
-            linalg::add_scaled_rows(pj, o.row, &self.cov[o.offset * n..], n);
+            if upper {
+                p_column_upper(pj, &self.cov, n, o.offset, o.row);
+            } else {
+                pj.fill(0.0);
+                linalg::add_scaled_rows(pj, o.row, &self.cov[o.offset * n..], n);
+            }
             if let (Some(pi), true) = (self.phase_index, o.phase_coef != 0.0) {
-                let r = &self.cov[pi * n..(pi + 1) * n];
-                for (x, &c) in pj.iter_mut().zip(r) {
-                    *x += o.phase_coef * c;
+                let c = o.phase_coef;
+                if upper {
+                    // column pi above row pi, then row pi from the diagonal on
+                    for (i, x) in pj[..pi].iter_mut().enumerate() {
+                        *x += c * self.cov[i * n + pi];
+                    }
+                    let r = &self.cov[pi * n + pi..(pi + 1) * n];
+                    for (x, &v) in pj[pi..].iter_mut().zip(r) {
+                        *x += c * v;
+                    }
+                } else {
+                    let r = &self.cov[pi * n..(pi + 1) * n];
+                    for (x, &v) in pj.iter_mut().zip(r) {
+                        *x += c * v;
+                    }
                 }
             }
             let h = o.predicted.unwrap_or_else(|| {
@@ -217,8 +328,8 @@ impl Belief {
         linalg::backward_subst_t(&self.s, m, &mut self.e);
         for j in 0..m {
             let a = self.e[j];
-            for i in 0..n {
-                self.mean[i] += self.p[j * n + i] * a;
+            for (x, &pv) in self.mean[..n].iter_mut().zip(&self.p[j * n..(j + 1) * n]) {
+                *x += pv * a;
             }
         }
         // U = P L^-T (row i of U solves L u_i = P_i), stored column-major: u[j*n + i], i.e.
@@ -246,12 +357,12 @@ impl Belief {
         match self.kept {
             Kept::All => linalg::sym_downdate(&mut self.cov, n, &self.u, m),
             Kept::HeadAndBlocks { head, block } => {
-                // head rows: columns i..n, mirrored inside the head x head block
-                linalg::sym_downdate_part(&mut self.cov, n, &self.u, m, 0..head, n);
-                // each block: its own diagonal block only
+                // head rows: columns i..n (upper triangle, no mirror)
+                linalg::sym_downdate_part(&mut self.cov, n, &self.u, m, 0..head, n, false);
+                // each block: its own diagonal block only, both triangles
                 for lo in (head..n).step_by(block.max(1)) {
                     let hi = (lo + block).min(n);
-                    linalg::sym_downdate_part(&mut self.cov, n, &self.u, m, lo..hi, hi);
+                    linalg::sym_downdate_part(&mut self.cov, n, &self.u, m, lo..hi, hi, true);
                 }
             }
         }
@@ -284,6 +395,9 @@ impl Belief {
         let mut b = Belief::new(mean, cov);
         b.kept = Kept::HeadAndBlocks { head, block };
         // make the dropped entries visibly stale (NaN) rather than silently old
+        for i in 0..head {
+            b.cov[i * n..i * n + i].fill(f64::NAN);
+        }
         for i in head..n {
             let lo = head + (i - head) / block * block;
             for (k, c) in b.cov[i * n..(i + 1) * n].iter_mut().enumerate() {
@@ -323,12 +437,8 @@ impl Belief {
             Kept::All => Some(self.cov[i * n + k]),
             Kept::HeadAndBlocks { head, block } => {
                 let (i, k) = if i < head || k < head {
-                    // a head row holds it, or its transpose does
-                    if i < head {
-                        (i, k)
-                    } else {
-                        (k, i)
-                    }
+                    // the upper triangle of a head row holds it, or its transpose
+                    (i.min(k), i.max(k))
                 } else if (i - head) / block == (k - head) / block {
                     (i, k)
                 } else {
@@ -350,22 +460,33 @@ impl Belief {
         if nn < 2 {
             return;
         }
-        let rows = match self.kept {
-            Kept::All => nn,
+        let s = &mut self.cov;
+        match self.kept {
+            Kept::All => {
+                for j in 0..nn {
+                    s[j] += dt * s[nn + j];
+                }
+                for i in 0..nn {
+                    s[i * nn] += dt * s[i * nn + 1];
+                }
+                s[nn] += q * dt * dt / 2.0;
+            }
             // entries 0 and 1 must be head rows
             Kept::HeadAndBlocks { head, .. } if head < 2 => return,
-            Kept::HeadAndBlocks { head, .. } => head,
-        };
-        let s = &mut self.cov;
-        for j in 0..nn {
-            s[j] += dt * s[nn + j];
-        }
-        for i in 0..rows {
-            s[i * nn] += dt * s[i * nn + 1];
+            Kept::HeadAndBlocks { .. } => {
+                // the upper triangle only: row 0 (its entry (1, 0) is the kept (0, 1),
+                // not yet changed when entry 0 reads it), then entry (0, 0) of column 0;
+                // the rest of column 0 is the transpose of row 0, which gets the same
+                // values (F Sigma F^T is symmetric, and so is each product here)
+                s[0] += dt * s[1];
+                for j in 1..nn {
+                    s[j] += dt * s[nn + j];
+                }
+                s[0] += dt * s[1];
+            }
         }
         s[0] += q * dt * dt * dt / 3.0;
         s[1] += q * dt * dt / 2.0;
-        s[nn] += q * dt * dt / 2.0;
         s[nn + 1] += q * dt;
     }
 
@@ -375,6 +496,17 @@ impl Belief {
     /// covariance of `w` with the `offset` entries before it (phase, rate) scaled by `a`.
     /// Only kept entries are touched. Does nothing if the sizes do not fit.
     pub fn relax_weights(&mut self, prior: &Prior, offset: usize, a: f64) {
+        linalg::simd(RelaxOp {
+            bel: self,
+            prior,
+            offset,
+            a,
+        });
+    }
+
+    /// [`Belief::relax_weights`]'s body, inlined into [`linalg::simd`].
+    #[inline(always)]
+    fn relax_weights_inner(&mut self, prior: &Prior, offset: usize, a: f64) {
         let nn = self.n;
         let n = prior.dim();
         if offset + n != nn || prior.cov.len() != n * n {
@@ -390,7 +522,9 @@ impl Belief {
                     let lo = head + (i + offset - head) / block * block;
                     lo - offset..lo + block - offset
                 }
-                _ => 0..n,
+                // a head row's upper triangle
+                Kept::HeadAndBlocks { .. } => i..n,
+                Kept::All => 0..n,
             };
             // Sigma_ww <- a^2 Sigma_ww + (1 - a^2) Sigma0, one contiguous run of a row
             let row = &mut self.cov
@@ -401,8 +535,9 @@ impl Belief {
             {
                 *c = a2 * *c + b2 * c0;
             }
-            let left_kept = matches!(kept, Kept::All)
-                || matches!(kept, Kept::HeadAndBlocks { head, .. } if i + offset < head);
+            // the entries left of the weights in this row are kept only in a full belief
+            // (in a head-and-blocks one they are lower triangle or below the head rows)
+            let left_kept = matches!(kept, Kept::All);
             for j in 0..offset {
                 if left_kept {
                     self.cov[(i + offset) * nn + j] *= a;
@@ -439,23 +574,25 @@ impl Belief {
     }
 
     /// Mean and variance of `Phi(row)^T w_d` for the DOF at `offset` (no measurement noise).
-    /// The variance is NaN if the belief does not keep the whole `row.len()` square at
-    /// `(offset, offset)` (it spans two blocks of a [`Kept::HeadAndBlocks`] belief).
+    /// In the head of a [`Kept::HeadAndBlocks`] belief the variance is read from the upper
+    /// triangle; it is NaN if the belief does not keep the `row.len()` square at
+    /// `(offset, offset)` (it spans two blocks, or the head and a block).
     pub fn read(&self, offset: usize, row: &[f64]) -> (f64, f64) {
         let mean = linalg::dot(&self.mean[offset..offset + row.len()], row);
         let end = offset + row.len();
-        let square_kept = match self.kept {
-            Kept::All => true,
-            Kept::HeadAndBlocks { head, block } => {
-                end <= head
-                    || row.is_empty()
-                    || (offset >= head && (offset - head) / block == (end - 1 - head) / block)
+        let var = match self.kept {
+            Kept::All => linalg::quad_form_block(&self.cov, self.n, offset, row),
+            Kept::HeadAndBlocks { head, .. } if end <= head => {
+                linalg::quad_form_block_upper(&self.cov, self.n, offset, row)
             }
+            Kept::HeadAndBlocks { head, block }
+                if row.is_empty()
+                    || (offset >= head && (offset - head) / block == (end - 1 - head) / block) =>
+            {
+                linalg::quad_form_block(&self.cov, self.n, offset, row)
+            }
+            Kept::HeadAndBlocks { .. } => return (mean, f64::NAN),
         };
-        if !square_kept {
-            return (mean, f64::NAN);
-        }
-        let var = linalg::quad_form_block(&self.cov, self.n, offset, row).max(0.0);
-        (mean, var)
+        (mean, var.max(0.0))
     }
 }

@@ -1,9 +1,26 @@
 //! Small dense linear algebra on row-major `Vec<f64>` matrices, sized for the filter:
 //! state n <= a few hundred, observations m <= 16. Kept here so the per-sample update
 //! allocates nothing and touches only what it must.
+//!
+//! The kernels the per-sample update uses are `#[inline(always)]`, so that inside
+//! [`simd`] they are compiled (and auto-vectorised) for the instruction set found at run
+//! time. They are written as plain loops with separate multiplies and adds (no fused
+//! multiply-add), so every instruction set gives the same bits.
+
+/// Runs `op` compiled for the widest instruction set this CPU has (on x86-64: AVX2 when
+/// present, detected at run time by the `pulp` crate, else the SSE2 baseline; elsewhere,
+/// wasm32 included, the target's baseline). `op`'s `with_simd` and what it calls must be
+/// `#[inline(always)]` so that they are compiled into each instruction set's copy. The
+/// arithmetic is the same on every path (Rust never fuses `a * b + c` on its own), so the
+/// results are bit-identical.
+#[inline(always)]
+pub fn simd<Op: pulp::WithSimd>(op: Op) -> Op::Output {
+    pulp::Arch::new().dispatch(op)
+}
 
 /// In-place lower Cholesky factor of the symmetric positive definite `m x m` matrix `a`
 /// (row-major). Returns `false` if a pivot is not positive (the upper triangle is left as is).
+#[inline(always)]
 pub fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
     for j in 0..m {
         let mut d = a[j * m + j];
@@ -27,6 +44,7 @@ pub fn cholesky_in_place(a: &mut [f64], m: usize) -> bool {
 }
 
 /// Solves `L x = b` in place for lower-triangular `L` (`m x m`, row-major).
+#[inline(always)]
 pub fn forward_subst(l: &[f64], m: usize, b: &mut [f64]) {
     for i in 0..m {
         let mut s = b[i];
@@ -38,6 +56,7 @@ pub fn forward_subst(l: &[f64], m: usize, b: &mut [f64]) {
 }
 
 /// Solves `L^T x = b` in place for lower-triangular `L`.
+#[inline(always)]
 pub fn backward_subst_t(l: &[f64], m: usize, b: &mut [f64]) {
     for i in (0..m).rev() {
         let mut s = b[i];
@@ -89,7 +108,7 @@ pub fn cholesky_jittered(a: &[f64], m: usize) -> Option<(Vec<f64>, f64)> {
 
 /// Dot product over the common length, with four partial sums (so the compiler can keep
 /// them in vector lanes instead of one sequential chain of additions).
-#[inline]
+#[inline(always)]
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
@@ -133,6 +152,20 @@ pub fn quad_form_block(a: &[f64], n: usize, off: usize, x: &[f64]) -> f64 {
     s
 }
 
+/// `x^T A x` for a symmetric `k x k` block of the `n x n` matrix `a` at `(off, off)` of
+/// which only the upper triangle is read: `sum_i x_i (a_ii x_i + 2 sum_{k > i} a_ik x_k)`.
+#[inline]
+pub fn quad_form_block_upper(a: &[f64], n: usize, off: usize, x: &[f64]) -> f64 {
+    let k = x.len();
+    let mut s = 0.0;
+    for i in 0..k {
+        let row = &a[(off + i) * n + off + i..(off + i) * n + off + k];
+        let off_diag = dot(&row[1..], &x[i + 1..]);
+        s += x[i] * (row[0] * x[i] + 2.0 * off_diag);
+    }
+    s
+}
+
 /// Symmetrises `a` (`n x n`) in place by averaging with its transpose.
 pub fn symmetrize(a: &mut [f64], n: usize) {
     for i in 0..n {
@@ -164,18 +197,20 @@ const DOWNDATE_BLOCK: usize = 8;
 ///
 /// Panics if `a` is shorter than `n * n` or `w` shorter than `m * n`.
 pub fn sym_downdate(a: &mut [f64], n: usize, w: &[f64], m: usize) {
-    sym_downdate_part(a, n, w, m, 0..n, n);
+    sym_downdate_part(a, n, w, m, 0..n, n, true);
 }
 
 /// [`sym_downdate`] on part of `a`: rows `rows = lo..hi`, each row `i` on its columns
-/// `i..col_end` (`hi <= col_end <= n`), the entries inside the square `lo..hi` mirrored onto
-/// their lower triangle; nothing else is read or written (the columns of `w` outside
-/// `lo..col_end` are not read either). Each entry gets exactly the operations
-/// [`sym_downdate`] gives it, so a belief that keeps only some blocks of its covariance
-/// ([`crate::condition::Kept`]) gets bit-identical values in them.
+/// `i..col_end` (`hi <= col_end <= n`), and if `mirror`, the entries inside the square
+/// `lo..hi` copied onto their lower triangle; nothing else is read or written (the columns
+/// of `w` outside `lo..col_end` are not read either). Each entry gets exactly the
+/// operations [`sym_downdate`] gives it, so a belief that keeps only some blocks of its
+/// covariance, or only their upper triangle ([`crate::condition::Kept`]), gets
+/// bit-identical values in them.
 ///
 /// Panics if `a` is shorter than `n * n`, `w` shorter than `m * n`, or the ranges do not
 /// fit (`hi > col_end` or `col_end > n`).
+#[inline(always)]
 pub fn sym_downdate_part(
     a: &mut [f64],
     n: usize,
@@ -183,6 +218,7 @@ pub fn sym_downdate_part(
     m: usize,
     rows: std::ops::Range<usize>,
     col_end: usize,
+    mirror: bool,
 ) {
     let (lo, hi) = (rows.start, rows.end);
     assert!(
@@ -202,6 +238,9 @@ pub fn sym_downdate_part(
                 downdate_row_group(row, w, n, i, j, g);
                 j += g;
             }
+        }
+        if !mirror {
+            continue;
         }
         // mirror: the block's rows onto their columns (each row below the block, up to
         // `hi`, gets one contiguous run; inside the block, the part left of the diagonal)
@@ -235,7 +274,7 @@ pub fn sym_downdate_part(
 }
 
 /// `row[k - i] -= sum_{j in j0..j0+g} w[j][i] w[j][k]` for `k in i..n` (`g` in 1..=8).
-#[inline]
+#[inline(always)]
 fn downdate_row_group(row: &mut [f64], w: &[f64], n: usize, i: usize, j0: usize, g: usize) {
     macro_rules! group {
         ($g:literal) => {{
@@ -287,6 +326,7 @@ fn downdate_row_fixed<const G: usize>(row: &mut [f64], coef: &[f64; G], cols: &[
 /// axpy per row would (same result), with `dst` loaded and stored once per group.
 ///
 /// Panics if `src` has fewer than `coef.len()` rows of `n`.
+#[inline(always)]
 pub fn add_scaled_rows(dst: &mut [f64], coef: &[f64], src: &[f64], n: usize) {
     let len = dst.len();
     let mut b = 0;

@@ -237,10 +237,12 @@ proptest! {
     /// as the full belief over a random sequence of the filter's operations (the phase-rate
     /// predict, the carry-over relaxation, updates with channel rows carrying EKF phase
     /// coefficients, gaps and direct phase rows): means of every entry, the read mean and
-    /// variance of every unobserved DOF at random basis rows, the NIS and the phase
-    /// variance, within 1e-12 relative, after every step. The entries it does not keep
+    /// variance of every DOF at random basis rows, the NIS, the phase variance and every
+    /// covariance entry it keeps (both triangles through `cov_entry`), within 1e-12
+    /// relative, after every step. The entries it does not keep
     /// cannot be read: `cov()` is `None`, `cov_entry` is `None` between two blocks, a read
     /// spanning two blocks has a NaN variance, and an observation of a block is refused.
+    /// (The entries it drops start as NaN, so any use of one would show.)
     #[test]
     fn kept_blocks_give_the_full_filter_outputs(
         vals in prop::collection::vec(-1.0..1.0f64, 40 * 12),
@@ -296,6 +298,12 @@ proptest! {
                 let (mk, vk) = kept.read(off, r);
                 let (mf, vf) = full.read(off, r);
                 prop_assert!(rel(mk, mf) <= 1e-12 && rel(vk, vf) <= 1e-12, "read {c} at {t}: {mk} {vk} vs {mf} {vf}");
+            }
+            // the observed DOFs too (read from the head's upper triangle)
+            for d in 0..d_obs {
+                let r = &rows[((t + 3) % 30 * 4 + d) * 6..((t + 3) % 30 * 4 + d) * 6 + b];
+                let ((mk, vk), (mf, vf)) = (kept.read(2 + d * b, r), full.read(2 + d * b, r));
+                prop_assert!(rel(mk, mf) <= 1e-12 && rel(vk, vf) <= 1e-12, "read observed {d} at {t}: {vk} vs {vf}");
             }
             prop_assert_eq!(kept.last_nis().is_some(), full.last_nis().is_some());
             if let (Some((qk, mk)), Some((qf, mf))) = (kept.last_nis(), full.last_nis()) {
