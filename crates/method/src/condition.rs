@@ -135,23 +135,25 @@ impl pulp::WithSimd for RelaxOp<'_> {
 /// when `i >= o + b`, else row `i` at column `o + b`). Each entry is summed from 0 in the
 /// order `b = 0, 1, ...`, as [`linalg::add_scaled_rows`] sums it over full rows, so the
 /// result is bit-identical to that of the full, mirrored matrix. Rows `i < o` are dot
-/// products of `B` contiguous entries (four rows at a time, independent chains); rows from
-/// `o + B` on are one [`linalg::add_scaled_rows`] over the block's rows.
+/// products of `B` contiguous entries (eight rows at a time: independent chains); the
+/// block's own rows take, for each `b`, row `o + b` from its diagonal on (contiguous) and
+/// column `o + b` above it; rows from `o + B` on are one [`linalg::add_scaled_rows`] over
+/// the block's rows.
 #[inline(always)]
 fn p_column_upper(pj: &mut [f64], cov: &[f64], n: usize, o: usize, phi: &[f64]) {
     let bl = phi.len();
     // rows above the block: their columns o..o + B
     let mut i = 0;
-    while i + 4 <= o {
-        let mut acc = [0.0f64; 4];
-        let r: [&[f64]; 4] = std::array::from_fn(|q| &cov[(i + q) * n + o..(i + q) * n + o + bl]);
+    while i + 8 <= o {
+        let mut acc = [0.0f64; 8];
+        let r: [&[f64]; 8] = std::array::from_fn(|q| &cov[(i + q) * n + o..(i + q) * n + o + bl]);
         for (b, &f) in phi.iter().enumerate() {
-            for q in 0..4 {
+            for q in 0..8 {
                 acc[q] += f * r[q][b];
             }
         }
-        pj[i..i + 4].copy_from_slice(&acc);
-        i += 4;
+        pj[i..i + 8].copy_from_slice(&acc);
+        i += 8;
     }
     for (i, x) in pj.iter_mut().enumerate().take(o).skip(i) {
         let r = &cov[i * n + o..i * n + o + bl];
@@ -161,18 +163,17 @@ fn p_column_upper(pj: &mut [f64], cov: &[f64], n: usize, o: usize, phi: &[f64]) 
         }
         *x = acc;
     }
-    // the block's own rows: the triangle
-    for i in o..o + bl {
-        let mut acc = 0.0;
-        for (b, &f) in phi.iter().enumerate() {
-            let v = if o + b <= i {
-                cov[(o + b) * n + i]
-            } else {
-                cov[i * n + o + b]
-            };
-            acc += f * v;
+    // the block's own rows (the triangle), accumulated in place term by term
+    let tri = &mut pj[o..o + bl];
+    tri.fill(0.0);
+    for (b, &f) in phi.iter().enumerate() {
+        for (q, x) in tri[..b].iter_mut().enumerate() {
+            *x += f * cov[(o + q) * n + o + b];
         }
-        pj[i] = acc;
+        let r = &cov[(o + b) * n + o + b..(o + b) * n + o + bl];
+        for (x, &v) in tri[b..].iter_mut().zip(r) {
+            *x += f * v;
+        }
     }
     // rows below the block: its rows' columns from o + B on
     let below = &mut pj[o + bl..];

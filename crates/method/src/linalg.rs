@@ -230,14 +230,12 @@ pub fn sym_downdate_part(
     let t = DOWNDATE_BLOCK;
     for bi in (lo..hi).step_by(t) {
         let be = (bi + t).min(hi);
-        for i in bi..be {
-            let row = &mut a[i * n + i..i * n + col_end];
-            let mut j = 0;
-            while j < m {
-                let g = (m - j).min(8);
-                downdate_row_group(row, w, n, i, j, g);
-                j += g;
-            }
+        // the rows of the block, each term group in turn (per entry the groups' order)
+        let mut j = 0;
+        while j < m {
+            let g = (m - j).min(8);
+            downdate_rows_group(a, n, w, j, g, bi..be, col_end);
+            j += g;
         }
         if !mirror {
             continue;
@@ -273,18 +271,28 @@ pub fn sym_downdate_part(
     }
 }
 
-/// `row[k - i] -= sum_{j in j0..j0+g} w[j][i] w[j][k]` for `k in i..n` (`g` in 1..=8).
+/// Rows `rows` of `a`, row `i` on columns `i..col_end`: `a[i][k] -= sum_{j in
+/// j0..j0+g} w[j][i] w[j][k]` (`g` in 1..=8). The group size is fixed once for all rows
+/// and the `g` rows of `w` are sliced once, so a row costs little beyond its entries.
 #[inline(always)]
-fn downdate_row_group(row: &mut [f64], w: &[f64], n: usize, i: usize, j0: usize, g: usize) {
+fn downdate_rows_group(
+    a: &mut [f64],
+    n: usize,
+    w: &[f64],
+    j0: usize,
+    g: usize,
+    rows: std::ops::Range<usize>,
+    col_end: usize,
+) {
     macro_rules! group {
         ($g:literal) => {{
-            let mut coef = [0.0f64; $g];
-            let mut cols: [&[f64]; $g] = [&[]; $g];
-            for l in 0..$g {
-                coef[l] = w[(j0 + l) * n + i];
-                cols[l] = &w[(j0 + l) * n + i..(j0 + l + 1) * n];
+            let wr: [&[f64]; $g] =
+                std::array::from_fn(|l| &w[(j0 + l) * n..(j0 + l) * n + col_end]);
+            for i in rows.clone() {
+                let coef: [f64; $g] = std::array::from_fn(|l| wr[l][i]);
+                let cols: [&[f64]; $g] = std::array::from_fn(|l| &wr[l][i..]);
+                downdate_row_fixed::<$g>(&mut a[i * n + i..i * n + col_end], &coef, &cols);
             }
-            downdate_row_fixed::<$g>(row, &coef, &cols);
         }};
     }
     match g {
