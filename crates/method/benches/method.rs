@@ -456,12 +456,13 @@ fn update_obs<'a>(
     obs
 }
 
-/// The joint EKF's layout of the same start state: head = phase, rate and the 4 observed
-/// DOFs (66), one kept block per controlled DOF (16).
+/// The joint EKF's layout of the same start state: lead = phase and rate, one head block
+/// per observed DOF, one tail block per controlled DOF (16 each).
 fn blocks_of(start: &Belief, b: usize) -> Belief {
     let mut bel = Belief::with_blocks(
         start.mean.clone(),
         start.cov().expect("a full belief").to_vec(),
+        2,
         2 + 4 * b,
         b,
     )

@@ -83,7 +83,8 @@ impl BipEstimator {
 
     /// The filter's start: phase at the detector's training phase (sd `phase_sd`), rate at
     /// the training mean, weights at the prior. State `[phase, rate, w]` (`2 + D B`), kept
-    /// as [`Kept::HeadAndBlocks`](crate::condition::Kept): head = phase, rate and the observed DOFs' weights, one
+    /// as [`Kept::HeadAndBlocks`](crate::condition::Kept): lead = phase and rate, one head
+    /// block per observed DOF, one
     /// block per controlled DOF (no observation touches those, so the covariance between
     /// two controlled DOFs is not needed; see [`crate::condition::Kept`]).
     fn initial(&self, phase: f64, phase_sd: f64) -> Option<Belief> {
@@ -102,7 +103,7 @@ impl BipEstimator {
         }
         let b = self.model.basis.len();
         let head = 2 + self.model.observed_names.len() * b;
-        let mut bel = Belief::with_blocks(mean, cov, head, b)?;
+        let mut bel = Belief::with_blocks(mean, cov, 2, head, b)?;
         bel.phase_index = Some(0);
         Some(bel)
     }

@@ -32,19 +32,25 @@ use crate::prior::Prior;
 /// only its own row and column of `U`, and the carry-over relaxation and the phase-rate
 /// predict are elementwise. Such a belief skips those entries (for 4 controlled DOFs of 16
 /// bases, 6 of the 10 controlled-controlled blocks of 16 x 16 in the upper triangle) and
-/// the lower triangle of the head rows (the transpose of their upper triangle); no
-/// accessor returns what is not kept.
+/// most of the lower triangle of the head rows (the transpose of their upper triangle);
+/// no accessor returns what is not kept.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kept {
     /// Every entry of the `n x n` covariance (the plain conditioning of thesis 2.2.2).
     All,
-    /// State `[head | blocks]`: the first `head` entries, then blocks of `block` entries
-    /// that no observation touches. Kept: the upper triangle of the head rows (row
-    /// `i < head`, columns `i..n`) and each block's own `block x block` diagonal block
-    /// (both triangles, for the reads). Not kept: the entries between two different
-    /// blocks, and the lower triangle of the head rows and below them (the transpose of
-    /// kept entries, which is what [`Belief::cov_entry`] returns for them).
-    HeadAndBlocks { head: usize, block: usize },
+    /// State `[lead | head blocks | tail blocks]`: `lead` entries (phase, rate), then
+    /// blocks of `block` entries up to `head` (the observed DOFs' weights), then blocks of
+    /// `block` entries that no observation touches (the controlled DOFs'). Kept: the upper
+    /// triangle of the head rows (row `i < head`, columns `i..n`), and every block's own
+    /// `block x block` diagonal block in full (both triangles: for the reads, and for `P`
+    /// of an observation of a head block). Not kept: the entries between two different
+    /// tail blocks, and the rest of the lower triangle of the head rows and below them
+    /// (the transpose of kept entries, which is what [`Belief::cov_entry`] returns).
+    HeadAndBlocks {
+        lead: usize,
+        head: usize,
+        block: usize,
+    },
 }
 
 /// Gaussian belief over the weights.
@@ -129,16 +135,16 @@ impl pulp::WithSimd for RelaxOp<'_> {
     }
 }
 
-/// `P[:, j] = Sigma[:, o..o + B] phi` (`pj`, length `n`) from the upper triangle of the
-/// head rows of a [`Kept::HeadAndBlocks`] belief (`o + B <= head`): entry `i` is
-/// `sum_b phi_b Sigma[o + b][i]`, each term read from the row that keeps it (row `o + b`
-/// when `i >= o + b`, else row `i` at column `o + b`). Each entry is summed from 0 in the
-/// order `b = 0, 1, ...`, as [`linalg::add_scaled_rows`] sums it over full rows, so the
-/// result is bit-identical to that of the full, mirrored matrix. Rows `i < o` are dot
-/// products of `B` contiguous entries (eight rows at a time: independent chains); the
-/// block's own rows take, for each `b`, row `o + b` from its diagonal on (contiguous) and
-/// column `o + b` above it; rows from `o + B` on are one [`linalg::add_scaled_rows`] over
-/// the block's rows.
+/// `P[:, j] = Sigma[:, o..o + B] phi` (`pj`, length `n`) for an observation of the head
+/// block at `o` of a [`Kept::HeadAndBlocks`] belief (`B` = the block size): entry `i` is
+/// `sum_b phi_b Sigma[o + b][i]`, each term read from the row that keeps it: row `i` at
+/// column `o + b` for the rows above the block (`i < o`), row `o + b` for the others (the
+/// block's own rows keep both triangles of the diagonal block). Each entry is summed from
+/// 0 in the order `b = 0, 1, ...`, as [`linalg::add_scaled_rows`] sums it over full rows,
+/// so the result is bit-identical to that of the full, mirrored matrix. Rows above the
+/// block are dot products of `B` contiguous entries (eight rows at a time: independent
+/// chains); the rest is one [`linalg::add_scaled_rows`] over the block's rows from column
+/// `o` on.
 #[inline(always)]
 fn p_column_upper(pj: &mut [f64], cov: &[f64], n: usize, o: usize, phi: &[f64]) {
     let bl = phi.len();
@@ -163,23 +169,11 @@ fn p_column_upper(pj: &mut [f64], cov: &[f64], n: usize, o: usize, phi: &[f64]) 
         }
         *x = acc;
     }
-    // the block's own rows (the triangle), accumulated in place term by term
-    let tri = &mut pj[o..o + bl];
-    tri.fill(0.0);
-    for (b, &f) in phi.iter().enumerate() {
-        for (q, x) in tri[..b].iter_mut().enumerate() {
-            *x += f * cov[(o + q) * n + o + b];
-        }
-        let r = &cov[(o + b) * n + o + b..(o + b) * n + o + bl];
-        for (x, &v) in tri[b..].iter_mut().zip(r) {
-            *x += f * v;
-        }
-    }
-    // rows below the block: its rows' columns from o + B on
-    let below = &mut pj[o + bl..];
-    below.fill(0.0);
-    if !below.is_empty() {
-        linalg::add_scaled_rows(below, phi, &cov[o * n + o + bl..], n);
+    // the block's own rows and those below: the block's rows from column o on
+    let rest = &mut pj[o..];
+    rest.fill(0.0);
+    if bl > 0 {
+        linalg::add_scaled_rows(rest, phi, &cov[o * n + o..], n);
     }
 }
 
@@ -220,9 +214,9 @@ impl Belief {
 
     /// Kalman update on the given observations. Observations with a non-finite value are
     /// skipped (a gap: predict only). Returns `false` (and leaves the belief unchanged) if the
-    /// innovation covariance is not positive definite, or if an observation (its basis row
-    /// or its phase entry) reaches outside the head of a [`Kept::HeadAndBlocks`] belief,
-    /// whose rows there are not all kept.
+    /// innovation covariance is not positive definite, or if, in a [`Kept::HeadAndBlocks`]
+    /// belief, an observation's basis row does not cover exactly one head block or its
+    /// phase entry is outside the head (the rows it would need are not all kept).
     pub fn update(&mut self, obs: &[ObsRow<'_>]) -> bool {
         linalg::simd(UpdateOp { bel: self, obs })
     }
@@ -244,10 +238,16 @@ impl Belief {
         if m == 0 {
             return true;
         }
-        if let Kept::HeadAndBlocks { head, .. } = self.kept {
+        if let Kept::HeadAndBlocks { lead, head, block } = self.kept {
+            // a channel row covers exactly one head block; a phase entry is in the head
             let outside = (0..m).any(|j| {
                 let o = valid(j);
-                o.offset + o.row.len() > head
+                let (off, len) = (o.offset, o.row.len());
+                (len > 0
+                    && (len != block
+                        || off < lead
+                        || !(off - lead).is_multiple_of(block)
+                        || off + len > head))
                     || (o.phase_coef != 0.0 && self.phase_index.is_none_or(|pi| pi >= head))
             });
             if outside {
@@ -357,12 +357,16 @@ impl Belief {
         // exactly symmetric where both triangles are kept.
         match self.kept {
             Kept::All => linalg::sym_downdate(&mut self.cov, n, &self.u, m),
-            Kept::HeadAndBlocks { head, block } => {
-                // head rows: columns i..n (upper triangle, no mirror)
+            Kept::HeadAndBlocks { lead, head, block } => {
+                // head rows: columns i..n (upper triangle), then each head block's own
+                // diagonal block mirrored
                 linalg::sym_downdate_part(&mut self.cov, n, &self.u, m, 0..head, n, false);
-                // each block: its own diagonal block only, both triangles
-                for lo in (head..n).step_by(block.max(1)) {
-                    let hi = (lo + block).min(n);
+                for lo in (lead..head).step_by(block) {
+                    linalg::mirror_upper_block(&mut self.cov, n, lo..lo + block);
+                }
+                // each tail block: its own diagonal block only, both triangles
+                for lo in (head..n).step_by(block) {
+                    let hi = lo + block;
                     linalg::sym_downdate_part(&mut self.cov, n, &self.u, m, lo..hi, hi, true);
                 }
             }
@@ -383,21 +387,39 @@ impl Belief {
         (self.nis.1 > 0 && self.nis.0.is_finite()).then_some(self.nis)
     }
 
-    /// A belief over a state `[head | blocks]` ([`Kept::HeadAndBlocks`]) that keeps only the
-    /// head rows and each block's diagonal block of `cov` (`n x n` row-major, symmetric,
-    /// `n = mean.len()`); the entries not kept are dropped at once. `None` if the sizes do
-    /// not fit (`cov` not `n x n`, `head > n`, `block == 0`, or `n - head` not a multiple
-    /// of `block`).
-    pub fn with_blocks(mean: Vec<f64>, cov: Vec<f64>, head: usize, block: usize) -> Option<Self> {
+    /// A belief over a state `[lead | head blocks | tail blocks]` ([`Kept::HeadAndBlocks`])
+    /// that keeps only those entries of `cov` (`n x n` row-major, symmetric,
+    /// `n = mean.len()`); the others are dropped at once. `None` if the sizes do not fit
+    /// (`cov` not `n x n`, `block == 0`, `lead > head > n`, or `head - lead` or `n - head`
+    /// not a multiple of `block`).
+    pub fn with_blocks(
+        mean: Vec<f64>,
+        cov: Vec<f64>,
+        lead: usize,
+        head: usize,
+        block: usize,
+    ) -> Option<Self> {
         let n = mean.len();
-        if cov.len() != n * n || head > n || block == 0 || !(n - head).is_multiple_of(block) {
+        if cov.len() != n * n
+            || block == 0
+            || lead > head
+            || head > n
+            || !(head - lead).is_multiple_of(block)
+            || !(n - head).is_multiple_of(block)
+        {
             return None;
         }
         let mut b = Belief::new(mean, cov);
-        b.kept = Kept::HeadAndBlocks { head, block };
+        b.kept = Kept::HeadAndBlocks { lead, head, block };
         // make the dropped entries visibly stale (NaN) rather than silently old
         for i in 0..head {
-            b.cov[i * n..i * n + i].fill(f64::NAN);
+            // left of the diagonal, except inside the row's own head block
+            let lo = if i < lead {
+                i
+            } else {
+                lead + (i - lead) / block * block
+            };
+            b.cov[i * n..i * n + lo].fill(f64::NAN);
         }
         for i in head..n {
             let lo = head + (i - head) / block * block;
@@ -436,13 +458,18 @@ impl Belief {
         }
         match self.kept {
             Kept::All => Some(self.cov[i * n + k]),
-            Kept::HeadAndBlocks { head, block } => {
-                let (i, k) = if i < head || k < head {
+            Kept::HeadAndBlocks { lead, head, block } => {
+                let same_block =
+                    |lo: usize| i >= lo && k >= lo && (i - lo) / block == (k - lo) / block;
+                let (i, k) = if (i < head && k < head && same_block(lead))
+                    || (i >= head && k >= head && same_block(head))
+                {
+                    (i, k)
+                } else if i < head || k < head {
                     // the upper triangle of a head row holds it, or its transpose
                     (i.min(k), i.max(k))
-                } else if (i - head) / block == (k - head) / block {
-                    (i, k)
                 } else {
+                    // two different tail blocks
                     return None;
                 };
                 Some(self.cov[i * n + k])
@@ -454,8 +481,8 @@ impl Belief {
     /// `Sigma <- F Sigma F^T + Q` with `F = I + dt e0 e1^T` (entry 0 the phase in cycles,
     /// entry 1 its rate in cycles/s) and `Q = q [[dt^3/3, dt^2/2], [dt^2/2, dt]]` on that
     /// 2 x 2 block. Row 0 gets `dt` row 1, then column 0 gets `dt` column 1 (on the rows
-    /// kept). Needs `n >= 2`, and both entries in the head of a [`Kept::HeadAndBlocks`] belief
-    /// (otherwise it does nothing).
+    /// kept). Needs `n >= 2`, and both entries in the lead of a [`Kept::HeadAndBlocks`]
+    /// belief (otherwise it does nothing).
     pub fn predict_phase_rate(&mut self, dt: f64, q: f64) {
         let nn = self.n;
         if nn < 2 {
@@ -473,7 +500,7 @@ impl Belief {
                 s[nn] += q * dt * dt / 2.0;
             }
             // entries 0 and 1 must be head rows
-            Kept::HeadAndBlocks { head, .. } if head < 2 => return,
+            Kept::HeadAndBlocks { lead, .. } if lead < 2 => return,
             Kept::HeadAndBlocks { .. } => {
                 // the upper triangle only: row 0 (its entry (1, 0) is the kept (0, 1),
                 // not yet changed when entry 0 reads it), then entry (0, 0) of column 0;
@@ -519,12 +546,20 @@ impl Belief {
             self.mean[i + offset] = prior.mean[i] + a * (self.mean[i + offset] - prior.mean[i]);
             // columns kept in row `i + offset`, as weight indices
             let cols = match kept {
-                Kept::HeadAndBlocks { head, block } if i + offset >= head => {
+                Kept::HeadAndBlocks { head, block, .. } if i + offset >= head => {
                     let lo = head + (i + offset - head) / block * block;
                     lo - offset..lo + block - offset
                 }
-                // a head row's upper triangle
-                Kept::HeadAndBlocks { .. } => i..n,
+                // a head row's upper triangle, from its own head block's start
+                Kept::HeadAndBlocks { lead, block, .. } => {
+                    let r = i + offset;
+                    let lo = if r < lead {
+                        r
+                    } else {
+                        lead + (r - lead) / block * block
+                    };
+                    lo.max(offset) - offset..n
+                }
                 Kept::All => 0..n,
             };
             // Sigma_ww <- a^2 Sigma_ww + (1 - a^2) Sigma0, one contiguous run of a row
@@ -575,22 +610,27 @@ impl Belief {
     }
 
     /// Mean and variance of `Phi(row)^T w_d` for the DOF at `offset` (no measurement noise).
-    /// In the head of a [`Kept::HeadAndBlocks`] belief the variance is read from the upper
-    /// triangle; it is NaN if the belief does not keep the `row.len()` square at
-    /// `(offset, offset)` (it spans two blocks, or the head and a block).
+    /// In a [`Kept::HeadAndBlocks`] belief a square inside one block reads that block;
+    /// another square in the head is read from the upper triangle; the variance is NaN if
+    /// the belief does not keep the `row.len()` square at `(offset, offset)` (it spans two
+    /// tail blocks, or the head and a tail block).
     pub fn read(&self, offset: usize, row: &[f64]) -> (f64, f64) {
         let mean = linalg::dot(&self.mean[offset..offset + row.len()], row);
         let end = offset + row.len();
         let var = match self.kept {
             Kept::All => linalg::quad_form_block(&self.cov, self.n, offset, row),
-            Kept::HeadAndBlocks { head, .. } if end <= head => {
-                linalg::quad_form_block_upper(&self.cov, self.n, offset, row)
-            }
-            Kept::HeadAndBlocks { head, block }
+            // inside one block (head or tail): its diagonal block is kept in full
+            Kept::HeadAndBlocks { lead, head, block }
                 if row.is_empty()
+                    || (offset >= lead
+                        && end <= head
+                        && (offset - lead) / block == (end - 1 - lead) / block)
                     || (offset >= head && (offset - head) / block == (end - 1 - head) / block) =>
             {
                 linalg::quad_form_block(&self.cov, self.n, offset, row)
+            }
+            Kept::HeadAndBlocks { head, .. } if end <= head => {
+                linalg::quad_form_block_upper(&self.cov, self.n, offset, row)
             }
             Kept::HeadAndBlocks { .. } => return (mean, f64::NAN),
         };

@@ -140,6 +140,17 @@ pub fn mirror_upper(a: &mut [f64], n: usize) {
     }
 }
 
+/// Copies the upper triangle of the diagonal block `rows x rows` of the `n x n` row-major
+/// `a` onto its lower triangle.
+#[inline(always)]
+pub fn mirror_upper_block(a: &mut [f64], n: usize, rows: std::ops::Range<usize>) {
+    for i in rows.clone() {
+        for k in rows.start..i {
+            a[i * n + k] = a[k * n + i];
+        }
+    }
+}
+
 /// `x^T A x` for a symmetric `k x k` block of the `n x n` matrix `a` starting at `(off, off)`.
 #[inline]
 pub fn quad_form_block(a: &[f64], n: usize, off: usize, x: &[f64]) -> f64 {

@@ -241,7 +241,8 @@ proptest! {
     /// covariance entry it keeps (both triangles through `cov_entry`), within 1e-12
     /// relative, after every step. The entries it does not keep
     /// cannot be read: `cov()` is `None`, `cov_entry` is `None` between two blocks, a read
-    /// spanning two blocks has a NaN variance, and an observation of a block is refused.
+    /// spanning two blocks has a NaN variance, and an observation of a tail block (or one
+    /// not covering exactly one head block) is refused.
     /// (The entries it drops start as NaN, so any use of one would show.)
     #[test]
     fn kept_blocks_give_the_full_filter_outputs(
@@ -267,9 +268,9 @@ proptest! {
         };
         let mut full = Belief::new(mean.clone(), cov.clone());
         full.phase_index = Some(0);
-        let mut kept = Belief::with_blocks(mean, cov, head, b).expect("layout");
+        let mut kept = Belief::with_blocks(mean, cov, 2, head, b).expect("layout");
         kept.phase_index = Some(0);
-        prop_assert_eq!(kept.kept(), Kept::HeadAndBlocks { head, block: b });
+        prop_assert_eq!(kept.kept(), Kept::HeadAndBlocks { lead: 2, head, block: b });
         for t in 0..30 {
             for bel in [&mut full, &mut kept] {
                 bel.predict_phase_rate(0.01, 0.5);
@@ -328,8 +329,17 @@ proptest! {
         }
         prop_assert!(kept.cov_entry(head, 0).is_some() && kept.cov_entry(head + b - 1, head).is_some());
         let before = kept.clone();
-        let probe = [ObsRow { offset: head, row: &rows[..b], value: 1.0, noise_var: 1.0, phase_coef: 0.0, predicted: None }];
-        prop_assert!(!kept.update(&probe));
-        prop_assert_eq!(kept.mean, before.mean);
+        // an observation of a tail block, or not covering exactly one head block, is refused
+        for (off, len) in [(head, b), (3, b), (2, b - 1)] {
+            let probe = [ObsRow { offset: off, row: &rows[..len], value: 1.0, noise_var: 1.0, phase_coef: 0.0, predicted: None }];
+            prop_assert!(!kept.update(&probe));
+            prop_assert_eq!(&kept.mean, &before.mean);
+        }
+        // a read of a head square that is not one block comes from the upper triangle
+        if d_obs > 1 {
+            let r = &rows[..b];
+            let ((mk, vk), (mf, vf)) = (kept.read(3, r), full.read(3, r));
+            prop_assert!(rel(mk, mf) <= 1e-12 && rel(vk, vf) <= 1e-12, "unaligned head read {vk} vs {vf}");
+        }
     }
 }
