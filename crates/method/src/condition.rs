@@ -118,6 +118,21 @@ impl pulp::WithSimd for UpdateOp<'_, '_> {
     }
 }
 
+/// [`Belief::read`] as a [`pulp::WithSimd`] op for [`linalg::simd`].
+struct ReadOp<'a> {
+    bel: &'a Belief,
+    offset: usize,
+    row: &'a [f64],
+}
+
+impl pulp::WithSimd for ReadOp<'_> {
+    type Output = (f64, f64);
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> (f64, f64) {
+        self.bel.read_inner(self.offset, self.row)
+    }
+}
+
 /// [`Belief::relax_weights`] as a [`pulp::WithSimd`] op for [`linalg::simd`].
 struct RelaxOp<'a> {
     bel: &'a mut Belief,
@@ -262,34 +277,9 @@ impl Belief {
         // a sum of B contiguous rows scaled by row_j (axpy, vectorises; no reduction chain).
         // A head-and-blocks belief keeps only the upper triangle of its head rows, so the
         // entries above those rows come from the rows' own columns (`p_column_upper`).
-        let upper = matches!(self.kept, Kept::HeadAndBlocks { .. });
         for j in 0..m {
             let o = valid(j);
-            let pj = &mut self.p[j * n..(j + 1) * n];
-            if upper {
-                p_column_upper(pj, &self.cov, n, o.offset, o.row);
-            } else {
-                pj.fill(0.0);
-                linalg::add_scaled_rows(pj, o.row, &self.cov[o.offset * n..], n);
-            }
-            if let (Some(pi), true) = (self.phase_index, o.phase_coef != 0.0) {
-                let c = o.phase_coef;
-                if upper {
-                    // column pi above row pi, then row pi from the diagonal on
-                    for (i, x) in pj[..pi].iter_mut().enumerate() {
-                        *x += c * self.cov[i * n + pi];
-                    }
-                    let r = &self.cov[pi * n + pi..(pi + 1) * n];
-                    for (x, &v) in pj[pi..].iter_mut().zip(r) {
-                        *x += c * v;
-                    }
-                } else {
-                    let r = &self.cov[pi * n..(pi + 1) * n];
-                    for (x, &v) in pj.iter_mut().zip(r) {
-                        *x += c * v;
-                    }
-                }
-            }
+            self.p_column(j, o);
             let h = o.predicted.unwrap_or_else(|| {
                 linalg::dot(&self.mean[o.offset..o.offset + o.row.len()], o.row)
             });
@@ -353,6 +343,48 @@ impl Belief {
                 *x /= d;
             }
         }
+        self.downdate(m);
+        true
+    }
+
+    /// Column `j` of `P = Sigma H^T` for observation `o` (`p[j*n .. (j+1)*n]`): the
+    /// observation's basis row against its block's rows, plus its phase coefficient times
+    /// the phase entry's row.
+    #[inline(always)]
+    fn p_column(&mut self, j: usize, o: &ObsRow<'_>) {
+        let n = self.n;
+        let upper = matches!(self.kept, Kept::HeadAndBlocks { .. });
+        let pj = &mut self.p[j * n..(j + 1) * n];
+        if upper {
+            p_column_upper(pj, &self.cov, n, o.offset, o.row);
+        } else {
+            pj.fill(0.0);
+            linalg::add_scaled_rows(pj, o.row, &self.cov[o.offset * n..], n);
+        }
+        if let (Some(pi), true) = (self.phase_index, o.phase_coef != 0.0) {
+            let c = o.phase_coef;
+            if upper {
+                // column pi above row pi, then row pi from the diagonal on
+                for (i, x) in pj[..pi].iter_mut().enumerate() {
+                    *x += c * self.cov[i * n + pi];
+                }
+                let r = &self.cov[pi * n + pi..(pi + 1) * n];
+                for (x, &v) in pj[pi..].iter_mut().zip(r) {
+                    *x += c * v;
+                }
+            } else {
+                let r = &self.cov[pi * n..(pi + 1) * n];
+                for (x, &v) in pj.iter_mut().zip(r) {
+                    *x += c * v;
+                }
+            }
+        }
+    }
+
+    /// `Sigma -= U U^T = W^T W` (`W = self.u`, `m x n`) on the kept entries.
+    #[inline(always)]
+    fn downdate(&mut self, m: usize) {
+        let n = self.n;
         // Sigma -= U U^T = W^T W: one symmetric rank-m pass over the kept entries, kept
         // exactly symmetric where both triangles are kept.
         match self.kept {
@@ -371,7 +403,6 @@ impl Belief {
                 }
             }
         }
-        true
     }
 
     /// The normalised innovation squared of the last [`Belief::update`] over its *channel*
@@ -615,6 +646,16 @@ impl Belief {
     /// the belief does not keep the `row.len()` square at `(offset, offset)` (it spans two
     /// tail blocks, or the head and a tail block).
     pub fn read(&self, offset: usize, row: &[f64]) -> (f64, f64) {
+        linalg::simd(ReadOp {
+            bel: self,
+            offset,
+            row,
+        })
+    }
+
+    /// [`Belief::read`]'s body, inlined into [`linalg::simd`].
+    #[inline(always)]
+    fn read_inner(&self, offset: usize, row: &[f64]) -> (f64, f64) {
         let mean = linalg::dot(&self.mean[offset..offset + row.len()], row);
         let end = offset + row.len();
         let var = match self.kept {

@@ -152,7 +152,7 @@ pub fn mirror_upper_block(a: &mut [f64], n: usize, rows: std::ops::Range<usize>)
 }
 
 /// `x^T A x` for a symmetric `k x k` block of the `n x n` matrix `a` starting at `(off, off)`.
-#[inline]
+#[inline(always)]
 pub fn quad_form_block(a: &[f64], n: usize, off: usize, x: &[f64]) -> f64 {
     let k = x.len();
     let mut s = 0.0;
