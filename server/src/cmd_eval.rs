@@ -229,6 +229,25 @@ fn print_table(out: &gaitcast_eval::EvalOutput) {
             m, mr.nrmse_now, mr.nrmse_ahead, mr.coverage_2sigma, mr.r2_now, mr.us_per_sample
         );
     }
+    let d = &out.decomposition;
+    for (m, md) in &d.methods {
+        println!(
+            "{m}: oracle timing {:.3}, oracle amplitude {:.3}, both {:.3} (on {} steps; as predicted {:.3}); heel-strike phase median abs. deviation {:.2} %, {} of {} strikes > {:.0} % away",
+            md.mean.oracle_timing,
+            md.mean.oracle_amplitude,
+            md.mean.oracle_both,
+            d.steps,
+            md.mean.as_predicted,
+            md.heel_strike_phase_median_abs_dev_pct,
+            md.heel_strikes_far,
+            md.heel_strikes,
+            100.0 * gaitcast_eval::decompose::FAR_PHASE
+        );
+    }
+    println!(
+        "stride floor of the test recordings (each step from the other steps of its trial): {:.3}",
+        d.stride_floor_mean
+    );
     println!(
         "phase (cip): heel strike {:.1} % +- {:.2} %, push-off {:.1} % +- {:.2} %",
         r.phase.heel_strike_mean_pct,

@@ -6,6 +6,7 @@
 //! (the pure `gaitcast_gait` generator) with the model library (`gaitcast_library`).
 
 pub mod analyses;
+pub mod decompose;
 pub mod emulate;
 pub mod error;
 pub mod experiments;
@@ -107,6 +108,9 @@ pub struct EvalOutput {
     pub result: EvalResult,
     pub analyses: Analyses,
     pub standing: Vec<StandingBehaviour>,
+    /// Where each method's error is (oracle timing / amplitude, the stride floor of the test
+    /// recordings; [`decompose`]).
+    pub decomposition: decompose::ErrorDecomposition,
     /// The grouped cross-validation inside the training trials that chose the settings.
     pub selection: Option<gaitcast_method::select::Selection>,
     /// The online-adaptation comparison (`gaitcast eval --adapt`), when it ran.
@@ -121,7 +125,8 @@ pub type Adaptation = gaitcast_method::adapt::AdaptOutcome;
 
 impl EvalOutput {
     /// The `--json` object: the engine's `methods`, `phase` and context fields, plus
-    /// `"analyses"` and `"standing_behaviour"`.
+    /// `"analyses"`, `"standing_behaviour"`, `"error_decomposition"`, `"selection"` and
+    /// `"adaptation"`.
     pub fn to_json(&self) -> Result<serde_json::Value, EvalError> {
         let mut v = serde_json::to_value(&self.result)
             .map_err(|e| EvalError::Input(format!("serialising the result: {e}")))?;
@@ -134,6 +139,11 @@ impl EvalOutput {
             obj.insert(
                 "standing_behaviour".into(),
                 serde_json::to_value(&self.standing)
+                    .map_err(|e| EvalError::Input(e.to_string()))?,
+            );
+            obj.insert(
+                "error_decomposition".into(),
+                serde_json::to_value(&self.decomposition)
                     .map_err(|e| EvalError::Input(e.to_string()))?,
             );
             obj.insert(
@@ -160,6 +170,11 @@ fn model_n_bases(result: &EvalResult) -> usize {
     }
 }
 
+/// The largest shift (ms) the timing oracle of [`decompose`] may apply to a step's
+/// prediction: about twice the heel-strike phase spread within one person (4 % of a 1.1 s
+/// cycle), so the oracle can undo a typical timing error but not slide onto the next event.
+pub const ORACLE_MAX_SHIFT_MS: f64 = 80.0;
+
 /// Train on `train`, evaluate `methods` on `test`, run the analyses on `train`.
 pub fn run(
     train: &[Trial],
@@ -177,10 +192,18 @@ pub fn run(
     let result = gaitcast_method::evaluate(train, test, methods, horizon_ms, cfg)?;
     let analyses = analyses::run_analyses(train, cfg, model_n_bases(&result))?;
     let standing = standing_behaviour(&result.traces);
+    let decomposition = decompose::decompose(
+        &result.traces,
+        &result.controlled_names,
+        cfg.segmentation.min_step_secs,
+        cfg.max_step_secs,
+        ORACLE_MAX_SHIFT_MS,
+    );
     Ok(EvalOutput {
         result,
         analyses,
         standing,
+        decomposition,
         selection: None,
         adaptation: None,
     })

@@ -212,6 +212,7 @@ and circular SD in % of the cycle. The thesis' Table 5.1 figures are placeholder
             pc.n_steps
         );
     }
+    decomposition_section(&mut s, &out.decomposition);
     let a = &out.analyses;
     let _ = writeln!(s, "\n## Basis comparison (thesis 5.4.1, Table 5.2)\n");
     let _ = writeln!(
@@ -332,4 +333,77 @@ pub fn write_report(
     })?;
     written.push(p);
     Ok(written)
+}
+
+/// "Where the error is": each method's NRMSE with the oracles of `decompose`, and the stride
+/// floor of the test recordings.
+fn decomposition_section(s: &mut String, d: &crate::decompose::ErrorDecomposition) {
+    let _ = writeln!(s, "\n## Where the error is (oracle decomposition)\n");
+    let _ = writeln!(
+        s,
+        "On the {} heel-strike-to-heel-strike steps of the {} test trials with at least {} steps ({} shorter trials left out), \
+NRMSE of the estimate now (normalised by the pooled p99 - p1 of these samples) as predicted; with the best shift of the \
+prediction per step within +-{} ms (oracle timing: a perfect phase); with the least-squares gain and offset per step \
+(oracle amplitude: each step's force scale and baseline known); with both. The stride floor predicts each step by the \
+mean of the other steps of the same trial, time-normalised between their true heel strikes: it knows the true timing, the \
+step's duration and the trial's own typical step, which no IMU-only predictor has.\n",
+        d.steps,
+        d.trials,
+        crate::decompose::MIN_STEPS,
+        d.trials_too_short,
+        f(d.max_shift_ms, 0)
+    );
+    let _ = writeln!(
+        s,
+        "| method | channel | as predicted | oracle timing | oracle amplitude | oracle both |"
+    );
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- | --- |");
+    for (m, md) in &d.methods {
+        let rows = md
+            .channels
+            .iter()
+            .map(|(c, o)| (c.as_str(), o))
+            .chain(std::iter::once(("mean", &md.mean)));
+        for (c, o) in rows {
+            let _ = writeln!(
+                s,
+                "| {m} | {c} | {} | {} | {} | {} |",
+                f(o.as_predicted, 3),
+                f(o.oracle_timing, 3),
+                f(o.oracle_amplitude, 3),
+                f(o.oracle_both, 3)
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\nHeel-strike phase on the same steps: median |phase - circular mean| and the strikes farther than {} % of the cycle \
+(the circular SD of the phase coherence table weighs those heavily).\n",
+        f(100.0 * crate::decompose::FAR_PHASE, 0)
+    );
+    let _ = writeln!(
+        s,
+        "| method | median abs. deviation % | far strikes / strikes |"
+    );
+    let _ = writeln!(s, "| --- | --- | --- |");
+    for (m, md) in &d.methods {
+        let _ = writeln!(
+            s,
+            "| {m} | {} | {} / {} |",
+            f(md.heel_strike_phase_median_abs_dev_pct, 2),
+            md.heel_strikes_far,
+            md.heel_strikes
+        );
+    }
+    let floor: Vec<String> = d
+        .stride_floor
+        .iter()
+        .map(|(c, v)| format!("{c} {}", f(*v, 3)))
+        .collect();
+    let _ = writeln!(
+        s,
+        "\nStride floor: {}; mean {}.",
+        floor.join(", "),
+        f(d.stride_floor_mean, 3)
+    );
 }
