@@ -161,6 +161,11 @@ pub fn with_estimated_angle(trial: &Trial) -> Result<Trial, MethodError> {
 /// x medio-lateral, y anterior, z proximal) give the same channels.
 pub const ACC_CHANNELS: &[&str] = &["acc_long_ms2", "acc_ap_ms2"];
 
+/// The shank's rotation rate out of the sagittal plane (deg/s, >= 0): the magnitude of the
+/// gyro about the long and antero-posterior axes of [`detect_shank_axes`] (axial rotation and
+/// ab/adduction together), sign-free so that left and right legs and any mount agree.
+pub const GYRO_OFFPLANE: &str = "gyro_offplane_dps";
+
 /// Where the shank's long and antero-posterior directions lie among a trial's raw
 /// accelerometer axes (0 = x, 1 = y, 2 = z), with the signs that give [`ACC_CHANNELS`]:
 /// `acc_long_ms2 = long_sign * acc[long_axis]`, `acc_ap_ms2 = ap_sign * acc[ap_axis]`.
@@ -382,6 +387,15 @@ pub fn with_extra_observed(trial: &Trial, names: &[&str]) -> Result<Trial, Metho
         if out.observed.iter().any(|c| c.name == name) {
             continue;
         }
+        if name == GYRO_OFFPLANE {
+            let gyro = raw_axes(trial, "gyro")?;
+            let (a, b) = (gyro[axes.long_axis], gyro[axes.ap_axis]);
+            out.observed.push(Channel {
+                name: name.to_string(),
+                values: a.iter().zip(b).map(|(x, y)| x.hypot(*y)).collect(),
+            });
+            continue;
+        }
         let (axis, sign) = match name {
             "acc_long_ms2" => (axes.long_axis, axes.long_sign),
             "acc_ap_ms2" => (axes.ap_axis, axes.ap_sign),
@@ -466,6 +480,34 @@ mod tests {
             heel_index: Some(0),
             imu_raw: raw,
         }
+    }
+
+    /// The off-plane rate is the magnitude of the two gyro axes that are not sagittal,
+    /// whichever sensor axes those are and whatever their signs.
+    #[test]
+    fn the_off_plane_rate_is_the_magnitude_of_the_non_sagittal_gyro_axes() {
+        let off = |t: f64| (3.0 + 40.0 * t, -25.0 * (2.0 * t).cos());
+        // Lab mount: sagittal x, long z, AP y; walking-pipino right: sagittal z, long x, AP y.
+        let lab = |t: f64, w: f64, _: f64| {
+            let (a, b) = off(t);
+            ([w, -b, a], [0.0, G_MS2 * t.sin(), G_MS2 * t.cos()])
+        };
+        let pipino = |t: f64, w: f64, _: f64| {
+            let (a, b) = off(t);
+            ([-a, b, w], [G_MS2 * t.cos(), -G_MS2 * t.sin(), 0.0])
+        };
+        for (name, trial) in [("lab", trial_with(lab)), ("pipino", trial_with(pipino))] {
+            let out = with_extra_observed(&trial, &[GYRO_OFFPLANE]).expect("off-plane rate");
+            let ch = out.observed.last().expect("appended");
+            assert_eq!(ch.name, GYRO_OFFPLANE);
+            let theta = &trial.observed[0].values;
+            for (k, v) in ch.values.iter().enumerate() {
+                let (a, b) = off(theta[k].to_radians());
+                assert!((v - a.hypot(b)).abs() < 1e-9, "{name} sample {k}: {v}");
+            }
+        }
+        let err = with_extra_observed(&trial_with(lab), &["gyro_wobble_dps"]).expect_err("unknown");
+        assert!(err.to_string().contains("gyro_wobble_dps"), "{err}");
     }
 
     /// walking-pipino's right and left mounts and the lab's BNO055 convention all give
