@@ -390,16 +390,17 @@ impl Belief {
         match self.kept {
             Kept::All => linalg::sym_downdate(&mut self.cov, n, &self.u, m),
             Kept::HeadAndBlocks { lead, head, block } => {
-                // head rows: columns i..n (upper triangle), then each head block's own
-                // diagonal block mirrored
-                linalg::sym_downdate_part(&mut self.cov, n, &self.u, m, 0..head, n, false);
+                let (c, u) = (&mut self.cov, &self.u);
+                // lead rows: their upper triangle
+                linalg::sym_downdate_part(c, n, u, m, 0..lead, n, false);
+                // each head block's rows from the block's first column: the upper
+                // triangle right of the block, and the diagonal block in both triangles
                 for lo in (lead..head).step_by(block) {
-                    linalg::mirror_upper_block(&mut self.cov, n, lo..lo + block);
+                    linalg::downdate_rect(c, n, u, m, lo..lo + block, lo..n);
                 }
                 // each tail block: its own diagonal block only, both triangles
                 for lo in (head..n).step_by(block) {
-                    let hi = lo + block;
-                    linalg::sym_downdate_part(&mut self.cov, n, &self.u, m, lo..hi, hi, true);
+                    linalg::downdate_rect(c, n, u, m, lo..lo + block, lo..lo + block);
                 }
             }
         }

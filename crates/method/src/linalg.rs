@@ -140,17 +140,6 @@ pub fn mirror_upper(a: &mut [f64], n: usize) {
     }
 }
 
-/// Copies the upper triangle of the diagonal block `rows x rows` of the `n x n` row-major
-/// `a` onto its lower triangle.
-#[inline(always)]
-pub fn mirror_upper_block(a: &mut [f64], n: usize, rows: std::ops::Range<usize>) {
-    for i in rows.clone() {
-        for k in rows.start..i {
-            a[i * n + k] = a[k * n + i];
-        }
-    }
-}
-
 /// `x^T A x` for a symmetric `k x k` block of the `n x n` matrix `a` starting at `(off, off)`.
 #[inline(always)]
 pub fn quad_form_block(a: &[f64], n: usize, off: usize, x: &[f64]) -> f64 {
@@ -245,7 +234,7 @@ pub fn sym_downdate_part(
         let mut j = 0;
         while j < m {
             let g = (m - j).min(8);
-            downdate_rows_group(a, n, w, j, g, bi..be, col_end);
+            downdate_rows_group(a, n, w, j, g, bi..be, None, col_end);
             j += g;
         }
         if !mirror {
@@ -282,9 +271,38 @@ pub fn sym_downdate_part(
     }
 }
 
-/// Rows `rows` of `a`, row `i` on columns `i..col_end`: `a[i][k] -= sum_{j in
-/// j0..j0+g} w[j][i] w[j][k]` (`g` in 1..=8). The group size is fixed once for all rows
-/// and the `g` rows of `w` are sliced once, so a row costs little beyond its entries.
+/// The downdate of [`sym_downdate`] on the rectangle `rows x cols` of `a`: entry `(i, k)`
+/// becomes `a[i][k] - sum_j w[j][i] w[j][k]` with the terms subtracted in the same pairs
+/// (bit-identical to what [`sym_downdate`] gives the entry). Inside a diagonal block this
+/// computes both triangles: `w[j][i] w[j][k]` and `w[j][k] w[j][i]` are the same
+/// product, so each lower entry gets exactly its upper twin's value (no mirror copy).
+/// Rectangles all of whose rows have the same columns vectorise without ragged starts.
+///
+/// Panics if the ranges do not fit in `n` or `w` is shorter than `m * n`.
+#[inline(always)]
+pub fn downdate_rect(
+    a: &mut [f64],
+    n: usize,
+    w: &[f64],
+    m: usize,
+    rows: std::ops::Range<usize>,
+    cols: std::ops::Range<usize>,
+) {
+    let a = &mut a[..n * n];
+    let w = &w[..m * n];
+    let mut j = 0;
+    while j < m {
+        let g = (m - j).min(8);
+        downdate_rows_group(a, n, w, j, g, rows.clone(), Some(cols.start), cols.end);
+        j += g;
+    }
+}
+
+/// Rows `rows` of `a`, row `i` on columns `col_start.unwrap_or(i)..col_end`:
+/// `a[i][k] -= sum_{j in j0..j0+g} w[j][i] w[j][k]` (`g` in 1..=8). The group size is fixed
+/// once for all rows and the `g` rows of `w` are sliced once, so a row costs little
+/// beyond its entries.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn downdate_rows_group(
     a: &mut [f64],
@@ -293,6 +311,7 @@ fn downdate_rows_group(
     j0: usize,
     g: usize,
     rows: std::ops::Range<usize>,
+    col_start: Option<usize>,
     col_end: usize,
 ) {
     macro_rules! group {
@@ -300,9 +319,10 @@ fn downdate_rows_group(
             let wr: [&[f64]; $g] =
                 std::array::from_fn(|l| &w[(j0 + l) * n..(j0 + l) * n + col_end]);
             for i in rows.clone() {
+                let c0 = col_start.unwrap_or(i);
                 let coef: [f64; $g] = std::array::from_fn(|l| wr[l][i]);
-                let cols: [&[f64]; $g] = std::array::from_fn(|l| &wr[l][i..]);
-                downdate_row_fixed::<$g>(&mut a[i * n + i..i * n + col_end], &coef, &cols);
+                let cols: [&[f64]; $g] = std::array::from_fn(|l| &wr[l][c0..]);
+                downdate_row_fixed::<$g>(&mut a[i * n + c0..i * n + col_end], &coef, &cols);
             }
         }};
     }
