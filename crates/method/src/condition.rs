@@ -54,7 +54,7 @@ pub enum Kept {
 }
 
 /// Gaussian belief over the weights.
-#[derive(Debug, PartialEq)]
+#[derive(Debug)]
 pub struct Belief {
     pub mean: Vec<f64>,
     /// `n x n` row-major; only the entries [`Belief::kept`] names are up to date.
@@ -71,6 +71,23 @@ pub struct Belief {
     s: Vec<f64>,
     e: Vec<f64>,
     u: Vec<f64>,
+}
+
+/// Equal beliefs: the same layout, state and covariance over the entries they keep (the
+/// dropped entries of a [`Kept::HeadAndBlocks`] belief hold NaN, which would never compare
+/// equal), the same last NIS. The scratch buffers are not compared.
+impl PartialEq for Belief {
+    fn eq(&self, o: &Self) -> bool {
+        let n = self.n;
+        self.n == o.n
+            && self.kept == o.kept
+            && self.phase_index == o.phase_index
+            && self.mean == o.mean
+            && self.cov.len() == o.cov.len()
+            && (self.nis == o.nis
+                || (self.nis.0.is_nan() && o.nis.0.is_nan() && self.nis.1 == o.nis.1))
+            && (0..n).all(|i| (0..n).all(|k| self.cov_entry(i, k) == o.cov_entry(i, k)))
+    }
 }
 
 impl Clone for Belief {
@@ -249,10 +266,6 @@ impl Belief {
             }
         }
         let valid = |j: usize| &obs[idx[j]];
-        self.nis = (f64::NAN, 0);
-        if m == 0 {
-            return true;
-        }
         if let Kept::HeadAndBlocks { lead, head, block } = self.kept {
             // a channel row covers exactly one head block; a phase entry is in the head
             let outside = (0..m).any(|j| {
@@ -268,6 +281,10 @@ impl Belief {
             if outside {
                 return false;
             }
+        }
+        self.nis = (f64::NAN, 0);
+        if m == 0 {
+            return true;
         }
         self.p.resize(n * m, 0.0);
         self.s.resize(m * m, 0.0);

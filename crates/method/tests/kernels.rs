@@ -329,11 +329,12 @@ proptest! {
         }
         prop_assert!(kept.cov_entry(head, 0).is_some() && kept.cov_entry(head + b - 1, head).is_some());
         let before = kept.clone();
+        prop_assert!(before == kept, "a clone equals its belief (its dropped NaN entries aside)");
         // an observation of a tail block, or not covering exactly one head block, is refused
         for (off, len) in [(head, b), (3, b), (2, b - 1)] {
             let probe = [ObsRow { offset: off, row: &rows[..len], value: 1.0, noise_var: 1.0, phase_coef: 0.0, predicted: None }];
             prop_assert!(!kept.update(&probe));
-            prop_assert_eq!(&kept.mean, &before.mean);
+            prop_assert!(kept == before, "a refused update changed the belief");
         }
         // a read of a head square that is not one block comes from the upper triangle
         if d_obs > 1 {
