@@ -19,6 +19,7 @@ use gaitcast_wire::{
     MountRequest, SubjectMount, TareRequest,
 };
 
+use crate::axes_check::AxesWatch;
 use crate::source::LegInput;
 
 /// Averaging window: 0.5 s at 100 Hz.
@@ -165,6 +166,8 @@ fn note_override(
 struct Inner {
     state: CalibrationState,
     windows: [LegWindow; 2],
+    /// The live IMU axes checks ([`crate::axes_check`]), `[left, right]`.
+    axes: [AxesWatch; 2],
 }
 
 /// Shared calibration state (pipeline thread + API handlers).
@@ -196,6 +199,7 @@ impl Calibration {
             inner: Mutex::new(Inner {
                 state: CalibrationState::default(),
                 windows: Default::default(),
+                axes: Default::default(),
             }),
             subjects_dir,
             state_file: None,
@@ -209,6 +213,9 @@ impl Calibration {
         let restored = match std::fs::read(&state_file) {
             Ok(bytes) => match serde_json::from_slice::<CalibrationState>(&bytes) {
                 Ok(mut saved) => {
+                    // The axes checks are of the data before the restart: checked again live.
+                    saved.left.imu_axes = None;
+                    saved.right.imu_axes = None;
                     saved.notice = Some(format!(
                         "tare and mount references restored from {} (saved before the restart)",
                         state_file.display()
@@ -255,10 +262,28 @@ impl Calibration {
     }
 
     /// Records this frame's raw readings and returns the calibration to apply, `[left, right]`.
+    /// Also feeds each leg's IMU axes check ([`crate::axes_check`]), whose latest verdict is
+    /// in [`LegCalibration::imu_axes`].
     pub fn observe(&self, legs: &[LegInput; 2]) -> [LegCalibration; 2] {
         let mut inner = self.lock();
         inner.windows[0].push(&legs[0]);
         inner.windows[1].push(&legs[1]);
+        for (i, leg) in Leg::BOTH.into_iter().enumerate() {
+            if let Some(v) = inner.axes[i].push(legs[i].imu.as_ref(), gaitcast_wire::now_ms()) {
+                let cal = leg_cal_mut(&mut inner.state, leg);
+                if cal.imu_axes.as_ref().map(|c| (c.matches_lab, &c.message))
+                    != Some((v.matches_lab, &v.message))
+                {
+                    let side = format!("{leg:?}");
+                    if v.matches_lab {
+                        tracing::info!(leg = %side, check = %v.message, "IMU axes");
+                    } else {
+                        tracing::warn!(leg = %side, check = %v.message, "IMU axes differ from the lab convention");
+                    }
+                }
+                cal.imu_axes = Some(v);
+            }
+        }
         [inner.state.left.clone(), inner.state.right.clone()]
     }
 
@@ -507,6 +532,29 @@ mod tests {
 
     fn input(shoe: [f64; 4], angle: f64, tilt: f64) -> [LegInput; 2] {
         moving_input(shoe, angle, tilt, 0.0)
+    }
+
+    /// Emulated walking through `observe`: the state gets each leg's IMU axes verdict (the
+    /// emulator mounts as the lab convention), and a restored state drops the old verdicts.
+    #[test]
+    fn observed_walking_gives_each_leg_an_imu_axes_verdict() {
+        let (frames, _) = crate::devices_source::emulated_trials_with_raw_axes(0.2, 3, 1.0);
+        let cal = Calibration::new(std::env::temp_dir());
+        assert!(cal.state().left.imu_axes.is_none());
+        for f in &frames {
+            cal.observe(&f.legs);
+        }
+        let state = cal.state();
+        for (leg, c) in [("left", &state.left), ("right", &state.right)] {
+            let v = c.imu_axes.as_ref().expect("a verdict after 12 s");
+            assert!(v.matches_lab, "{leg}: {v:?}");
+        }
+        let dir = tempfile::tempdir().expect("tmp");
+        let file = dir.path().join(STATE_FILE);
+        std::fs::write(&file, serde_json::to_vec(&state).expect("json")).expect("write");
+        let restored = Calibration::persistent(dir.path().to_path_buf(), file);
+        assert!(restored.state().left.imu_axes.is_none());
+        assert!(restored.state().right.imu_axes.is_none());
     }
 
     fn moving_input(shoe: [f64; 4], angle: f64, tilt: f64, vel_dps: f64) -> [LegInput; 2] {

@@ -8,6 +8,7 @@
 
 pub mod api;
 pub mod auth;
+pub mod axes_check;
 pub mod calibration;
 pub mod cmd_bench;
 pub mod cmd_serve;

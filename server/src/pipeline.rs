@@ -226,6 +226,7 @@ mod tests {
                 angle_offset_deg: 10.0,
                 ..Default::default()
             }),
+            imu_axes: None,
         };
         let mut p = LiveLeg::new(
             Box::new(Echo),

@@ -220,7 +220,13 @@ pub struct Dashboard {
     pub disabled_targets: Vec<String>,
     /// The fitting subject last copied into the session form.
     fitting_subject_seen: String,
+    /// When the fitting view last asked for the calibration (ms, `now_ms`'s clock): it asks
+    /// every [`CALIBRATION_POLL_MS`] so the server's IMU axes checks show as they change.
+    calibration_polled_ms: f64,
 }
+
+/// How often the fitting view refreshes `GET /api/calibration` (ms).
+pub const CALIBRATION_POLL_MS: f64 = 2000.0;
 
 impl Dashboard {
     pub fn new(transport: Box<dyn Transport>) -> Self {
@@ -254,6 +260,7 @@ impl Dashboard {
             targets: Vec::new(),
             disabled_targets: Vec::new(),
             fitting_subject_seen: String::new(),
+            calibration_polled_ms: 0.0,
         }
     }
 
@@ -273,6 +280,11 @@ impl Dashboard {
         }
         self.fps.tick(now_ms);
         self.pump_transport();
+        if self.view == View::Fitting && now_ms - self.calibration_polled_ms >= CALIBRATION_POLL_MS
+        {
+            self.calibration_polled_ms = now_ms;
+            self.transport.request(self.calibration_call());
+        }
         self.advance_replay();
         self.save_screenshot();
         let mut actions = Actions::default();
@@ -400,6 +412,7 @@ impl Dashboard {
             self.transport.request(call.clone());
         }
         if view == View::Fitting {
+            self.calibration_polled_ms = self.now_ms;
             self.transport.request(self.calibration_call());
         }
     }

@@ -2,7 +2,9 @@
 //! lacing views.
 
 use gaitcast_wire::Leg;
-use gaitcast_wire::{CalibrationOverride, CalibrationState, LegCalibration, MountReference};
+use gaitcast_wire::{
+    CalibrationOverride, CalibrationState, ImuAxesCheck, LegCalibration, MountReference,
+};
 
 /// Both legs' calibration as the views use it.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -26,6 +28,11 @@ impl Calibration {
     pub fn tare(&self, leg: Leg) -> Option<[f64; 4]> {
         let leg = self.leg(leg);
         leg.tare_taken_ms.map(|_| leg.tare_counts)
+    }
+
+    /// The server's latest check of this IMU's axes against the lab convention.
+    pub fn imu_axes(&self, leg: Leg) -> Option<&ImuAxesCheck> {
+        self.leg(leg).imu_axes.as_ref()
     }
 
     /// This session's mount reference (the one subtracted from the live angle).

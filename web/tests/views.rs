@@ -14,9 +14,9 @@ use gaitcast_web::transport::{ApiReply, FakeTransport, Incoming};
 use gaitcast_web::{Dashboard, View};
 use gaitcast_wire::{
     CalibrationOverride, CalibrationState, ChannelEval, ClientMsg, DeviceHealth, DeviceRole,
-    Estimate, Frame, Leg, LegCalibration, LegFrame, LinkState, ModelEval, ModelSummary,
-    MountReference, ServerMsg, SessionLabels, SessionSummary, SubjectMount, TrainProgress,
-    WIRE_VERSION,
+    Estimate, Frame, ImuAxesCheck, Leg, LegCalibration, LegFrame, LinkState, ModelEval,
+    ModelSummary, MountReference, ServerMsg, SessionLabels, SessionSummary, SubjectMount,
+    TrainProgress, WIRE_VERSION,
 };
 
 /// The dashboard plus a browser clock the test controls.
@@ -349,6 +349,7 @@ fn tare_button_posts_the_leg_and_shows_the_result() {
             tare_counts: [31.0, 29.0, 30.0, 28.0],
             tare_taken_ms: Some(5.0),
             mount: None,
+            imu_axes: None,
         },
         ..Default::default()
     };
@@ -533,6 +534,59 @@ fn fitting_warns_when_the_sensor_slipped_and_saves_a_reference() {
         override_guard: false,
     };
     assert!(fake.requests().contains(&mount), "{:?}", fake.requests());
+}
+
+#[test]
+fn fitting_shows_the_servers_imu_axes_check_and_refreshes_it() {
+    let (mut harness, fake) = harness();
+    connect(&mut harness, &fake);
+    harness.key_press(egui::Key::Num2);
+    harness.run();
+    assert_eq!(
+        harness
+            .get_all_by_label_contains("IMU axes: not checked yet")
+            .count(),
+        2,
+        "one per leg"
+    );
+    let polls = |fake: &FakeTransport| {
+        fake.requests()
+            .iter()
+            .filter(|c| matches!(c, ApiCall::Calibration(_)))
+            .count()
+    };
+    let before = polls(&fake);
+    harness.state_mut().now_ms += 2500.0;
+    harness.run();
+    assert_eq!(polls(&fake), before + 1, "{:?}", fake.requests());
+    let state = CalibrationState {
+        right: LegCalibration {
+            imu_axes: Some(ImuAxesCheck {
+                matches_lab: false,
+                message: "the IMU is upside down: gravity reads -9.8 m/s^2 on z".into(),
+                window_secs: 8.0,
+                checked_ms: 5.0,
+            }),
+            ..Default::default()
+        },
+        left: LegCalibration {
+            imu_axes: Some(ImuAxesCheck {
+                matches_lab: true,
+                message: "as the lab convention".into(),
+                window_secs: 8.0,
+                checked_ms: 5.0,
+            }),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    fake.push(Incoming::Api {
+        call: ApiCall::Calibration(None),
+        result: ok(200, &serde_json::to_string(&state).unwrap()),
+    });
+    harness.run();
+    harness.get_by_label("IMU axes: as the lab convention");
+    harness.get_by_label_contains("IMU AXES WRONG: the IMU is upside down");
 }
 
 fn mount_calls(fake: &FakeTransport) -> Vec<(Leg, bool)> {

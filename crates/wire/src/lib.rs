@@ -468,6 +468,29 @@ pub struct LegCalibration {
     /// When the tare was taken (ms since the Unix epoch); `None` = never.
     pub tare_taken_ms: Option<f64>,
     pub mount: Option<MountReference>,
+    /// The live check of this IMU's axes against the lab mounting convention, from the data
+    /// while the subject walks; `None` until enough walking was seen (not restored after a
+    /// restart: it is re-checked live).
+    #[serde(default)]
+    pub imu_axes: Option<ImuAxesCheck>,
+}
+
+/// Whether an IMU is mounted as docs/protocol.md ("IMU axes") says (+x to the subject's right,
+/// +y anterior, +z proximal along the tibia), judged from the data: the accelerometer axis
+/// that carries gravity and its sign, and the antero-posterior axis whose reading follows the
+/// shank angle (`gaitcast_method::orientation::detect_shank_axes` on the last seconds of
+/// walking). The live model maps the IMU with the lab axes, so a mount that differs gives
+/// wrong accelerometer channels and a wrong tilt until the IMU is refitted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ImuAxesCheck {
+    /// True when the data's shank frame is the lab convention's.
+    pub matches_lab: bool,
+    /// What was found, in words a user can act on (the axis and sign that differ).
+    pub message: String,
+    /// Seconds of walking the check read.
+    pub window_secs: f64,
+    /// When the check ran (ms since the Unix epoch).
+    pub checked_ms: f64,
 }
 
 /// `GET /api/calibration` answer.

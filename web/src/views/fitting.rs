@@ -172,6 +172,7 @@ fn imu_ui(ui: &mut egui::Ui, leg: Leg, ctx: &mut ViewCtx<'_>, state: &mut Fittin
         None => colors::UNKNOWN,
     };
     ui.label(RichText::new(tilt_text).size(20.0).color(tilt_color));
+    axes_ui(ui, ctx.calibration.imu_axes(leg));
     tilt_gauge_ui(ui, tilt, state.tolerance_deg);
     tilt_history_ui(ui, leg, ring, state.tolerance_deg);
 
@@ -205,6 +206,20 @@ fn imu_ui(ui: &mut egui::Ui, leg: Leg, ctx: &mut ViewCtx<'_>, state: &mut Fittin
 
     reference_ui(ui, leg, ctx, state, tilt);
     save_ui(ui, leg, ctx, state, still);
+}
+
+/// The server's check of the IMU's axes against the lab mounting convention (upside down,
+/// turned, facing backwards), from the data.
+fn axes_ui(ui: &mut egui::Ui, check: Option<&gaitcast_wire::ImuAxesCheck>) {
+    let (text, color) = match check {
+        None => (
+            "IMU axes: not checked yet (the server reads 8 s of this IMU)".to_string(),
+            colors::UNKNOWN,
+        ),
+        Some(c) if c.matches_lab => (format!("IMU axes: {}", c.message), colors::OK),
+        Some(c) => (format!("IMU AXES WRONG: {}", c.message), colors::ALARM),
+    };
+    ui.add(egui::Label::new(RichText::new(text).color(color)).wrap());
 }
 
 /// The save button with its guard, the logged override, the clear button and the outcome.
