@@ -172,7 +172,6 @@ fn imu_ui(ui: &mut egui::Ui, leg: Leg, ctx: &mut ViewCtx<'_>, state: &mut Fittin
         None => colors::UNKNOWN,
     };
     ui.label(RichText::new(tilt_text).size(20.0).color(tilt_color));
-    axes_ui(ui, ctx.calibration.imu_axes(leg));
     tilt_gauge_ui(ui, tilt, state.tolerance_deg);
     tilt_history_ui(ui, leg, ring, state.tolerance_deg);
 
@@ -206,20 +205,36 @@ fn imu_ui(ui: &mut egui::Ui, leg: Leg, ctx: &mut ViewCtx<'_>, state: &mut Fittin
 
     reference_ui(ui, leg, ctx, state, tilt);
     save_ui(ui, leg, ctx, state, still);
+    // Last in the column and one line high, so a new verdict never moves the buttons above.
+    axes_ui(ui, ctx.calibration.imu_axes(leg));
 }
 
 /// The server's check of the IMU's axes against the lab mounting convention (upside down,
-/// turned, facing backwards), from the data.
+/// turned, facing backwards), from the data: one line (the verdict and the first clause of
+/// the server's message), the whole message on hover.
 fn axes_ui(ui: &mut egui::Ui, check: Option<&gaitcast_wire::ImuAxesCheck>) {
-    let (text, color) = match check {
+    let (text, full, color) = match check {
         None => (
-            "IMU axes: not checked yet (the server reads 8 s of this IMU)".to_string(),
+            "IMU axes: not checked yet".to_string(),
+            "the server checks the IMU's axes against the lab convention on 8 s of its data"
+                .to_string(),
             colors::UNKNOWN,
         ),
-        Some(c) if c.matches_lab => (format!("IMU axes: {}", c.message), colors::OK),
-        Some(c) => (format!("IMU AXES WRONG: {}", c.message), colors::ALARM),
+        Some(c) => {
+            let head = c.message.split(';').next().unwrap_or_default();
+            if c.matches_lab {
+                (format!("IMU axes: {head}"), c.message.clone(), colors::OK)
+            } else {
+                (
+                    format!("IMU AXES WRONG: {head}"),
+                    c.message.clone(),
+                    colors::ALARM,
+                )
+            }
+        }
     };
-    ui.add(egui::Label::new(RichText::new(text).color(color)).wrap());
+    ui.add(egui::Label::new(RichText::new(text).color(color)).truncate())
+        .on_hover_text(full);
 }
 
 /// The save button with its guard, the logged override, the clear button and the outcome.
