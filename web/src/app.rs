@@ -943,11 +943,13 @@ impl Dashboard {
         let raw = |leg| self.live.latest(leg).map(|s| s.leg.force_raw_counts);
         let still = |leg| fitting::is_still(self.live.leg(leg));
         let quality = |leg| {
-            let predicted = predicting(leg);
-            let q = crate::quality::leg_quality(
-                self.live.leg(leg),
-                self.live.active_model_id.is_some() || predicted,
-            );
+            let has_model = self.live.active_model_id.is_some() || predicting(leg);
+            // The verdict the Live view shows (no second pass over the history per publish).
+            let shown = (self.view == View::Live)
+                .then(|| self.live_view.cache.quality(leg, has_model).cloned())
+                .flatten();
+            let q =
+                shown.unwrap_or_else(|| crate::quality::leg_quality(self.live.leg(leg), has_model));
             json!({ "level": format!("{:?}", q.level), "reason": q.reason, "nis": q.nis, "nrmse": q.nrmse })
         };
         let model_evals: std::collections::BTreeMap<&str, Option<f64>> = self

@@ -1,26 +1,29 @@
 //! The +-2 sigma bands of one force plot (the prediction's and the forecast's) as ONE plot
 //! item painted as ONE mesh: per band step two triangles between the upper and the lower
-//! edge, no anti-aliasing fringe, drawn straight from the cached band data (egui_plot's
-//! `FilledArea` copies its points into two new vectors per band per frame and paints one
-//! mesh per run).
+//! edge, no anti-aliasing fringe, drawn straight from the kept band samples, thinned to one
+//! per step of absolute time as it goes (egui_plot's `FilledArea` copies its points into two
+//! new vectors per band per frame and paints one mesh per run).
 
 use std::ops::RangeInclusive;
 
 use egui::{Color32, Mesh, Shape, Ui};
 use egui_plot::{PlotBounds, PlotGeometry, PlotItem, PlotItemBase, PlotPoint, PlotTransform};
 
-use crate::views::series::BandRuns;
+use crate::views::live_series::BandSeries;
 
-/// Bands to fill, each with its (premultiplied) colour; x in s, y in counts.
+/// A band to fill: its samples, the thinning step (s of x) and its (premultiplied) colour.
+pub type Band<'a> = (&'a BandSeries, f64, Color32);
+
+/// Bands to fill; x in s, y in counts.
 pub struct BandMesh<'a> {
     base: PlotItemBase,
-    bands: Vec<(&'a BandRuns, Color32)>,
+    bands: Vec<Band<'a>>,
     bounds: PlotBounds,
 }
 
 impl<'a> BandMesh<'a> {
     /// `bounds`: the bands' extent, precomputed (it feeds the plot's automatic bounds).
-    pub fn new(name: &str, bands: Vec<(&'a BandRuns, Color32)>, bounds: PlotBounds) -> Self {
+    pub fn new(name: &str, bands: Vec<Band<'a>>, bounds: PlotBounds) -> Self {
         Self {
             base: PlotItemBase::new(name.to_string()),
             bands,
@@ -29,32 +32,39 @@ impl<'a> BandMesh<'a> {
     }
 }
 
-/// Appends `runs` to `mesh` in `color`, positions from `to_screen`.
+/// Appends `band`, thinned to one sample per `step_secs` of x ([`BandSeries::thinned`]), to
+/// `mesh` in `color`: two vertices per kept sample, two triangles per step; a gap ends a run.
+/// Positions from `to_screen`.
 pub fn add_band(
     mesh: &mut Mesh,
-    runs: &BandRuns,
+    band: &BandSeries,
+    step_secs: f64,
     color: Color32,
     to_screen: impl Fn(f64, f64) -> egui::Pos2,
 ) {
-    for (xs, lo, hi) in runs {
-        let first = mesh.vertices.len() as u32;
-        for ((x, lo), hi) in xs.iter().zip(lo).zip(hi) {
-            mesh.colored_vertex(to_screen(*x, *hi), color);
-            mesh.colored_vertex(to_screen(*x, *lo), color);
+    let mut in_run = false;
+    band.thinned(step_secs, |p| {
+        if p.is_gap() {
+            in_run = false;
+            return;
         }
-        for step in 0..(xs.len() as u32).saturating_sub(1) {
-            let (upper, lower) = (first + 2 * step, first + 2 * step + 1);
-            mesh.add_triangle(upper, lower, upper + 2);
-            mesh.add_triangle(lower, lower + 2, upper + 2);
+        let i = mesh.vertices.len() as u32;
+        mesh.colored_vertex(to_screen(p.x, p.hi), color);
+        mesh.colored_vertex(to_screen(p.x, p.lo), color);
+        if in_run {
+            let (upper, lower) = (i - 2, i - 1);
+            mesh.add_triangle(upper, lower, i);
+            mesh.add_triangle(lower, i + 1, i);
         }
-    }
+        in_run = true;
+    });
 }
 
 impl PlotItem for BandMesh<'_> {
     fn shapes(&self, _ui: &Ui, transform: &PlotTransform, shapes: &mut Vec<Shape>) {
         let mut mesh = Mesh::default();
-        for (runs, color) in &self.bands {
-            add_band(&mut mesh, runs, *color, |x, y| {
+        for (band, step_secs, color) in &self.bands {
+            add_band(&mut mesh, band, *step_secs, *color, |x, y| {
                 transform.position_from_point(&PlotPoint::new(x, y))
             });
         }
@@ -66,7 +76,7 @@ impl PlotItem for BandMesh<'_> {
     fn initialize(&mut self, _x_range: RangeInclusive<f64>) {}
 
     fn color(&self) -> Color32 {
-        self.bands.first().map_or(Color32::TRANSPARENT, |b| b.1)
+        self.bands.first().map_or(Color32::TRANSPARENT, |b| b.2)
     }
 
     fn geometry(&self) -> PlotGeometry<'_> {
@@ -92,18 +102,24 @@ mod tests {
 
     #[test]
     fn two_bands_make_one_mesh_of_two_triangles_per_step() {
-        let predicted: BandRuns = vec![
-            (vec![0.0, 1.0, 2.0], vec![0.0; 3], vec![1.0; 3]),
-            (vec![4.0, 5.0], vec![0.0; 2], vec![1.0; 2]),
-        ];
-        let ahead: BandRuns = vec![(vec![6.0, 7.0], vec![2.0; 2], vec![3.0; 2])];
+        let band = |xs: &[f64], lo: f64| {
+            let mut b = BandSeries::default();
+            for x in xs {
+                let gap = x.is_nan();
+                b.push(crate::views::live_series::BandPoint {
+                    x: if gap { 3.0 } else { *x },
+                    lo: if gap { f64::NAN } else { lo },
+                    hi: lo + 1.0,
+                });
+            }
+            b
+        };
+        let predicted = band(&[0.0, 1.0, 2.0, f64::NAN, 4.0, 5.0], 0.0);
+        let ahead = band(&[6.0, 7.0], 2.0);
         let mut mesh = Mesh::default();
-        add_band(&mut mesh, &predicted, Color32::RED, |x, y| {
-            egui::pos2(x as f32, y as f32)
-        });
-        add_band(&mut mesh, &ahead, Color32::BLUE, |x, y| {
-            egui::pos2(x as f32, y as f32)
-        });
+        let at = |x: f64, y: f64| egui::pos2(x as f32, y as f32);
+        add_band(&mut mesh, &predicted, 0.5, Color32::RED, at);
+        add_band(&mut mesh, &ahead, 0.5, Color32::BLUE, at);
         assert_eq!(mesh.vertices.len(), 2 * (3 + 2 + 2));
         // Steps: 2 + 1 + 1, two triangles each, three indices per triangle.
         assert_eq!(mesh.indices.len(), 3 * 2 * (2 + 1 + 1));

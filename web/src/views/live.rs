@@ -7,15 +7,18 @@
 //! and zoomed (scroll, pinch, box with the right button); resuming returns them to following
 //! now.
 //!
-//! The plot data comes from [`LiveCache`]: built when a leg's history changed, reused by the
-//! frames painted in between. The predicted and iso-phase lines are solid (a dashed line is
-//! one shape per dash); only the short forecast is dotted. Each force line has at most about
-//! one point per 2 px of its column, and a plot's two +-2 sigma bands are one mesh
-//! ([`BandMesh`]). Colours follow the theme ([`SeriesColors`]).
+//! The plot data comes from [`LiveCache`]: updated with the samples that arrived since the
+//! last frame, reused as it is by the frames painted in between. Its x is absolute (seconds
+//! since the leg's origin), so the force plots scroll by their bounds and label the time axis
+//! relative to now. The predicted and iso-phase lines are solid (a dashed line is one shape
+//! per dash); only the short forecast is dotted. Each force line has at most about one point
+//! per 2 px of its column, and a plot's two +-2 sigma bands are one mesh ([`BandMesh`]).
+//! Colours follow the theme ([`SeriesColors`]).
 
 use egui::{Color32, RichText, Stroke, Vec2};
 use egui_plot::{
-    uniform_grid_spacer, GridInput, GridMark, Line, LineStyle, Plot, PlotPoint, Points, Text, VLine,
+    log_grid_spacer, uniform_grid_spacer, GridInput, GridMark, Line, LineStyle, Plot, PlotPoint,
+    Points, Text, VLine,
 };
 use gaitcast_wire::Leg;
 
@@ -234,7 +237,13 @@ fn leg_ui(
     let predicted = latest.is_some_and(|s| s.leg.predicted_now.iter().any(Option::is_some));
     // About one point per 2 px of plot width: min-max decimation keeps the envelope.
     let max_points = (ui.available_width() as usize / 2).clamp(60, 600);
-    let data = cache.leg(leg, ring, max_points, opts.model_live || predicted);
+    let data = cache.leg(
+        leg,
+        ring,
+        max_points,
+        opts.history_secs,
+        opts.model_live || predicted,
+    );
     let quality = &data.quality;
     ui.horizontal(|ui| {
         ui.strong(if leg == Leg::Left {
@@ -268,13 +277,13 @@ fn leg_ui(
         limit_cycle_ui(ui, leg, data);
     });
     let (plot_height, axis_height) = force_plot_heights(ui);
-    let newest_ms = latest.map_or(0.0, |s| s.t_ms);
     let horizon_secs = latest.map_or(0.0, |s| s.horizon_ms / 1000.0);
+    let now_x = data.now_x;
     let events: Vec<f64> = opts
         .events
         .iter()
-        .map(|t| (t - newest_ms) / 1000.0)
-        .filter(|x| *x >= -opts.history_secs && *x <= 0.5)
+        .map(|t| (t - data.origin_ms) / 1000.0)
+        .filter(|x| *x >= now_x - opts.history_secs && *x <= now_x + 0.5)
         .collect();
     let mut hovered_x = None;
     for (sensor, name) in SENSOR_NAMES.iter().enumerate() {
@@ -287,19 +296,18 @@ fn leg_ui(
         } else {
             plot_height
         };
-        let series = &data.sensors[sensor];
         let shape = PlotShape {
             sensor,
             height,
             horizon_secs,
         };
-        let (x, rect) = force_plot_ui(ui, leg, series, &shape, opts, &marks);
+        let (x, rect) = force_plot_ui(ui, leg, data, &shape, opts, &marks);
         targets.push((format!("plot {} {name}", leg.as_str()), rect));
         if x.is_some() {
             hovered_x = x;
         }
     }
-    let readout = hovered_x.and_then(|x| readout_at(ring, x, &SENSOR_NAMES));
+    let readout = hovered_x.and_then(|x| readout_at(ring, x - now_x, &SENSOR_NAMES));
     match &readout {
         Some(text) => ui.small(text),
         None => ui.small("hover a plot for the values at the pointer"),
@@ -459,7 +467,7 @@ fn trail_lines(
     }
 }
 
-/// Vertical markers on the force plots (x in s relative to now).
+/// Vertical markers on the force plots (x in s since the leg's origin).
 struct Marks<'a> {
     strikes: &'a [f64],
     events: &'a [f64],
@@ -475,12 +483,12 @@ struct PlotShape {
     horizon_secs: f64,
 }
 
-/// One force plot; returns the pointer's x (s relative to now) while hovered, and the plot's
-/// screen rectangle.
+/// One force plot; returns the pointer's x (s since the leg's origin) while hovered, and the
+/// plot's screen rectangle.
 fn force_plot_ui(
     ui: &mut egui::Ui,
     leg: Leg,
-    series: &SensorPlot,
+    data: &LegPlotData,
     shape: &PlotShape,
     opts: &PlotOptions<'_>,
     marks: &Marks<'_>,
@@ -490,6 +498,8 @@ fn force_plot_ui(
         height,
         horizon_secs,
     } = *shape;
+    let series: &SensorPlot = &data.sensors[sensor];
+    let now_x = data.now_x;
     let palette = SeriesColors::for_visuals(ui.visuals());
     let color = palette.measured[sensor];
     let band = palette.band(sensor);
@@ -502,13 +512,14 @@ fn force_plot_ui(
         .allow_scroll(interactive)
         .allow_boxed_zoom(interactive)
         .allow_double_click_reset(interactive)
-        .include_x(-opts.history_secs)
-        .include_x(horizon_secs.max(0.2))
+        .include_x(now_x - opts.history_secs)
+        .include_x(now_x + horizon_secs.max(0.2))
         .include_y(0.0)
         // The unit on the axis, the name inside the plot: a rotated "outer met. (counts)" is
         // taller than a force plot of a small window.
         .y_axis_label("counts")
-        .x_axis_formatter(|mark, _| format!("{:.1} s", mark.value))
+        .x_axis_formatter(move |mark, _| format!("{:.1} s", relative_secs(mark.value, now_x)))
+        .x_grid_spacer(grid_from_now(now_x))
         .show_axes([sensor == 3, true])
         .y_grid_spacer(spacer(2.5))
         .show_x(false)
@@ -525,8 +536,9 @@ fn force_plot_ui(
         plot_ui.add(BandMesh::new(
             "±2σ",
             vec![
-                (&series.predicted_band, band),
-                (&series.ahead_band, forecast_band),
+                (&series.predicted_band, data.band_step_secs, band),
+                // the forecast's few samples all drawn
+                (&series.ahead_band, 0.0, forecast_band),
             ],
             series.band_bounds,
         ));
@@ -545,12 +557,12 @@ fn force_plot_ui(
             );
         }
         plot_ui.line(
-            Line::new("measured", &series.measured[..])
+            Line::new("measured", series.measured.points())
                 .color(color)
                 .width(2.0),
         );
         plot_ui.line(
-            Line::new("predicted", &series.predicted[..])
+            Line::new("predicted", series.predicted.points())
                 .color(palette.predicted)
                 .width(PREDICTED_WIDTH),
         );
@@ -560,7 +572,7 @@ fn force_plot_ui(
                 .width(2.0)
                 .style(LineStyle::dotted_dense()),
         );
-        plot_ui.vline(VLine::new("now", 0.0).color(palette.now).width(1.0));
+        plot_ui.vline(VLine::new("now", now_x).color(palette.now).width(1.0));
         plot_ui.pointer_coordinate().map(|p| p.x)
     });
     let hovered = response.response.hovered();
@@ -569,6 +581,35 @@ fn force_plot_ui(
         ui.label(RichText::new("time relative to now (s)").small().weak());
     }
     (response.inner.filter(|_| hovered), response.response.rect)
+}
+
+/// `x` (s since the origin) in s relative to `now_x`, without a "-0.0".
+fn relative_secs(x: f64, now_x: f64) -> f64 {
+    let secs = x - now_x;
+    if secs.abs() < 1e-6 {
+        0.0
+    } else {
+        secs
+    }
+}
+
+/// The time axis's grid, counted from now (marks at now - 1 s, now - 2 s, ...), so its labels
+/// stay put while the data scrolls under them.
+fn grid_from_now(now_x: f64) -> impl Fn(GridInput) -> Vec<GridMark> {
+    let relative = log_grid_spacer(10);
+    move |input: GridInput| {
+        let shifted = GridInput {
+            bounds: (input.bounds.0 - now_x, input.bounds.1 - now_x),
+            base_step_size: input.base_step_size,
+        };
+        relative(shifted)
+            .into_iter()
+            .map(|m| GridMark {
+                value: m.value + now_x,
+                step_size: m.step_size,
+            })
+            .collect()
+    }
 }
 
 /// A force plot's name in its top-left corner, on a dim backing so the data stays legible.

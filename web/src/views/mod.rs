@@ -4,6 +4,7 @@ pub mod fitting;
 pub mod lacing;
 pub mod live;
 pub mod live_cache;
+pub mod live_series;
 pub mod models;
 pub mod series;
 pub mod sessions;
