@@ -397,6 +397,7 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, data: &LegPlotData) {
         .show_grid(false);
     // Points without a phase: the theme's strong text colour (white would vanish on white).
     let neutral = ui.visuals().strong_text_color();
+    let dark = ui.visuals().dark_mode;
     plot.show(ui, |plot_ui| {
         if let Some(c) = data.center {
             for (phase, marker) in &data.markers {
@@ -404,7 +405,7 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, data: &LegPlotData) {
                     c[0] + (marker[0] - c[0]) * 1.25,
                     c[1] + (marker[1] - c[1]) * 1.25,
                 ];
-                let color = colors::phase_color(*phase).gamma_multiply(0.6);
+                let color = colors::phase_color(*phase, dark).gamma_multiply(0.6);
                 plot_ui.line(
                     Line::new("phase lines", vec![c, tip])
                         .color(color)
@@ -418,9 +419,9 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, data: &LegPlotData) {
                 plot_ui.text(label.color(color));
             }
         }
-        trail_lines(plot_ui, points, neutral);
+        trail_lines(plot_ui, points, neutral, dark);
         if let Some((current, phase)) = points.last() {
-            let color = phase.map_or(neutral, colors::phase_color);
+            let color = phase.map_or(neutral, |p| colors::phase_color(p, dark));
             plot_ui.points(
                 Points::new("now", vec![*current])
                     .radius(5.0)
@@ -440,11 +441,12 @@ fn phase_label(phase: f64) -> &'static str {
 }
 
 /// The trail in chunks that fade with age, each coloured by its phase.
-/// `neutral`: the colour of points without a phase.
+/// `neutral`: the colour of points without a phase; `dark`: the theme ([`colors::phase_color`]).
 fn trail_lines(
     plot_ui: &mut egui_plot::PlotUi<'_>,
     points: &[([f64; 2], Option<f64>)],
     neutral: Color32,
+    dark: bool,
 ) {
     const CHUNKS: usize = 24;
     if points.len() < 2 {
@@ -456,7 +458,7 @@ fn trail_lines(
         let end = (start + chunk_len + 1).min(points.len());
         let chunk = &points[start..end];
         let phase = chunk.iter().find_map(|(_, p)| *p);
-        let base = phase.map_or(neutral, colors::phase_color);
+        let base = phase.map_or(neutral, |p| colors::phase_color(p, dark));
         let alpha = 0.15 + 0.85 * (k as f32 + 1.0) / n_chunks as f32;
         let line: Vec<[f64; 2]> = chunk.iter().map(|(p, _)| *p).collect();
         plot_ui.line(

@@ -145,15 +145,50 @@ pub fn load_color(fraction: f64) -> Color32 {
     }
 }
 
-/// Colour of a phase in [0, 1) on a hue wheel (for limit-cycle points and phase markers).
-pub fn phase_color(phase: f64) -> Color32 {
-    let hue = phase.rem_euclid(1.0) as f32;
-    egui::ecolor::Hsva::new(hue, 0.75, 0.95, 1.0).into()
+/// Colour of a phase in [0, 1) on a hue wheel (for limit-cycle points, phase markers and the
+/// phase dial), for the dark theme (`dark_mode`) or the light one: light and a little pale on
+/// dark, deep on light, so every hue keeps at least 3:1 against the plot background
+/// (`extreme_bg_color`) of its theme.
+pub fn phase_color(phase: f64, dark_mode: bool) -> Color32 {
+    let h = phase.rem_euclid(1.0) as f32;
+    if dark_mode {
+        egui::ecolor::Hsva::new(h, 0.65, 0.95, 1.0).into()
+    } else {
+        // value in gamma space: half brightness as seen
+        egui::ecolor::HsvaGamma {
+            h,
+            s: 0.9,
+            v: 0.5,
+            a: 1.0,
+        }
+        .into()
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn phase_colours_stand_out_on_the_plot_background_of_either_theme() {
+        for visuals in [egui::Visuals::dark(), egui::Visuals::light()] {
+            for k in 0..100 {
+                let phase = k as f64 / 100.0;
+                let colour = phase_color(phase, visuals.dark_mode);
+                for (what, background) in [
+                    ("plot", visuals.extreme_bg_color),
+                    ("panel", visuals.panel_fill),
+                ] {
+                    let ratio = contrast_ratio(colour, background);
+                    assert!(
+                        ratio >= 3.0,
+                        "dark_mode {}: phase {phase} {colour:?} on the {what} {background:?} is {ratio:.2}:1 < 3:1",
+                        visuals.dark_mode
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn contrast_follows_wcag() {

@@ -118,7 +118,9 @@ pub fn foot_ui(
     size: Vec2,
 ) {
     let (rect, _) = ui.allocate_exact_size(size, Sense::hover());
-    let painter = ui.painter_at(rect);
+    // The panel's painter, not one clipped to the foot: everything is drawn inside `rect`, and
+    // a clip rectangle of its own would be one more draw call per frame.
+    let painter = ui.painter();
     let visuals = ui.visuals();
     let foot_width = size.y * 0.45;
     let frame = Rect::from_min_size(
@@ -202,7 +204,7 @@ pub fn foot_ui(
             Stroke::new(2.0, trail_color),
         );
     }
-    scale_ui(&painter, rect, frame, full_scale_counts, visuals);
+    scale_ui(painter, rect, frame, full_scale_counts, visuals);
 }
 
 /// The colour scale right of the foot: 0 at the bottom, full scale at the top, in counts.

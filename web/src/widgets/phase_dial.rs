@@ -14,10 +14,14 @@ pub fn dial_angle_rad(phase: f64) -> f32 {
 /// phase and cadence: see `live_cache::dial_text`) inside it.
 pub fn phase_dial_ui(ui: &mut egui::Ui, phase: Option<f64>, text: Option<&str>, size_px: f32) {
     let (rect, _) = ui.allocate_exact_size(Vec2::splat(size_px), Sense::hover());
-    let painter = ui.painter_at(rect);
+    // The panel's painter, not one clipped to the dial: a clip rectangle of its own would be
+    // one more draw call per frame (everything is drawn inside `rect`, but for the caption's
+    // ends at small sizes).
+    let painter = ui.painter();
     let center = rect.center();
     let radius = size_px * 0.42;
     let visuals = ui.visuals();
+    let dark = visuals.dark_mode;
     painter.circle(
         center,
         radius,
@@ -37,7 +41,7 @@ pub fn phase_dial_ui(ui: &mut egui::Ui, phase: Option<f64>, text: Option<&str>, 
         let inner = if tick == 0 { 0.70 } else { 0.85 };
         let stroke = Stroke::new(
             if tick == 0 { 2.5 } else { 1.0 },
-            colors::phase_color(tick as f64 / 10.0),
+            colors::phase_color(tick as f64 / 10.0, dark),
         );
         painter.line_segment(
             [center + dir * radius * inner, center + dir * radius],
@@ -47,8 +51,9 @@ pub fn phase_dial_ui(ui: &mut egui::Ui, phase: Option<f64>, text: Option<&str>, 
     match phase {
         Some(phase) => {
             let tip: Pos2 = center + Vec2::angled(dial_angle_rad(phase)) * radius * 0.9;
-            painter.line_segment([center, tip], Stroke::new(3.0, colors::phase_color(phase)));
-            painter.circle_filled(tip, 4.0, colors::phase_color(phase));
+            let colour = colors::phase_color(phase, dark);
+            painter.line_segment([center, tip], Stroke::new(3.0, colour));
+            painter.circle_filled(tip, 4.0, colour);
             painter.text(
                 center + Vec2::new(0.0, radius * 0.35),
                 egui::Align2::CENTER_CENTER,
