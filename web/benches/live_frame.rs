@@ -86,10 +86,12 @@ fn bench_frame(c: &mut Criterion, view: View, size: [f32; 2], name: &str) {
         })
     });
 }
-/// Streaming: every iteration first takes in the next 2 frames (the server's 20 ms batch at
+/// Streaming: every iteration first takes in the next frames (2: the server's 20 ms batch at
 /// 100 Hz), so the plot data is never a cache hit, as in the browser at any frame rate below
 /// 50 fps. Prints the tessellated vertices and clipped primitives of one frame.
-fn bench_streaming(c: &mut Criterion, size: [f32; 2], name: &str) {
+/// `per_frame`: frames taken in before each painted frame (2 at 50 fps and faster; about 250
+/// in headless Chromium with software WebGL at 0.4 fps).
+fn bench_streaming(c: &mut Criterion, size: [f32; 2], per_frame: u64, name: &str) {
     let mut dash = Dashboard::new(Box::new(FakeTransport::new()));
     dash.live.set_history_secs(10.0);
     dash.live.ingest(&walking_frames(1000), 0, 10_000.0);
@@ -98,8 +100,9 @@ fn bench_streaming(c: &mut Criterion, size: [f32; 2], name: &str) {
     let mut seq = 1000;
     let mut frame = |dash: &mut Dashboard| {
         let now_ms = seq as f64 * 10.0;
-        dash.live.ingest(&walking_frames_from(seq, 2), 0, now_ms);
-        seq += 2;
+        dash.live
+            .ingest(&walking_frames_from(seq, per_frame), 0, now_ms);
+        seq += per_frame;
         let mut output = ctx.run_ui(raw_input(size), |ui| dash.ui(ui, now_ms));
         output.textures_delta.clear(); // no renderer here: the font atlas is not uploaded
         ctx.tessellate(output.shapes, output.pixels_per_point)
@@ -125,7 +128,13 @@ fn bench_streaming(c: &mut Criterion, size: [f32; 2], name: &str) {
 }
 
 fn benches(c: &mut Criterion) {
-    bench_streaming(c, [1440.0, 900.0], "live_view_streaming_1440x900");
+    bench_streaming(c, [1440.0, 900.0], 2, "live_view_streaming_1440x900");
+    bench_streaming(
+        c,
+        [1440.0, 900.0],
+        250,
+        "live_view_streaming_250_per_frame_1440x900",
+    );
     bench_frame(
         c,
         View::Live,

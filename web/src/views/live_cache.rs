@@ -98,6 +98,8 @@ impl SensorPlot {
     /// After the new samples: drops what left the history, remakes the forecast of the
     /// newest samples and the bounds.
     fn finish(&mut self, ring: &Ring<LegSample>, sensor: usize, origin_ms: f64) {
+        self.measured.finish();
+        self.predicted.finish();
         if let Some(oldest) = ring.iter().next() {
             self.measured.drop_before(oldest.t_ms);
             self.predicted.drop_before(oldest.t_ms);

@@ -107,21 +107,30 @@ impl MinMaxSeries {
         }
     }
 
-    /// Takes in the next sample (`t_ms` not before the previous one's; `y` NaN = gap).
+    /// Takes in the next sample (`t_ms` not before the previous one's; `y` NaN = gap). Only
+    /// the bucket state changes (a compare or two); a bucket's points are written when it
+    /// closes, and the open bucket's by [`MinMaxSeries::finish`], once per batch of samples.
     pub fn push(&mut self, t_ms: f64, y: f64) {
         // Buckets of absolute time: a rebuild from any start makes the same buckets.
         let index = (t_ms / self.bucket_ms).floor() as i64;
-        self.points.truncate(self.points.len() - self.open_len);
         match &mut self.open {
             Some(b) if b.index == index => b.add(t_ms, y),
             _ => {
                 // the bucket closes: its picks without the newest sample
+                self.points.truncate(self.points.len() - self.open_len);
+                self.open_len = 0;
                 if let Some(closed) = self.open.take() {
                     self.emit(&closed, false);
                 }
                 self.open = Some(Bucket::new(index, t_ms, y));
             }
         }
+    }
+
+    /// After a batch of samples: writes the open bucket's points (with its newest sample, so
+    /// the line reaches now).
+    pub fn finish(&mut self) {
+        self.points.truncate(self.points.len() - self.open_len);
         let before = self.points.len();
         if let Some(open) = self.open {
             self.emit(&open, true);
@@ -260,6 +269,7 @@ mod tests {
         let mut after_10 = Vec::new();
         for (i, y) in ys.iter().enumerate() {
             s.push(i as f64 * 10.0, *y);
+            s.finish();
             if i == 10 {
                 after_10 = s.points().to_vec();
             }
