@@ -358,7 +358,7 @@ mod tests {
         let leg = LegFrame {
             force_counts: [Some(seq as f64); 4],
             predicted_now: [e; 4],
-            heel_strike: seq % 20 == 0,
+            heel_strike: seq.is_multiple_of(20),
             ..Default::default()
         };
         LegSample {
