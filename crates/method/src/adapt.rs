@@ -457,11 +457,14 @@ pub fn evaluate_adaptation(
     compare(&model, &kept, &skipped, adapt, ev, cfg)
 }
 
-/// The candidate adaptation settings searched by [`select_adaptation`].
+/// The candidate adaptation settings searched by [`select_adaptation`]: `n0` in
+/// {0.3, 1, 3, 10, 30} x covariance update on / off. (0.3 was added in session 9 because the
+/// inner cross-validation chose the grid's smallest weight, 1, on three of four splits of the
+/// 2-step protocol; with `n0 = 0.3` the first used step moves the mean by `alpha = 0.77`.)
 pub fn default_adapt_grid() -> Vec<AdaptConfig> {
     let mut out = Vec::new();
     for adapt_cov in [false, true] {
-        for prior_steps in [1.0, 3.0, 10.0, 30.0] {
+        for prior_steps in [0.3, 1.0, 3.0, 10.0, 30.0] {
             out.push(AdaptConfig {
                 prior_steps,
                 adapt_cov,

@@ -236,7 +236,9 @@ pub fn prepare_trial(trial: &Trial, cfg: &TrainConfig) -> Result<Trial, MethodEr
     crate::orientation::with_extra_observed(trial, &names)
 }
 
-/// Heel strikes of a trial from its heel force channel (training and scoring only).
+/// Heel strikes of a trial from its heel force channel, armed only while every other force
+/// channel of the shoe is unloaded too ([`segment::heel_strikes_from_forces`]; training and
+/// scoring only).
 pub fn trial_heel_strikes(
     trial: &Trial,
     seg: &ForceSegmentation,
@@ -253,8 +255,16 @@ pub fn trial_heel_strikes(
             what: "heel_index out of range".into(),
         })?
         .values;
-    Ok(segment::heel_strikes_from_force(
+    let others: Vec<&[f64]> = trial
+        .controlled
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != h)
+        .map(|(_, c)| c.values.as_slice())
+        .collect();
+    Ok(segment::heel_strikes_from_forces(
         heel,
+        &others,
         trial.sample_rate_hz,
         seg,
     ))

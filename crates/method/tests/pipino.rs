@@ -104,3 +104,37 @@ fn shank_axes_found_from_the_data_match_the_documented_mounts() {
         );
     }
 }
+
+/// The heel strikes the training and the scoring read (`trial_heel_strikes`: the heel rising
+/// after the whole foot was unloaded) agree with the number of heel strikes the dataset ships
+/// per file (`trials.tsv`) on more files than the heel-only rule does (docs/results-walking-
+/// pipino.md, "What changed since the previous tables").
+#[test]
+fn heel_strikes_agree_with_the_datasets_own_counts_more_often_than_the_heel_only_rule() {
+    use gaitcast_method::model::trial_heel_strikes;
+    use gaitcast_method::segment::{heel_strikes_from_force, ForceSegmentation};
+    let dir = pipino::dataset_dir().expect(
+        "walking-pipino dataset not found at ../shared/datasets/walking-pipino/trials (set PIPINO_DIR): this test needs it",
+    );
+    let tsv = dir.parent().expect("dataset root").join("trials.tsv");
+    let text = std::fs::read_to_string(&tsv).expect("trials.tsv");
+    let seg = ForceSegmentation::default();
+    let (mut files, mut agree_foot, mut agree_heel) = (0, 0, 0);
+    for line in text.lines().skip(1) {
+        let cols: Vec<&str> = line.split('\t').collect();
+        let (file, count) = (cols[0], cols[2].parse::<usize>().expect("heel_strikes"));
+        let t = pipino::read_trial(&dir.join(file)).expect("read");
+        let h = t.heel_index.expect("heel");
+        let foot = trial_heel_strikes(&t, &seg).expect("strikes").len();
+        let heel = heel_strikes_from_force(&t.controlled[h].values, t.sample_rate_hz, &seg).len();
+        files += 1;
+        agree_foot += usize::from(foot == count);
+        agree_heel += usize::from(heel == count);
+    }
+    eprintln!("heel-strike counts equal to trials.tsv: whole foot unloaded {agree_foot} of {files} files, heel only {agree_heel}");
+    assert_eq!(files, 94);
+    assert!(
+        agree_foot > agree_heel,
+        "whole-foot rule {agree_foot}, heel-only {agree_heel} of {files}"
+    );
+}
