@@ -232,12 +232,15 @@ fn print_table(out: &gaitcast_eval::EvalOutput) {
     let d = &out.decomposition;
     for (m, md) in &d.methods {
         println!(
-            "{m}: oracle timing {:.3}, oracle amplitude {:.3}, both {:.3} (on {} steps; as predicted {:.3}); heel-strike phase median abs. deviation {:.2} %, {} of {} strikes > {:.0} % away",
+            "{m}: oracle timing {:.3}, oracle amplitude {:.3}, both {:.3} (on {} steps; as predicted {:.3}: first steps {:.3}, middle {:.3}, last {:.3}); heel-strike phase median abs. deviation {:.2} %, {} of {} strikes > {:.0} % away",
             md.mean.oracle_timing,
             md.mean.oracle_amplitude,
             md.mean.oracle_both,
             d.steps,
             md.mean.as_predicted,
+            md.by_position.first,
+            md.by_position.middle,
+            md.by_position.last,
             md.heel_strike_phase_median_abs_dev_pct,
             md.heel_strikes_far,
             md.heel_strikes,

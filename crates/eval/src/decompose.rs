@@ -22,6 +22,9 @@
 //!   strikes, the step's duration and the trial's own typical step: no causal IMU-only
 //!   predictor has any of these, so a method near this floor is limited by how much one
 //!   person's steps differ from each other, not by its phase or its prior.
+//! - **by the step's place**: the as-predicted NRMSE of the first step of each trial (gait
+//!   initiation: it starts at the first heel strike), the last (termination: it ends at the
+//!   last) and the others ([`StepPositionNrmse`]); the prior is learned from steady steps only.
 //! - **heel-strike phase spread, robustly**: at the first sample of each step (a heel
 //!   strike), the estimated phase's wrapped difference from its circular mean
 //!   (`phase::circular_mean_sd`); the median of its absolute value (% of the cycle) and the
@@ -56,11 +59,38 @@ pub struct OracleNrmse {
     pub oracle_both: f64,
 }
 
+/// NRMSE as predicted (mean over the controlled channels, each normalised by the same pooled
+/// range as the oracles) of the steps by their place in the trial: `first` = the step that
+/// starts at the trial's first heel strike (gait initiation), `last` = the step that ends at
+/// its last heel strike (gait termination), `middle` = the others; a step counts only if it
+/// is one of the decomposition's steps (its duration in range). NaN where there is none.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepPositionNrmse {
+    pub first: f64,
+    pub middle: f64,
+    pub last: f64,
+    /// Steps in each place, `[first, middle, last]`.
+    pub steps: [usize; 3],
+}
+
+/// Index into `[first, middle, last]` of step `[s, e)` of a trace with heel strikes `hs`.
+fn position_of(hs: &[usize], s: usize, e: usize) -> usize {
+    if hs.first() == Some(&s) {
+        0
+    } else if hs.last() == Some(&e) {
+        2
+    } else {
+        1
+    }
+}
+
 /// One method's decomposition: per controlled channel, and the mean over the channels.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MethodDecomposition {
     pub channels: BTreeMap<String, OracleNrmse>,
     pub mean: OracleNrmse,
+    /// As predicted, by the step's place in its trial.
+    pub by_position: StepPositionNrmse,
     /// Median |wrapped phase - circular mean| at the steps' heel strikes, % of the cycle.
     pub heel_strike_phase_median_abs_dev_pct: f64,
     /// Heel strikes farther than [`FAR_PHASE`] from the circular mean, of `heel_strikes`.
@@ -259,8 +289,11 @@ pub fn decompose(
     names.dedup();
     for m in names {
         let mut channels = BTreeMap::new();
+        let mut pos_nrmse = [Vec::new(), Vec::new(), Vec::new()];
+        let mut pos_steps = [0usize; 3];
         for c in 0..nc {
             let (mut acc, mut n) = ([0.0; 4], 0usize);
+            let (mut pos_sq, mut pos_n) = ([0.0; 3], [0usize; 3]);
             for tr in traces.iter().filter(|t| &t.method == m) {
                 let (Some(st), Some(y), Some(now)) = (
                     trial_steps.get(&tr.trial),
@@ -276,9 +309,18 @@ pub fn decompose(
                         *a += v;
                     }
                     n += k;
+                    let p = position_of(&tr.heel_strikes, s, e);
+                    pos_sq[p] += o[0];
+                    pos_n[p] += k;
+                    if c == 0 {
+                        pos_steps[p] += 1;
+                    }
                 }
             }
             let r = ranges[c];
+            for p in 0..3 {
+                pos_nrmse[p].push(nrmse(pos_sq[p], pos_n[p], r));
+            }
             channels.insert(
                 controlled[c].clone(),
                 OracleNrmse {
@@ -290,24 +332,22 @@ pub fn decompose(
             );
         }
         let mean = mean_oracles(channels.values());
-        let phases: Vec<f64> = traces
-            .iter()
-            .filter(|t| &t.method == m)
-            .filter_map(|t| trial_steps.get(&t.trial).map(|st| (t, st)))
-            .flat_map(|(t, st)| st.iter().map(|&(s, _)| t.phase[s]))
-            .filter(|p| p.is_finite())
-            .collect();
-        let (centre, _) = circular_mean_sd(&phases);
-        let mut dev: Vec<f64> = phases.iter().map(|&p| wrap_diff(p, centre).abs()).collect();
-        dev.sort_by(f64::total_cmp);
+        let (median_dev_pct, far, strikes) = heel_strike_spread(traces, m, &trial_steps);
+        let [first, middle, last] = pos_nrmse.map(|v| mean_of(v.into_iter()));
         methods.insert(
             m.clone(),
             MethodDecomposition {
                 channels,
                 mean,
-                heel_strike_phase_median_abs_dev_pct: 100.0 * percentile(&dev, 50.0),
-                heel_strikes_far: dev.iter().filter(|&&d| d > FAR_PHASE).count(),
-                heel_strikes: dev.len(),
+                by_position: StepPositionNrmse {
+                    first,
+                    middle,
+                    last,
+                    steps: pos_steps,
+                },
+                heel_strike_phase_median_abs_dev_pct: median_dev_pct,
+                heel_strikes_far: far,
+                heel_strikes: strikes,
             },
         );
     }
@@ -321,6 +361,31 @@ pub fn decompose(
         stride_floor_mean,
         methods,
     }
+}
+
+/// Heel-strike phase spread of method `m` at the first sample of each step (module doc): the
+/// median |phase - circular mean| in % of the cycle, the strikes farther than [`FAR_PHASE`],
+/// and the strikes counted.
+fn heel_strike_spread(
+    traces: &[Trace],
+    m: &str,
+    trial_steps: &BTreeMap<String, Vec<(usize, usize)>>,
+) -> (f64, usize, usize) {
+    let phases: Vec<f64> = traces
+        .iter()
+        .filter(|t| t.method == m)
+        .filter_map(|t| trial_steps.get(&t.trial).map(|st| (t, st)))
+        .flat_map(|(t, st)| st.iter().map(|&(s, _)| t.phase[s]))
+        .filter(|p| p.is_finite())
+        .collect();
+    let (centre, _) = circular_mean_sd(&phases);
+    let mut dev: Vec<f64> = phases.iter().map(|&p| wrap_diff(p, centre).abs()).collect();
+    dev.sort_by(f64::total_cmp);
+    (
+        100.0 * percentile(&dev, 50.0),
+        dev.iter().filter(|&&d| d > FAR_PHASE).count(),
+        dev.len(),
+    )
 }
 
 fn mean_of(v: impl Iterator<Item = f64>) -> f64 {
@@ -458,6 +523,24 @@ mod tests {
                 && m.heel_strike_phase_median_abs_dev_pct < 3.5,
             "{m:?}"
         );
+    }
+
+    #[test]
+    fn an_error_in_the_first_step_only_shows_in_the_first_place() {
+        // Exact everywhere but the first step, which is predicted 0.5 too high.
+        let tr = trace("m", &[1.0; 5], &[0.0; 5], 100, |k, y| {
+            y[k] + if k < 100 { 0.5 } else { 0.0 }
+        });
+        let p = run(&[tr]).methods["m"].by_position;
+        assert_eq!(p.steps, [1, 3, 1]);
+        assert!(p.first > 0.1, "{p:?}");
+        assert!(p.middle < 1e-12 && p.last < 1e-12, "{p:?}");
+        // And the last step only in the last place.
+        let tr = trace("m", &[1.0; 5], &[0.0; 5], 100, |k, y| {
+            y[k] + if (400..500).contains(&k) { 0.5 } else { 0.0 }
+        });
+        let p = run(&[tr]).methods["m"].by_position;
+        assert!(p.last > 0.1 && p.first < 1e-12 && p.middle < 1e-12, "{p:?}");
     }
 
     #[test]

@@ -395,6 +395,29 @@ step's duration and the trial's own typical step, which no IMU-only predictor ha
             md.heel_strikes
         );
     }
+    let _ = writeln!(
+        s,
+        "\nAs predicted, by the step's place in its trial (first: from the first heel strike, gait initiation; last: to the \
+last heel strike, termination; the prior is learned from steady steps):\n"
+    );
+    let _ = writeln!(
+        s,
+        "| method | first | middle | last | steps (first / middle / last) |"
+    );
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- |");
+    for (m, md) in &d.methods {
+        let p = &md.by_position;
+        let _ = writeln!(
+            s,
+            "| {m} | {} | {} | {} | {} / {} / {} |",
+            f(p.first, 3),
+            f(p.middle, 3),
+            f(p.last, 3),
+            p.steps[0],
+            p.steps[1],
+            p.steps[2]
+        );
+    }
     let floor: Vec<String> = d
         .stride_floor
         .iter()

@@ -137,25 +137,7 @@ fn eval_report_and_json_on_synthetic_walking() {
     // and the forces follow the phase, so the first two carry most of the variance.
     assert!(ex[0] + ex[1] > 0.7, "{ex:?}");
 
-    // Where the error is: on synthetic walking every step of the test trial enters, each
-    // oracle can only lower the method's error, and both together lower it most.
-    let d = &v["error_decomposition"];
-    assert!(d["steps"].as_u64().is_some_and(|n| n >= 10), "{d}");
-    assert_eq!(d["trials"].as_u64(), Some(1), "{d}");
-    for m in ["cip", "mean"] {
-        let o = &d["methods"][m]["mean"];
-        let g = |k: &str| o[k].as_f64().unwrap_or(f64::NAN);
-        let p = g("as_predicted");
-        assert!(p.is_finite() && p > 0.0, "{m}: {o}");
-        for k in ["oracle_timing", "oracle_amplitude"] {
-            assert!(g(k) <= p + 1e-12, "{m}: {k} above as predicted: {o}");
-            assert!(g("oracle_both") <= g(k) + 1e-12, "{m}: both above {k}: {o}");
-        }
-    }
-    assert!(
-        d["stride_floor_mean"].as_f64().is_some_and(|f| f > 0.0),
-        "{d}"
-    );
+    check_decomposition(&v["error_decomposition"]);
 
     // Standing: the test trial stands 2 s before and after walking.
     let sb = out
@@ -188,6 +170,7 @@ fn eval_report_and_json_on_synthetic_walking() {
     );
     let md = std::fs::read_to_string(&files[3]).expect("report.md");
     assert!(md.contains("## Where the error is"), "{md}");
+    assert!(md.contains("by the step's place in its trial"), "{md}");
     assert!(md.contains("Stride floor: heel_counts"), "{md}");
     for f in &files[..3] {
         let bytes = std::fs::read(f).expect("png");
@@ -218,4 +201,37 @@ fn eval_report_and_json_on_synthetic_walking() {
     ] {
         assert!(md.contains(needle), "report.md lacks {needle:?}");
     }
+}
+
+/// Where the error is (`error_decomposition` of the JSON of synthetic walking).
+fn check_decomposition(d: &serde_json::Value) {
+    // Where the error is: on synthetic walking every step of the test trial enters, each
+    // oracle can only lower the method's error, and both together lower it most.
+    assert!(d["steps"].as_u64().is_some_and(|n| n >= 10), "{d}");
+    assert_eq!(d["trials"].as_u64(), Some(1), "{d}");
+    for m in ["cip", "mean"] {
+        let o = &d["methods"][m]["mean"];
+        let g = |k: &str| o[k].as_f64().unwrap_or(f64::NAN);
+        let p = g("as_predicted");
+        assert!(p.is_finite() && p > 0.0, "{m}: {o}");
+        for k in ["oracle_timing", "oracle_amplitude"] {
+            assert!(g(k) <= p + 1e-12, "{m}: {k} above as predicted: {o}");
+            assert!(g("oracle_both") <= g(k) + 1e-12, "{m}: both above {k}: {o}");
+        }
+    }
+    assert!(
+        d["stride_floor_mean"].as_f64().is_some_and(|f| f > 0.0),
+        "{d}"
+    );
+    // By place: one first and one last step, the rest in the middle, all of the steps.
+    let pos = &d["methods"]["cip"]["by_position"];
+    let counts: Vec<u64> = (0..3).filter_map(|i| pos["steps"][i].as_u64()).collect();
+    assert_eq!(counts.len(), 3, "{pos}");
+    assert_eq!((counts[0], counts[2]), (1, 1), "{pos}");
+    assert_eq!(
+        counts.iter().sum::<u64>(),
+        d["steps"].as_u64().unwrap_or(0),
+        "{pos}"
+    );
+    assert!(pos["middle"].as_f64().is_some_and(|x| x > 0.0), "{pos}");
 }
