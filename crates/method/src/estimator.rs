@@ -196,7 +196,8 @@ pub trait Estimator: Send {
 }
 
 impl Model {
-    /// Builds a live estimator with a forecast `horizon_ms` ahead (>= 0).
+    /// Builds a live estimator with a forecast `horizon_ms` ahead (>= 0); with the model's
+    /// standing forces, if it has them, while the shank is still ([`crate::still`]).
     pub fn estimator(
         &self,
         method: PhaseMethod,
@@ -208,6 +209,24 @@ impl Model {
             )));
         }
         let h = horizon_ms / 1000.0;
+        let inner = self.walking_estimator(method, h)?;
+        Ok(match &self.standing {
+            Some(f) => Box::new(crate::still::StandingAware::new(
+                inner,
+                f,
+                self.config.velocity_index,
+                self.sample_rate_hz,
+            )),
+            None => inner,
+        })
+    }
+
+    /// The estimator of `method` without the standing state (`horizon_secs` >= 0).
+    fn walking_estimator(
+        &self,
+        method: PhaseMethod,
+        h: f64,
+    ) -> Result<Box<dyn Estimator>, MethodError> {
         Ok(match method {
             PhaseMethod::Cip if self.config.cip_joint => {
                 Box::new(crate::bip::BipEstimator::with_aid(

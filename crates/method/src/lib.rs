@@ -33,6 +33,7 @@ pub mod regress;
 pub mod segment;
 pub mod select;
 pub mod standing;
+pub mod still;
 pub mod trial_builder;
 
 pub use error::MethodError;

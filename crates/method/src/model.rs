@@ -198,6 +198,12 @@ pub struct Model {
     /// The `ridge` competitor, when it was trained ([`crate::regress`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ridge: Option<crate::regress::RidgeModel>,
+    /// The forces while the shank is still, from the training recordings' standing periods
+    /// ([`crate::still`]); every estimator of the model gives them while standing. `None` for
+    /// models saved before it existed, or when no training trial stood still for
+    /// [`crate::still::MIN_STILL_SECS`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub standing: Option<crate::still::StandingForces>,
 }
 
 /// One training step: per DOF (observed then controlled) the samples, plus its phases.
@@ -697,6 +703,12 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
             cv_selection: Vec::new(),
         },
         ridge: None,
+        standing: crate::still::StandingForces::fit(
+            trials,
+            cfg.velocity_index,
+            crate::standing::StandingCalibration::default().motion_threshold_dps,
+            cfg.max_step_secs,
+        ),
     };
     let body = serde_json::to_vec(&model).map_err(|e| MethodError::ModelParse(e.to_string()))?;
     model.id = format!("cip-{:016x}", fnv1a(&body));
