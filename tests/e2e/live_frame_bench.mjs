@@ -6,6 +6,13 @@
 // frame rate, and the bundle size. With --profile it also prints the main thread's CPU profile
 // (Chrome DevTools sampling profiler) by function, self and inclusive time.
 //
+// Each run also reports `frame_intake`: the stream frames (one sample per leg) the Live history
+// took in per drawn frame. With --paused, each run then pauses the view (Space: the history
+// takes in nothing) and measures the same number of frames again, so the frame cost splits into
+// a fixed part (paused) and a part per sample taken in ((live - paused) / intake); the summary
+// derives from these measured parts what frame_cpu would be at 60 fps (100 Hz stream: 5/3
+// frames taken in per drawn frame). That figure is derived, not measured.
+//
 // With --static a,b it compares dashboard bundles (each a folder like static/, with
 // index.html and pkg/) in one sitting: one server per bundle, all running throughout, and
 // --rounds rounds of one page per bundle in turn, so both see the same machine load; it
@@ -13,7 +20,8 @@
 //
 //   cargo build --release -p gaitcast
 //   node tests/e2e/live_frame_bench.mjs [--size 1440x900] [--frames 120] [--profile]
-//        [--static static,/tmp/other-static] [--rounds 3] [--profile-out /tmp/p] [--top 40]
+//        [--static static,/tmp/other-static] [--rounds 3] [--paused] [--profile-out /tmp/p]
+//        [--top 40]
 import fs from "node:fs";
 import os from "node:os";
 import path from "node:path";
@@ -30,6 +38,9 @@ const arg = (name, fallback) => {
 const [width, height] = arg("--size", "1440x900").split("x").map(Number);
 const frames = Number(arg("--frames", "120"));
 const profiling = process.argv.includes("--profile");
+const alsoPaused = process.argv.includes("--paused");
+/** Stream frames per drawn frame at 60 fps of a 100 Hz stream. */
+const INTAKE_AT_60_FPS = 100 / 60;
 const staticDirs = arg("--static", path.join(REPO, "static")).split(",").map((d) => path.resolve(d));
 const rounds = Number(arg("--rounds", "1"));
 // --profile-out <file>: also write each raw CDP profile there (<file>.<n>.cpuprofile, for
@@ -68,6 +79,44 @@ const median = (xs) => {
   return s.length ? (s.length % 2 ? s[(s.length - 1) / 2] : (s[s.length / 2 - 1] + s[s.length / 2]) / 2) : NaN;
 };
 
+/** `frames` frames of the page as it is (frame_stats restarts on a size, view or pause change). */
+async function framesOf(page, cdp, staticDir, label) {
+  const first = await hook(page);
+  const t0 = Date.now();
+  // wait for `frames` frames since the stats restarted
+  const done = await until(`${frames} frames`, async () => {
+    const s = await hook(page);
+    return s.frame_cpu?.n >= Math.min(frames, 240) && s.frames_drawn - first.frames_drawn >= frames ? s : null;
+  }, 600_000, 250);
+  const secs = (Date.now() - t0) / 1000;
+  const profile = cdp ? (await cdp.send("Profiler.stop")).profile : null;
+  const wasm = fs.readFileSync(path.join(staticDir, "pkg", "gaitcast_web_bg.wasm"));
+  const result = {
+    bundle: staticDir,
+    size: `${width}x${height}`,
+    frames: done.frames_drawn - first.frames_drawn,
+    secs,
+    fps: (done.frames_drawn - first.frames_drawn) / secs,
+    frame_cpu: done.frame_cpu,
+    frame_ui: done.frame_ui,
+    frame_intake: done.frame_intake,
+    history_len: done.history_len,
+    errors: done.errors,
+    loadavg: os.loadavg().map((x) => Number(x.toFixed(2))),
+    wasm_bytes: wasm.length,
+    wasm_gzip_bytes: zlib.gzipSync(wasm, { level: 9 }).length,
+    js_bytes: fs.statSync(path.join(staticDir, "pkg", "gaitcast_web.js")).size,
+  };
+  console.log(label + " " + JSON.stringify(result, null, 2));
+  if (profile) {
+    if (profileOut) fs.writeFileSync(`${profileOut}.${profilesWritten++}.cpuprofile`, JSON.stringify(profile));
+    const { self, inclusive } = summarise(profile, top);
+    console.log(`--- main thread, self time over ${result.frames} frames ---\n${self.join("\n")}`);
+    console.log(`--- inclusive ---\n${inclusive.join("\n")}`);
+  }
+  return result;
+}
+
 /** One measurement: a fresh page on `server`, Live view, `frames` frames at the size. */
 async function measure(browser, server, staticDir) {
   const page = await browser.newPage({ viewport: { width, height }, deviceScaleFactor: 1 });
@@ -83,42 +132,36 @@ async function measure(browser, server, staticDir) {
       await cdp.send("Profiler.setSamplingInterval", { interval: 200 });
       await cdp.send("Profiler.start");
     }
-    const first = await hook(page);
-    const t0 = Date.now();
-    // frame_stats restarts on a size or view change; wait for `frames` frames at this size.
-    const done = await until(`${frames} frames`, async () => {
-      const s = await hook(page);
-      return s.frame_cpu?.n >= Math.min(frames, 240) && s.frames_drawn - first.frames_drawn >= frames ? s : null;
-    }, 600_000, 250);
-    const secs = (Date.now() - t0) / 1000;
-    const profile = cdp ? (await cdp.send("Profiler.stop")).profile : null;
-    const wasm = fs.readFileSync(path.join(staticDir, "pkg", "gaitcast_web_bg.wasm"));
-    const result = {
-      bundle: staticDir,
-      size: `${width}x${height}`,
-      frames: done.frames_drawn - first.frames_drawn,
-      secs,
-      fps: (done.frames_drawn - first.frames_drawn) / secs,
-      frame_cpu: done.frame_cpu,
-      frame_ui: done.frame_ui,
-      history_len: done.history_len,
-      errors: done.errors,
-      loadavg: os.loadavg().map((x) => Number(x.toFixed(2))),
-      wasm_bytes: wasm.length,
-      wasm_gzip_bytes: zlib.gzipSync(wasm, { level: 9 }).length,
-      js_bytes: fs.statSync(path.join(staticDir, "pkg", "gaitcast_web.js")).size,
-    };
-    console.log(JSON.stringify(result, null, 2));
-    if (profile) {
-      if (profileOut) fs.writeFileSync(`${profileOut}.${profilesWritten++}.cpuprofile`, JSON.stringify(profile));
-      const { self, inclusive } = summarise(profile, top);
-      console.log(`--- main thread, self time over ${result.frames} frames ---\n${self.join("\n")}`);
-      console.log(`--- inclusive ---\n${inclusive.join("\n")}`);
+    const result = await framesOf(page, cdp, staticDir, "live");
+    if (alsoPaused) {
+      await page.keyboard.press("Space");
+      await until("paused", async () => ((await hook(page))?.paused ? true : null), 30_000, 100);
+      result.paused = await framesOf(page, null, staticDir, "paused");
+      if (!(result.paused.frame_intake?.max_ms === 0)) throw new Error("the paused view took in frames");
     }
     return result;
   } finally {
     await page.close();
   }
+}
+
+/**
+ * Fixed and per-sample parts of frame_cpu and frame_ui from the live and paused runs (medians
+ * over the runs), and what they give at 60 fps: fixed + per sample x 5/3 (DERIVED).
+ */
+function pausedSummary(runs) {
+  const out = {};
+  for (const key of ["frame_cpu", "frame_ui"]) {
+    const live = median(runs.map((x) => x[key].median_ms));
+    const paused = median(runs.map((x) => x.paused[key].median_ms));
+    const intake = median(runs.map((x) => x.frame_intake.median_ms));
+    const perFrame = intake > 0 ? (live - paused) / intake : NaN;
+    out[`${key}_paused_median_ms`] = paused;
+    out[`${key}_per_intake_frame_ms`] = perFrame;
+    out[`${key}_derived_at_60fps_ms`] = paused + perFrame * INTAKE_AT_60_FPS;
+  }
+  out.paused_fps = median(runs.map((x) => x.paused.fps));
+  return out;
 }
 
 const servers = [];
@@ -139,6 +182,8 @@ try {
     frame_cpu_p90_ms: median(results[i].map((x) => x.frame_cpu.p90_ms)),
     frame_ui_median_ms: median(results[i].map((x) => x.frame_ui.median_ms)),
     fps: median(results[i].map((x) => x.fps)),
+    intake_median_frames: median(results[i].map((x) => x.frame_intake?.median_ms)),
+    ...(alsoPaused ? pausedSummary(results[i]) : {}),
     wasm_bytes: results[i][0].wasm_bytes,
     wasm_gzip_bytes: results[i][0].wasm_gzip_bytes,
   }));

@@ -210,8 +210,9 @@ pub struct Dashboard {
     pub frame_cpu_ms: Option<f64>,
     /// Per-frame CPU times of the last frames of this view at this size (web shell fills it).
     pub frame_stats: crate::frame_stats::FrameStats,
-    /// View and screen size (points) of the previous frame, to restart `frame_stats`.
-    stats_key: (View, [u32; 2]),
+    /// View, screen size (points) and pause state of the previous frame, to restart
+    /// `frame_stats`.
+    stats_key: (View, [u32; 2], bool),
     pub now_ms: f64,
     pub frames_drawn: u64,
     /// Click targets of the last frame (see [`Actions::targets`]).
@@ -254,7 +255,7 @@ impl Dashboard {
             fps: FpsMeter::default(),
             frame_cpu_ms: None,
             frame_stats: Default::default(),
-            stats_key: (View::Live, [0, 0]),
+            stats_key: (View::Live, [0, 0], false),
             now_ms: 0.0,
             frames_drawn: 0,
             targets: Vec::new(),
@@ -273,13 +274,25 @@ impl Dashboard {
         self.now_ms = now_ms;
         self.frames_drawn += 1;
         let size = ui.ctx().content_rect().size();
-        let key = (self.view, [size.x.round() as u32, size.y.round() as u32]);
+        let key = (
+            self.view,
+            [size.x.round() as u32, size.y.round() as u32],
+            self.live.paused,
+        );
         if key != self.stats_key {
             self.stats_key = key;
             self.frame_stats.clear();
         }
         self.fps.tick(now_ms);
+        let received = self.live.frames_received;
         self.pump_transport();
+        // What the Live history took in this frame (nothing while paused).
+        let taken_in = if self.live.paused {
+            0
+        } else {
+            self.live.frames_received.saturating_sub(received)
+        };
+        self.frame_stats.push_intake(taken_in);
         if self.view == View::Fitting && now_ms - self.calibration_polled_ms >= CALIBRATION_POLL_MS
         {
             self.calibration_polled_ms = now_ms;
@@ -1003,6 +1016,8 @@ impl Dashboard {
         let more = json!({
             "frame_cpu": self.frame_stats.cpu(),
             "frame_ui": self.frame_stats.ui(),
+            // stream frames taken in per drawn frame (the summary's `_ms` fields are counts)
+            "frame_intake": self.frame_stats.intake(),
             "screen": self.stats_key.1,
             "raw_counts": { "left": raw(Leg::Left), "right": raw(Leg::Right) },
             "subject": self.fitting.subject,

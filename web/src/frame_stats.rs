@@ -3,7 +3,9 @@
 //! one value now and then.
 //!
 //! Two times per frame, both in ms: eframe's `cpu_usage` and the dashboard's own UI code
-//! (`Dashboard::ui`, measured around the call).
+//! (`Dashboard::ui`, measured around the call); and per frame the stream frames the Live
+//! history took in (`intake`: 0 while paused), so a benchmark can split the frame cost into a
+//! fixed part and a part per sample taken in (BENCHMARKS.md, "Live frame CPU").
 //!
 //! What `cpu_usage` is (eframe 0.37, `web/events.rs` `paint_if_needed`): a stopwatch on
 //! `performance.now()` (coarsened by the browser, 0.1 ms in Chromium) around
@@ -26,6 +28,7 @@ pub const FRAME_STATS_WINDOW: usize = 240;
 pub struct FrameStats {
     cpu_ms: VecDeque<f64>,
     ui_ms: VecDeque<f64>,
+    intake: VecDeque<f64>,
 }
 
 /// Distribution of one time over the window (ms).
@@ -78,6 +81,11 @@ impl FrameStats {
         push(&mut self.ui_ms, ms);
     }
 
+    /// Stream frames (each one sample per leg) the Live history took in during a frame.
+    pub fn push_intake(&mut self, frames: u64) {
+        push(&mut self.intake, frames as f64);
+    }
+
     pub fn cpu(&self) -> Option<Summary> {
         summary(&self.cpu_ms)
     }
@@ -86,10 +94,17 @@ impl FrameStats {
         summary(&self.ui_ms)
     }
 
+    /// Distribution of [`FrameStats::push_intake`] (in frames, not ms: the `_ms` fields of the
+    /// summary are counts here).
+    pub fn intake(&self) -> Option<Summary> {
+        summary(&self.intake)
+    }
+
     /// Forgets every frame (e.g. after a view or size change, to measure only the new one).
     pub fn clear(&mut self) {
         self.cpu_ms.clear();
         self.ui_ms.clear();
+        self.intake.clear();
     }
 }
 
@@ -114,7 +129,13 @@ mod tests {
         assert_eq!(s.max_ms, 10.0, "the old slow frames left the window");
         assert_eq!(s.median_ms, 5.0);
         assert_eq!(s.p90_ms, 9.0);
+        for frames in [0, 2, 2, 250] {
+            stats.push_intake(frames);
+        }
+        let intake = stats.intake().expect("intake");
+        assert_eq!((intake.n, intake.median_ms, intake.max_ms), (4, 2.0, 250.0));
         stats.clear();
         assert_eq!(stats.cpu(), None);
+        assert_eq!(stats.intake(), None);
     }
 }
