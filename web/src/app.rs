@@ -215,6 +215,9 @@ pub struct Dashboard {
     stats_key: (View, [u32; 2], bool),
     pub now_ms: f64,
     pub frames_drawn: u64,
+    /// Whether [`Dashboard::ui`] paints the window background itself (true); the web shell
+    /// sets false and clears the canvas with the same colour instead.
+    pub paint_background: bool,
     /// Click targets of the last frame (see [`Actions::targets`]).
     pub targets: Vec<(String, egui::Rect)>,
     /// Targets of the last frame that were disabled (see [`Actions::disabled`]).
@@ -258,6 +261,7 @@ impl Dashboard {
             stats_key: (View::Live, [0, 0], false),
             now_ms: 0.0,
             frames_drawn: 0,
+            paint_background: true,
             targets: Vec::new(),
             disabled_targets: Vec::new(),
             fitting_subject_seen: String::new(),
@@ -267,10 +271,15 @@ impl Dashboard {
 
     /// One frame: events in, UI, requests out.
     pub fn ui(&mut self, ui: &mut egui::Ui, now_ms: f64) {
-        // eframe hands over a Ui without background: paint one so no frame shows the clear
-        // colour where panels resize between frames.
-        ui.painter()
-            .rect_filled(ui.max_rect(), 0.0, ui.visuals().panel_fill);
+        // The background is painted once: by the renderer's clear colour in the browser (the
+        // web shell's `clear_color` is `panel_fill`), else by one rectangle here. The panels
+        // below have no fill of their own, so no pixel is filled twice with the same colour
+        // (each full-window fill costs ~80 ms per frame in software WebGL at 1440x900;
+        // BENCHMARKS.md, "Live frame rate").
+        if self.paint_background {
+            ui.painter()
+                .rect_filled(ui.max_rect(), 0.0, ui.visuals().panel_fill);
+        }
         self.now_ms = now_ms;
         self.frames_drawn += 1;
         let size = ui.ctx().content_rect().size();
@@ -302,13 +311,23 @@ impl Dashboard {
         self.save_screenshot();
         let mut actions = Actions::default();
         self.handle_keys(ui.ctx(), &mut actions);
-        egui::Panel::top("gaitcast_header").show(ui, |ui| self.header_ui(ui, &mut actions));
-        egui::Panel::top("gaitcast_devices").show(ui, |ui| {
-            let replaying = self.replay.as_ref().map(|r| r.session_id.as_str());
-            device_strip_ui(ui, &self.live, now_ms, self.connection.connected, replaying);
-        });
-        egui::Panel::bottom("gaitcast_status").show(ui, |ui| self.status_line_ui(ui));
-        egui::CentralPanel::default().show(ui, |ui| self.view_ui(ui, &mut actions));
+        let bar = egui::Frame::side_top_panel(ui.style()).fill(egui::Color32::TRANSPARENT);
+        let central = egui::Frame::central_panel(ui.style()).fill(egui::Color32::TRANSPARENT);
+        egui::Panel::top("gaitcast_header")
+            .frame(bar)
+            .show(ui, |ui| self.header_ui(ui, &mut actions));
+        egui::Panel::top("gaitcast_devices")
+            .frame(bar)
+            .show(ui, |ui| {
+                let replaying = self.replay.as_ref().map(|r| r.session_id.as_str());
+                device_strip_ui(ui, &self.live, now_ms, self.connection.connected, replaying);
+            });
+        egui::Panel::bottom("gaitcast_status")
+            .frame(bar)
+            .show(ui, |ui| self.status_line_ui(ui));
+        egui::CentralPanel::default()
+            .frame(central)
+            .show(ui, |ui| self.view_ui(ui, &mut actions));
         self.carry_subject_over();
         if actions.screenshot {
             let slot = self.screenshot_slot.clone();

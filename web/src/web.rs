@@ -306,8 +306,12 @@ struct WebApp {
 impl WebApp {
     fn new(cc: &eframe::CreationContext<'_>) -> Self {
         let transport = WebTransport::new(cc.egui_ctx.clone());
+        let mut dashboard = Dashboard::new(Box::new(transport));
+        // The canvas is cleared with the panel colour ([`eframe::App::clear_color`] below):
+        // the dashboard need not fill the window once more.
+        dashboard.paint_background = false;
         Self {
-            dashboard: Dashboard::new(Box::new(transport)),
+            dashboard,
             hook_published_ms: f64::NEG_INFINITY,
         }
     }
@@ -327,6 +331,12 @@ impl WebApp {
 }
 
 impl eframe::App for WebApp {
+    /// The panels' colour, opaque: the window background, painted by the clear of the render
+    /// pass (no extra full-window fill; eframe's default is a translucent dark grey).
+    fn clear_color(&self, visuals: &egui::Visuals) -> [f32; 4] {
+        visuals.panel_fill.to_normalized_gamma_f32()
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
         self.dashboard.frame_cpu_ms = frame.info().cpu_usage.map(|s| f64::from(s) * 1000.0);
         if let Some(ms) = self.dashboard.frame_cpu_ms {

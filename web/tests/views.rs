@@ -2061,3 +2061,59 @@ fn live_plots_paint_at_most_two_points_per_pixel_and_one_band_mesh() {
         flat.len()
     );
 }
+
+/// Pixels a tessellated frame fills, in screens (sum of its triangles' areas, each triangle
+/// clamped to its clip rectangle, over the screen area). Software WebGL (SwiftShader) spends
+/// about 80 ms per full-window fill at 1440x900, so this sets the frame rate there.
+fn screens_filled(primitives: &[egui::ClippedPrimitive], screen: egui::Vec2) -> f64 {
+    let mut area = 0.0;
+    for p in primitives {
+        let egui::epaint::Primitive::Mesh(mesh) = &p.primitive else {
+            continue;
+        };
+        let clip = p.clip_rect;
+        let at = |i: u32| clip.clamp(mesh.vertices[i as usize].pos);
+        for tri in mesh.indices.chunks(3) {
+            let (a, b, c) = (at(tri[0]), at(tri[1]), at(tri[2]));
+            area += f64::from(((b - a).x * (c - a).y - (b - a).y * (c - a).x).abs()) / 2.0;
+        }
+    }
+    area / f64::from(screen.x * screen.y)
+}
+
+/// The Live view at 1440x900 as the browser draws it (the canvas cleared with the panel
+/// colour, `paint_background` off) fills about one screen: no shape paints the window
+/// background (before: a full-window rectangle, and the panels over it, 2.9
+/// screens in all), only the plots' backgrounds, bands, lines and texts. Drawn without the
+/// kittest harness, whose own frame would fill the window once more.
+#[test]
+fn live_frame_fills_about_one_screen() {
+    let size = egui::vec2(1440.0, 900.0);
+    let screens_of = |paint_background: bool| {
+        let mut dash = Dashboard::new(Box::new(FakeTransport::new()));
+        dash.paint_background = paint_background;
+        let now = 10_000.0;
+        dash.live.ingest(&frames(0, 1000, now, 0.0), 0, now);
+        let ctx = egui::Context::default();
+        let input = || egui::RawInput {
+            screen_rect: Some(egui::Rect::from_min_size(egui::Pos2::ZERO, size)),
+            ..Default::default()
+        };
+        let mut run = || {
+            let mut output = ctx.run_ui(input(), |ui| dash.ui(ui, now));
+            output.textures_delta.clear(); // no renderer: the font atlas is not uploaded
+            output
+        };
+        let output = (0..3).map(|_| run()).last().expect("3 frames");
+        assert_eq!(dash.hook_summary()["history_len"], 1000);
+        let primitives = ctx.tessellate(output.shapes, 1.0);
+        screens_filled(&primitives, size)
+    };
+    let (web, native) = (screens_of(false), screens_of(true));
+    println!("Live 1440x900 fills {web:.2} screens (browser), {native:.2} (own background)");
+    assert!(web < 1.2, "Live at 1440x900 fills {web:.2} screens");
+    assert!(
+        (native - web - 1.0).abs() < 0.01,
+        "the background is one screen: {native:.2} vs {web:.2}"
+    );
+}
