@@ -215,6 +215,7 @@ pub struct Dashboard {
     stats_key: (View, [u32; 2], bool),
     pub now_ms: f64,
     pub frames_drawn: u64,
+    status_texts: StatusTexts,
     /// Whether [`Dashboard::ui`] paints the window background itself (true); the web shell
     /// sets false and clears the canvas with the same colour instead.
     pub paint_background: bool,
@@ -227,6 +228,22 @@ pub struct Dashboard {
     /// When the fitting view last asked for the calibration (ms, `now_ms`'s clock): it asks
     /// every [`CALIBRATION_POLL_MS`] so the server's IMU axes checks show as they change.
     calibration_polled_ms: f64,
+}
+
+/// Browser time (ms) between refreshes of the status numbers ([`StatusTexts`]).
+pub const STATUS_REFRESH_MS: f64 = 250.0;
+
+/// The header's and status line's numbers that change with almost every frame (frames
+/// received, latency, frame rate), as texts remade at most every [`STATUS_REFRESH_MS`] of
+/// browser time and at once when the connection comes or goes: each new text is a new galley
+/// to lay out every frame at 60 fps, and nobody reads numbers changing 60 times a second.
+#[derive(Debug, Default)]
+struct StatusTexts {
+    /// When the texts were made (browser ms) and whether the socket was connected then.
+    refreshed: Option<(f64, bool)>,
+    latency: String,
+    fps: String,
+    frames: String,
 }
 
 /// How often the fitting view refreshes `GET /api/calibration` (ms).
@@ -261,6 +278,7 @@ impl Dashboard {
             stats_key: (View::Live, [0, 0], false),
             now_ms: 0.0,
             frames_drawn: 0,
+            status_texts: StatusTexts::default(),
             paint_background: true,
             targets: Vec::new(),
             disabled_targets: Vec::new(),
@@ -302,6 +320,7 @@ impl Dashboard {
             self.live.frames_received.saturating_sub(received)
         };
         self.frame_stats.push_intake(taken_in);
+        self.refresh_status_texts(now_ms);
         if self.view == View::Fitting && now_ms - self.calibration_polled_ms >= CALIBRATION_POLL_MS
         {
             self.calibration_polled_ms = now_ms;
@@ -928,19 +947,35 @@ impl Dashboard {
                 label.on_hover_text(reason);
             }
         }
-        match self.live.latency_ms {
-            Some(ms) if self.connection.connected => ui.label(format!("latency {ms:.0} ms")),
-            _ => ui.label("latency –"),
+        ui.label(self.status_texts.latency.as_str());
+        ui.label(self.status_texts.fps.as_str());
+    }
+
+    /// Remakes the status numbers' texts ([`StatusTexts`]) when they are due.
+    fn refresh_status_texts(&mut self, now_ms: f64) {
+        let connected = self.connection.connected;
+        let texts = &mut self.status_texts;
+        let due = texts.refreshed.is_none_or(|(ms, was_connected)| {
+            now_ms - ms >= STATUS_REFRESH_MS || now_ms < ms || was_connected != connected
+        });
+        if !due {
+            return;
+        }
+        texts.refreshed = Some((now_ms, connected));
+        texts.latency = match self.live.latency_ms {
+            Some(ms) if connected => format!("latency {ms:.0} ms"),
+            _ => "latency –".to_string(),
         };
-        ui.label(format!("{:.0} fps", self.fps.fps()));
+        texts.fps = format!("{:.0} fps", self.fps.fps());
+        texts.frames = format!(
+            "frames {} · gaps {} · dropped for this client {}",
+            self.live.frames_received, self.live.seq_gaps, self.live.frames_dropped_by_server
+        );
     }
 
     fn status_line_ui(&self, ui: &mut egui::Ui) {
         ui.horizontal_wrapped(|ui| {
-            ui.label(format!(
-                "frames {} · gaps {} · dropped for this client {}",
-                self.live.frames_received, self.live.seq_gaps, self.live.frames_dropped_by_server
-            ));
+            ui.label(self.status_texts.frames.as_str());
             if let Some(model) = &self.live.active_model_id {
                 ui.separator();
                 ui.label(format!("model {model}"));

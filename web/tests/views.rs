@@ -223,6 +223,35 @@ fn live_view_ingests_frames_and_reports_them_in_the_hook() {
     assert_eq!(harness.state().dash.live.frames_dropped_by_server, 4);
 }
 
+/// The status line's frame count is remade at most every 250 ms of browser time (a new text
+/// each frame is a new galley to lay out), and at once when the connection comes or goes.
+#[test]
+fn status_numbers_refresh_four_times_a_second() {
+    let (mut harness, fake) = harness();
+    connect(&mut harness, &fake);
+    let t0 = harness.state().now_ms;
+    push_frames(&fake, frames(0, 100, t0, 0.0));
+    harness.state_mut().now_ms = t0 + 300.0;
+    harness.run();
+    let counted = "frames 100 · gaps 0 · dropped for this client 0";
+    harness.get_by_label(counted);
+    push_frames(&fake, frames(100, 2, t0 + 20.0, 0.0));
+    harness.state_mut().now_ms = t0 + 400.0;
+    harness.run();
+    assert_eq!(harness.state().dash.live.frames_received, 102);
+    harness.get_by_label(counted);
+    harness.state_mut().now_ms = t0 + 600.0;
+    harness.run();
+    harness.get_by_label("frames 102 · gaps 0 · dropped for this client 0");
+    harness.get_by_label_contains("latency ");
+    fake.push(Incoming::Disconnected {
+        reason: "test".into(),
+    });
+    harness.state_mut().now_ms = t0 + 610.0;
+    harness.run();
+    harness.get_by_label("latency –");
+}
+
 #[test]
 fn pause_button_and_space_freeze_the_history() {
     let (mut harness, fake) = harness();
