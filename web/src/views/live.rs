@@ -12,7 +12,9 @@
 //! since the leg's origin), so the force plots scroll by their bounds and label the time axis
 //! relative to now. The predicted and iso-phase lines are solid (a dashed line is one shape
 //! per dash); only the short forecast is dotted. Each force line has at most about one point
-//! per 2 px of its column, and a plot's two +-2 sigma bands are one mesh ([`BandMesh`]).
+//! per 2 px of its column, and a plot's two +-2 sigma bands are one mesh ([`BandMesh`]); the
+//! measured and predicted lines are [`DenseLine`]s (egui_plot's band shape of a dense line,
+//! made in one pass).
 //! Colours follow the theme ([`SeriesColors`]).
 
 use egui::{Color32, RichText, Stroke, Vec2};
@@ -26,6 +28,7 @@ use crate::app::ViewCtx;
 use crate::live_state::{LegSample, HISTORY_RANGE_SECS};
 use crate::ring::Ring;
 use crate::views::band_mesh::BandMesh;
+use crate::views::dense_line::DenseLine;
 use crate::views::live_cache::{LegPlotData, LiveCache, SensorPlot};
 use crate::views::series::readout_at;
 use crate::widgets::colors::{self, SeriesColors, SENSOR_NAMES};
@@ -558,16 +561,18 @@ fn force_plot_ui(
                     .width(2.0),
             );
         }
-        plot_ui.line(
-            Line::new("measured", series.measured.points())
-                .color(color)
-                .width(2.0),
-        );
-        plot_ui.line(
-            Line::new("predicted", series.predicted.points())
-                .color(palette.predicted)
-                .width(PREDICTED_WIDTH),
-        );
+        plot_ui.add(DenseLine::new(
+            "measured",
+            series.measured.points(),
+            color,
+            2.0,
+        ));
+        plot_ui.add(DenseLine::new(
+            "predicted",
+            series.predicted.points(),
+            palette.predicted,
+            PREDICTED_WIDTH,
+        ));
         plot_ui.line(
             Line::new("forecast", &series.ahead[..])
                 .color(palette.forecast)

@@ -1,5 +1,6 @@
 //! One module per view; each exposes a `*_ui` function and, where it has any, its state.
 pub mod band_mesh;
+pub mod dense_line;
 pub mod fitting;
 pub mod lacing;
 pub mod live;
