@@ -13,6 +13,12 @@
 // derives from these measured parts what frame_cpu would be at 60 fps (100 Hz stream: 5/3
 // frames taken in per drawn frame). That figure is derived, not measured.
 //
+// --trace <file>: also records a Chrome trace of all processes over each live measurement
+// (<file>.<n>.json, for chrome://tracing or Perfetto) and prints per thread the time its
+// top-level trace events took (which process is busy, and with what). --fill-probe: instead of
+// the dashboard, draws a bare WebGL2 page at --size with N full-window blended textured quads
+// and M small triangles (the cost of fill vs triangles in this browser), 5 s per setting.
+//
 // With --static a,b it compares dashboard bundles (each a folder like static/, with
 // index.html and pkg/) in one sitting: one server per bundle, all running throughout, and
 // --rounds rounds of one page per bundle in turn, so both see the same machine load; it
@@ -21,7 +27,7 @@
 //   cargo build --release -p gaitcast
 //   node tests/e2e/live_frame_bench.mjs [--size 1440x900] [--frames 120] [--profile]
 //        [--static static,/tmp/other-static] [--rounds 3] [--paused] [--profile-out /tmp/p]
-//        [--top 40]
+//        [--top 40] [--trace /tmp/t] [--fill-probe]
 import fs from "node:fs";
 import os from "node:os";
 import path from "node:path";
@@ -48,6 +54,65 @@ const rounds = Number(arg("--rounds", "1"));
 const profileOut = arg("--profile-out", null);
 const top = Number(arg("--top", "40"));
 let profilesWritten = 0;
+const traceOut = arg("--trace", null);
+let tracesWritten = 0;
+const fillProbe = process.argv.includes("--fill-probe");
+
+/** Per thread of a Chrome trace: busy time of its complete events (overlaps merged) and the
+ * event names taking longest. */
+function summariseTrace(trace, top = 6) {
+  const events = trace.traceEvents ?? trace;
+  const threadName = new Map();
+  const processName = new Map();
+  for (const e of events) {
+    if (e.ph === "M" && e.name === "thread_name") threadName.set(`${e.pid}/${e.tid}`, e.args.name);
+    if (e.ph === "M" && e.name === "process_name") processName.set(e.pid, e.args.name);
+  }
+  const threads = new Map();
+  for (const e of events.filter((x) => x.ph === "X" && x.dur != null).sort((a, b) => a.ts - b.ts)) {
+    const key = `${e.pid}/${e.tid}`;
+    const t = threads.get(key) ?? { busy: 0, end: 0, names: new Map(), pid: e.pid };
+    const end = e.ts + e.dur;
+    if (end > t.end) {
+      t.busy += (end - Math.max(e.ts, t.end)) / 1000;
+      t.end = end;
+    }
+    t.names.set(e.name, (t.names.get(e.name) ?? 0) + e.dur / 1000);
+    threads.set(key, t);
+  }
+  return [...threads].sort((a, b) => b[1].busy - a[1].busy).slice(0, 8).map(([key, t]) => {
+    const names = [...t.names].sort((a, b) => b[1] - a[1]).slice(0, top);
+    return `${t.busy.toFixed(0).padStart(8)} ms busy  ${processName.get(t.pid) ?? "?"} / ${threadName.get(key) ?? key}\n` +
+      names.map(([n, ms]) => `${ms.toFixed(1).padStart(14)} ms  ${n}`).join("\n");
+  });
+}
+
+/** The WebGL2 fill probe page: `layers` full-window quads, `tris` small triangles per frame. */
+const FILL_PROBE_PAGE = `<!DOCTYPE html><html><body style="margin:0"><canvas id="c" style="width:100vw;height:100vh;display:block"></canvas><script>
+const c = document.getElementById("c"); c.width = innerWidth; c.height = innerHeight;
+const gl = c.getContext("webgl2", { antialias: false });
+const q = new URLSearchParams(location.hash.slice(1));
+const layers = Number(q.get("layers") || 0), tris = Number(q.get("tris") || 0);
+const sh = (type, src) => { const s = gl.createShader(type); gl.shaderSource(s, src); gl.compileShader(s); return s; };
+const pr = gl.createProgram();
+gl.attachShader(pr, sh(gl.VERTEX_SHADER, "#version 300 es\\nin vec2 p; in vec4 col; out vec4 v; void main(){ v = col; gl_Position = vec4(p,0,1); }"));
+gl.attachShader(pr, sh(gl.FRAGMENT_SHADER, "#version 300 es\\nprecision highp float; in vec4 v; uniform sampler2D t; out vec4 o; void main(){ vec4 c = v * texture(t, vec2(0.001)); float f = fract(52.98*fract(0.067*gl_FragCoord.x+0.0058*gl_FragCoord.y)); o = vec4(c.rgb + (f-0.5)*0.95/255.0, c.a); }"));
+gl.linkProgram(pr); gl.useProgram(pr);
+gl.bindTexture(gl.TEXTURE_2D, gl.createTexture());
+gl.texImage2D(gl.TEXTURE_2D, 0, gl.SRGB8_ALPHA8, 2, 2, 0, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(16).fill(255));
+gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.LINEAR);
+const data = [];
+for (let l = 0; l < layers; l++) for (const [x, y] of [[-1,-1],[1,-1],[1,1],[-1,-1],[1,1],[-1,1]]) data.push(x, y, 0.2, 0.3, 0.4, 0.5);
+for (let i = 0; i < tris; i++) { const x = -1 + 2 * (i % 700) / 700, y = -1 + 2 * Math.floor(i / 700) / (tris / 700 + 1); data.push(x, y, 1,0,0,1, x + 0.003, y, 1,0,0,1, x, y + 0.004, 1,0,0,1); }
+gl.bindBuffer(gl.ARRAY_BUFFER, gl.createBuffer()); gl.bufferData(gl.ARRAY_BUFFER, new Float32Array(data), gl.STATIC_DRAW);
+const lp = gl.getAttribLocation(pr, "p"), lc = gl.getAttribLocation(pr, "col");
+gl.enableVertexAttribArray(lp); gl.vertexAttribPointer(lp, 2, gl.FLOAT, false, 24, 0);
+gl.enableVertexAttribArray(lc); gl.vertexAttribPointer(lc, 4, gl.FLOAT, false, 24, 8);
+gl.enable(gl.BLEND); gl.blendFunc(gl.ONE, gl.ONE_MINUS_SRC_ALPHA);
+window.frames_drawn = 0;
+const frame = () => { gl.clearColor(0.1,0.1,0.1,1); gl.clear(gl.COLOR_BUFFER_BIT); gl.drawArrays(gl.TRIANGLES, 0, data.length / 6); window.frames_drawn++; requestAnimationFrame(frame); };
+requestAnimationFrame(frame);
+</script></body></html>`;
 
 /** Self and inclusive time per function name (ms) of a CDP CPU profile. */
 function summarise(profile, top = 40) {
@@ -132,7 +197,15 @@ async function measure(browser, server, staticDir) {
       await cdp.send("Profiler.setSamplingInterval", { interval: 200 });
       await cdp.send("Profiler.start");
     }
+    const tracePath = traceOut ? `${traceOut}.${tracesWritten++}.json` : null;
+    if (tracePath) {
+      await browser.startTracing(page, { path: tracePath, categories: ["toplevel", "gpu", "viz", "cc", "benchmark", "disabled-by-default-devtools.timeline"] });
+    }
     const result = await framesOf(page, cdp, staticDir, "live");
+    if (tracePath) {
+      await browser.stopTracing();
+      console.log(`--- trace ${tracePath}: busiest threads ---\n${summariseTrace(JSON.parse(fs.readFileSync(tracePath, "utf8"))).join("\n")}`);
+    }
     if (alsoPaused) {
       await page.keyboard.press("Space");
       await until("paused", async () => ((await hook(page))?.paused ? true : null), 30_000, 100);
@@ -166,6 +239,26 @@ function pausedSummary(runs) {
 
 const servers = [];
 const browser = await chromium.launch({ executablePath: CHROMIUM, headless: true, args: CHROMIUM_ARGS });
+if (fillProbe) {
+  try {
+    const file = path.join(os.tmpdir(), "gaitcast-fill-probe.html");
+    fs.writeFileSync(file, FILL_PROBE_PAGE);
+    for (const setting of ["layers=0", "layers=1", "layers=4", "layers=1&tris=40000", "layers=1&tris=80000"]) {
+      const page = await browser.newPage({ viewport: { width, height }, deviceScaleFactor: 1 });
+      await page.goto(`file://${file}#${setting}`);
+      await new Promise((r) => setTimeout(r, 1500));
+      const f0 = await page.evaluate(() => window.frames_drawn);
+      const t0 = Date.now();
+      await new Promise((r) => setTimeout(r, 5000));
+      const fps = (await page.evaluate(() => window.frames_drawn) - f0) / ((Date.now() - t0) / 1000);
+      console.log(`${setting.padEnd(22)} ${fps.toFixed(2)} fps, ${(1000 / fps).toFixed(1)} ms per frame, load ${os.loadavg().map((x) => x.toFixed(2)).join(" ")}`);
+      await page.close();
+    }
+  } finally {
+    await browser.close();
+  }
+  process.exit(0);
+}
 try {
   for (const staticDir of staticDirs) servers.push(await startServer({ staticDir }));
   const results = staticDirs.map(() => []);
