@@ -705,7 +705,51 @@ fn dump_outputs(path: &str, step_model: &gaitcast_method::Model, samples: &[Vec<
     std::fs::write(path, out).expect("write the dump");
 }
 
+/// Steps only, for an instruction count that the load does not move:
+/// `GAITCAST_BENCH_STEPS=<method>,<calls> valgrind --tool=callgrind
+/// --toggle-collect='*timed_steps*' <bench binary> --bench`. The step model and test samples
+/// of [`bench_step`], 300 samples of warm-up, then `calls` steps inside [`timed_steps`].
+fn steps_only(spec: &str) {
+    let (method, calls) = spec.split_once(',').unwrap_or((spec, "1000"));
+    let method: PhaseMethod = method.parse().expect("a method name");
+    let calls: usize = calls.parse().expect("a number of calls");
+    let trials: Vec<Trial> = (0..3).map(|i| trial(&format!("t{i}"), 30, i)).collect();
+    let model = train(&trials, &cfg()).expect("bench model");
+    let test = trial("test", 20, 99);
+    let samples: Vec<Vec<f64>> = (0..test.len())
+        .map(|k| test.observed.iter().map(|c| c.values[k]).collect())
+        .collect();
+    let mut est = model.estimator(method, 100.0).expect("estimator");
+    for s in samples.iter().take(300) {
+        est.step(s);
+    }
+    let sum = timed_steps(&mut *est, &samples, calls);
+    println!("{method}: {calls} steps, sum of outputs {sum:e}");
+}
+
+/// `calls` steps of `est` over `samples[300..]` (cycling, as [`bench_step`]); returns the sum
+/// of the output means so that nothing is optimised away.
+#[inline(never)]
+fn timed_steps(
+    est: &mut dyn gaitcast_method::Estimator,
+    samples: &[Vec<f64>],
+    calls: usize,
+) -> f64 {
+    let mut k = 300;
+    let mut sum = 0.0;
+    for _ in 0..calls {
+        k = if k + 1 >= samples.len() { 300 } else { k + 1 };
+        let e = est.step(black_box(&samples[k]));
+        sum += e.now.iter().chain(&e.ahead).map(|g| g.mean).sum::<f64>();
+    }
+    sum
+}
+
 fn main() {
+    if let Ok(spec) = std::env::var("GAITCAST_BENCH_STEPS") {
+        steps_only(&spec);
+        return;
+    }
     if let Some(rounds) = std::env::var("GAITCAST_BENCH_PERCALL")
         .ok()
         .and_then(|v| v.parse::<usize>().ok())
