@@ -343,9 +343,9 @@ impl Belief {
         // U = P L^-T (row i of U solves L u_i = P_i), stored column-major: u[j*n + i], i.e.
         // W = U^T is m x n row-major. Forward substitution on whole columns,
         // u_j = (p_j - sum_{k<j} L_jk u_k) / L_jj: per element the same operations in the
-        // same order as a row-wise solve, but contiguous over i.
-        self.u.resize(n * m, 0.0);
-        self.u.copy_from_slice(&self.p[..n * m]);
+        // same order as a row-wise solve, but contiguous over i. P is not needed any more:
+        // U is solved in its buffer (the two buffers are swapped, nothing is copied).
+        std::mem::swap(&mut self.p, &mut self.u);
         for j in 0..m {
             let (done, rest) = self.u.split_at_mut(j * n);
             let uj = &mut rest[..n];

@@ -272,6 +272,7 @@ impl Model {
         out: &mut Vec<Gaussian>,
     ) {
         out.clear();
+        out.reserve_exact(self.controlled_names.len());
         if !phase.is_finite() {
             out.extend(self.controlled_names.iter().map(|_| Gaussian {
                 mean: f64::NAN,

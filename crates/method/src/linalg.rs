@@ -338,25 +338,59 @@ fn downdate_rows_group(
     }
 }
 
+/// Calls `$m!(x0 0, x1 1, ...)` with the first `$g` term names and indices (all 8 for
+/// more): the bodies below bind each term's row to its own local slice.
+macro_rules! with_terms {
+    ($g:expr, $m:ident) => {
+        match $g {
+            1 => $m!(x0 0),
+            2 => $m!(x0 0, x1 1),
+            3 => $m!(x0 0, x1 1, x2 2),
+            4 => $m!(x0 0, x1 1, x2 2, x3 3),
+            5 => $m!(x0 0, x1 1, x2 2, x3 3, x4 4),
+            6 => $m!(x0 0, x1 1, x2 2, x3 3, x4 4, x5 5),
+            7 => $m!(x0 0, x1 1, x2 2, x3 3, x4 4, x5 5, x6 6),
+            _ => $m!(x0 0, x1 1, x2 2, x3 3, x4 4, x5 5, x6 6, x7 7),
+        }
+    };
+}
+
+/// `v -= c[l0] * x0[k] + c[l1] * x1[k]; v -= ...` over the listed terms in pairs, an odd
+/// last one alone.
+macro_rules! sub_pairs {
+    ($v:ident, $c:ident, $k:ident;) => {};
+    ($v:ident, $c:ident, $k:ident; $a:ident $la:literal) => {
+        $v -= $c[$la] * $a[$k];
+    };
+    ($v:ident, $c:ident, $k:ident; $a:ident $la:literal, $b:ident $lb:literal $(, $x:ident $l:literal)*) => {
+        $v -= $c[$la] * $a[$k] + $c[$lb] * $b[$k];
+        sub_pairs!($v, $c, $k; $($x $l),*);
+    };
+}
+
 /// `row[k] -= sum_l coef[l] cols[l][k]`: `G` terms per element, the row read and written
 /// once; the terms are subtracted in pairs, `(c - (t0 + t1)) - (t2 + t3) - ...`.
+///
+/// Each term's row is its own local slice of the row's length (not an element of an
+/// array of slices): the compiler then knows every index is in bounds and vectorises the
+/// whole row, leaving only its last `len % lanes` elements to scalar code (with the rows in
+/// an array it kept a bounds check and ran the last full vector's worth one by one too).
 #[inline(always)]
 fn downdate_row_fixed<const G: usize>(row: &mut [f64], coef: &[f64; G], cols: &[&[f64]; G]) {
     let len = row.len();
-    // equal lengths, checked once, let the compiler drop the per-element bounds checks
-    let cols: [&[f64]; G] = std::array::from_fn(|l| &cols[l][..len]);
-    for k in 0..len {
-        let mut t = row[k];
-        let mut l = 0;
-        while l + 1 < G {
-            t -= coef[l] * cols[l][k] + coef[l + 1] * cols[l + 1][k];
-            l += 2;
-        }
-        if G % 2 == 1 {
-            t -= coef[G - 1] * cols[G - 1][k];
-        }
-        row[k] = t;
+    let (coef, cols): (&[f64], &[&[f64]]) = (coef, cols);
+    macro_rules! body {
+        ($($x:ident $l:literal),+) => {{
+            let c = [$(coef[$l]),+];
+            $(let $x = &cols[$l][..len];)+
+            for k in 0..len {
+                let mut t = row[k];
+                sub_pairs!(t, c, k; $($x $l),+);
+                row[k] = t;
+            }
+        }};
     }
+    with_terms!(G, body)
 }
 
 /// `dst[k] += sum_b coef[b] src[b * n + k]` for `k < dst.len()` (`dst.len() <= n`): a sum of
@@ -393,16 +427,22 @@ pub fn add_scaled_rows(dst: &mut [f64], coef: &[f64], src: &[f64], n: usize) {
     }
 }
 
-/// `dst[k] = (((dst[k] + c[0] rows[0][k]) + c[1] rows[1][k]) + ...)`.
+/// `dst[k] = (((dst[k] + c[0] rows[0][k]) + c[1] rows[1][k]) + ...)`, each row a local
+/// slice as in [`downdate_row_fixed`].
 #[inline(always)]
 fn axpy_fixed<const G: usize>(dst: &mut [f64], coef: &[f64; G], rows: &[&[f64]; G]) {
     let len = dst.len();
-    let rows: [&[f64]; G] = std::array::from_fn(|l| &rows[l][..len]);
-    for k in 0..len {
-        let mut t = dst[k];
-        for l in 0..G {
-            t += coef[l] * rows[l][k];
-        }
-        dst[k] = t;
+    let (coef, rows): (&[f64], &[&[f64]]) = (coef, rows);
+    macro_rules! body {
+        ($($x:ident $l:literal),+) => {{
+            let c = [$(coef[$l]),+];
+            $(let $x = &rows[$l][..len];)+
+            for k in 0..len {
+                let mut t = dst[k];
+                $(t += c[$l] * $x[k];)+
+                dst[k] = t;
+            }
+        }};
     }
+    with_terms!(G, body)
 }
