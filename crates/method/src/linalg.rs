@@ -278,7 +278,9 @@ pub fn sym_downdate_part(
 /// product, so each lower entry gets exactly its upper twin's value (no mirror copy).
 /// Rectangles all of whose rows have the same columns vectorise without ragged starts.
 ///
-/// Panics if the ranges do not fit in `n` or `w` is shorter than `m * n`.
+/// Panics if the ranges do not fit in `n`, a row is at or right of the last column
+/// (`rows.end > cols.end`: row `i` reads `w[j][i]` from the columns' slice of `w`), or `w`
+/// is shorter than `m * n`.
 #[inline(always)]
 pub fn downdate_rect(
     a: &mut [f64],

@@ -222,6 +222,35 @@ proptest! {
             prop_assert_eq!(x.to_bits(), y.to_bits(), "{} vs {}", x, y);
         }
     }
+
+    /// `linalg::downdate_rect` on any rectangle (rows `r0..r1`, columns `c0..c1` with
+    /// `r1 <= c1`, lengths not multiples of the vector width, `m` across up to three term
+    /// groups) gives each entry the
+    /// bits `linalg::sym_downdate` gives it (upper and lower triangle alike) and leaves
+    /// every other entry as it was.
+    #[test]
+    fn downdate_rect_is_bit_identical_to_sym_downdate(vals in prop::collection::vec(-1.0..1.0f64, 45 * 12), wv in prop::collection::vec(-1.0..1.0f64, 20 * 45), n in 1usize..45, m in 1usize..20, r in (0usize..45, 0usize..45), c in (0usize..45, 0usize..45)) {
+        let a = row_major(&spd(&vals, n, 12));
+        let u = &wv[..m * n];
+        let sorted = |(x, y): (usize, usize)| {
+            let (x, y) = (x % (n + 1), y % (n + 1));
+            (x.min(y), x.max(y))
+        };
+        let ((r0, r1), (c0, c1)) = (sorted(r), sorted(c));
+        // its precondition: no row right of the last column (row i reads w[j][i] up to c1)
+        let r1 = r1.min(c1);
+        let r0 = r0.min(r1);
+        let mut full = a.clone();
+        linalg::sym_downdate(&mut full, n, u, m);
+        let mut got = a.clone();
+        linalg::downdate_rect(&mut got, n, u, m, r0..r1, c0..c1);
+        for i in 0..n {
+            for k in 0..n {
+                let want = if (r0..r1).contains(&i) && (c0..c1).contains(&k) { full[i * n + k] } else { a[i * n + k] };
+                prop_assert_eq!(got[i * n + k].to_bits(), want.to_bits(), "entry {},{}", i, k);
+            }
+        }
+    }
 }
 
 /// Relative difference of `got` from `want`, scaled by `max(|want|, 1)`.
