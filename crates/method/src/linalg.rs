@@ -317,26 +317,27 @@ fn downdate_rows_group(
     col_end: usize,
 ) {
     macro_rules! group {
-        ($g:literal) => {{
+        ($g:literal; $($l:literal)+) => {{
             let wr: [&[f64]; $g] =
                 std::array::from_fn(|l| &w[(j0 + l) * n..(j0 + l) * n + col_end]);
             for i in rows.clone() {
                 let c0 = col_start.unwrap_or(i);
-                let coef: [f64; $g] = std::array::from_fn(|l| wr[l][i]);
-                let cols: [&[f64]; $g] = std::array::from_fn(|l| &wr[l][c0..]);
+                // array literals, not `from_fn` (which the compiler left as a call per row)
+                let coef = [$(wr[$l][i]),+];
+                let cols = [$(&wr[$l][c0..]),+];
                 downdate_row_fixed::<$g>(&mut a[i * n + c0..i * n + col_end], &coef, &cols);
             }
         }};
     }
     match g {
-        1 => group!(1),
-        2 => group!(2),
-        3 => group!(3),
-        4 => group!(4),
-        5 => group!(5),
-        6 => group!(6),
-        7 => group!(7),
-        _ => group!(8),
+        1 => group!(1; 0),
+        2 => group!(2; 0 1),
+        3 => group!(3; 0 1 2),
+        4 => group!(4; 0 1 2 3),
+        5 => group!(5; 0 1 2 3 4),
+        6 => group!(6; 0 1 2 3 4 5),
+        7 => group!(7; 0 1 2 3 4 5 6),
+        _ => group!(8; 0 1 2 3 4 5 6 7),
     }
 }
 
@@ -408,22 +409,22 @@ pub fn add_scaled_rows(dst: &mut [f64], coef: &[f64], src: &[f64], n: usize) {
     while b < coef.len() {
         let g = (coef.len() - b).min(8);
         macro_rules! group {
-            ($g:literal) => {{
-                let c: [f64; $g] = std::array::from_fn(|l| coef[b + l]);
+            ($g:literal; $($l:literal)+) => {{
+                let c = [$(coef[b + $l]),+];
                 let rows: [&[f64]; $g] =
                     std::array::from_fn(|l| &src[(b + l) * n..(b + l) * n + len]);
                 axpy_fixed::<$g>(dst, &c, &rows);
             }};
         }
         match g {
-            1 => group!(1),
-            2 => group!(2),
-            3 => group!(3),
-            4 => group!(4),
-            5 => group!(5),
-            6 => group!(6),
-            7 => group!(7),
-            _ => group!(8),
+            1 => group!(1; 0),
+            2 => group!(2; 0 1),
+            3 => group!(3; 0 1 2),
+            4 => group!(4; 0 1 2 3),
+            5 => group!(5; 0 1 2 3 4),
+            6 => group!(6; 0 1 2 3 4 5),
+            7 => group!(7; 0 1 2 3 4 5 6),
+            _ => group!(8; 0 1 2 3 4 5 6 7),
         }
         b += g;
     }
