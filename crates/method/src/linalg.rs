@@ -372,7 +372,10 @@ macro_rules! sub_pairs {
 }
 
 /// `row[k] -= sum_l coef[l] cols[l][k]`: `G` terms per element, the row read and written
-/// once; the terms are subtracted in pairs, `(c - (t0 + t1)) - (t2 + t3) - ...`.
+/// once; the terms are subtracted in pairs, `(c - (t0 + t1)) - (t2 + t3) - ...`. In the
+/// Kalman downdate (thesis 2.2.2, `Sigma+ = Sigma - P S^-1 P^T`) `row` is a run of row `i`
+/// of `Sigma` (length `len`), `cols` the same columns of `G` rows of `W = (P L^-T)^T`
+/// (each of length `>= len`) and `coef[l] = W[l][i]`.
 ///
 /// Each term's row is its own local slice of the row's length (not an element of an
 /// array of slices): the compiler then knows every index is in bounds and vectorises the
@@ -430,8 +433,10 @@ pub fn add_scaled_rows(dst: &mut [f64], coef: &[f64], src: &[f64], n: usize) {
     }
 }
 
-/// `dst[k] = (((dst[k] + c[0] rows[0][k]) + c[1] rows[1][k]) + ...)`, each row a local
-/// slice as in [`downdate_row_fixed`].
+/// `dst[k] = (((dst[k] + c[0] rows[0][k]) + c[1] rows[1][k]) + ...)` for `k < dst.len()`
+/// (each of the `G` rows of length `>= dst.len()`), each row a local slice as in
+/// [`downdate_row_fixed`]; in the update, one column of `P = Sigma H^T` from `G` rows of a
+/// DOF block of `Sigma` (thesis 2.2.2).
 #[inline(always)]
 fn axpy_fixed<const G: usize>(dst: &mut [f64], coef: &[f64; G], rows: &[&[f64]; G]) {
     let len = dst.len();
