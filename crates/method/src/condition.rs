@@ -408,13 +408,17 @@ impl Belief {
             Kept::All => linalg::sym_downdate(&mut self.cov, n, &self.u, m),
             Kept::HeadAndBlocks { lead, head, block } => {
                 let (c, u) = (&mut self.cov, &self.u);
-                // lead rows: their upper triangle
-                linalg::sym_downdate_part(c, n, u, m, 0..lead, n, false);
-                // each head block's rows from the block's first column: the upper
-                // triangle right of the block, and the diagonal block in both triangles
-                for lo in (lead..head).step_by(block) {
+                // Each entry is independent of the others, so the order is free (the bits
+                // are the same): the head blocks from the last one (whose rows `P` read
+                // last, still in L1), then the lead rows, then the tail blocks (which the
+                // reads of the controlled DOFs take next). Each head block's rows from the
+                // block's first column: the upper triangle right of the block, and the
+                // diagonal block in both triangles.
+                for lo in (lead..head).step_by(block).rev() {
                     linalg::downdate_rect(c, n, u, m, lo..lo + block, lo..n);
                 }
+                // the lead rows: their upper triangle
+                linalg::sym_downdate_part(c, n, u, m, 0..lead, n, false);
                 // each tail block: its own diagonal block only, both triangles
                 for lo in (head..n).step_by(block) {
                     linalg::downdate_rect(c, n, u, m, lo..lo + block, lo..lo + block);
