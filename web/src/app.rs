@@ -230,7 +230,7 @@ pub struct Dashboard {
     calibration_polled_ms: f64,
 }
 
-/// Browser time (ms) between refreshes of the status numbers ([`StatusTexts`]).
+/// Browser time (ms) between refreshes of the status numbers (`StatusTexts`).
 pub const STATUS_REFRESH_MS: f64 = 250.0;
 
 /// The header's and status line's numbers that change with almost every frame (frames
