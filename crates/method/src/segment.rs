@@ -66,14 +66,14 @@ pub fn heel_strikes_from_force(heel: &[f64], rate_hz: f64, cfg: &ForceSegmentati
     heel_strikes_from_forces(heel, &[], rate_hz, cfg)
 }
 
-/// Low threshold of one force channel: `p1 + low_frac (p99 - p1)`; `None` when the channel has
-/// no range (flat, empty or all gaps), so it cannot say whether the foot is loaded.
-fn unloaded_threshold(values: &[f64], low_frac: f64) -> Option<f64> {
+/// The 1st and 99th percentiles of a force channel's finite values; `None` when the channel
+/// has no range (flat, empty or all gaps).
+fn p1_p99(values: &[f64]) -> Option<(f64, f64)> {
     let mut sorted: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
     sorted.sort_by(|a, b| a.total_cmp(b));
     let p1 = percentile_of_sorted(&sorted, 1.0);
     let p99 = percentile_of_sorted(&sorted, 99.0);
-    (p99 > p1).then_some(p1 + low_frac * (p99 - p1))
+    (p99 > p1).then_some((p1, p99))
 }
 
 /// Sample indices of heel strikes in `heel` (force, any unit, `n` samples at `rate_hz`): the
@@ -88,20 +88,16 @@ pub fn heel_strikes_from_forces(
     rate_hz: f64,
     cfg: &ForceSegmentation,
 ) -> Vec<usize> {
-    let mut sorted: Vec<f64> = heel.iter().copied().filter(|x| x.is_finite()).collect();
-    sorted.sort_by(|a, b| a.total_cmp(b));
-    let p1 = percentile_of_sorted(&sorted, 1.0);
-    let p99 = percentile_of_sorted(&sorted, 99.0);
-    if !(p99 > p1) {
+    let Some((p1, p99)) = p1_p99(heel) else {
         return Vec::new();
-    }
+    };
     let hi = p1 + cfg.high_frac * (p99 - p1);
     let lo = p1 + cfg.low_frac * (p99 - p1);
     let min_gap = (cfg.min_step_secs * rate_hz).round() as usize;
     let others: Vec<(&[f64], f64)> = others
         .iter()
         .filter(|c| c.len() == heel.len())
-        .filter_map(|c| unloaded_threshold(c, cfg.low_frac).map(|lo| (*c, lo)))
+        .filter_map(|c| p1_p99(c).map(|(p1, p99)| (*c, p1 + cfg.low_frac * (p99 - p1))))
         .collect();
     let foot_unloaded = |k: usize| others.iter().all(|(c, lo)| c[k].is_nan() || c[k] < *lo);
     let mut out: Vec<usize> = Vec::new();
