@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use gaitcast_method::select::{default_grid, select, SelectConfig, Selection};
-use gaitcast_method::{train, TrainConfig, Trial};
+use gaitcast_method::{TrainConfig, Trial};
 use gaitcast_recording::{Recording, SessionStatus, META_FILE};
 
 /// Train a model (versioned JSON: configuration, prior, phase surface) from recordings.
@@ -173,6 +173,18 @@ pub fn select_settings(
         })
         .collect();
     eprintln!("  {}", rows.join("; "));
+    if !sel.blend_rows.is_empty() {
+        let rows: Vec<String> = sel
+            .blend_rows
+            .iter()
+            .map(|r| format!("w {} score {:.4}", r.cip_weight, r.inner_score))
+            .collect();
+        eprintln!(
+            "selection: cip weight in cip-ridge {} (w = weight of cip: 0 ridge alone, 1 cip alone; {})",
+            sel.blend_cip_weight,
+            rows.join("; ")
+        );
+    }
     Ok(sel)
 }
 
@@ -186,7 +198,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         chosen = sel.chosen.clone();
         cfg = sel.config;
     }
-    let mut model = train(&trials, &cfg).context("training failed")?;
+    let mut model = gaitcast_method::regress::train_with_ridge(&trials, &cfg, 100.0)
+        .context("training failed")?;
     model.training.cv_selection = chosen;
     let json = model.to_json().context("cannot serialise the model")?;
     let tmp = args.out.with_extension("json.tmp");

@@ -3,22 +3,26 @@
 //! ```text
 //! model file (gaitcast-model or gaitcast-model-library JSON)
 //!   --AnyModel::from_json--> AnyModel (ModelStore::active, swapped atomically)
-//!   --AnyModel::estimator(Cip, horizon_ms)--> one Box<dyn gaitcast_method::Estimator> per leg
+//!   --AnyModel::estimator(AnyModel::live_method(horizon_ms), horizon_ms)-->
+//!      one Box<dyn gaitcast_method::Estimator> per leg
 //!   per frame: IMU (mount offset applied) --observed_vector--> Estimator::step
 //!   --> StepEstimate {phase, rate, heel strike, now/ahead [Gaussian]} --to_slots--> LegFrame
 //!   --> Estimator::condition (a library's recognised condition; None for a single model)
 //! ```
 //!
-//! Live estimation uses [`PhaseMethod::Cip`]: phase by Phase Projection on the tibia limit
-//! cycle, then Kalman conditioning of the learned weight prior on the observed IMU channels
-//! (thesis ch. 4); the forecast reads the conditioned weights at the phase `horizon_ms` ahead.
-//! A model library runs one such estimator per condition and picks the active expert by
-//! predictive likelihood with hysteresis (gaitcast-library).
+//! Live estimation uses [`AnyModel::live_method`]: [`gaitcast_method::PhaseMethod::Cip`] (phase by Phase
+//! Projection on the tibia limit cycle, then Kalman conditioning of the learned weight prior
+//! on the observed IMU channels, thesis ch. 4; the forecast reads the conditioned weights at
+//! the phase `horizon_ms` ahead), combined with the model's ridge regressor as
+//! [`gaitcast_method::PhaseMethod::CipRidge`] when the model carries one trained for this horizon (every
+//! model `gaitcast train` and the server's trainer make at 100 ms; gaitcast-method's
+//! `blend`). A model library runs one `cip` estimator per condition and picks the active
+//! expert by predictive likelihood with hysteresis (gaitcast-library).
 
 use gaitcast_library::AnyModel;
 use gaitcast_method::adapt::AdaptConfig;
 use gaitcast_method::orientation::ShankAxes;
-use gaitcast_method::{ConditionReadout, Estimator, Gaussian, PhaseMethod, StepEstimate};
+use gaitcast_method::{ConditionReadout, Estimator, Gaussian, StepEstimate};
 use gaitcast_wire::{LegFrame, SHOE_SENSORS};
 
 use crate::live_adapt::LiveAdapter;
@@ -28,9 +32,6 @@ use crate::source::ImuInput;
 /// Through an IMU gap up to this many frames (0.5 s) the estimator keeps predicting from its
 /// phase rate with no observation (its sd grows); after that the leg shows no prediction.
 pub const MAX_PREDICT_THROUGH_GAP_FRAMES: u32 = 50;
-
-/// The phase method every live estimator runs.
-pub const LIVE_METHOD: PhaseMethod = PhaseMethod::Cip;
 
 /// Which IMU quantity an observed channel is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -169,7 +170,7 @@ impl LiveLeg {
         let slots = controlled_slots(model.controlled_names());
         let leg = || -> anyhow::Result<LiveLeg> {
             let mut leg = LiveLeg::new(
-                model.estimator(LIVE_METHOD, horizon_ms)?,
+                model.estimator(model.live_method(horizon_ms), horizon_ms)?,
                 inputs.clone(),
                 slots.clone(),
             );
@@ -413,9 +414,13 @@ mod tests {
             &["acc_long_ms2".to_string(), "acc_ap_ms2".to_string()]
         );
         let prepared = gaitcast_method::model::prepare_trial(&trials[0], &cfg).expect("prepare");
-        let (trace, _) =
-            gaitcast_method::evaluate::run_trial(&model, LIVE_METHOD, 100.0, &prepared)
-                .expect("run");
+        let (trace, _) = gaitcast_method::evaluate::run_trial(
+            &model,
+            model.live_method(100.0),
+            100.0,
+            &prepared,
+        )
+        .expect("run");
         let any = AnyModel::Single(Box::new(model));
         let [mut leg, _] = LiveLeg::pair(&any, 100.0).expect("an accelerometer model runs live");
         let heel = controlled_slots(any.controlled_names());

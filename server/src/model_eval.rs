@@ -3,8 +3,9 @@
 //! Every training path (sessions, model library, first model from emulated walking) keeps
 //! the last [`HOLDOUT_FRACTION`] of each trial (one leg of one session) out of training. After
 //! training, each held-out part is predicted causally by the trained model exactly as the
-//! live pipeline runs it ([`AnyModel::estimator`] with [`LIVE_METHOD`]: phase by Phase Projection, Kalman
-//! conditioning of the weight prior on the observed IMU channels, thesis ch. 4): a fresh
+//! live pipeline runs it ([`AnyModel::estimator`] with [`AnyModel::live_method`]: phase by
+//! Phase Projection, Kalman conditioning of the weight prior on the observed IMU channels,
+//! thesis ch. 4, combined with the model's ridge regressor when it has one): a fresh
 //! estimator starts [`WARMUP_SECS`] before the held-out part (on training samples, which are
 //! not scored) so it has locked on the limit cycle when scoring starts.
 //!
@@ -28,8 +29,6 @@ use gaitcast_method::orientation::with_extra_observed;
 use gaitcast_method::{Channel, Trial};
 use gaitcast_recording::Recording;
 use gaitcast_wire::{ChannelEval, ModelEval};
-
-use crate::live_model::LIVE_METHOD;
 
 /// Share of each trial held out (its end).
 pub const HOLDOUT_FRACTION: f64 = 0.2;
@@ -206,7 +205,7 @@ pub fn evaluate(
         let obs_idx = channel_indices(observed, &t.observed, "observed", &t.name)?;
         let ctl_idx = channel_indices(controlled, &t.controlled, "controlled", &t.name)?;
         let mut est = model
-            .estimator(LIVE_METHOD, horizon_ms)
+            .estimator(model.live_method(horizon_ms), horizon_ms)
             .context("the trained model could not start an estimator")?;
         let n = t.len();
         let horizon = (horizon_ms / 1000.0 * t.sample_rate_hz).round() as usize;
@@ -285,6 +284,7 @@ pub fn evaluate(
         test_secs,
         channels,
         mean,
+        method: model.live_method(horizon_ms).to_string(),
     })
 }
 

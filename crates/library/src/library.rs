@@ -309,6 +309,16 @@ impl AnyModel {
         }
     }
 
+    /// The method the live path runs: a single model's
+    /// [`gaitcast_method::Model::live_method`] (`cip-ridge` when it carries a ridge
+    /// regressor for this horizon, else `cip`); `cip` for a library.
+    pub fn live_method(&self, horizon_ms: f64) -> PhaseMethod {
+        match self {
+            AnyModel::Single(m) => m.live_method(horizon_ms),
+            AnyModel::Library(_) => PhaseMethod::Cip,
+        }
+    }
+
     /// A live estimator with `method` and a forecast `horizon_ms` ahead; a library's reports
     /// its recognised condition through [`gaitcast_method::Estimator::condition`].
     pub fn estimator(

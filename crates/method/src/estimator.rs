@@ -43,6 +43,10 @@ pub enum PhaseMethod {
     /// ([`crate::regress`]); not in [`PhaseMethod::ALL`] (it needs its own training).
     #[serde(rename = "ridge")]
     Ridge,
+    /// `cip` and `ridge` combined with the weight the selection chose ([`crate::blend`]);
+    /// not in [`PhaseMethod::ALL`] (it needs the ridge's training).
+    #[serde(rename = "cip-ridge")]
+    CipRidge,
 }
 
 impl PhaseMethod {
@@ -61,6 +65,7 @@ impl PhaseMethod {
             PhaseMethod::Enkf => "enkf",
             PhaseMethod::Mean => "mean",
             PhaseMethod::Ridge => "ridge",
+            PhaseMethod::CipRidge => "cip-ridge",
         }
     }
 }
@@ -76,7 +81,7 @@ impl FromStr for PhaseMethod {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         PhaseMethod::ALL
             .into_iter()
-            .chain([PhaseMethod::Ridge])
+            .chain([PhaseMethod::Ridge, PhaseMethod::CipRidge])
             .find(|m| m.as_str() == s.trim())
             .ok_or_else(|| MethodError::UnknownMethod(s.to_string()))
     }
@@ -254,6 +259,11 @@ impl Model {
                 }
                 Box::new(r)
             }
+            PhaseMethod::CipRidge => Box::new(crate::blend::BlendEstimator::new(
+                self.walking_estimator(PhaseMethod::Cip, h)?,
+                self.walking_estimator(PhaseMethod::Ridge, h)?,
+                self.config.blend_cip_weight,
+            )),
         })
     }
 

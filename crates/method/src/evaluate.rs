@@ -228,9 +228,13 @@ pub fn evaluate(
     let train_t = prepare_eval_trials(train_trials, cfg)?;
     let test_t = prepare_eval_trials(test, cfg)?;
     let mut model = train(&train_t, cfg)?;
-    if methods.contains(&PhaseMethod::Ridge) {
+    if methods.contains(&PhaseMethod::Ridge) || methods.contains(&PhaseMethod::CipRidge) {
         model.ridge = Some(crate::regress::fit_ridge(
-            &train_t, &model, cfg, horizon_ms, 4,
+            &train_t,
+            &model,
+            cfg,
+            horizon_ms,
+            crate::regress::RIDGE_CV_FOLDS,
         )?);
     }
     let mut methods_out = BTreeMap::new();

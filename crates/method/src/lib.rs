@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 pub mod adapt;
 pub mod basis;
 pub mod bip;
+pub mod blend;
 pub mod condition;
 mod error;
 pub mod estimator;

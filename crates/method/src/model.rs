@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::basis::{Basis, Design};
 use crate::condition::{Belief, ObsRow};
+use crate::estimator::PhaseMethod;
 use crate::phase::{
     self, ClockPhase, FeatureAnchors, PhaseSurface, PolarPhase, PortraitNorm, SurfaceConfig,
     TemplatePoint, TrackerConfig,
@@ -89,6 +90,9 @@ pub struct TrainConfig {
     /// Extra observed channels derived from the raw IMU ([`crate::orientation::ACC_CHANNELS`]),
     /// appended after the trial's observed channels by [`prepare_trial`].
     pub extra_observed: Vec<String>,
+    /// Weight of `cip` in the `cip-ridge` combination ([`crate::blend`]; 0 = ridge alone,
+    /// 1 = cip alone), chosen by [`crate::select`] inside the training recordings.
+    pub blend_cip_weight: f64,
 }
 
 /// The shipped defaults. The settings of the selection grid ([`crate::select::default_grid`])
@@ -99,7 +103,9 @@ pub struct TrainConfig {
 /// aid_sd_scale=30 (tracker.meas_sd_scale), observe_acc=true` (inner score 0.1443; 0.1451
 /// with the noise and aid scales at 10, the previous choice) and, by the least mean held-out
 /// Gaussian NLL over the subject-group folds ([`crate::select::nll_sd_scale`]),
-/// `output_sd_scale = 3.5` (inner +-2 sd coverage 0.812 -> 0.961). The accelerometer
+/// `output_sd_scale = 3.5` (inner +-2 sd coverage 0.812 -> 0.961). `blend_cip_weight = 0.6`
+/// is what the same command chose later (session 10; inner score 0.1397 of cip alone, 0.1342
+/// at 0.6; docs/method.md, "cip and ridge combined"). The accelerometer
 /// channels need raw IMU axes that not every trial has, so `default()` leaves
 /// `extra_observed` empty and [`TrainConfig::default_for`] adds them when every training
 /// trial has the axes. Settings outside the grid were set earlier by hand.
@@ -138,6 +144,7 @@ impl Default for TrainConfig {
             basis_width: 1.0,
             output_sd_scale: 3.5,
             extra_observed: Vec::new(),
+            blend_cip_weight: 0.6,
         }
     }
 }
@@ -787,7 +794,24 @@ impl Model {
         if !(self.sample_rate_hz > 0.0) {
             return bad(format!("sample rate {}", self.sample_rate_hz));
         }
+        if let Some(r) = &self.ridge {
+            r.check(self.observed_names.len(), self.controlled_names.len())
+                .or_else(bad)?;
+        }
         Ok(())
+    }
+
+    /// The method the live path runs with this model at a forecast `horizon_ms` ahead:
+    /// `cip-ridge` ([`crate::blend`]) when the model carries a ridge regressor trained for
+    /// that horizon ([`crate::regress::train_with_ridge`]), else `cip`.
+    pub fn live_method(&self, horizon_ms: f64) -> PhaseMethod {
+        let want = (horizon_ms / 1000.0 * self.sample_rate_hz).round();
+        match &self.ridge {
+            Some(r) if horizon_ms.is_finite() && r.horizon_samples as f64 == want => {
+                PhaseMethod::CipRidge
+            }
+            _ => PhaseMethod::Cip,
+        }
     }
 
     pub fn id(&self) -> &str {

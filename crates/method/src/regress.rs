@@ -61,6 +61,63 @@ pub struct RidgeModel {
     pub cv: Vec<(f64, f64)>,
 }
 
+/// Grouped folds inside the training trials that choose `lambda` and the held-out sd.
+pub const RIDGE_CV_FOLDS: usize = 4;
+
+impl RidgeModel {
+    /// Whether the stored sizes fit a model of `n_obs` observed and `n_ctl` controlled
+    /// channels (a model file's `ridge` is checked on load); the reason when not.
+    pub fn check(&self, n_obs: usize, n_ctl: usize) -> Result<(), String> {
+        let p = n_features(n_obs, self.lags.len(), self.n_phase);
+        let weights_ok = |w: &[Vec<f64>]| w.len() == n_ctl && w.iter().all(|r| r.len() == p);
+        let sd_ok = |s: &[Vec<f64>]| s.len() == n_ctl && s.iter().all(|r| r.len() == SD_BINS);
+        if self.n_phase == 0 || self.lags.is_empty() {
+            return Err("ridge: no phase bumps or no lags".into());
+        }
+        if self.chan_mean.len() != n_obs || self.chan_sd.len() != n_obs {
+            return Err(format!(
+                "ridge: {} / {} channel means / sds for {n_obs} observed channels",
+                self.chan_mean.len(),
+                self.chan_sd.len()
+            ));
+        }
+        if !weights_ok(&self.w_now) || !weights_ok(&self.w_ahead) {
+            return Err(format!(
+                "ridge: weights are not {n_ctl} rows of {p} features (now and ahead)"
+            ));
+        }
+        if !sd_ok(&self.sd_now) || !sd_ok(&self.sd_ahead) {
+            return Err(format!(
+                "ridge: sds are not {n_ctl} rows of {SD_BINS} phase bins (now and ahead)"
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Trains the model ([`crate::train`]) and its ridge regressor for a forecast `horizon_ms`
+/// ahead on the same trials, as [`crate::evaluate()`] does: the model then runs `ridge` and
+/// `cip-ridge` ([`crate::blend`]) too.
+pub fn train_with_ridge(
+    trials: &[Trial],
+    cfg: &TrainConfig,
+    horizon_ms: f64,
+) -> Result<Model, MethodError> {
+    let prepared = trials
+        .iter()
+        .map(|t| crate::model::prepare_trial(t, cfg))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut model = crate::train(&prepared, cfg)?;
+    model.ridge = Some(fit_ridge(
+        &prepared,
+        &model,
+        cfg,
+        horizon_ms,
+        RIDGE_CV_FOLDS,
+    )?);
+    Ok(model)
+}
+
 fn phase_basis(n: usize) -> Basis {
     Basis::von_mises_auto(n, 1.0)
 }

@@ -46,6 +46,9 @@ pub struct SelectConfig {
     pub sd_scale_grid: Vec<f64>,
     /// The groups of the folds the sd recalibration is computed on.
     pub sd_grouping: Grouping,
+    /// Also choose the weight of `cip` in `cip-ridge` ([`crate::blend`]) on the search's
+    /// folds, after everything else (`false` keeps the base configuration's weight).
+    pub choose_blend: bool,
 }
 
 /// How trials are grouped into folds.
@@ -69,6 +72,7 @@ impl Default for SelectConfig {
             horizon_ms: 100.0,
             sd_scale_grid: SD_SCALE_GRID.to_vec(),
             sd_grouping: Grouping::Stem,
+            choose_blend: true,
         }
     }
 }
@@ -278,6 +282,96 @@ pub struct Selection {
     /// Every candidate of the sd calibration ([`nll_sd_scale`]) on those folds.
     #[serde(default)]
     pub sd_scale_rows: Vec<SdScaleRow>,
+    /// The weight of `cip` in `cip-ridge` the search's folds chose ([`blend_cv`]; the base
+    /// configuration's when [`SelectConfig::choose_blend`] is off) and every candidate.
+    #[serde(default)]
+    pub blend_cip_weight: f64,
+    #[serde(default)]
+    pub blend_rows: Vec<BlendRow>,
+}
+
+/// One candidate weight of `cip` in `cip-ridge`, scored on held-out folds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BlendRow {
+    pub cip_weight: f64,
+    /// Mean over folds of (NRMSE now + NRMSE ahead) / 2 of the combination.
+    pub inner_score: f64,
+    pub inner_nrmse_now: f64,
+    pub inner_nrmse_ahead: f64,
+}
+
+/// Scores every weight of [`crate::blend::BLEND_CIP_WEIGHTS`] by grouped cross-validation:
+/// per fold `cip` and `ridge` are trained on the other folds and run once on the held-out
+/// legs, and their traces are combined for each weight ([`crate::blend::combine_traces`])
+/// and scored as the inner score is (pooled NRMSE of the fold's held-out legs, folds
+/// averaged). Returns the rows, best last-wins-ties order kept as the grid's.
+pub fn blend_cv(
+    trials: &[Trial],
+    folds: &[(Vec<usize>, Vec<String>)],
+    cfg: &TrainConfig,
+    sel: &SelectConfig,
+) -> Result<Vec<BlendRow>, MethodError> {
+    let grid = crate::blend::BLEND_CIP_WEIGHTS;
+    let mut now = vec![0.0; grid.len()];
+    let mut ahead = vec![0.0; grid.len()];
+    let mut n = 0usize;
+    for k in 0..folds.len() {
+        let (train, test) = fold_split(trials, folds, k);
+        let r = evaluate(
+            &train,
+            &test,
+            &[PhaseMethod::Cip, PhaseMethod::Ridge],
+            sel.horizon_ms,
+            cfg,
+        )?;
+        let (cip, ridge) = r.traces.split_at(test.len());
+        let prepared = crate::evaluate::prepare_eval_trials(&test, cfg)?;
+        let mut fold = Vec::with_capacity(grid.len());
+        for &w in &grid {
+            let traces: Vec<_> = cip
+                .iter()
+                .zip(ridge)
+                .map(|(a, b)| crate::blend::combine_traces(w, a, b))
+                .collect();
+            let (m, _) =
+                crate::evaluate::score_traces(&prepared, &traces, &r.controlled_names, cfg)?;
+            fold.push((m.nrmse_now, m.nrmse_ahead));
+        }
+        if fold.iter().all(|(a, b)| a.is_finite() && b.is_finite()) {
+            for (i, (a, b)) in fold.into_iter().enumerate() {
+                now[i] += a;
+                ahead[i] += b;
+            }
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return Err(MethodError::BadConfig(
+            "the cip-ridge cross-validation scored no fold".into(),
+        ));
+    }
+    let nf = n as f64;
+    Ok(grid
+        .iter()
+        .enumerate()
+        .map(|(i, &w)| BlendRow {
+            cip_weight: w,
+            inner_score: 0.5 * (now[i] + ahead[i]) / nf,
+            inner_nrmse_now: now[i] / nf,
+            inner_nrmse_ahead: ahead[i] / nf,
+        })
+        .collect())
+}
+
+/// The weight of the row with the least inner score (the first of equal ones).
+pub fn best_blend_weight(rows: &[BlendRow]) -> Option<f64> {
+    rows.iter()
+        .filter(|r| r.inner_score.is_finite())
+        .fold(None::<&BlendRow>, |b, r| match b {
+            Some(b) if b.inner_score <= r.inner_score => Some(b),
+            _ => Some(r),
+        })
+        .map(|r| r.cip_weight)
 }
 
 /// The group of a trial: its name without a `:leg` suffix and without a trailing `_L`/`_R`.
@@ -343,6 +437,22 @@ pub fn grouped_folds_by(
     out
 }
 
+/// The training trials (every fold but `k`) and the held-out trials (fold `k`) of `folds`.
+fn fold_split(
+    trials: &[Trial],
+    folds: &[(Vec<usize>, Vec<String>)],
+    k: usize,
+) -> (Vec<Trial>, Vec<Trial>) {
+    let train = folds
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| *j != k)
+        .flat_map(|(_, f)| f.0.iter().map(|&i| trials[i].clone()))
+        .collect();
+    let test = folds[k].0.iter().map(|&i| trials[i].clone()).collect();
+    (train, test)
+}
+
 /// Inner cross-validation of one configuration: score, NRMSEs, coverage and per held-out
 /// fold the standardised residuals.
 struct Inner {
@@ -385,14 +495,8 @@ fn inner_cv(
 ) -> Result<Inner, MethodError> {
     let (mut now, mut ahead, mut cov, mut n) = (0.0, 0.0, 0.0, 0usize);
     let mut z_by_fold = Vec::with_capacity(folds.len());
-    for (k, (test_idx, _)) in folds.iter().enumerate() {
-        let train: Vec<Trial> = folds
-            .iter()
-            .enumerate()
-            .filter(|(j, _)| *j != k)
-            .flat_map(|(_, f)| f.0.iter().map(|&i| trials[i].clone()))
-            .collect();
-        let test: Vec<Trial> = test_idx.iter().map(|&i| trials[i].clone()).collect();
+    for k in 0..folds.len() {
+        let (train, test) = fold_split(trials, folds, k);
         let r = evaluate(&train, &test, &[sel.method], sel.horizon_ms, cfg)?;
         let m = &r.methods[sel.method.as_str()];
         if m.nrmse_now.is_finite() && m.nrmse_ahead.is_finite() {
@@ -525,6 +629,16 @@ pub fn select(
     let before = mean_coverage_of_scale(z, 1.0);
     let after = mean_coverage_of_scale(z, scale);
     cfg.output_sd_scale = scale;
+    let blend_rows = if sel.choose_blend {
+        evals += folds.len();
+        blend_cv(trials, &folds, &cfg, sel)?
+    } else {
+        Vec::new()
+    };
+    if let Some(w) = best_blend_weight(&blend_rows) {
+        cfg.blend_cip_weight = w;
+    }
+    let blend_cip_weight = cfg.blend_cip_weight;
     Ok(Selection {
         config: cfg,
         rows,
@@ -539,6 +653,8 @@ pub fn select(
         evaluations: evals,
         sd_fold_groups: sd_folds.iter().map(|f| f.1.clone()).collect(),
         sd_scale_rows,
+        blend_cip_weight,
+        blend_rows,
     })
 }
 

@@ -337,6 +337,10 @@ pub struct ModelEval {
     pub channels: std::collections::BTreeMap<String, ChannelEval>,
     /// Mean over the channels.
     pub mean: ChannelEval,
+    /// The estimator the figures are of: the one the live path runs with this model
+    /// (`cip-ridge` or `cip`); empty in figures stored before it was recorded.
+    #[serde(default)]
+    pub method: String,
 }
 
 /// Held-out figures of one channel. `None` where nothing could be scored.

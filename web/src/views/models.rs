@@ -274,8 +274,13 @@ fn fmt_pct(value: Option<f64>) -> String {
 
 /// The held-out figures: one row per channel and the mean.
 fn model_eval_ui(ui: &mut egui::Ui, id: &str, eval: &ModelEval) {
+    let method = if eval.method.is_empty() {
+        String::new()
+    } else {
+        format!(" of {}", eval.method)
+    };
     ui.small(format!(
-        "held-out evaluation: {}; forecast {:.0} ms ahead",
+        "held-out evaluation{method}: {}; forecast {:.0} ms ahead",
         eval.held_out, eval.horizon_ms
     ));
     egui::Grid::new(("eval", id)).striped(true).show(ui, |ui| {

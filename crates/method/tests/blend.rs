@@ -1,0 +1,114 @@
+//! `cip-ridge` (`gaitcast_method::blend`): the live estimator is exactly the combination of
+//! its two parts' traces (what the cross-validation of the weight scores), a model trained
+//! with its ridge runs it live only at the ridge's horizon, and a model file with a ridge of
+//! the wrong size is refused with the reason.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "tests unwrap")]
+
+mod common;
+
+use gaitcast_method::basis::Basis;
+use gaitcast_method::blend::combine_traces;
+use gaitcast_method::evaluate::run_trial;
+use gaitcast_method::regress::train_with_ridge;
+use gaitcast_method::select::{best_blend_weight, BlendRow};
+use gaitcast_method::{train, MethodError, Model, PhaseMethod, TrainConfig, Trial};
+
+const DURS: [f64; 6] = [1.0, 1.08, 0.95, 1.12, 1.03, 0.97];
+
+/// Synthetic legs with a deterministic wobble on the forces, so that `cip` and `ridge`
+/// differ and the combination is not trivially either part.
+fn trials() -> Vec<Trial> {
+    (0..4)
+        .map(|i| {
+            let (mut t, _) = common::synthetic_trial(&format!("syn_{i}_L"), &DURS[i..], 14, 100.0);
+            for c in &mut t.controlled {
+                for (k, v) in c.values.iter_mut().enumerate() {
+                    *v += 40.0 * ((k as f64) * 0.013 + i as f64).sin();
+                }
+            }
+            t
+        })
+        .collect()
+}
+
+fn cfg(w: f64) -> TrainConfig {
+    TrainConfig {
+        basis: Basis::von_mises_auto(12, 1.0),
+        blend_cip_weight: w,
+        ..TrainConfig::default()
+    }
+}
+
+#[test]
+fn the_estimator_is_the_combination_of_its_two_parts() {
+    let ts = trials();
+    let (train_t, test) = ts.split_at(3);
+    for w in [0.0, 0.3, 1.0] {
+        let model = train_with_ridge(train_t, &cfg(w), 100.0).expect("train");
+        let (blend, _) = run_trial(&model, PhaseMethod::CipRidge, 100.0, &test[0]).expect("run");
+        let (cip, _) = run_trial(&model, PhaseMethod::Cip, 100.0, &test[0]).expect("run");
+        let (ridge, _) = run_trial(&model, PhaseMethod::Ridge, 100.0, &test[0]).expect("run");
+        let want = combine_traces(w, &cip, &ridge);
+        assert_eq!(blend.phase, cip.phase, "the phase is cip's");
+        assert_eq!(blend.now, want.now, "w = {w}");
+        assert_eq!(blend.ahead, want.ahead, "w = {w}");
+        // the parts differ, so the ends of the weight are one part each and 0.3 neither
+        assert_ne!(cip.now, ridge.now);
+        if w == 0.3 {
+            assert_ne!(blend.now, cip.now);
+            assert_ne!(blend.now, ridge.now);
+        }
+    }
+}
+
+#[test]
+fn a_model_runs_cip_ridge_live_only_with_a_ridge_for_its_horizon() {
+    let ts = trials();
+    let with = train_with_ridge(&ts, &cfg(0.5), 100.0).expect("train");
+    assert_eq!(with.live_method(100.0), PhaseMethod::CipRidge);
+    assert_eq!(with.live_method(200.0), PhaseMethod::Cip);
+    assert_eq!(with.live_method(f64::NAN), PhaseMethod::Cip);
+    let without = train(&ts, &cfg(0.5)).expect("train");
+    assert_eq!(without.live_method(100.0), PhaseMethod::Cip);
+    // the ridge survives the model file
+    let back = Model::from_json(&with.to_json().expect("json")).expect("load");
+    assert_eq!(back.live_method(100.0), PhaseMethod::CipRidge);
+    assert_eq!(back.ridge, with.ridge);
+    // and the estimator of a model without one says what is missing
+    let err = without
+        .estimator(PhaseMethod::CipRidge, 100.0)
+        .err()
+        .expect("no ridge");
+    assert!(err.to_string().contains("no ridge regressor"), "{err}");
+}
+
+#[test]
+fn a_model_file_with_a_ridge_of_the_wrong_size_is_refused_with_the_reason() {
+    let model = train_with_ridge(&trials(), &cfg(0.5), 100.0).expect("train");
+    let mut v: serde_json::Value = serde_json::from_str(&model.to_json().expect("json")).unwrap();
+    let w = v["ridge"]["w_now"][0].as_array_mut().expect("weights");
+    w.pop();
+    let err = Model::from_json(&v.to_string()).expect_err("short ridge row");
+    assert!(matches!(err, MethodError::ModelInconsistent(_)), "{err:?}");
+    assert!(err.to_string().contains("ridge: weights"), "{err}");
+}
+
+#[test]
+fn the_best_weight_is_the_least_score_and_the_first_of_equal_ones() {
+    let row = |w: f64, s: f64| BlendRow {
+        cip_weight: w,
+        inner_score: s,
+        inner_nrmse_now: s,
+        inner_nrmse_ahead: s,
+    };
+    let rows = [
+        row(0.0, 0.3),
+        row(0.4, f64::NAN),
+        row(0.5, 0.2),
+        row(0.6, 0.2),
+        row(1.0, 0.25),
+    ];
+    assert_eq!(best_blend_weight(&rows), Some(0.5));
+    assert_eq!(best_blend_weight(&[row(0.2, f64::NAN)]), None);
+    assert_eq!(best_blend_weight(&[]), None);
+}
