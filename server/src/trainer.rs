@@ -179,7 +179,7 @@ mod tests {
         let cfg = live_config(&plain);
         assert_eq!(cfg, TrainConfig::default());
         assert_eq!(cfg.carryover_per_cycle, 0.6);
-        assert_eq!(cfg.output_sd_scale, 3.5);
+        assert_eq!(cfg.output_sd_scale, 2.7);
         assert_eq!(cfg.obs_noise_scale, 30.0);
         assert!(cfg.extra_observed.is_empty());
 

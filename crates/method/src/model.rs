@@ -103,9 +103,12 @@ pub struct TrainConfig {
 /// aid_sd_scale=30 (tracker.meas_sd_scale), observe_acc=true` (inner score 0.1443; 0.1451
 /// with the noise and aid scales at 10, the previous choice) and, by the least mean held-out
 /// Gaussian NLL over the subject-group folds ([`crate::select::nll_sd_scale`]),
-/// `output_sd_scale = 3.5` (inner +-2 sd coverage 0.812 -> 0.961). `blend_cip_weight = 0.6`
-/// is what the same command chose later (session 10; inner score 0.1397 of cip alone, 0.1342
-/// at 0.6; docs/method.md, "cip and ridge combined"). The accelerometer
+/// `output_sd_scale = 3.5` (inner +-2 sd coverage 0.812 -> 0.961). The same command with the
+/// corrected heel strikes and the standing state (session 10) chose `output_sd_scale = 2.7`
+/// (held-out NLL 1.512 against 1.561 at 3.5; inner coverage 0.795 -> 0.961) and
+/// `blend_cip_weight = 0.6` (inner score 0.1397 of cip alone, 0.1342 at 0.6; docs/method.md,
+/// "cip and ridge combined"), which are shipped; it also chose width 0.7 (inner score 0.1397
+/// against 0.1400 at 1), which is not, being within the noise of the folds. The accelerometer
 /// channels need raw IMU axes that not every trial has, so `default()` leaves
 /// `extra_observed` empty and [`TrainConfig::default_for`] adds them when every training
 /// trial has the axes. Settings outside the grid were set earlier by hand.
@@ -142,7 +145,7 @@ impl Default for TrainConfig {
             enkf_members: 32,
             seed: 7,
             basis_width: 1.0,
-            output_sd_scale: 3.5,
+            output_sd_scale: 2.7,
             extra_observed: Vec::new(),
             blend_cip_weight: 0.6,
         }
