@@ -11,11 +11,13 @@
 // takes in nothing) and measures the same number of frames again, so the frame cost splits into
 // a fixed part (paused) and a part per sample taken in ((live - paused) / intake); the summary
 // derives from these measured parts what frame_cpu would be at 60 fps (100 Hz stream: 5/3
-// frames taken in per drawn frame). That figure is derived, not measured.
+// frames taken in per drawn frame). That figure is derived, not measured. With --profile or
+// --trace too, the paused frames get a CPU profile or trace of their own.
 //
 // --trace <file>: also records a Chrome trace of all processes over each live measurement
 // (<file>.<n>.json, for chrome://tracing or Perfetto) and prints per thread the time its
-// top-level trace events took (which process is busy, and with what). --fill-probe: instead of
+// top-level trace events took (which process is busy, and with what), and the median wall and
+// thread (CPU) time of the page's main frames (`main_frame`, see mainFrames). --fill-probe: instead of
 // the dashboard, draws a bare WebGL2 page at --size with N full-window blended textured quads
 // and M small triangles (the cost of fill vs triangles in this browser), 5 s per setting.
 //
@@ -27,7 +29,8 @@
 //   cargo build --release -p gaitcast
 //   node tests/e2e/live_frame_bench.mjs [--size 1440x900] [--frames 120] [--profile]
 //        [--static static,/tmp/other-static] [--rounds 3] [--paused] [--profile-out /tmp/p]
-//        [--top 40] [--trace /tmp/t] [--fill-probe]
+//        [--top 40] [--trace /tmp/t] [--fill-probe] [--pin]
+import { spawnSync } from "node:child_process";
 import fs from "node:fs";
 import os from "node:os";
 import path from "node:path";
@@ -56,7 +59,9 @@ const top = Number(arg("--top", "40"));
 let profilesWritten = 0;
 const traceOut = arg("--trace", null);
 let tracesWritten = 0;
+const TRACE_CATEGORIES = ["toplevel", "gpu", "viz", "cc", "benchmark", "disabled-by-default-devtools.timeline"];
 const fillProbe = process.argv.includes("--fill-probe");
+const pin = process.argv.includes("--pin");
 
 /** Per thread of a Chrome trace: busy time of its complete events (overlaps merged) and the
  * event names taking longest. */
@@ -85,6 +90,26 @@ function summariseTrace(trace, top = 6) {
     return `${t.busy.toFixed(0).padStart(8)} ms busy  ${processName.get(t.pid) ?? "?"} / ${threadName.get(key) ?? key}\n` +
       names.map(([n, ms]) => `${ms.toFixed(1).padStart(14)} ms  ${n}`).join("\n");
   });
+}
+
+/**
+ * The page's frames in a Chrome trace: per `ProxyMain::BeginMainFrame` on the renderer's main
+ * thread (the rAF callbacks, where eframe runs the egui pass and paints, plus Blink's own
+ * lifecycle), its wall time and its thread (CPU) time; medians in ms. Wall minus thread time is
+ * waiting for a core: on this 2-core host SwiftShader's rasteriser threads compete for them.
+ */
+function mainFrames(trace) {
+  const events = trace.traceEvents ?? trace;
+  const renderer = new Set();
+  for (const e of events) {
+    if (e.ph === "M" && e.name === "thread_name" && e.args.name === "CrRendererMain") renderer.add(`${e.pid}/${e.tid}`);
+  }
+  const frames = events.filter((e) => e.ph === "X" && e.name === "ProxyMain::BeginMainFrame" && renderer.has(`${e.pid}/${e.tid}`));
+  return {
+    n: frames.length,
+    wall_median_ms: median(frames.map((e) => e.dur / 1000)),
+    thread_median_ms: median(frames.map((e) => (e.tdur ?? NaN) / 1000)),
+  };
 }
 
 /** The WebGL2 fill probe page: `layers` full-window quads, `tris` small triangles per frame. */
@@ -182,6 +207,40 @@ async function framesOf(page, cdp, staticDir, label) {
   return result;
 }
 
+/**
+ * --pin (a diagnostic): puts every thread of this bench's Chromium GPU process on CPU 1 and of
+ * its renderers on CPU 0 (`taskset -a -p`), so the page's main thread does not wait for a core
+ * that SwiftShader's rasteriser holds (frame_cpu is wall time). Only processes descended from
+ * this script are touched.
+ */
+function pinChromium() {
+  const parentOf = new Map();
+  const cmdOf = new Map();
+  for (const pid of fs.readdirSync("/proc").filter((d) => /^\d+$/.test(d))) {
+    try {
+      const stat = fs.readFileSync(`/proc/${pid}/stat`, "utf8");
+      parentOf.set(Number(pid), Number(stat.slice(stat.lastIndexOf(")") + 2).split(" ")[1]));
+      cmdOf.set(Number(pid), fs.readFileSync(`/proc/${pid}/cmdline`, "utf8"));
+    } catch {
+      // the process ended meanwhile
+    }
+  }
+  const ours = (pid) => {
+    for (let p = pid; p > 1; p = parentOf.get(p) ?? 0) if (p === process.pid) return true;
+    return false;
+  };
+  const pinned = [];
+  for (const [pid, cmd] of cmdOf) {
+    if (!ours(pid)) continue;
+    const cpu = cmd.includes("--type=gpu-process") ? "1" : cmd.includes("--type=renderer") ? "0" : null;
+    if (cpu == null) continue;
+    const r = spawnSync("taskset", ["-a", "-c", "-p", cpu, String(pid)], { encoding: "utf8" });
+    if (r.status !== 0) throw new Error(`taskset on ${pid} failed: ${r.stderr}`);
+    pinned.push(`${pid}->cpu${cpu}`);
+  }
+  console.log(`pinned ${pinned.join(" ")}`);
+}
+
 /** One measurement: a fresh page on `server`, Live view, `frames` frames at the size. */
 async function measure(browser, server, staticDir) {
   const page = await browser.newPage({ viewport: { width, height }, deviceScaleFactor: 1 });
@@ -191,6 +250,7 @@ async function measure(browser, server, staticDir) {
       const s = await hook(page);
       return s?.view === "Live" && s.predicting?.left && s.predicting?.right && s.history_len >= 990 ? s : null;
     }, 180_000, 500);
+    if (pin) pinChromium();
     const cdp = profiling ? await page.context().newCDPSession(page) : null;
     if (cdp) {
       await cdp.send("Profiler.enable");
@@ -199,17 +259,37 @@ async function measure(browser, server, staticDir) {
     }
     const tracePath = traceOut ? `${traceOut}.${tracesWritten++}.json` : null;
     if (tracePath) {
-      await browser.startTracing(page, { path: tracePath, categories: ["toplevel", "gpu", "viz", "cc", "benchmark", "disabled-by-default-devtools.timeline"] });
+      await browser.startTracing(page, { path: tracePath, categories: TRACE_CATEGORIES });
     }
     const result = await framesOf(page, cdp, staticDir, "live");
     if (tracePath) {
       await browser.stopTracing();
-      console.log(`--- trace ${tracePath}: busiest threads ---\n${summariseTrace(JSON.parse(fs.readFileSync(tracePath, "utf8"))).join("\n")}`);
+      const trace = JSON.parse(fs.readFileSync(tracePath, "utf8"));
+      result.main_frame = mainFrames(trace);
+      console.log(`--- trace ${tracePath}: busiest threads ---\n${summariseTrace(trace).join("\n")}`);
+      console.log(`main frames: ${JSON.stringify(result.main_frame)}`);
     }
     if (alsoPaused) {
       await page.keyboard.press("Space");
       await until("paused", async () => ((await hook(page))?.paused ? true : null), 30_000, 100);
-      result.paused = await framesOf(page, null, staticDir, "paused");
+      const pausedCdp = profiling ? await page.context().newCDPSession(page) : null;
+      if (pausedCdp) {
+        await pausedCdp.send("Profiler.enable");
+        await pausedCdp.send("Profiler.setSamplingInterval", { interval: 200 });
+        await pausedCdp.send("Profiler.start");
+      }
+      const pausedTrace = traceOut ? `${traceOut}.${tracesWritten++}.json` : null;
+      if (pausedTrace) {
+        await browser.startTracing(page, { path: pausedTrace, categories: TRACE_CATEGORIES });
+      }
+      result.paused = await framesOf(page, pausedCdp, staticDir, "paused");
+      if (pausedTrace) {
+        await browser.stopTracing();
+        const trace = JSON.parse(fs.readFileSync(pausedTrace, "utf8"));
+        result.paused.main_frame = mainFrames(trace);
+        console.log(`--- trace ${pausedTrace} (paused): busiest threads ---\n${summariseTrace(trace).join("\n")}`);
+        console.log(`main frames (paused): ${JSON.stringify(result.paused.main_frame)}`);
+      }
       if (!(result.paused.frame_intake?.max_ms === 0)) throw new Error("the paused view took in frames");
     }
     return result;
@@ -234,6 +314,19 @@ function pausedSummary(runs) {
     out[`${key}_derived_at_60fps_ms`] = paused + perFrame * INTAKE_AT_60_FPS;
   }
   out.paused_fps = median(runs.map((x) => x.paused.fps));
+  return out;
+}
+
+/** Medians over the runs of the traced main frames' wall and thread time (live, and paused). */
+function traceSummary(runs) {
+  const out = {
+    main_frame_wall_median_ms: median(runs.map((x) => x.main_frame.wall_median_ms)),
+    main_frame_thread_median_ms: median(runs.map((x) => x.main_frame.thread_median_ms)),
+  };
+  if (alsoPaused) {
+    out.paused_main_frame_wall_median_ms = median(runs.map((x) => x.paused.main_frame.wall_median_ms));
+    out.paused_main_frame_thread_median_ms = median(runs.map((x) => x.paused.main_frame.thread_median_ms));
+  }
   return out;
 }
 
@@ -277,6 +370,7 @@ try {
     fps: median(results[i].map((x) => x.fps)),
     intake_median_frames: median(results[i].map((x) => x.frame_intake?.median_ms)),
     ...(alsoPaused ? pausedSummary(results[i]) : {}),
+    ...(traceOut ? traceSummary(results[i]) : {}),
     wasm_bytes: results[i][0].wasm_bytes,
     wasm_gzip_bytes: results[i][0].wasm_gzip_bytes,
   }));
