@@ -2093,6 +2093,67 @@ fn live_plots_paint_at_most_two_points_per_pixel_and_one_band_mesh() {
     );
 }
 
+/// The Live view's plots cost two draw calls (clipped primitives) each: epaint merges only
+/// neighbouring shapes of one clip rectangle, and egui_plot painted its background under the
+/// plot's clip, then the axis labels under the surrounding one, then the grid and items under
+/// the plot's again (three). The view paints the background itself, under the surrounding
+/// clip, so it joins the labels: 40 primitives per Live frame at 1440x900 here before, 28 after
+/// (the browser's frame has one fewer: no background rectangle, `paint_background` is off).
+#[test]
+fn live_plots_cost_two_draw_calls_each() {
+    let (mut harness, fake) = harness_at(egui::vec2(1440.0, 900.0));
+    connect(&mut harness, &fake);
+    fake.push_server(hello(Some("m1")));
+    let now = harness.state().now_ms;
+    push_frames(&fake, frames(0, 1000, now, 0.0));
+    harness.run();
+    harness.run();
+    let hook = harness.state().dash.hook_summary();
+    let output = harness.output().clone();
+    let mut flat = Vec::new();
+    let mut stack: Vec<(egui::Rect, egui::Shape)> = output
+        .shapes
+        .iter()
+        .map(|c| (c.clip_rect, c.shape.clone()))
+        .collect();
+    while let Some((clip, shape)) = stack.pop() {
+        match shape {
+            egui::Shape::Vec(shapes) => stack.extend(shapes.into_iter().map(|s| (clip, s))),
+            shape => flat.push((clip, shape)),
+        }
+    }
+    let visuals = harness.ctx.global_style().visuals.clone();
+    let primitives = harness.ctx.tessellate(output.shapes.clone(), 1.0);
+    for leg in ["left", "right"] {
+        for name in ["heel", "toe", "inner met.", "outer met."] {
+            let plot = hook_rect(&hook, &format!("plot {leg} {name}"));
+            let backgrounds: Vec<egui::Rect> = flat
+                .iter()
+                .filter_map(|(clip, s)| match s {
+                    egui::Shape::Rect(r)
+                        if r.rect == plot && r.fill == visuals.extreme_bg_color =>
+                    {
+                        Some(*clip)
+                    }
+                    _ => None,
+                })
+                .collect();
+            assert_eq!(backgrounds.len(), 1, "{leg} {name}: one background");
+            assert!(
+                backgrounds[0].contains_rect(plot) && backgrounds[0] != plot,
+                "{leg} {name}: the background is painted under the surrounding clip"
+            );
+            let own = primitives.iter().filter(|p| p.clip_rect == plot).count();
+            assert_eq!(own, 1, "{leg} {name}: one draw under the plot's clip");
+        }
+    }
+    assert!(
+        primitives.len() <= 28,
+        "Live at 1440x900 tessellates into {} clipped primitives",
+        primitives.len()
+    );
+}
+
 /// Pixels a tessellated frame fills, in screens (sum of its triangles' areas, each triangle
 /// clamped to its clip rectangle, over the screen area). Software WebGL (SwiftShader) spends
 /// about 80 ms per full-window fill at 1440x900, so this sets the frame rate there.

@@ -14,7 +14,8 @@
 //! per dash); only the short forecast is dotted. Each force line has at most about one point
 //! per 2 px of its column, and a plot's two +-2 sigma bands are one mesh ([`BandMesh`]); the
 //! measured and predicted lines are [`DenseLine`]s (egui_plot's band shape of a dense line,
-//! made in one pass).
+//! made in one pass). The plots' backgrounds are painted by the view ([`PlotBackground`]), so
+//! a plot costs two draw calls, not three.
 //! Colours follow the theme ([`SeriesColors`]).
 
 use egui::{Color32, RichText, Stroke, Vec2};
@@ -30,6 +31,7 @@ use crate::ring::Ring;
 use crate::views::band_mesh::BandMesh;
 use crate::views::dense_line::DenseLine;
 use crate::views::live_cache::{LegPlotData, LiveCache, SensorPlot};
+use crate::views::plot_background::PlotBackground;
 use crate::views::series::readout_at;
 use crate::widgets::colors::{self, SeriesColors, SENSOR_NAMES};
 use crate::widgets::foot::foot_ui;
@@ -397,11 +399,13 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, data: &LegPlotData) {
         .y_axis_label("ang. velocity (deg/s)")
         .x_grid_spacer(spacer(4.0))
         .y_grid_spacer(spacer(3.0))
-        .show_grid(false);
+        .show_grid(false)
+        .show_background(false);
     // Points without a phase: the theme's strong text colour (white would vanish on white).
     let neutral = ui.visuals().strong_text_color();
     let dark = ui.visuals().dark_mode;
-    plot.show(ui, |plot_ui| {
+    let background = PlotBackground::reserve(ui);
+    let response = plot.show(ui, |plot_ui| {
         if let Some(c) = data.center {
             for (phase, marker) in &data.markers {
                 let tip = [
@@ -433,6 +437,7 @@ fn limit_cycle_ui(ui: &mut egui::Ui, leg: Leg, data: &LegPlotData) {
             );
         }
     });
+    background.paint(ui, *response.transform.frame());
 }
 
 /// An iso-phase line's label ("0.3"), without formatting a string per frame.
@@ -529,6 +534,7 @@ fn force_plot_ui(
         .y_grid_spacer(spacer(2.5))
         .show_x(false)
         .show_y(false)
+        .show_background(false)
         .link_axis(egui::Id::unique(("force_x", leg.as_str())), [true, false])
         .link_cursor(
             egui::Id::unique(("force_cursor", leg.as_str())),
@@ -537,6 +543,7 @@ fn force_plot_ui(
     if opts.reset || !interactive {
         plot = plot.reset();
     }
+    let background = PlotBackground::reserve(ui);
     let response = plot.show(ui, |plot_ui| {
         plot_ui.add(BandMesh::new(
             "±2σ",
@@ -582,6 +589,7 @@ fn force_plot_ui(
         plot_ui.vline(VLine::new("now", now_x).color(palette.now).width(1.0));
         plot_ui.pointer_coordinate().map(|p| p.x)
     });
+    background.paint(ui, *response.transform.frame());
     let hovered = response.response.hovered();
     name_tag(ui, response.transform.frame(), SENSOR_NAMES[sensor], color);
     if sensor == 3 {

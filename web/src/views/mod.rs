@@ -7,6 +7,7 @@ pub mod live;
 pub mod live_cache;
 pub mod live_series;
 pub mod models;
+pub mod plot_background;
 pub mod series;
 pub mod sessions;
 
