@@ -208,6 +208,11 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
     return s?.connected && s.frames_received > 200 ? s : null;
   }, 90_000, 500);
   assertNoErrors(live, "start");
+  // The renderer: wgpu on WebGPU where the browser has an adapter, else glow on WebGL2 (the
+  // cheaper of eframe's painters there; headless Chromium here has no WebGPU adapter).
+  const webgpu = await page.evaluate(async () => Boolean(await navigator.gpu?.requestAdapter().catch(() => null)));
+  assert.equal(live.renderer, webgpu ? "wgpu" : "glow", `renderer ${live.renderer} with WebGPU ${webgpu ? "available" : "unavailable"}`);
+  metrics.renderer = live.renderer;
 
   step("Live");
   // ---- Live: the server trains a first model from emulated walking at start; its phase and

@@ -190,6 +190,7 @@ async function framesOf(page, cdp, staticDir, label) {
     frame_cpu: done.frame_cpu,
     frame_ui: done.frame_ui,
     frame_intake: done.frame_intake,
+    renderer: done.renderer,
     history_len: done.history_len,
     errors: done.errors,
     loadavg: os.loadavg().map((x) => Number(x.toFixed(2))),

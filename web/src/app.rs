@@ -208,6 +208,9 @@ pub struct Dashboard {
     pub fps: FpsMeter,
     /// egui's own CPU time for the last frame (ms), set by the web shell.
     pub frame_cpu_ms: Option<f64>,
+    /// The renderer painting the frames ("wgpu" on WebGPU, "glow" on WebGL2), set by the web
+    /// shell; None natively.
+    pub renderer: Option<String>,
     /// Per-frame CPU times of the last frames of this view at this size (web shell fills it).
     pub frame_stats: crate::frame_stats::FrameStats,
     /// View, screen size (points) and pause state of the previous frame, to restart
@@ -274,6 +277,7 @@ impl Dashboard {
             error_count: 0,
             fps: FpsMeter::default(),
             frame_cpu_ms: None,
+            renderer: None,
             frame_stats: Default::default(),
             stats_key: (View::Live, [0, 0], false),
             now_ms: 0.0,
@@ -1072,6 +1076,7 @@ impl Dashboard {
             "frame_ui": self.frame_stats.ui(),
             // stream frames taken in per drawn frame (the summary's `_ms` fields are counts)
             "frame_intake": self.frame_stats.intake(),
+            "renderer": self.renderer,
             "screen": self.stats_key.1,
             "raw_counts": { "left": raw(Leg::Left), "right": raw(Leg::Right) },
             "subject": self.fitting.subject,

@@ -304,9 +304,10 @@ struct WebApp {
 }
 
 impl WebApp {
-    fn new(cc: &eframe::CreationContext<'_>) -> Self {
+    fn new(cc: &eframe::CreationContext<'_>, renderer: eframe::Renderer) -> Self {
         let transport = WebTransport::new(cc.egui_ctx.clone());
         let mut dashboard = Dashboard::new(Box::new(transport));
+        dashboard.renderer = Some(renderer.to_string());
         // The canvas is cleared with the panel colour ([`eframe::App::clear_color`] below):
         // the dashboard need not fill the window once more.
         dashboard.paint_background = false;
@@ -383,13 +384,31 @@ async fn run() -> Result<(), JsValue> {
         .get_element_by_id("gaitcast_canvas")
         .ok_or("index.html has no <canvas id=\"gaitcast_canvas\">")?
         .dyn_into()?;
+    let renderer = choose_renderer().await;
+    log::info!("renderer: {renderer}");
     eframe::WebRunner::new()
         .start(
             canvas,
-            eframe::WebOptions::default(),
-            Box::new(|cc| Ok(Box::new(WebApp::new(cc)))),
+            eframe::WebOptions {
+                renderer,
+                ..Default::default()
+            },
+            Box::new(move |cc| Ok(Box::new(WebApp::new(cc, renderer)))),
         )
         .await
+}
+
+/// eframe's wgpu painter where the browser has a WebGPU adapter, else eframe's glow painter on
+/// WebGL2 (wgpu would fall back to WebGL2 there too, at a higher cost per frame: it draws into
+/// a texture and copies that to the canvas, and its GL path takes more CPU; the Live view's
+/// frame_cpu at 1440x900 in software WebGL2 about halves with glow, BENCHMARKS.md, "Live frame
+/// CPU at 1440x900: the glow renderer on WebGL2").
+async fn choose_renderer() -> eframe::Renderer {
+    if eframe::wgpu::util::is_browser_webgpu_supported().await {
+        eframe::Renderer::Wgpu
+    } else {
+        eframe::Renderer::Glow
+    }
 }
 
 /// Entry point, run when the wasm module is instantiated.
