@@ -162,17 +162,7 @@ pub fn select_settings(
         sel.sd_fold_groups.len(),
         sel.sd_fold_groups
     );
-    let rows: Vec<String> = sel
-        .sd_scale_rows
-        .iter()
-        .map(|r| {
-            format!(
-                "x{} nll {:.4} cov {:.3}",
-                r.scale, r.mean_nll, r.inner_coverage
-            )
-        })
-        .collect();
-    eprintln!("  {}", rows.join("; "));
+    eprintln!("  {}", sd_rows_text(&sel.sd_scale_rows));
     if !sel.blend_rows.is_empty() {
         let rows: Vec<String> = sel
             .blend_rows
@@ -184,8 +174,26 @@ pub fn select_settings(
             sel.blend_cip_weight,
             rows.join("; ")
         );
+        eprintln!(
+            "selection: cip-ridge sd x {} by the least held-out NLL on the sd folds: {}",
+            sel.blend_sd_scale,
+            sd_rows_text(&sel.blend_sd_rows)
+        );
     }
     Ok(sel)
+}
+
+/// The candidates of an sd calibration on one line: `x<scale> nll <mean NLL> cov <coverage>`.
+fn sd_rows_text(rows: &[gaitcast_method::select::SdScaleRow]) -> String {
+    rows.iter()
+        .map(|r| {
+            format!(
+                "x{} nll {:.4} cov {:.3}",
+                r.scale, r.mean_nll, r.inner_coverage
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {

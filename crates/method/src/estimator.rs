@@ -263,6 +263,7 @@ impl Model {
                 self.walking_estimator(PhaseMethod::Cip, h)?,
                 self.walking_estimator(PhaseMethod::Ridge, h)?,
                 self.config.blend_cip_weight,
+                self.config.blend_sd_scale,
             )),
         })
     }

@@ -93,6 +93,9 @@ pub struct TrainConfig {
     /// Weight of `cip` in the `cip-ridge` combination ([`crate::blend`]; 0 = ridge alone,
     /// 1 = cip alone), chosen by [`crate::select`] inside the training recordings.
     pub blend_cip_weight: f64,
+    /// Factor on the `cip-ridge` sd ([`crate::blend`]), chosen by [`crate::select`] by the
+    /// combination's held-out Gaussian NLL.
+    pub blend_sd_scale: f64,
 }
 
 /// The shipped defaults. The settings of the selection grid ([`crate::select::default_grid`])
@@ -106,8 +109,9 @@ pub struct TrainConfig {
 /// `output_sd_scale = 3.5` (inner +-2 sd coverage 0.812 -> 0.961). The same command with the
 /// corrected heel strikes and the standing state (session 10) chose `output_sd_scale = 2.7`
 /// (held-out NLL 1.512 against 1.561 at 3.5; inner coverage 0.795 -> 0.961) and
-/// `blend_cip_weight = 0.6` (inner score 0.1397 of cip alone, 0.1342 at 0.6; docs/method.md,
-/// "cip and ridge combined"), which are shipped; it also chose width 0.7 (inner score 0.1397
+/// `blend_cip_weight = 0.6` (inner score 0.1397 of cip alone, 0.1342 at 0.6) with
+/// `blend_sd_scale = 1.2` (held-out NLL 0.691 against 0.732 at 1; docs/method.md, "cip and
+/// ridge combined"), which are shipped; it also chose width 0.7 (inner score 0.1397
 /// against 0.1400 at 1), which is not, being within the noise of the folds. The accelerometer
 /// channels need raw IMU axes that not every trial has, so `default()` leaves
 /// `extra_observed` empty and [`TrainConfig::default_for`] adds them when every training
@@ -148,6 +152,7 @@ impl Default for TrainConfig {
             output_sd_scale: 2.7,
             extra_observed: Vec::new(),
             blend_cip_weight: 0.6,
+            blend_sd_scale: 1.2,
         }
     }
 }

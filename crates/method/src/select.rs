@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::basis::Basis;
 use crate::estimator::PhaseMethod;
-use crate::evaluate::{evaluate, EvalResult};
+use crate::evaluate::{evaluate, Trace};
 use crate::{MethodError, TrainConfig, Trial};
 
 /// Settings of the selection.
@@ -288,6 +288,13 @@ pub struct Selection {
     pub blend_cip_weight: f64,
     #[serde(default)]
     pub blend_rows: Vec<BlendRow>,
+    /// The factor on the combination's sd ([`crate::TrainConfig::blend_sd_scale`]) by the
+    /// least held-out NLL of the combination at the chosen weight, on the sd calibration's
+    /// folds, and every candidate.
+    #[serde(default)]
+    pub blend_sd_scale: f64,
+    #[serde(default)]
+    pub blend_sd_rows: Vec<SdScaleRow>,
 }
 
 /// One candidate weight of `cip` in `cip-ridge`, scored on held-out folds.
@@ -300,41 +307,82 @@ pub struct BlendRow {
     pub inner_nrmse_ahead: f64,
 }
 
+/// One held-out fold of the `cip-ridge` cross-validation: the held-out trials as the
+/// evaluation sees them and the `cip` and `ridge` traces on them (trained on the other folds).
+struct BlendFold {
+    prepared: Vec<Trial>,
+    cip: Vec<Trace>,
+    ridge: Vec<Trace>,
+    controlled_names: Vec<String>,
+}
+
+impl BlendFold {
+    fn combined(&self, w: f64, k: f64) -> Vec<Trace> {
+        self.cip
+            .iter()
+            .zip(&self.ridge)
+            .map(|(a, b)| crate::blend::combine_traces(w, k, a, b))
+            .collect()
+    }
+}
+
+/// Per fold, `cip` and `ridge` trained on the other folds and run once on the held-out legs.
+fn blend_folds(
+    trials: &[Trial],
+    folds: &[(Vec<usize>, Vec<String>)],
+    cfg: &TrainConfig,
+    sel: &SelectConfig,
+) -> Result<Vec<BlendFold>, MethodError> {
+    (0..folds.len())
+        .map(|k| {
+            let (train, test) = fold_split(trials, folds, k);
+            let r = evaluate(
+                &train,
+                &test,
+                &[PhaseMethod::Cip, PhaseMethod::Ridge],
+                sel.horizon_ms,
+                cfg,
+            )?;
+            let mut traces = r.traces;
+            let ridge = traces.split_off(test.len());
+            Ok(BlendFold {
+                prepared: crate::evaluate::prepare_eval_trials(&test, cfg)?,
+                cip: traces,
+                ridge,
+                controlled_names: r.controlled_names,
+            })
+        })
+        .collect()
+}
+
 /// Scores every weight of [`crate::blend::BLEND_CIP_WEIGHTS`] by grouped cross-validation:
 /// per fold `cip` and `ridge` are trained on the other folds and run once on the held-out
 /// legs, and their traces are combined for each weight ([`crate::blend::combine_traces`])
 /// and scored as the inner score is (pooled NRMSE of the fold's held-out legs, folds
-/// averaged). Returns the rows, best last-wins-ties order kept as the grid's.
+/// averaged). Returns one row per weight, in the grid's order.
 pub fn blend_cv(
     trials: &[Trial],
     folds: &[(Vec<usize>, Vec<String>)],
     cfg: &TrainConfig,
     sel: &SelectConfig,
 ) -> Result<Vec<BlendRow>, MethodError> {
+    blend_rows(&blend_folds(trials, folds, cfg, sel)?, cfg)
+}
+
+fn blend_rows(folds: &[BlendFold], cfg: &TrainConfig) -> Result<Vec<BlendRow>, MethodError> {
     let grid = crate::blend::BLEND_CIP_WEIGHTS;
     let mut now = vec![0.0; grid.len()];
     let mut ahead = vec![0.0; grid.len()];
     let mut n = 0usize;
-    for k in 0..folds.len() {
-        let (train, test) = fold_split(trials, folds, k);
-        let r = evaluate(
-            &train,
-            &test,
-            &[PhaseMethod::Cip, PhaseMethod::Ridge],
-            sel.horizon_ms,
-            cfg,
-        )?;
-        let (cip, ridge) = r.traces.split_at(test.len());
-        let prepared = crate::evaluate::prepare_eval_trials(&test, cfg)?;
+    for f in folds {
         let mut fold = Vec::with_capacity(grid.len());
         for &w in &grid {
-            let traces: Vec<_> = cip
-                .iter()
-                .zip(ridge)
-                .map(|(a, b)| crate::blend::combine_traces(w, a, b))
-                .collect();
-            let (m, _) =
-                crate::evaluate::score_traces(&prepared, &traces, &r.controlled_names, cfg)?;
+            let (m, _) = crate::evaluate::score_traces(
+                &f.prepared,
+                &f.combined(w, 1.0),
+                &f.controlled_names,
+                cfg,
+            )?;
             fold.push((m.nrmse_now, m.nrmse_ahead));
         }
         if fold.iter().all(|(a, b)| a.is_finite() && b.is_finite()) {
@@ -361,6 +409,52 @@ pub fn blend_cv(
             inner_nrmse_ahead: ahead[i] / nf,
         })
         .collect())
+}
+
+/// Per held-out fold the standardised residuals of the combination with weight `w` and
+/// `k = 1` (the input of [`nll_sd_scale`] for [`crate::TrainConfig::blend_sd_scale`]).
+fn blend_z_by_fold(folds: &[BlendFold], w: f64) -> Vec<Vec<f64>> {
+    folds
+        .iter()
+        .map(|f| {
+            let mut z = Vec::new();
+            z_values(&f.combined(w, 1.0), &mut z);
+            z
+        })
+        .collect()
+}
+
+/// Chooses `cfg.blend_cip_weight` on the search's `folds` ([`blend_cv`]), then
+/// `cfg.blend_sd_scale` by the least held-out NLL of the combination at that weight on the
+/// sd calibration's `sd_folds` (people outside the fold's training set, as for cip's band).
+fn choose_blend(
+    trials: &[Trial],
+    folds: &[(Vec<usize>, Vec<String>)],
+    sd_folds: &[(Vec<usize>, Vec<String>)],
+    cfg: &mut TrainConfig,
+    sel: &SelectConfig,
+) -> Result<(Vec<BlendRow>, Vec<SdScaleRow>), MethodError> {
+    let rows = blend_rows(&blend_folds(trials, folds, cfg, sel)?, cfg)?;
+    if let Some(w) = best_blend_weight(&rows) {
+        cfg.blend_cip_weight = w;
+    }
+    let z = blend_z_by_fold(
+        &blend_folds(trials, sd_folds, cfg, sel)?,
+        cfg.blend_cip_weight,
+    );
+    if let Some((k, _)) = nll_sd_scale(&z, &sel.sd_scale_grid) {
+        cfg.blend_sd_scale = k;
+    }
+    let sd_rows = sel
+        .sd_scale_grid
+        .iter()
+        .map(|&s| SdScaleRow {
+            scale: s,
+            mean_nll: mean_nll_of_scale(&z, s),
+            inner_coverage: mean_coverage_of_scale(&z, s),
+        })
+        .collect();
+    Ok((rows, sd_rows))
 }
 
 /// The weight of the row with the least inner score (the first of equal ones).
@@ -463,8 +557,8 @@ struct Inner {
     z_by_fold: Vec<Vec<f64>>,
 }
 
-fn z_values(r: &EvalResult, out: &mut Vec<f64>) {
-    for tr in &r.traces {
+fn z_values(traces: &[Trace], out: &mut Vec<f64>) {
+    for tr in traces {
         let (Some(&a), Some(&b)) = (tr.heel_strikes.first(), tr.heel_strikes.last()) else {
             continue;
         };
@@ -506,7 +600,7 @@ fn inner_cv(
             n += 1;
         }
         let mut z = Vec::new();
-        z_values(&r, &mut z);
+        z_values(&r.traces, &mut z);
         z_by_fold.push(z);
     }
     if n == 0 {
@@ -629,16 +723,14 @@ pub fn select(
     let before = mean_coverage_of_scale(z, 1.0);
     let after = mean_coverage_of_scale(z, scale);
     cfg.output_sd_scale = scale;
-    let blend_rows = if sel.choose_blend {
-        evals += folds.len();
-        blend_cv(trials, &folds, &cfg, sel)?
+    let (blend_rows, blend_sd_rows) = if sel.choose_blend {
+        evals += folds.len() + sd_folds.len();
+        choose_blend(trials, &folds, &sd_folds, &mut cfg, sel)?
     } else {
-        Vec::new()
+        (Vec::new(), Vec::new())
     };
-    if let Some(w) = best_blend_weight(&blend_rows) {
-        cfg.blend_cip_weight = w;
-    }
     let blend_cip_weight = cfg.blend_cip_weight;
+    let blend_sd_scale = cfg.blend_sd_scale;
     Ok(Selection {
         config: cfg,
         rows,
@@ -655,6 +747,8 @@ pub fn select(
         sd_scale_rows,
         blend_cip_weight,
         blend_rows,
+        blend_sd_scale,
+        blend_sd_rows,
     })
 }
 

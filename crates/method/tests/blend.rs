@@ -35,6 +35,7 @@ fn cfg(w: f64) -> TrainConfig {
     TrainConfig {
         basis: Basis::von_mises_auto(12, 1.0),
         blend_cip_weight: w,
+        blend_sd_scale: 0.8,
         ..TrainConfig::default()
     }
 }
@@ -48,7 +49,7 @@ fn the_estimator_is_the_combination_of_its_two_parts() {
         let (blend, _) = run_trial(&model, PhaseMethod::CipRidge, 100.0, &test[0]).expect("run");
         let (cip, _) = run_trial(&model, PhaseMethod::Cip, 100.0, &test[0]).expect("run");
         let (ridge, _) = run_trial(&model, PhaseMethod::Ridge, 100.0, &test[0]).expect("run");
-        let want = combine_traces(w, &cip, &ridge);
+        let want = combine_traces(w, 0.8, &cip, &ridge);
         assert_eq!(blend.phase, cip.phase, "the phase is cip's");
         assert_eq!(blend.now, want.now, "w = {w}");
         assert_eq!(blend.ahead, want.ahead, "w = {w}");
@@ -111,4 +112,44 @@ fn the_best_weight_is_the_least_score_and_the_first_of_equal_ones() {
     assert_eq!(best_blend_weight(&rows), Some(0.5));
     assert_eq!(best_blend_weight(&[row(0.2, f64::NAN)]), None);
     assert_eq!(best_blend_weight(&[]), None);
+}
+
+/// The selection chooses the weight on the search's folds and then the combination's own sd
+/// factor by its held-out NLL, and writes both into the configuration it returns.
+#[test]
+fn the_selection_writes_the_chosen_weight_and_band_into_the_configuration() {
+    use gaitcast_method::select::{select, SelectConfig, Setting};
+    let ts = trials();
+    let sel = select(
+        &ts,
+        &cfg(0.5),
+        &[vec![Setting::ObsNoise(30.0)]],
+        &SelectConfig {
+            folds: 2,
+            ..SelectConfig::default()
+        },
+    )
+    .expect("select");
+    assert_eq!(
+        sel.blend_rows.len(),
+        gaitcast_method::blend::BLEND_CIP_WEIGHTS.len()
+    );
+    assert_eq!(
+        Some(sel.blend_cip_weight),
+        best_blend_weight(&sel.blend_rows)
+    );
+    assert_eq!(sel.config.blend_cip_weight, sel.blend_cip_weight);
+    let best_sd = sel
+        .blend_sd_rows
+        .iter()
+        .filter(|r| r.mean_nll.is_finite())
+        .min_by(|a, b| a.mean_nll.total_cmp(&b.mean_nll))
+        .expect("scored candidates");
+    assert_eq!(sel.blend_sd_scale, best_sd.scale);
+    assert_eq!(sel.config.blend_sd_scale, sel.blend_sd_scale);
+    // the inner coverage of the candidates rises with the factor
+    assert!(sel
+        .blend_sd_rows
+        .windows(2)
+        .all(|w| w[0].inner_coverage <= w[1].inner_coverage));
 }
