@@ -427,21 +427,31 @@ fn blend_z_by_fold(folds: &[BlendFold], w: f64) -> Vec<Vec<f64>> {
 /// Chooses `cfg.blend_cip_weight` on the search's `folds` ([`blend_cv`]), then
 /// `cfg.blend_sd_scale` by the least held-out NLL of the combination at that weight on the
 /// sd calibration's `sd_folds` (people outside the fold's training set, as for cip's band).
+/// When both are the same folds (fewer than 2 stems) the parts' traces are run once. Returns
+/// the rows of both choices and the number of fold evaluations run.
 fn choose_blend(
     trials: &[Trial],
     folds: &[(Vec<usize>, Vec<String>)],
     sd_folds: &[(Vec<usize>, Vec<String>)],
     cfg: &mut TrainConfig,
     sel: &SelectConfig,
-) -> Result<(Vec<BlendRow>, Vec<SdScaleRow>), MethodError> {
-    let rows = blend_rows(&blend_folds(trials, folds, cfg, sel)?, cfg)?;
+) -> Result<(Vec<BlendRow>, Vec<SdScaleRow>, usize), MethodError> {
+    let search = blend_folds(trials, folds, cfg, sel)?;
+    let rows = blend_rows(&search, cfg)?;
     if let Some(w) = best_blend_weight(&rows) {
         cfg.blend_cip_weight = w;
     }
-    let z = blend_z_by_fold(
-        &blend_folds(trials, sd_folds, cfg, sel)?,
-        cfg.blend_cip_weight,
-    );
+    // the weight does not enter the parts' traces, so the search's folds can be reused
+    let same_folds = folds.iter().map(|f| &f.0).eq(sd_folds.iter().map(|f| &f.0));
+    let own;
+    let sd_blend = if same_folds {
+        &search
+    } else {
+        own = blend_folds(trials, sd_folds, cfg, sel)?;
+        &own
+    };
+    let evals = folds.len() + if same_folds { 0 } else { sd_folds.len() };
+    let z = blend_z_by_fold(sd_blend, cfg.blend_cip_weight);
     if let Some((k, _)) = nll_sd_scale(&z, &sel.sd_scale_grid) {
         cfg.blend_sd_scale = k;
     }
@@ -454,7 +464,7 @@ fn choose_blend(
             inner_coverage: mean_coverage_of_scale(&z, s),
         })
         .collect();
-    Ok((rows, sd_rows))
+    Ok((rows, sd_rows, evals))
 }
 
 /// The weight of the row with the least inner score (the first of equal ones).
@@ -724,8 +734,9 @@ pub fn select(
     let after = mean_coverage_of_scale(z, scale);
     cfg.output_sd_scale = scale;
     let (blend_rows, blend_sd_rows) = if sel.choose_blend {
-        evals += folds.len() + sd_folds.len();
-        choose_blend(trials, &folds, &sd_folds, &mut cfg, sel)?
+        let (rows, sd_rows, n) = choose_blend(trials, &folds, &sd_folds, &mut cfg, sel)?;
+        evals += n;
+        (rows, sd_rows)
     } else {
         (Vec::new(), Vec::new())
     };
