@@ -128,6 +128,34 @@ fn still_frames(seq0: u64, n: u64, end_ms: f64, raw_counts: [f64; 4], tilt_deg: 
         .collect()
 }
 
+/// Connected, a model active and 10 s of frames (1000) taken in: the Live view with a full
+/// history.
+fn live_with_full_history(harness: &mut Harness<'static, App>, fake: &FakeTransport) {
+    connect(harness, fake);
+    fake.push_server(hello(Some("m1")));
+    let now = harness.state().now_ms;
+    push_frames(fake, frames(0, 1000, now, 0.0));
+    harness.run();
+    harness.run();
+}
+
+/// Every shape of a frame's output with its clip rectangle, `Shape::Vec`s opened.
+fn flat_shapes(output: &egui::FullOutput) -> Vec<(egui::Rect, egui::Shape)> {
+    let mut flat = Vec::new();
+    let mut stack: Vec<(egui::Rect, egui::Shape)> = output
+        .shapes
+        .iter()
+        .map(|c| (c.clip_rect, c.shape.clone()))
+        .collect();
+    while let Some((clip, shape)) = stack.pop() {
+        match shape {
+            egui::Shape::Vec(shapes) => stack.extend(shapes.into_iter().map(|s| (clip, s))),
+            shape => flat.push((clip, shape)),
+        }
+    }
+    flat
+}
+
 fn push_frames(fake: &FakeTransport, frames: Vec<Frame>) {
     fake.push_server(ServerMsg::Frames {
         v: WIRE_VERSION,
@@ -2027,23 +2055,11 @@ fn live_series_colours_stand_out_on_the_dark_and_the_light_theme() {
 #[test]
 fn live_plots_paint_at_most_two_points_per_pixel_and_one_band_mesh() {
     let (mut harness, fake) = harness_themed(egui::vec2(1440.0, 900.0), egui::Theme::Light);
-    connect(&mut harness, &fake);
-    fake.push_server(hello(Some("m1")));
-    let now = harness.state().now_ms;
-    push_frames(&fake, frames(0, 1000, now, 0.0));
-    harness.run();
-    harness.run();
+    live_with_full_history(&mut harness, &fake);
     let hook = harness.state().dash.hook_summary();
     assert_eq!(hook["history_len"], 1000, "{hook}");
     let output = harness.output().clone();
-    let mut flat = Vec::new();
-    let mut stack: Vec<egui::Shape> = output.shapes.iter().map(|c| c.shape.clone()).collect();
-    while let Some(shape) = stack.pop() {
-        match shape {
-            egui::Shape::Vec(shapes) => stack.extend(shapes),
-            shape => flat.push(shape),
-        }
-    }
+    let flat: Vec<egui::Shape> = flat_shapes(&output).into_iter().map(|(_, s)| s).collect();
     for leg in ["left", "right"] {
         for name in ["heel", "toe", "inner met.", "outer met."] {
             let plot = hook_rect(&hook, &format!("plot {leg} {name}"));
@@ -2102,26 +2118,10 @@ fn live_plots_paint_at_most_two_points_per_pixel_and_one_band_mesh() {
 #[test]
 fn live_plots_cost_two_draw_calls_each() {
     let (mut harness, fake) = harness_at(egui::vec2(1440.0, 900.0));
-    connect(&mut harness, &fake);
-    fake.push_server(hello(Some("m1")));
-    let now = harness.state().now_ms;
-    push_frames(&fake, frames(0, 1000, now, 0.0));
-    harness.run();
-    harness.run();
+    live_with_full_history(&mut harness, &fake);
     let hook = harness.state().dash.hook_summary();
     let output = harness.output().clone();
-    let mut flat = Vec::new();
-    let mut stack: Vec<(egui::Rect, egui::Shape)> = output
-        .shapes
-        .iter()
-        .map(|c| (c.clip_rect, c.shape.clone()))
-        .collect();
-    while let Some((clip, shape)) = stack.pop() {
-        match shape {
-            egui::Shape::Vec(shapes) => stack.extend(shapes.into_iter().map(|s| (clip, s))),
-            shape => flat.push((clip, shape)),
-        }
-    }
+    let flat = flat_shapes(&output);
     let visuals = harness.ctx.global_style().visuals.clone();
     let primitives = harness.ctx.tessellate(output.shapes.clone(), 1.0);
     for leg in ["left", "right"] {
