@@ -300,6 +300,23 @@ pub fn downdate_rect(
     }
 }
 
+/// Calls `$m!(G; 0 1 .. G-1)` for the group size `$g` in 1..=8 (8 for more): a fixed-size
+/// body per size, so the kernels' rows are arrays of known length.
+macro_rules! by_group_size {
+    ($g:expr, $m:ident) => {
+        match $g {
+            1 => $m!(1; 0),
+            2 => $m!(2; 0 1),
+            3 => $m!(3; 0 1 2),
+            4 => $m!(4; 0 1 2 3),
+            5 => $m!(5; 0 1 2 3 4),
+            6 => $m!(6; 0 1 2 3 4 5),
+            7 => $m!(7; 0 1 2 3 4 5 6),
+            _ => $m!(8; 0 1 2 3 4 5 6 7),
+        }
+    };
+}
+
 /// Rows `rows` of `a`, row `i` on columns `col_start.unwrap_or(i)..col_end`:
 /// `a[i][k] -= sum_{j in j0..j0+g} w[j][i] w[j][k]` (`g` in 1..=8). The group size is fixed
 /// once for all rows and the `g` rows of `w` are sliced once, so a row costs little
@@ -329,16 +346,7 @@ fn downdate_rows_group(
             }
         }};
     }
-    match g {
-        1 => group!(1; 0),
-        2 => group!(2; 0 1),
-        3 => group!(3; 0 1 2),
-        4 => group!(4; 0 1 2 3),
-        5 => group!(5; 0 1 2 3 4),
-        6 => group!(6; 0 1 2 3 4 5),
-        7 => group!(7; 0 1 2 3 4 5 6),
-        _ => group!(8; 0 1 2 3 4 5 6 7),
-    }
+    by_group_size!(g, group);
 }
 
 /// Calls `$m!(x0 0, x1 1, ...)` with the first `$g` term names and indices (all 8 for
@@ -419,16 +427,7 @@ pub fn add_scaled_rows(dst: &mut [f64], coef: &[f64], src: &[f64], n: usize) {
                 axpy_fixed::<$g>(dst, &c, &rows);
             }};
         }
-        match g {
-            1 => group!(1; 0),
-            2 => group!(2; 0 1),
-            3 => group!(3; 0 1 2),
-            4 => group!(4; 0 1 2 3),
-            5 => group!(5; 0 1 2 3 4),
-            6 => group!(6; 0 1 2 3 4 5),
-            7 => group!(7; 0 1 2 3 4 5 6),
-            _ => group!(8; 0 1 2 3 4 5 6 7),
-        }
+        by_group_size!(g, group);
         b += g;
     }
 }
