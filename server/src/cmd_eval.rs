@@ -19,8 +19,8 @@ pub struct Args {
     /// Test recordings, same forms as --train.
     #[arg(long, required = true, num_args = 1.., value_name = "RECORDING")]
     pub test: Vec<PathBuf>,
-    /// Comma-separated methods: cip, cip-polar, bip, enkf, mean, and ridge and cip-ridge (what
-    /// runs live; both train the ridge regressor too).
+    /// Comma-separated methods: cip, cip-polar, bip, enkf, mean, ridge (trains the ridge
+    /// regressor too), trees and cip-trees (what runs live; both train the boosted trees too).
     #[arg(
         long,
         default_value = "cip,cip-polar,bip,enkf,mean",

@@ -170,12 +170,12 @@ pub fn select_settings(
             .map(|r| format!("w {} score {:.4}", r.cip_weight, r.inner_score))
             .collect();
         eprintln!(
-            "selection: cip weight in cip-ridge {} (w = weight of cip: 0 ridge alone, 1 cip alone; {})",
+            "selection: cip weight in cip-trees {} (w = weight of cip: 0 trees alone, 1 cip alone; {})",
             sel.blend_cip_weight,
             rows.join("; ")
         );
         eprintln!(
-            "selection: cip-ridge sd x {} by the least held-out NLL on the sd folds: {}",
+            "selection: cip-trees sd x {} by the least held-out NLL on the sd folds: {}",
             sel.blend_sd_scale,
             sd_rows_text(&sel.blend_sd_rows)
         );
@@ -206,7 +206,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         chosen = sel.chosen.clone();
         cfg = sel.config;
     }
-    let mut model = gaitcast_method::regress::train_with_ridge(&trials, &cfg, 100.0)
+    let mut model = gaitcast_method::regress::train_with_regressors(&trials, &cfg, 100.0)
         .context("training failed")?;
     model.training.cv_selection = chosen;
     let json = model.to_json().context("cannot serialise the model")?;

@@ -13,8 +13,8 @@
 //! Live estimation uses [`AnyModel::live_method`]: [`gaitcast_method::PhaseMethod::Cip`] (phase by Phase
 //! Projection on the tibia limit cycle, then Kalman conditioning of the learned weight prior
 //! on the observed IMU channels, thesis ch. 4; the forecast reads the conditioned weights at
-//! the phase `horizon_ms` ahead), combined with the model's ridge regressor as
-//! [`gaitcast_method::PhaseMethod::CipRidge`] when the model carries one trained for this horizon (every
+//! the phase `horizon_ms` ahead), combined with the model's boosted trees as
+//! [`gaitcast_method::PhaseMethod::CipTrees`] when the model carries them for this horizon (every
 //! model `gaitcast train` and the server's trainer make at 100 ms; gaitcast-method's
 //! `blend`). A model library runs one `cip` estimator per condition and picks the active
 //! expert by predictive likelihood with hysteresis (gaitcast-library).

@@ -5,7 +5,7 @@
 //! training, each held-out part is predicted causally by the trained model exactly as the
 //! live pipeline runs it ([`AnyModel::estimator`] with [`AnyModel::live_method`]: phase by
 //! Phase Projection, Kalman conditioning of the weight prior on the observed IMU channels,
-//! thesis ch. 4, combined with the model's ridge regressor when it has one): a fresh
+//! thesis ch. 4, combined with the model's boosted trees when it has them): a fresh
 //! estimator starts [`WARMUP_SECS`] before the held-out part (on training samples, which are
 //! not scored) so it has locked on the limit cycle when scoring starts.
 //!

@@ -15,7 +15,7 @@ use crate::live_model::LAB_AXES;
 use crate::model_eval::{split, split_labelled, HOLDOUT_FRACTION};
 use crate::models::{Progress, Trained, Trainer};
 
-/// Forecast horizon (ms) of the ridge regressor every single model is trained with: the
+/// Forecast horizon (ms) of the ridge and the boosted trees every single model is trained with: the
 /// server's default `--horizon-ms`. At another horizon the live path runs `cip` alone
 /// (`Model::live_method`).
 pub const RIDGE_HORIZON_MS: f64 = 100.0;
@@ -46,8 +46,8 @@ pub fn live_config<'a>(trials: impl IntoIterator<Item = &'a Trial> + Clone) -> T
     cfg
 }
 
-/// Trains with [`live_config`] (and a ridge regressor for [`RIDGE_HORIZON_MS`], so the model
-/// runs live as `cip-ridge`) on all but the held-out end of each trial
+/// Trains with [`live_config`] (and the ridge and the boosted trees for [`RIDGE_HORIZON_MS`], so the model
+/// runs live as `cip-trees`) on all but the held-out end of each trial
 /// ([`crate::model_eval`]).
 pub struct MethodTrainer;
 
@@ -74,7 +74,7 @@ impl MethodTrainer {
                 100.0 * HOLDOUT_FRACTION
             ),
         );
-        let model = gaitcast_method::regress::train_with_ridge(
+        let model = gaitcast_method::regress::train_with_regressors(
             &parts.train,
             &live_config(&parts.train),
             RIDGE_HORIZON_MS,
@@ -216,12 +216,12 @@ mod tests {
             .expect("scored");
         let heel = eval.channels.get("heel_counts").expect("heel scored");
         assert!(heel.nrmse.is_some_and(|v| v > 0.0 && v < 1.0), "{heel:?}");
-        // the server's models carry a ridge for its default horizon, so they run and are
-        // scored as cip-ridge; at another horizon as cip
-        assert_eq!(eval.method, "cip-ridge");
+        // the server's models carry boosted trees for its default horizon, so they run and are
+        // scored as cip-trees; at another horizon as cip
+        assert_eq!(eval.method, "cip-trees");
         assert_eq!(
             trained.model.live_method(RIDGE_HORIZON_MS),
-            gaitcast_method::PhaseMethod::CipRidge
+            gaitcast_method::PhaseMethod::CipTrees
         );
         assert_eq!(
             trained.model.live_method(250.0),

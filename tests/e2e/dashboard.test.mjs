@@ -375,8 +375,8 @@ test("a lab session through the dashboard: guarded fitting and lacing, record, t
   const heel = model.eval?.channels?.heel_counts;
   assert.ok(heel && heel.nrmse > 0 && heel.nrmse < 1 && heel.coverage_2sigma >= 0 && heel.coverage_2sigma <= 1, JSON.stringify(model.eval));
   // A model trained by the server carries its ridge regressor, so at the default 100 ms
-  // horizon it runs live, and is scored, as cip-ridge (docs/method.md).
-  assert.equal(model.eval.method, "cip-ridge", JSON.stringify(model.eval));
+  // horizon it runs live, and is scored, as cip-trees (docs/method.md).
+  assert.equal(model.eval.method, "cip-trees", JSON.stringify(model.eval));
   const shown = await untilApp("the new model's figures in the Models view", (s) => Number.isFinite(s.model_evals?.[trained.active_model_id]), { frames: 40 });
   assert.equal(shown.model_evals[trained.active_model_id], model.eval.mean.nrmse);
   metrics.trained_eval = model.eval.mean;

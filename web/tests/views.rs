@@ -905,7 +905,7 @@ fn held_out_eval() -> ModelEval {
         test_secs: 24.0,
         channels: [("heel_counts".to_string(), heel.clone())].into(),
         mean: heel,
-        method: "cip-ridge".into(),
+        method: "cip-trees".into(),
     }
 }
 
@@ -953,7 +953,7 @@ fn models_train_from_chosen_sessions_show_progress_and_activate() {
     harness.get_by_label("cip.nrmse_now");
     // Held-out figures per channel: NRMSE, RMSE in counts, +-2 sigma coverage.
     harness
-        .get_by_label_contains("held-out evaluation of cip-ridge: last 20 % of each of 2 trials");
+        .get_by_label_contains("held-out evaluation of cip-trees: last 20 % of each of 2 trials");
     harness.get_by_label("RMSE (counts)");
     harness.get_by_label("heel_counts");
     assert_eq!(

@@ -310,8 +310,8 @@ impl AnyModel {
     }
 
     /// The method the live path runs: a single model's
-    /// [`gaitcast_method::Model::live_method`] (`cip-ridge` when it carries a ridge
-    /// regressor for this horizon, else `cip`); `cip` for a library.
+    /// [`gaitcast_method::Model::live_method`] (`cip-trees` when it carries boosted trees
+    /// for this horizon, else `cip`); `cip` for a library.
     pub fn live_method(&self, horizon_ms: f64) -> PhaseMethod {
         match self {
             AnyModel::Single(m) => m.live_method(horizon_ms),

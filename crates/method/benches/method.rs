@@ -108,8 +108,8 @@ fn cfg() -> TrainConfig {
 
 fn bench_step(c: &mut Criterion) {
     let trials: Vec<Trial> = (0..3).map(|i| trial(&format!("t{i}"), 30, i)).collect();
-    // with its ridge regressor, so `cip-ridge` (what runs live) is measured too
-    let model = match gaitcast_method::regress::train_with_ridge(&trials, &cfg(), 100.0) {
+    // with its regressors, so `cip-trees` (what runs live) is measured too
+    let model = match gaitcast_method::regress::train_with_regressors(&trials, &cfg(), 100.0) {
         Ok(m) => m,
         Err(e) => panic!("bench model: {e}"),
     };
@@ -117,7 +117,7 @@ fn bench_step(c: &mut Criterion) {
     let samples: Vec<Vec<f64>> = (0..test.len())
         .map(|k| test.observed.iter().map(|c| c.values[k]).collect())
         .collect();
-    for method in PhaseMethod::ALL.into_iter().chain([PhaseMethod::CipRidge]) {
+    for method in PhaseMethod::ALL.into_iter().chain([PhaseMethod::CipTrees]) {
         let mut est = match model.estimator(method, 100.0) {
             Ok(e) => e,
             Err(e) => panic!("{method}: {e}"),

@@ -1,8 +1,10 @@
-//! `cip-ridge`: a fixed linear combination of the thesis' filter (`cip`) and the learned
-//! regression (`ridge`, [`crate::regress`]), not part of the thesis' method.
+//! `cip-trees`: a fixed linear combination of the thesis' filter (`cip`) and the learned
+//! regression (`trees`, gradient-boosted trees on the IMU window, [`crate::trees`]), not part
+//! of the thesis' method. (Until session 11 the partner was the linear `ridge`, as
+//! `cip-ridge`; docs/results-walking-pipino.md, "Boosted trees".)
 //!
 //! Per controlled DOF `d`, sample `t` and horizon (now, or the forecast for `t + h`), with
-//! the two predictive Gaussians `N(mu_c, s_c^2)` (cip) and `N(mu_r, s_r^2)` (ridge), in the
+//! the two predictive Gaussians `N(mu_c, s_c^2)` (cip) and `N(mu_r, s_r^2)` (trees), in the
 //! DOF's unit (counts):
 //!
 //! ```text
@@ -26,7 +28,7 @@ use crate::estimator::{Estimator, Gaussian, StepEstimate};
 use crate::evaluate::Trace;
 use crate::prior::Prior;
 
-/// Candidate weights of `cip` in the combination (0 = ridge alone, 1 = cip alone).
+/// Candidate weights of `cip` in the combination (0 = trees alone, 1 = cip alone).
 pub const BLEND_CIP_WEIGHTS: [f64; 11] = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0];
 
 /// The combination of two predictive Gaussians of one DOF (module doc): mean
@@ -48,7 +50,7 @@ pub fn combine(w: f64, k: f64, a: Gaussian, b: Gaussian) -> Gaussian {
     }
 }
 
-/// The `cip-ridge` trace of one trial from the `cip` trace `a` and the `ridge` trace `b` of
+/// The `cip-trees` trace of one trial from the `cip` trace `a` and the `trees` trace `b` of
 /// the same trial (same length and channels): every `now` and `ahead` Gaussian combined by
 /// [`combine`], phase and heel strikes from `a`. This is what [`BlendEstimator`] produces
 /// sample by sample (test `the_estimator_is_the_combination_of_its_two_parts`), so the
@@ -66,17 +68,17 @@ pub fn combine_traces(w: f64, k: f64, a: &Trace, b: &Trace) -> Trace {
             .collect()
     };
     Trace {
-        method: "cip-ridge".into(),
+        method: "cip-trees".into(),
         now: mix(&a.now, &b.now),
         ahead: mix(&a.ahead, &b.ahead),
         ..a.clone()
     }
 }
 
-/// The live estimator of `cip-ridge`: both parts step on every sample.
+/// The live estimator of `cip-trees`: both parts step on every sample.
 pub struct BlendEstimator {
     cip: Box<dyn Estimator>,
-    ridge: Box<dyn Estimator>,
+    partner: Box<dyn Estimator>,
     cip_weight: f64,
     sd_scale: f64,
 }
@@ -86,13 +88,13 @@ impl BlendEstimator {
     /// doc (a non-positive or NaN one is taken as 1).
     pub fn new(
         cip: Box<dyn Estimator>,
-        ridge: Box<dyn Estimator>,
+        partner: Box<dyn Estimator>,
         cip_weight: f64,
         sd_scale: f64,
     ) -> Self {
         BlendEstimator {
             cip,
-            ridge,
+            partner,
             cip_weight: if cip_weight.is_finite() {
                 cip_weight.clamp(0.0, 1.0)
             } else {
@@ -110,7 +112,7 @@ impl BlendEstimator {
 impl Estimator for BlendEstimator {
     fn step(&mut self, observed: &[f64]) -> StepEstimate {
         let mut e = self.cip.step(observed);
-        let r = self.ridge.step(observed);
+        let r = self.partner.step(observed);
         let (w, k) = (self.cip_weight, self.sd_scale);
         for (g, q) in e.now.iter_mut().zip(&r.now) {
             *g = combine(w, k, *g, *q);
@@ -123,7 +125,7 @@ impl Estimator for BlendEstimator {
 
     fn reset(&mut self) {
         self.cip.reset();
-        self.ridge.reset();
+        self.partner.reset();
     }
 
     fn adapt_prior(&mut self, prior: &Prior) -> bool {

@@ -43,10 +43,14 @@ pub enum PhaseMethod {
     /// ([`crate::regress`]); not in [`PhaseMethod::ALL`] (it needs its own training).
     #[serde(rename = "ridge")]
     Ridge,
-    /// `cip` and `ridge` combined with the weight the selection chose ([`crate::blend`]);
-    /// not in [`PhaseMethod::ALL`] (it needs the ridge's training).
-    #[serde(rename = "cip-ridge")]
-    CipRidge,
+    /// Learned competitor: gradient-boosted trees from the IMU window ([`crate::trees`]);
+    /// not in [`PhaseMethod::ALL`] (it needs its own training).
+    #[serde(rename = "trees")]
+    Trees,
+    /// `cip` and `trees` combined with the weight the selection chose ([`crate::blend`]);
+    /// not in [`PhaseMethod::ALL`] (it needs the trees' training). What runs live.
+    #[serde(rename = "cip-trees")]
+    CipTrees,
 }
 
 impl PhaseMethod {
@@ -65,7 +69,8 @@ impl PhaseMethod {
             PhaseMethod::Enkf => "enkf",
             PhaseMethod::Mean => "mean",
             PhaseMethod::Ridge => "ridge",
-            PhaseMethod::CipRidge => "cip-ridge",
+            PhaseMethod::Trees => "trees",
+            PhaseMethod::CipTrees => "cip-trees",
         }
     }
 }
@@ -81,7 +86,11 @@ impl FromStr for PhaseMethod {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         PhaseMethod::ALL
             .into_iter()
-            .chain([PhaseMethod::Ridge, PhaseMethod::CipRidge])
+            .chain([
+                PhaseMethod::Ridge,
+                PhaseMethod::Trees,
+                PhaseMethod::CipTrees,
+            ])
             .find(|m| m.as_str() == s.trim())
             .ok_or_else(|| MethodError::UnknownMethod(s.to_string()))
     }
@@ -250,22 +259,41 @@ impl Model {
             PhaseMethod::Enkf => Box::new(crate::bip::EnkfEstimator::new(self.clone(), h)?),
             PhaseMethod::Ridge => {
                 let r = crate::regress::RidgeEstimator::new(self.clone())?;
-                let want = (h * self.sample_rate_hz).round() as usize;
                 let have = self.ridge.as_ref().map_or(0, |r| r.horizon_samples);
-                if want != have {
-                    return Err(MethodError::BadConfig(format!(
-                        "the ridge regressor was trained for a {have}-sample horizon, asked for {want}"
-                    )));
-                }
+                self.check_horizon("the ridge regressor was", have, h)?;
                 Box::new(r)
             }
-            PhaseMethod::CipRidge => Box::new(crate::blend::BlendEstimator::new(
+            PhaseMethod::Trees => {
+                let t = crate::trees::TreesEstimator::new(self.clone())?;
+                let have = self.trees.as_ref().map_or(0, |t| t.horizon_samples);
+                self.check_horizon("the boosted trees were", have, h)?;
+                Box::new(t)
+            }
+            PhaseMethod::CipTrees => Box::new(crate::blend::BlendEstimator::new(
                 self.walking_estimator(PhaseMethod::Cip, h)?,
-                self.walking_estimator(PhaseMethod::Ridge, h)?,
+                self.walking_estimator(PhaseMethod::Trees, h)?,
                 self.config.blend_cip_weight,
                 self.config.blend_sd_scale,
             )),
         })
+    }
+
+    /// A regressor trained for `have_samples` ahead refuses a forecast `h_secs` ahead that
+    /// rounds to another number of samples.
+    fn check_horizon(
+        &self,
+        what: &str,
+        have_samples: usize,
+        h_secs: f64,
+    ) -> Result<(), MethodError> {
+        let want = (h_secs * self.sample_rate_hz).round() as usize;
+        if want == have_samples {
+            Ok(())
+        } else {
+            Err(MethodError::BadConfig(format!(
+                "{what} trained for a {have_samples}-sample horizon, asked for {want}"
+            )))
+        }
     }
 
     /// Offset of DOF `d` (observed first, then controlled) in the weight vector.

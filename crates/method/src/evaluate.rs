@@ -228,13 +228,22 @@ pub fn evaluate(
     let train_t = prepare_eval_trials(train_trials, cfg)?;
     let test_t = prepare_eval_trials(test, cfg)?;
     let mut model = train(&train_t, cfg)?;
-    if methods.contains(&PhaseMethod::Ridge) || methods.contains(&PhaseMethod::CipRidge) {
+    if methods.contains(&PhaseMethod::Ridge) {
         model.ridge = Some(crate::regress::fit_ridge(
             &train_t,
             &model,
             cfg,
             horizon_ms,
             crate::regress::RIDGE_CV_FOLDS,
+        )?);
+    }
+    if methods.contains(&PhaseMethod::Trees) || methods.contains(&PhaseMethod::CipTrees) {
+        model.trees = Some(crate::trees::fit_trees(
+            &train_t,
+            &model,
+            cfg,
+            horizon_ms,
+            crate::trees::TREES_CV_FOLDS,
         )?);
     }
     let mut methods_out = BTreeMap::new();

@@ -20,6 +20,7 @@ pub mod adapt;
 pub mod basis;
 pub mod bip;
 pub mod blend;
+pub mod boost;
 pub mod condition;
 mod error;
 pub mod estimator;
@@ -35,6 +36,7 @@ pub mod segment;
 pub mod select;
 pub mod standing;
 pub mod still;
+pub mod trees;
 pub mod trial_builder;
 
 pub use error::MethodError;

@@ -90,10 +90,10 @@ pub struct TrainConfig {
     /// Extra observed channels derived from the raw IMU ([`crate::orientation::ACC_CHANNELS`]),
     /// appended after the trial's observed channels by [`prepare_trial`].
     pub extra_observed: Vec<String>,
-    /// Weight of `cip` in the `cip-ridge` combination ([`crate::blend`]; 0 = ridge alone,
+    /// Weight of `cip` in the `cip-trees` combination ([`crate::blend`]; 0 = trees alone,
     /// 1 = cip alone), chosen by [`crate::select`] inside the training recordings.
     pub blend_cip_weight: f64,
-    /// Factor on the `cip-ridge` sd ([`crate::blend`]), chosen by [`crate::select`] by the
+    /// Factor on the `cip-trees` sd ([`crate::blend`]), chosen by [`crate::select`] by the
     /// combination's held-out Gaussian NLL.
     pub blend_sd_scale: f64,
 }
@@ -109,10 +109,13 @@ pub struct TrainConfig {
 /// `output_sd_scale = 3.5` (inner +-2 sd coverage 0.812 -> 0.961). The same command with the
 /// corrected heel strikes and the standing state (session 10) chose `output_sd_scale = 2.7`
 /// (held-out NLL 1.512 against 1.561 at 3.5; inner coverage 0.795 -> 0.961) and
-/// `blend_cip_weight = 0.6` (inner score 0.1397 of cip alone, 0.1342 at 0.6) with
-/// `blend_sd_scale = 1.2` (held-out NLL 0.691 against 0.732 at 1; docs/method.md, "cip and
-/// ridge combined"), which are shipped; it also chose width 0.7 (inner score 0.1397
-/// against 0.1400 at 1), which is not, being within the noise of the folds. The accelerometer
+/// a cip weight and band for the combination; with the boosted trees as cip's partner
+/// (session 11, 282 s) it chose `blend_cip_weight = 0.3` (inner score 0.1397 of cip alone,
+/// 0.1288 of the trees alone, 0.1267 at 0.3) and `blend_sd_scale = 1.35` (held-out NLL
+/// 0.786 against 0.797 at 1.2; inner coverage 0.954; docs/method.md, "cip and trees
+/// combined"), which are shipped, the other settings as in session 10; it also chose width
+/// 0.7 (inner score 0.1397 against 0.1400 at 1), which is not, being within the noise of the
+/// folds. The accelerometer
 /// channels need raw IMU axes that not every trial has, so `default()` leaves
 /// `extra_observed` empty and [`TrainConfig::default_for`] adds them when every training
 /// trial has the axes. Settings outside the grid were set earlier by hand.
@@ -151,8 +154,8 @@ impl Default for TrainConfig {
             basis_width: 1.0,
             output_sd_scale: 2.7,
             extra_observed: Vec::new(),
-            blend_cip_weight: 0.6,
-            blend_sd_scale: 1.2,
+            blend_cip_weight: 0.3,
+            blend_sd_scale: 1.35,
         }
     }
 }
@@ -213,6 +216,10 @@ pub struct Model {
     /// The `ridge` competitor, when it was trained ([`crate::regress`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ridge: Option<crate::regress::RidgeModel>,
+    /// The `trees` regressor, when it was trained ([`crate::trees`]); the model then runs
+    /// `cip-trees` live.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trees: Option<crate::trees::TreesModel>,
     /// The forces while the shank is still, from the training recordings' standing periods
     /// ([`crate::still`]); every estimator of the model gives them while standing. `None` for
     /// models saved before it existed, or when no training trial stood still for
@@ -718,6 +725,7 @@ pub fn train(trials: &[Trial], cfg: &TrainConfig) -> Result<Model, MethodError> 
             cv_selection: Vec::new(),
         },
         ridge: None,
+        trees: None,
         standing: crate::still::StandingForces::fit(
             trials,
             cfg.velocity_index,
@@ -806,17 +814,21 @@ impl Model {
             r.check(self.observed_names.len(), self.controlled_names.len())
                 .or_else(bad)?;
         }
+        if let Some(t) = &self.trees {
+            t.check(self.observed_names.len(), self.controlled_names.len())
+                .or_else(bad)?;
+        }
         Ok(())
     }
 
     /// The method the live path runs with this model at a forecast `horizon_ms` ahead:
-    /// `cip-ridge` ([`crate::blend`]) when the model carries a ridge regressor trained for
-    /// that horizon ([`crate::regress::train_with_ridge`]), else `cip`.
+    /// `cip-trees` ([`crate::blend`]) when the model carries boosted trees trained for that
+    /// horizon ([`crate::regress::train_with_regressors`]), else `cip`.
     pub fn live_method(&self, horizon_ms: f64) -> PhaseMethod {
         let want = (horizon_ms / 1000.0 * self.sample_rate_hz).round();
-        match &self.ridge {
-            Some(r) if horizon_ms.is_finite() && r.horizon_samples as f64 == want => {
-                PhaseMethod::CipRidge
+        match &self.trees {
+            Some(t) if horizon_ms.is_finite() && t.horizon_samples as f64 == want => {
+                PhaseMethod::CipTrees
             }
             _ => PhaseMethod::Cip,
         }

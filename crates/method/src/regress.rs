@@ -38,8 +38,8 @@ pub const RIDGE_LAGS: &[usize] = &[0, 2, 4, 7, 10, 15, 20, 30];
 pub const RIDGE_PHASE_BASES: usize = 6;
 /// Candidate ridge strengths (relative to the mean diagonal of `F^T F`).
 pub const RIDGE_LAMBDAS: &[f64] = &[1e-4, 1e-3, 1e-2, 1e-1];
-/// Phase bins of the residual sd.
-const SD_BINS: usize = 10;
+/// Phase bins of the residual sd (shared with [`crate::trees`]).
+pub(crate) const SD_BINS: usize = 10;
 
 /// The trained regressor (stored in the model file as `ridge`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -95,10 +95,11 @@ impl RidgeModel {
     }
 }
 
-/// Trains the model ([`crate::train`]) and its ridge regressor for a forecast `horizon_ms`
-/// ahead on the same trials, as [`crate::evaluate()`] does: the model then runs `ridge` and
-/// `cip-ridge` ([`crate::blend`]) too.
-pub fn train_with_ridge(
+/// Trains the model ([`crate::train`]), its ridge regressor and its boosted trees
+/// ([`crate::trees`]) for a forecast `horizon_ms` ahead on the same trials, as
+/// [`crate::evaluate()`] does: the model then runs `ridge`, `trees` and `cip-trees`
+/// ([`crate::blend`], what the live path runs) too.
+pub fn train_with_regressors(
     trials: &[Trial],
     cfg: &TrainConfig,
     horizon_ms: f64,
@@ -115,6 +116,13 @@ pub fn train_with_ridge(
         horizon_ms,
         RIDGE_CV_FOLDS,
     )?);
+    model.trees = Some(crate::trees::fit_trees(
+        &prepared,
+        &model,
+        cfg,
+        horizon_ms,
+        crate::trees::TREES_CV_FOLDS,
+    )?);
     Ok(model)
 }
 
@@ -126,26 +134,197 @@ fn n_features(n_chan: usize, n_lags: usize, n_phase: usize) -> usize {
     n_phase * (1 + n_chan * n_lags)
 }
 
-/// Fills `f` with `psi(phase) (x) x`; `hist(c, lag)` gives the standardised channel value.
-fn features(
-    psi: &[f64],
+/// Fills `x` with the standardised window (length `C L`, channel-major: channel `c` at lag
+/// `lags[j]` is `x[c L + j]`); `hist(c, lag)` gives the standardised channel value.
+pub(crate) fn window(
     hist: &dyn Fn(usize, usize) -> f64,
     n_chan: usize,
     lags: &[usize],
-    f: &mut Vec<f64>,
+    x: &mut Vec<f64>,
 ) {
-    f.clear();
-    let mut x = Vec::with_capacity(1 + n_chan * lags.len());
-    x.push(1.0);
+    x.clear();
     for c in 0..n_chan {
         for &l in lags {
             x.push(hist(c, l));
         }
     }
+}
+
+/// Fills `f` with `psi(phase) (x) [1, x]` (length `n_phase (1 + C L)`).
+fn features(psi: &[f64], x: &[f64], f: &mut Vec<f64>) {
+    f.clear();
     for &p in psi {
-        for &xi in &x {
+        f.push(p);
+        for &xi in x {
             f.push(p * xi);
         }
+    }
+}
+
+/// Per observed channel, the mean and sd (floored at 1e-9) of its finite samples over all
+/// `trials`: the window's standardisation.
+pub(crate) fn channel_stats(trials: &[Trial], n_chan: usize) -> (Vec<f64>, Vec<f64>) {
+    let (mut chan_mean, mut chan_sd) = (vec![0.0; n_chan], vec![1.0; n_chan]);
+    for c in 0..n_chan {
+        let v: Vec<f64> = trials
+            .iter()
+            .flat_map(|t| t.observed[c].values.iter().copied())
+            .filter(|x| x.is_finite())
+            .collect();
+        let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len().max(1) as f64;
+        chan_mean[c] = m;
+        chan_sd[c] = var.sqrt().max(1e-9);
+    }
+    (chan_mean, chan_sd)
+}
+
+/// A trial's observed channels standardised (`[channel][sample]`, a gap read as 0 = the
+/// training mean).
+pub(crate) fn standardised(t: &Trial, chan_mean: &[f64], chan_sd: &[f64]) -> Vec<Vec<f64>> {
+    (0..chan_mean.len())
+        .map(|c| {
+            t.observed[c]
+                .values
+                .iter()
+                .map(|v| {
+                    if v.is_finite() {
+                        (v - chan_mean[c]) / chan_sd[c]
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The phase bin of the residual sd.
+pub(crate) fn sd_bin(phase: f64) -> usize {
+    ((wrap01(phase) * SD_BINS as f64) as usize).min(SD_BINS - 1)
+}
+
+/// Per phase bin, the RMS of the finite residuals `res` (at `phases`); a bin with fewer than
+/// 20 takes the RMS over all.
+pub(crate) fn binned_rms(phases: &[f64], res: &[f64]) -> Vec<f64> {
+    let mut ss = [0.0; SD_BINS];
+    let mut nn = [0usize; SD_BINS];
+    for (&ph, e) in phases.iter().zip(res) {
+        if e.is_finite() {
+            let bin = sd_bin(ph);
+            ss[bin] += e * e;
+            nn[bin] += 1;
+        }
+    }
+    let all = ss.iter().sum::<f64>() / nn.iter().sum::<usize>().max(1) as f64;
+    (0..SD_BINS)
+        .map(|bin| {
+            if nn[bin] >= 20 {
+                (ss[bin] / nn[bin] as f64).sqrt()
+            } else {
+                all.sqrt()
+            }
+        })
+        .collect()
+}
+
+/// The live window: a ring of the last `len` standardised samples per observed channel.
+/// A gap holds the channel's last value (0, the training mean, before any).
+pub(crate) struct WindowRing {
+    /// `[channel][k mod len]`, standardised.
+    ring: Vec<Vec<f64>>,
+    k: usize,
+}
+
+impl WindowRing {
+    pub(crate) fn new(n_chan: usize, lags: &[usize]) -> Self {
+        let len = lags.iter().copied().max().unwrap_or(0) + 1;
+        WindowRing {
+            ring: vec![vec![f64::NAN; len]; n_chan],
+            k: 0,
+        }
+    }
+
+    /// Takes in one sample (`observed` in the model's units) and fills `x` with the window
+    /// ending at it ([`window`]); before the window is full, the first sample repeats.
+    pub(crate) fn push(
+        &mut self,
+        observed: &[f64],
+        chan_mean: &[f64],
+        chan_sd: &[f64],
+        lags: &[usize],
+        x: &mut Vec<f64>,
+    ) {
+        let len = self.ring.first().map_or(1, |r| r.len());
+        let slot = self.k % len;
+        for (c, ring) in self.ring.iter_mut().enumerate() {
+            let v = observed.get(c).copied().unwrap_or(f64::NAN);
+            ring[slot] = if v.is_finite() {
+                (v - chan_mean[c]) / chan_sd[c]
+            } else if self.k == 0 {
+                0.0
+            } else {
+                ring[(slot + len - 1) % len]
+            };
+        }
+        let k = self.k;
+        self.k += 1;
+        let ring = &self.ring;
+        let hist = |c: usize, l: usize| ring[c][(k - l.min(k)) % len];
+        window(&hist, ring.len(), lags, x);
+    }
+
+    pub(crate) fn reset(&mut self) {
+        self.k = 0;
+    }
+}
+
+/// What both window regressors (`ridge`, `trees`) run per live sample before their own
+/// model: the IMU heel strike on the sagittal rate, the `mean` template's clock phase, and
+/// the window ring.
+pub(crate) struct WindowInput {
+    clock: ClockState,
+    hs: ImuHeelStrike,
+    ring: WindowRing,
+    dt_secs: f64,
+    velocity_index: usize,
+}
+
+impl WindowInput {
+    pub(crate) fn new(model: &Model, lags: &[usize]) -> Self {
+        WindowInput {
+            clock: ClockState::new(model.clock),
+            hs: ImuHeelStrike::new(model.imu_heel_strike, model.sample_rate_hz),
+            ring: WindowRing::new(model.observed_names.len(), lags),
+            dt_secs: 1.0 / model.sample_rate_hz,
+            velocity_index: model.config.velocity_index,
+        }
+    }
+
+    /// Takes in one sample; fills `x` with the window ([`WindowRing::push`]) and returns
+    /// `(phase, phase rate in Hz, heel strike)` (phase 0 before the first heel strike).
+    pub(crate) fn step(
+        &mut self,
+        observed: &[f64],
+        chan_mean: &[f64],
+        chan_sd: &[f64],
+        lags: &[usize],
+        x: &mut Vec<f64>,
+    ) -> (f64, f64, bool) {
+        let v = observed
+            .get(self.velocity_index)
+            .copied()
+            .unwrap_or(f64::NAN);
+        let heel_strike = self.hs.step(v);
+        let (p, rate) = self.clock.step(heel_strike, self.dt_secs);
+        self.ring.push(observed, chan_mean, chan_sd, lags, x);
+        (if p.is_finite() { p } else { 0.0 }, rate, heel_strike)
+    }
+
+    pub(crate) fn reset(&mut self) {
+        self.clock.reset();
+        self.hs.reset();
+        self.ring.reset();
     }
 }
 
@@ -160,7 +339,7 @@ fn psi_at(basis: &Basis, phase: f64, out: &mut [f64]) {
 }
 
 /// Causal clock phase of every sample of a trial (0 before the first IMU heel strike).
-fn clock_phases(model: &Model, trial: &Trial) -> Vec<f64> {
+pub(crate) fn clock_phases(model: &Model, trial: &Trial) -> Vec<f64> {
     let vi = model.config.velocity_index;
     let mut clock = ClockState::new(model.clock);
     let mut hs = ImuHeelStrike::new(model.imu_heel_strike, model.sample_rate_hz);
@@ -204,18 +383,7 @@ pub fn fit_ridge(
     let lags = RIDGE_LAGS.to_vec();
     let h = (horizon_ms / 1000.0 * model.sample_rate_hz).round() as usize;
     // channel standardisation over all training samples
-    let (mut chan_mean, mut chan_sd) = (vec![0.0; n_chan], vec![1.0; n_chan]);
-    for c in 0..n_chan {
-        let v: Vec<f64> = trials
-            .iter()
-            .flat_map(|t| t.observed[c].values.iter().copied())
-            .filter(|x| x.is_finite())
-            .collect();
-        let m = v.iter().sum::<f64>() / v.len().max(1) as f64;
-        let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len().max(1) as f64;
-        chan_mean[c] = m;
-        chan_sd[c] = var.sqrt().max(1e-9);
-    }
+    let (chan_mean, chan_sd) = channel_stats(trials, n_chan);
     let basis = phase_basis(RIDGE_PHASE_BASES);
     let mut psi = vec![0.0; RIDGE_PHASE_BASES];
     let fold_list = grouped_folds(trials, folds);
@@ -235,26 +403,14 @@ pub fn fit_ridge(
             continue;
         };
         let phases = clock_phases(model, t);
-        let std: Vec<Vec<f64>> = (0..n_chan)
-            .map(|c| {
-                t.observed[c]
-                    .values
-                    .iter()
-                    .map(|v| {
-                        if v.is_finite() {
-                            (v - chan_mean[c]) / chan_sd[c]
-                        } else {
-                            0.0
-                        }
-                    })
-                    .collect()
-            })
-            .collect();
+        let std = standardised(t, &chan_mean, &chan_sd);
+        let mut x = Vec::with_capacity(n_chan * lags.len());
         for k in a..=b {
             let hist = |c: usize, l: usize| std[c][k.saturating_sub(l)];
             psi_at(&basis, phases[k], &mut psi);
+            window(&hist, n_chan, &lags, &mut x);
             let mut f = Vec::new();
-            features(&psi, &hist, n_chan, &lags, &mut f);
+            features(&psi, &x, &mut f);
             let now: Vec<f64> = (0..nc).map(|c| t.controlled[c].values[k]).collect();
             let ahead: Vec<f64> = (0..nc)
                 .map(|c| {
@@ -373,26 +529,8 @@ pub fn fit_ridge(
     let w = solve(&total_a, &total_b, lambda)
         .ok_or_else(|| MethodError::Numerical("ridge normal equations are singular".into()))?;
     // held-out residual sd per target and phase bin
-    let mut sds = vec![vec![0.0; SD_BINS]; nt];
-    for ti in 0..nt {
-        let mut ss = [0.0; SD_BINS];
-        let mut nn = [0usize; SD_BINS];
-        for (r, e) in design.rows.iter().zip(&res[ti]) {
-            if e.is_finite() {
-                let bin = ((wrap01(r.3) * SD_BINS as f64) as usize).min(SD_BINS - 1);
-                ss[bin] += e * e;
-                nn[bin] += 1;
-            }
-        }
-        let all = ss.iter().sum::<f64>() / nn.iter().sum::<usize>().max(1) as f64;
-        for bin in 0..SD_BINS {
-            sds[ti][bin] = if nn[bin] >= 20 {
-                (ss[bin] / nn[bin] as f64).sqrt()
-            } else {
-                all.sqrt()
-            };
-        }
-    }
+    let row_phases: Vec<f64> = design.rows.iter().map(|r| r.3).collect();
+    let sds: Vec<Vec<f64>> = res.iter().map(|r| binned_rms(&row_phases, r)).collect();
     Ok(RidgeModel {
         lags,
         n_phase: RIDGE_PHASE_BASES,
@@ -413,12 +551,9 @@ pub struct RidgeEstimator {
     model: Model,
     ridge: RidgeModel,
     basis: Basis,
-    clock: ClockState,
-    hs: ImuHeelStrike,
-    /// `[channel][k mod len]` standardised
-    ring: Vec<Vec<f64>>,
-    k: usize,
+    input: WindowInput,
     psi: Vec<f64>,
+    x: Vec<f64>,
     f: Vec<f64>,
 }
 
@@ -430,14 +565,11 @@ impl RidgeEstimator {
                     .into(),
             )
         })?;
-        let len = ridge.lags.iter().copied().max().unwrap_or(0) + 1;
         Ok(RidgeEstimator {
             basis: phase_basis(ridge.n_phase),
-            clock: ClockState::new(model.clock),
-            hs: ImuHeelStrike::new(model.imu_heel_strike, model.sample_rate_hz),
-            ring: vec![vec![f64::NAN; len]; model.observed_names.len()],
-            k: 0,
+            input: WindowInput::new(&model, &ridge.lags),
             psi: vec![0.0; ridge.n_phase],
+            x: Vec::new(),
             f: Vec::new(),
             ridge,
             model,
@@ -447,44 +579,18 @@ impl RidgeEstimator {
 
 impl Estimator for RidgeEstimator {
     fn step(&mut self, observed: &[f64]) -> StepEstimate {
-        let vi = self.model.config.velocity_index;
-        let v = observed.get(vi).copied().unwrap_or(f64::NAN);
-        let heel_strike = self.hs.step(v);
-        let (p, rate) = self
-            .clock
-            .step(heel_strike, 1.0 / self.model.sample_rate_hz);
-        let phase = if p.is_finite() { p } else { 0.0 };
-        let len = self.ring.first().map_or(1, |r| r.len());
-        let slot = self.k % len;
-        for (c, ring) in self.ring.iter_mut().enumerate() {
-            let x = observed.get(c).copied().unwrap_or(f64::NAN);
-            ring[slot] = if x.is_finite() {
-                (x - self.ridge.chan_mean[c]) / self.ridge.chan_sd[c]
-            } else if self.k == 0 {
-                0.0
-            } else {
-                ring[(slot + len - 1) % len] // a gap holds the last value
-            };
-        }
-        let k = self.k;
-        self.k += 1;
-        let ring = &self.ring;
-        let hist = |c: usize, l: usize| {
-            let l = l.min(k); // before the window is full, repeat the first sample
-            ring[c][(k - l) % len]
-        };
-        psi_at(&self.basis, phase, &mut self.psi);
-        features(
-            &self.psi,
-            &hist,
-            self.ring.len(),
+        let (phase, rate, heel_strike) = self.input.step(
+            observed,
+            &self.ridge.chan_mean,
+            &self.ridge.chan_sd,
             &self.ridge.lags,
-            &mut self.f,
+            &mut self.x,
         );
-        let bin = ((wrap01(phase) * SD_BINS as f64) as usize).min(SD_BINS - 1);
+        psi_at(&self.basis, phase, &mut self.psi);
+        features(&self.psi, &self.x, &mut self.f);
+        let bin = sd_bin(phase);
         let h_secs = self.ridge.horizon_samples as f64 / self.model.sample_rate_hz;
-        let bin_ahead =
-            ((wrap01(phase + rate * h_secs) * SD_BINS as f64) as usize).min(SD_BINS - 1);
+        let bin_ahead = sd_bin(phase + rate * h_secs);
         let read = |w: &[Vec<f64>], sd: &[Vec<f64>], b: usize| -> Vec<Gaussian> {
             w.iter()
                 .zip(sd)
@@ -506,8 +612,6 @@ impl Estimator for RidgeEstimator {
     }
 
     fn reset(&mut self) {
-        self.clock.reset();
-        self.hs.reset();
-        self.k = 0;
+        self.input.reset();
     }
 }

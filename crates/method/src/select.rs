@@ -46,7 +46,7 @@ pub struct SelectConfig {
     pub sd_scale_grid: Vec<f64>,
     /// The groups of the folds the sd recalibration is computed on.
     pub sd_grouping: Grouping,
-    /// Also choose the weight of `cip` in `cip-ridge` ([`crate::blend`]) on the search's
+    /// Also choose the weight of `cip` in `cip-trees` ([`crate::blend`]) on the search's
     /// folds, after everything else (`false` keeps the base configuration's weight).
     pub choose_blend: bool,
 }
@@ -282,7 +282,7 @@ pub struct Selection {
     /// Every candidate of the sd calibration ([`nll_sd_scale`]) on those folds.
     #[serde(default)]
     pub sd_scale_rows: Vec<SdScaleRow>,
-    /// The weight of `cip` in `cip-ridge` the search's folds chose ([`blend_cv`]; the base
+    /// The weight of `cip` in `cip-trees` the search's folds chose ([`blend_cv`]; the base
     /// configuration's when [`SelectConfig::choose_blend`] is off) and every candidate.
     #[serde(default)]
     pub blend_cip_weight: f64,
@@ -297,7 +297,7 @@ pub struct Selection {
     pub blend_sd_rows: Vec<SdScaleRow>,
 }
 
-/// One candidate weight of `cip` in `cip-ridge`, scored on held-out folds.
+/// One candidate weight of `cip` in `cip-trees`, scored on held-out folds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BlendRow {
     pub cip_weight: f64,
@@ -307,12 +307,12 @@ pub struct BlendRow {
     pub inner_nrmse_ahead: f64,
 }
 
-/// One held-out fold of the `cip-ridge` cross-validation: the held-out trials as the
-/// evaluation sees them and the `cip` and `ridge` traces on them (trained on the other folds).
+/// One held-out fold of the `cip-trees` cross-validation: the held-out trials as the
+/// evaluation sees them and the `cip` and `trees` traces on them (trained on the other folds).
 struct BlendFold {
     prepared: Vec<Trial>,
     cip: Vec<Trace>,
-    ridge: Vec<Trace>,
+    partner: Vec<Trace>,
     controlled_names: Vec<String>,
 }
 
@@ -320,13 +320,13 @@ impl BlendFold {
     fn combined(&self, w: f64, k: f64) -> Vec<Trace> {
         self.cip
             .iter()
-            .zip(&self.ridge)
+            .zip(&self.partner)
             .map(|(a, b)| crate::blend::combine_traces(w, k, a, b))
             .collect()
     }
 }
 
-/// Per fold, `cip` and `ridge` trained on the other folds and run once on the held-out legs.
+/// Per fold, `cip` and `trees` trained on the other folds and run once on the held-out legs.
 fn blend_folds(
     trials: &[Trial],
     folds: &[(Vec<usize>, Vec<String>)],
@@ -339,16 +339,16 @@ fn blend_folds(
             let r = evaluate(
                 &train,
                 &test,
-                &[PhaseMethod::Cip, PhaseMethod::Ridge],
+                &[PhaseMethod::Cip, PhaseMethod::Trees],
                 sel.horizon_ms,
                 cfg,
             )?;
             let mut traces = r.traces;
-            let ridge = traces.split_off(test.len());
+            let partner = traces.split_off(test.len());
             Ok(BlendFold {
                 prepared: crate::evaluate::prepare_eval_trials(&test, cfg)?,
                 cip: traces,
-                ridge,
+                partner,
                 controlled_names: r.controlled_names,
             })
         })
@@ -356,7 +356,7 @@ fn blend_folds(
 }
 
 /// Scores every weight of [`crate::blend::BLEND_CIP_WEIGHTS`] by grouped cross-validation:
-/// per fold `cip` and `ridge` are trained on the other folds and run once on the held-out
+/// per fold `cip` and `trees` are trained on the other folds and run once on the held-out
 /// legs, and their traces are combined for each weight ([`crate::blend::combine_traces`])
 /// and scored as the inner score is (pooled NRMSE of the fold's held-out legs, folds
 /// averaged). Returns one row per weight, in the grid's order.
@@ -395,7 +395,7 @@ fn blend_rows(folds: &[BlendFold], cfg: &TrainConfig) -> Result<Vec<BlendRow>, M
     }
     if n == 0 {
         return Err(MethodError::BadConfig(
-            "the cip-ridge cross-validation scored no fold".into(),
+            "the cip-trees cross-validation scored no fold".into(),
         ));
     }
     let nf = n as f64;

@@ -338,7 +338,7 @@ pub struct ModelEval {
     /// Mean over the channels.
     pub mean: ChannelEval,
     /// The estimator the figures are of: the one the live path runs with this model
-    /// (`cip-ridge` or `cip`); empty in figures stored before it was recorded.
+    /// (`cip-trees` or `cip`); empty in figures stored before it was recorded.
     #[serde(default)]
     pub method: String,
 }
