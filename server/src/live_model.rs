@@ -44,6 +44,9 @@ pub enum ObservedInput {
     AccLongMs2,
     /// `acc_ap_ms2`: accelerometer antero-posterior axis, posterior-positive.
     AccApMs2,
+    /// `gyro_offplane_dps`: magnitude of the gyro about the long and antero-posterior axes
+    /// (method crate's `orientation::GYRO_OFFPLANE`).
+    GyroOffplaneDps,
 }
 
 /// The accelerometer axes of the lab IMUs in the method's shank frame. Under the mounting
@@ -61,7 +64,7 @@ pub const LAB_AXES: ShankAxes = ShankAxes {
 /// Why a model's channels cannot be run live.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ChannelError {
-    #[error("model observes channel {0:?}, which the live IMUs do not provide (known: shank_angle_deg, shank_sag_gyro_dps, tilt_frontal_deg, acc_long_ms2, acc_ap_ms2)")]
+    #[error("model observes channel {0:?}, which the live IMUs do not provide (known: shank_angle_deg, shank_sag_gyro_dps, tilt_frontal_deg, acc_long_ms2, acc_ap_ms2, gyro_offplane_dps)")]
     UnknownObserved(String),
 }
 
@@ -82,6 +85,7 @@ pub fn observed_inputs(names: &[String]) -> Result<Vec<ObservedInput>, ChannelEr
             "tilt_frontal_deg" => Ok(ObservedInput::TiltFrontalDeg),
             "acc_long_ms2" => Ok(ObservedInput::AccLongMs2),
             "acc_ap_ms2" => Ok(ObservedInput::AccApMs2),
+            "gyro_offplane_dps" => Ok(ObservedInput::GyroOffplaneDps),
             _ => Err(ChannelError::UnknownObserved(n.clone())),
         })
         .collect()
@@ -101,7 +105,8 @@ pub fn controlled_slots(names: &[String]) -> Vec<Option<usize>> {
 }
 
 /// Builds the observed vector, `angle_offset_deg` already subtracted by the caller. The
-/// accelerometer channels are the raw `acc_ms2` in the [`LAB_AXES`] frame.
+/// accelerometer channels are the raw `acc_ms2` in the [`LAB_AXES`] frame, the off-plane rate
+/// the raw `gyro_dps` about its long and antero-posterior axes.
 pub fn observed_vector(inputs: &[ObservedInput], imu: &ImuInput, out: &mut Vec<f64>) {
     out.clear();
     let [acc_long, acc_ap] = LAB_AXES.project(imu.acc_ms2);
@@ -111,6 +116,9 @@ pub fn observed_vector(inputs: &[ObservedInput], imu: &ImuInput, out: &mut Vec<f
         ObservedInput::TiltFrontalDeg => imu.tilt_frontal_deg,
         ObservedInput::AccLongMs2 => acc_long,
         ObservedInput::AccApMs2 => acc_ap,
+        ObservedInput::GyroOffplaneDps => {
+            imu.gyro_dps[LAB_AXES.long_axis].hypot(imu.gyro_dps[LAB_AXES.ap_axis])
+        }
     }));
 }
 
@@ -398,22 +406,46 @@ mod tests {
     /// the prepared trial.
     #[test]
     fn accelerometer_models_run_live_with_the_channels_they_were_trained_on() {
-        use gaitcast_method::orientation::{detect_shank_axes, ACC_CHANNELS};
+        use gaitcast_method::orientation::{ACC_CHANNELS, GYRO_OFFPLANE};
+        let acc: Vec<&str> = ACC_CHANNELS.to_vec();
+        let mut acc_gyro = acc.clone();
+        acc_gyro.push(GYRO_OFFPLANE);
+        for extra in [acc, acc_gyro] {
+            extra_channels_run_live_as_evaluated(&extra);
+        }
+    }
+
+    /// The off-plane rate live (`ImuInput::gyro_dps` about the lab axes' long and AP axes)
+    /// is what the method derives from the recorded raw gyro.
+    fn extra_channels_run_live_as_evaluated(extra: &[&str]) {
+        use gaitcast_method::orientation::detect_shank_axes;
         let (frames, trials) = crate::devices_source::emulated_trials_with_raw_axes(0.5, 3, 1.0);
         assert_eq!(trials[0].len(), frames.len());
         for t in &trials {
             assert_eq!(detect_shank_axes(t).expect("axes"), LAB_AXES, "{}", t.name);
         }
         let cfg = gaitcast_method::TrainConfig {
-            extra_observed: ACC_CHANNELS.iter().map(|s| s.to_string()).collect(),
+            extra_observed: extra.iter().map(|s| s.to_string()).collect(),
             ..gaitcast_method::TrainConfig::default()
         };
         let model = gaitcast_method::train(&trials, &cfg).expect("train");
         assert_eq!(
             &model.observed_names[2..],
-            &["acc_long_ms2".to_string(), "acc_ap_ms2".to_string()]
+            extra
+                .iter()
+                .map(|s| s.to_string())
+                .collect::<Vec<_>>()
+                .as_slice()
         );
         let prepared = gaitcast_method::model::prepare_trial(&trials[0], &cfg).expect("prepare");
+        // every extra channel moves, so a wrong axis or sign live would show
+        for (name, ch) in extra.iter().zip(&prepared.observed[2..]) {
+            let (lo, hi) = ch
+                .values
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(a, b), v| (a.min(*v), b.max(*v)));
+            assert!(hi - lo > 1.0, "{name} spans {lo}..{hi}");
+        }
         let (trace, _) = gaitcast_method::evaluate::run_trial(
             &model,
             model.live_method(100.0),
@@ -447,6 +479,9 @@ mod tests {
                 }
             }
         }
-        assert!(compared > frames.len(), "compared {compared} values");
+        assert!(
+            compared > frames.len(),
+            "compared {compared} values ({extra:?})"
+        );
     }
 }

@@ -172,6 +172,18 @@ pub enum Setting {
     PhaseAccelVar(f64),
     /// Observe the accelerometer's long and antero-posterior axes too.
     ObserveAcc(bool),
+    /// Observe the shank's off-plane rotation rate too ([`crate::orientation::GYRO_OFFPLANE`]).
+    ObserveGyroOffplane(bool),
+}
+
+/// `cfg.extra_observed` with `names` present (`on`) or absent, the other channels kept in
+/// their order.
+fn set_extra(cfg: &mut TrainConfig, names: &[&str], on: bool) {
+    cfg.extra_observed.retain(|c| !names.contains(&c.as_str()));
+    if on {
+        cfg.extra_observed
+            .extend(names.iter().map(|s| s.to_string()));
+    }
 }
 
 impl Setting {
@@ -184,6 +196,7 @@ impl Setting {
             Setting::AidSdScale(_) => "aid_sd_scale",
             Setting::PhaseAccelVar(_) => "bip_phase_accel_var",
             Setting::ObserveAcc(_) => "observe_acc",
+            Setting::ObserveGyroOffplane(_) => "observe_gyro_offplane",
         }
     }
 
@@ -195,7 +208,7 @@ impl Setting {
             | Setting::Carryover(w)
             | Setting::AidSdScale(w)
             | Setting::PhaseAccelVar(w) => format!("{w}"),
-            Setting::ObserveAcc(b) => b.to_string(),
+            Setting::ObserveAcc(b) | Setting::ObserveGyroOffplane(b) => b.to_string(),
         }
     }
 
@@ -215,15 +228,9 @@ impl Setting {
             Setting::Carryover(x) => cfg.carryover_per_cycle = x,
             Setting::AidSdScale(x) => cfg.tracker.meas_sd_scale = x,
             Setting::PhaseAccelVar(x) => cfg.bip_phase_accel_var = x,
-            Setting::ObserveAcc(b) => {
-                cfg.extra_observed = if b {
-                    crate::orientation::ACC_CHANNELS
-                        .iter()
-                        .map(|s| s.to_string())
-                        .collect()
-                } else {
-                    Vec::new()
-                }
+            Setting::ObserveAcc(b) => set_extra(cfg, crate::orientation::ACC_CHANNELS, b),
+            Setting::ObserveGyroOffplane(b) => {
+                set_extra(cfg, &[crate::orientation::GYRO_OFFPLANE], b);
             }
         }
     }
@@ -240,6 +247,7 @@ pub fn default_grid() -> Vec<Vec<Setting>> {
         [0.1, 0.3, 0.6, 0.9].map(Setting::Carryover).to_vec(),
         [3.0, 10.0, 30.0].map(Setting::AidSdScale).to_vec(),
         [false, true].map(Setting::ObserveAcc).to_vec(),
+        [false, true].map(Setting::ObserveGyroOffplane).to_vec(),
     ]
 }
 
@@ -629,8 +637,9 @@ fn inner_cv(
 }
 
 /// The candidates of `grid` that `trials` can be trained with: [`Setting::ObserveAcc`]`(true)`
-/// only when every trial has the raw IMU axes the accelerometer channels are derived from
-/// ([`crate::orientation::all_have_acc_channels`], as [`TrainConfig::default_for`] decides).
+/// and [`Setting::ObserveGyroOffplane`]`(true)` only when every trial has the raw IMU axes
+/// those channels are derived from ([`crate::orientation::all_have_acc_channels`], as
+/// [`TrainConfig::default_for`] decides).
 /// Levers left without a value are dropped.
 pub fn usable_grid(trials: &[Trial], grid: &[Vec<Setting>]) -> Vec<Vec<Setting>> {
     let has_acc = crate::orientation::all_have_acc_channels(trials);
@@ -639,7 +648,13 @@ pub fn usable_grid(trials: &[Trial], grid: &[Vec<Setting>]) -> Vec<Vec<Setting>>
             lever
                 .iter()
                 .copied()
-                .filter(|s| has_acc || !matches!(s, Setting::ObserveAcc(true)))
+                .filter(|s| {
+                    has_acc
+                        || !matches!(
+                            s,
+                            Setting::ObserveAcc(true) | Setting::ObserveGyroOffplane(true)
+                        )
+                })
                 .collect::<Vec<Setting>>()
         })
         .filter(|lever| !lever.is_empty())
@@ -852,5 +867,39 @@ mod tests {
             by_recording[0].0.contains(&0) && by_recording[0].0.contains(&1),
             "both legs of a recording stay together: {by_recording:?}"
         );
+    }
+
+    #[test]
+    fn the_two_channel_levers_set_their_own_channels_and_need_raw_axes() {
+        use crate::orientation::{ACC_CHANNELS, GYRO_OFFPLANE};
+        let mut cfg = TrainConfig::default();
+        Setting::ObserveGyroOffplane(true).apply(&mut cfg);
+        Setting::ObserveAcc(true).apply(&mut cfg);
+        let mut want: Vec<String> = vec![GYRO_OFFPLANE.into()];
+        want.extend(ACC_CHANNELS.iter().map(|s| s.to_string()));
+        assert_eq!(
+            cfg.extra_observed, want,
+            "each lever keeps the other's channels"
+        );
+        Setting::ObserveAcc(false).apply(&mut cfg);
+        assert_eq!(cfg.extra_observed, vec![GYRO_OFFPLANE.to_string()]);
+        Setting::ObserveGyroOffplane(false).apply(&mut cfg);
+        assert!(cfg.extra_observed.is_empty());
+        // trials without raw IMU axes cannot derive either channel: only `false` is left
+        let grid = usable_grid(&[named("Young__x_1_L")], &default_grid());
+        for lever in &grid {
+            for s in lever {
+                assert!(
+                    !matches!(
+                        s,
+                        Setting::ObserveAcc(true) | Setting::ObserveGyroOffplane(true)
+                    ),
+                    "{s:?} offered without raw axes"
+                );
+            }
+        }
+        assert!(grid
+            .iter()
+            .any(|l| l == &vec![Setting::ObserveGyroOffplane(false)]));
     }
 }
