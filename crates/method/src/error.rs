@@ -36,6 +36,6 @@ pub enum MethodError {
     #[error("numerical failure: {0}")]
     Numerical(String),
     /// The requested method cannot be built from this model.
-    #[error("unknown phase method `{0}` (expected one of cip, cip-polar, bip, enkf, mean)")]
+    #[error("unknown phase method `{0}` (expected one of cip, cip-polar, bip, enkf, mean, ridge, trees, cip-trees; cip-ridge was replaced by cip-trees)")]
     UnknownMethod(String),
 }

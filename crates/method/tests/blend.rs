@@ -168,3 +168,20 @@ fn the_selection_writes_the_chosen_weight_and_band_into_the_configuration() {
         .windows(2)
         .all(|w| w[0].inner_coverage <= w[1].inner_coverage));
 }
+
+#[test]
+fn the_method_names_parse_and_the_old_combination_is_named_in_the_error() {
+    for m in [
+        PhaseMethod::Ridge,
+        PhaseMethod::Trees,
+        PhaseMethod::CipTrees,
+    ] {
+        assert_eq!(m.as_str().parse::<PhaseMethod>().expect("parses"), m);
+    }
+    let err = "cip-ridge"
+        .parse::<PhaseMethod>()
+        .expect_err("gone since session 11");
+    assert!(matches!(err, MethodError::UnknownMethod(_)), "{err:?}");
+    let msg = err.to_string();
+    assert!(msg.contains("cip-trees") && msg.contains("trees,"), "{msg}");
+}
