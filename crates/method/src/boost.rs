@@ -151,12 +151,16 @@ impl Boost {
     }
 }
 
-/// Per feature, the ascending cut points (`bins - 1` quantiles of its finite training values,
-/// duplicates removed): a value's bin is the number of cuts below it.
-fn cut_points(x: &[Vec<f64>], n_features: usize, bins: usize) -> Vec<Vec<f64>> {
+/// Per feature, the ascending cut points (`bins - 1` quantiles of its finite values over the
+/// training `rows` of `x`, duplicates removed): a value's bin is the number of cuts below it.
+fn cut_points(x: &[Vec<f64>], rows: &[usize], n_features: usize, bins: usize) -> Vec<Vec<f64>> {
     (0..n_features)
         .map(|f| {
-            let mut v: Vec<f64> = x.iter().map(|r| r[f]).filter(|v| v.is_finite()).collect();
+            let mut v: Vec<f64> = rows
+                .iter()
+                .map(|&i| x[i][f])
+                .filter(|v| v.is_finite())
+                .collect();
             v.sort_by(f64::total_cmp);
             let mut cuts: Vec<f64> = (1..bins)
                 .filter_map(|q| v.get(q * v.len() / bins).copied())
@@ -181,16 +185,17 @@ pub fn fit_boost(x: &[Vec<f64>], y: &[f64], cfg: &BoostConfig) -> Option<Boost> 
     if rows.is_empty() || n_features == 0 || cfg.bins < 2 || cfg.bins > 256 {
         return None;
     }
-    let xr: Vec<Vec<f64>> = rows.iter().map(|&i| x[i].clone()).collect();
-    let cuts = cut_points(&xr, n_features, cfg.bins);
+    // the training rows are read in place (no copy of the features: the binned bytes are
+    // what the trees are grown on)
+    let cuts = cut_points(x, &rows, n_features, cfg.bins);
     // binned features, feature-major: binned[f][row]
     let binned: Vec<Vec<u8>> = (0..n_features)
-        .map(|f| xr.iter().map(|r| bin_of(&cuts[f], r[f])).collect())
+        .map(|f| rows.iter().map(|&i| bin_of(&cuts[f], x[i][f])).collect())
         .collect();
     let base = rows.iter().map(|&i| y[i]).sum::<f64>() / rows.len() as f64;
     let mut resid: Vec<f64> = rows.iter().map(|&i| y[i] - base).collect();
     let mut trees = Vec::with_capacity(cfg.rounds);
-    let mut idx: Vec<u32> = (0..xr.len() as u32).collect();
+    let mut idx: Vec<u32> = (0..rows.len() as u32).collect();
     for _ in 0..cfg.rounds {
         let mut b = TreeBuilder {
             binned: &binned,
@@ -204,7 +209,7 @@ pub fn fit_boost(x: &[Vec<f64>], y: &[f64], cfg: &BoostConfig) -> Option<Boost> 
                 right: Vec::new(),
                 value: Vec::new(),
             },
-            leaf_of: vec![0; xr.len()],
+            leaf_of: vec![0; rows.len()],
         };
         b.grow(&mut idx, 0, None);
         let TreeBuilder { tree, leaf_of, .. } = b;
