@@ -228,39 +228,56 @@ pub(crate) fn binned_rms(phases: &[f64], res: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// The live window: a ring of the last `len` standardised samples per observed channel.
-/// A gap holds the channel's last value (0, the training mean, before any).
-pub(crate) struct WindowRing {
+/// What both window regressors (`ridge`, `trees`) run per live sample before their own
+/// model: the IMU heel strike on the sagittal rate, the `mean` template's clock phase, and a
+/// ring of the last `max(lags) + 1` standardised samples per observed channel (a gap holds
+/// the channel's last value, 0 = the training mean before any).
+pub(crate) struct WindowInput {
+    clock: ClockState,
+    hs: ImuHeelStrike,
+    dt_secs: f64,
+    velocity_index: usize,
     /// `[channel][k mod len]`, standardised.
     ring: Vec<Vec<f64>>,
     k: usize,
+    chan_mean: Vec<f64>,
+    chan_sd: Vec<f64>,
+    lags: Vec<usize>,
 }
 
-impl WindowRing {
-    pub(crate) fn new(n_chan: usize, lags: &[usize]) -> Self {
+impl WindowInput {
+    /// The input of a regressor with these lags and channel standardisation.
+    pub(crate) fn new(model: &Model, lags: &[usize], chan_mean: &[f64], chan_sd: &[f64]) -> Self {
         let len = lags.iter().copied().max().unwrap_or(0) + 1;
-        WindowRing {
-            ring: vec![vec![f64::NAN; len]; n_chan],
+        WindowInput {
+            clock: ClockState::new(model.clock),
+            hs: ImuHeelStrike::new(model.imu_heel_strike, model.sample_rate_hz),
+            dt_secs: 1.0 / model.sample_rate_hz,
+            velocity_index: model.config.velocity_index,
+            ring: vec![vec![f64::NAN; len]; model.observed_names.len()],
             k: 0,
+            chan_mean: chan_mean.to_vec(),
+            chan_sd: chan_sd.to_vec(),
+            lags: lags.to_vec(),
         }
     }
 
-    /// Takes in one sample (`observed` in the model's units) and fills `x` with the window
-    /// ending at it ([`window`]); before the window is full, the first sample repeats.
-    pub(crate) fn push(
-        &mut self,
-        observed: &[f64],
-        chan_mean: &[f64],
-        chan_sd: &[f64],
-        lags: &[usize],
-        x: &mut Vec<f64>,
-    ) {
+    /// Takes in one sample (`observed` in the model's units), fills `x` with the window ending
+    /// at it ([`window`]; before the window is full, the first sample repeats) and returns
+    /// `(phase, phase rate in Hz, heel strike)` (phase 0 before the first heel strike).
+    pub(crate) fn step(&mut self, observed: &[f64], x: &mut Vec<f64>) -> (f64, f64, bool) {
+        let v = observed
+            .get(self.velocity_index)
+            .copied()
+            .unwrap_or(f64::NAN);
+        let heel_strike = self.hs.step(v);
+        let (p, rate) = self.clock.step(heel_strike, self.dt_secs);
         let len = self.ring.first().map_or(1, |r| r.len());
         let slot = self.k % len;
         for (c, ring) in self.ring.iter_mut().enumerate() {
             let v = observed.get(c).copied().unwrap_or(f64::NAN);
             ring[slot] = if v.is_finite() {
-                (v - chan_mean[c]) / chan_sd[c]
+                (v - self.chan_mean[c]) / self.chan_sd[c]
             } else if self.k == 0 {
                 0.0
             } else {
@@ -271,60 +288,14 @@ impl WindowRing {
         self.k += 1;
         let ring = &self.ring;
         let hist = |c: usize, l: usize| ring[c][(k - l.min(k)) % len];
-        window(&hist, ring.len(), lags, x);
-    }
-
-    pub(crate) fn reset(&mut self) {
-        self.k = 0;
-    }
-}
-
-/// What both window regressors (`ridge`, `trees`) run per live sample before their own
-/// model: the IMU heel strike on the sagittal rate, the `mean` template's clock phase, and
-/// the window ring.
-pub(crate) struct WindowInput {
-    clock: ClockState,
-    hs: ImuHeelStrike,
-    ring: WindowRing,
-    dt_secs: f64,
-    velocity_index: usize,
-}
-
-impl WindowInput {
-    pub(crate) fn new(model: &Model, lags: &[usize]) -> Self {
-        WindowInput {
-            clock: ClockState::new(model.clock),
-            hs: ImuHeelStrike::new(model.imu_heel_strike, model.sample_rate_hz),
-            ring: WindowRing::new(model.observed_names.len(), lags),
-            dt_secs: 1.0 / model.sample_rate_hz,
-            velocity_index: model.config.velocity_index,
-        }
-    }
-
-    /// Takes in one sample; fills `x` with the window ([`WindowRing::push`]) and returns
-    /// `(phase, phase rate in Hz, heel strike)` (phase 0 before the first heel strike).
-    pub(crate) fn step(
-        &mut self,
-        observed: &[f64],
-        chan_mean: &[f64],
-        chan_sd: &[f64],
-        lags: &[usize],
-        x: &mut Vec<f64>,
-    ) -> (f64, f64, bool) {
-        let v = observed
-            .get(self.velocity_index)
-            .copied()
-            .unwrap_or(f64::NAN);
-        let heel_strike = self.hs.step(v);
-        let (p, rate) = self.clock.step(heel_strike, self.dt_secs);
-        self.ring.push(observed, chan_mean, chan_sd, lags, x);
+        window(&hist, ring.len(), &self.lags, x);
         (if p.is_finite() { p } else { 0.0 }, rate, heel_strike)
     }
 
     pub(crate) fn reset(&mut self) {
         self.clock.reset();
         self.hs.reset();
-        self.ring.reset();
+        self.k = 0;
     }
 }
 
@@ -567,7 +538,7 @@ impl RidgeEstimator {
         })?;
         Ok(RidgeEstimator {
             basis: phase_basis(ridge.n_phase),
-            input: WindowInput::new(&model, &ridge.lags),
+            input: WindowInput::new(&model, &ridge.lags, &ridge.chan_mean, &ridge.chan_sd),
             psi: vec![0.0; ridge.n_phase],
             x: Vec::new(),
             f: Vec::new(),
@@ -579,13 +550,7 @@ impl RidgeEstimator {
 
 impl Estimator for RidgeEstimator {
     fn step(&mut self, observed: &[f64]) -> StepEstimate {
-        let (phase, rate, heel_strike) = self.input.step(
-            observed,
-            &self.ridge.chan_mean,
-            &self.ridge.chan_sd,
-            &self.ridge.lags,
-            &mut self.x,
-        );
+        let (phase, rate, heel_strike) = self.input.step(observed, &mut self.x);
         psi_at(&self.basis, phase, &mut self.psi);
         features(&self.psi, &self.x, &mut self.f);
         let bin = sd_bin(phase);

@@ -302,7 +302,7 @@ impl TreesEstimator {
             )
         })?;
         Ok(TreesEstimator {
-            input: WindowInput::new(&model, &trees.lags),
+            input: WindowInput::new(&model, &trees.lags, &trees.chan_mean, &trees.chan_sd),
             x: Vec::new(),
             trees,
             model,
@@ -312,13 +312,7 @@ impl TreesEstimator {
 
 impl Estimator for TreesEstimator {
     fn step(&mut self, observed: &[f64]) -> StepEstimate {
-        let (phase, rate, heel_strike) = self.input.step(
-            observed,
-            &self.trees.chan_mean,
-            &self.trees.chan_sd,
-            &self.trees.lags,
-            &mut self.x,
-        );
+        let (phase, rate, heel_strike) = self.input.step(observed, &mut self.x);
         let h_secs = self.trees.horizon_samples as f64 / self.model.sample_rate_hz;
         let (bin, bin_ahead) = (sd_bin(phase), sd_bin(phase + rate * h_secs));
         let x = &self.x;
