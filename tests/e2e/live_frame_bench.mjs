@@ -242,6 +242,34 @@ function pinChromium() {
   console.log(`pinned ${pinned.join(" ")}`);
 }
 
+/**
+ * `framesOf` with a CPU profile (--profile) and a Chrome trace (--trace) around it when asked;
+ * the trace's busiest threads and main frames are printed, the label after the path unless
+ * it is the live run.
+ */
+async function observedFrames(browser, page, staticDir, label) {
+  const cdp = profiling ? await page.context().newCDPSession(page) : null;
+  if (cdp) {
+    await cdp.send("Profiler.enable");
+    await cdp.send("Profiler.setSamplingInterval", { interval: 200 });
+    await cdp.send("Profiler.start");
+  }
+  const tracePath = traceOut ? `${traceOut}.${tracesWritten++}.json` : null;
+  if (tracePath) {
+    await browser.startTracing(page, { path: tracePath, categories: TRACE_CATEGORIES });
+  }
+  const result = await framesOf(page, cdp, staticDir, label);
+  if (tracePath) {
+    await browser.stopTracing();
+    const trace = JSON.parse(fs.readFileSync(tracePath, "utf8"));
+    result.main_frame = mainFrames(trace);
+    const tag = label === "live" ? "" : ` (${label})`;
+    console.log(`--- trace ${tracePath}${tag}: busiest threads ---\n${summariseTrace(trace).join("\n")}`);
+    console.log(`main frames${tag}: ${JSON.stringify(result.main_frame)}`);
+  }
+  return result;
+}
+
 /** One measurement: a fresh page on `server`, Live view, `frames` frames at the size. */
 async function measure(browser, server, staticDir) {
   const page = await browser.newPage({ viewport: { width, height }, deviceScaleFactor: 1 });
@@ -252,45 +280,11 @@ async function measure(browser, server, staticDir) {
       return s?.view === "Live" && s.predicting?.left && s.predicting?.right && s.history_len >= 990 ? s : null;
     }, 180_000, 500);
     if (pin) pinChromium();
-    const cdp = profiling ? await page.context().newCDPSession(page) : null;
-    if (cdp) {
-      await cdp.send("Profiler.enable");
-      await cdp.send("Profiler.setSamplingInterval", { interval: 200 });
-      await cdp.send("Profiler.start");
-    }
-    const tracePath = traceOut ? `${traceOut}.${tracesWritten++}.json` : null;
-    if (tracePath) {
-      await browser.startTracing(page, { path: tracePath, categories: TRACE_CATEGORIES });
-    }
-    const result = await framesOf(page, cdp, staticDir, "live");
-    if (tracePath) {
-      await browser.stopTracing();
-      const trace = JSON.parse(fs.readFileSync(tracePath, "utf8"));
-      result.main_frame = mainFrames(trace);
-      console.log(`--- trace ${tracePath}: busiest threads ---\n${summariseTrace(trace).join("\n")}`);
-      console.log(`main frames: ${JSON.stringify(result.main_frame)}`);
-    }
+    const result = await observedFrames(browser, page, staticDir, "live");
     if (alsoPaused) {
       await page.keyboard.press("Space");
       await until("paused", async () => ((await hook(page))?.paused ? true : null), 30_000, 100);
-      const pausedCdp = profiling ? await page.context().newCDPSession(page) : null;
-      if (pausedCdp) {
-        await pausedCdp.send("Profiler.enable");
-        await pausedCdp.send("Profiler.setSamplingInterval", { interval: 200 });
-        await pausedCdp.send("Profiler.start");
-      }
-      const pausedTrace = traceOut ? `${traceOut}.${tracesWritten++}.json` : null;
-      if (pausedTrace) {
-        await browser.startTracing(page, { path: pausedTrace, categories: TRACE_CATEGORIES });
-      }
-      result.paused = await framesOf(page, pausedCdp, staticDir, "paused");
-      if (pausedTrace) {
-        await browser.stopTracing();
-        const trace = JSON.parse(fs.readFileSync(pausedTrace, "utf8"));
-        result.paused.main_frame = mainFrames(trace);
-        console.log(`--- trace ${pausedTrace} (paused): busiest threads ---\n${summariseTrace(trace).join("\n")}`);
-        console.log(`main frames (paused): ${JSON.stringify(result.paused.main_frame)}`);
-      }
+      result.paused = await observedFrames(browser, page, staticDir, "paused");
       if (!(result.paused.frame_intake?.max_ms === 0)) throw new Error("the paused view took in frames");
     }
     return result;
