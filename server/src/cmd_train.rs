@@ -7,6 +7,8 @@ use gaitcast_method::select::{default_grid, select, SelectConfig, Selection};
 use gaitcast_method::{TrainConfig, Trial};
 use gaitcast_recording::{Recording, SessionStatus, META_FILE};
 
+use gaitcast::trainer::REGRESSOR_HORIZON_MS;
+
 /// Train a model (versioned JSON: configuration, prior, phase surface) from recordings.
 #[derive(clap::Args, Default, Debug)]
 pub struct Args {
@@ -202,12 +204,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut cfg = load_config(args.config.as_deref(), args.select_basis, &trials)?;
     let mut chosen = Vec::new();
     if args.select {
-        let sel = select_settings(&trials, &cfg, args.folds, 100.0)?;
+        let sel = select_settings(&trials, &cfg, args.folds, REGRESSOR_HORIZON_MS)?;
         chosen = sel.chosen.clone();
         cfg = sel.config;
     }
-    let mut model = gaitcast_method::regress::train_with_regressors(&trials, &cfg, 100.0)
-        .context("training failed")?;
+    let mut model =
+        gaitcast_method::regress::train_with_regressors(&trials, &cfg, REGRESSOR_HORIZON_MS)
+            .context("training failed")?;
     model.training.cv_selection = chosen;
     let json = model.to_json().context("cannot serialise the model")?;
     let tmp = args.out.with_extension("json.tmp");

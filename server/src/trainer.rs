@@ -18,7 +18,7 @@ use crate::models::{Progress, Trained, Trainer};
 /// Forecast horizon (ms) of the ridge and the boosted trees every single model is trained with: the
 /// server's default `--horizon-ms`. At another horizon the live path runs `cip` alone
 /// (`Model::live_method`).
-pub const RIDGE_HORIZON_MS: f64 = 100.0;
+pub const REGRESSOR_HORIZON_MS: f64 = 100.0;
 
 /// Minutes of emulated walking the first model is trained from (per condition).
 pub const FIRST_MODEL_MINUTES: f64 = 1.0;
@@ -46,7 +46,7 @@ pub fn live_config<'a>(trials: impl IntoIterator<Item = &'a Trial> + Clone) -> T
     cfg
 }
 
-/// Trains with [`live_config`] (and the ridge and the boosted trees for [`RIDGE_HORIZON_MS`], so the model
+/// Trains with [`live_config`] (and the ridge and the boosted trees for [`REGRESSOR_HORIZON_MS`], so the model
 /// runs live as `cip-trees`) on all but the held-out end of each trial
 /// ([`crate::model_eval`]).
 pub struct MethodTrainer;
@@ -77,7 +77,7 @@ impl MethodTrainer {
         let model = gaitcast_method::regress::train_with_regressors(
             &parts.train,
             &live_config(&parts.train),
-            RIDGE_HORIZON_MS,
+            REGRESSOR_HORIZON_MS,
         )
         .context("training failed")?;
         Ok(Trained {
@@ -220,7 +220,7 @@ mod tests {
         // scored as cip-trees; at another horizon as cip
         assert_eq!(eval.method, "cip-trees");
         assert_eq!(
-            trained.model.live_method(RIDGE_HORIZON_MS),
+            trained.model.live_method(REGRESSOR_HORIZON_MS),
             gaitcast_method::PhaseMethod::CipTrees
         );
         assert_eq!(
